@@ -1,0 +1,2 @@
+//! `sitl_mock` binary: thin CLI over the library.
+fn main() {}

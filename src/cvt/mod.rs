@@ -1,0 +1,7 @@
+//! Centroidal Voronoi tessellation: the probabilistic Lloyd algorithm of Table 1, its densities,
+//! a spatial index for large generator sets, and the moving barrier region it runs in.
+
+pub mod barrier;
+pub mod density;
+pub mod index;
+pub mod lloyd;

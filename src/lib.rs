@@ -1,0 +1,13 @@
+//! Aviary: collision-free multi-UAV formation control (probabilistic Lloyd CVT formation,
+//! distributed collision avoidance, pigeon-inspired obstacle avoidance) for MAVLink fleets.
+//!
+//! The pure core (`geom`, `control`, `cvt`, `world`, `sim`) never reads a clock, a socket or a
+//! global: time and state come in as arguments, so the simulator, the daemons and the tests all
+//! run one and the same math.
+
+pub mod control;
+pub mod cvt;
+pub mod geom;
+pub mod plot;
+pub mod sim;
+pub mod world;

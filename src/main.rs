@@ -1,0 +1,2 @@
+//! The `aviary` command: a thin CLI over the library.
+fn main() {}
