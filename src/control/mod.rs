@@ -1,1 +1,197 @@
-//! TODO(control)
+//! The control law of one UAV: formation (Eq. 6), collision avoidance (Eq. 7-8), pigeon obstacle
+//! avoidance (Eq. 9-24), their sum (Eq. 25) and the limits. Pure: state and time come in as
+//! arguments, the avoidance memory is owned by the caller.
+
+pub mod collision;
+pub mod formation;
+pub mod limits;
+pub mod params;
+pub mod pigeon;
+
+pub use params::{AvoidanceMode, ControlParams, InvalidParam, Limits};
+pub use pigeon::{AvoidanceMemory, ObstacleView};
+
+use crate::geom::{is_finite, Vec3};
+
+/// Position and velocity of a UAV in the fleet frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UavState {
+    /// Fleet ENU metres.
+    pub pos_enu_m: Vec3,
+    /// Fleet ENU m/s.
+    pub vel_enu_mps: Vec3,
+}
+
+/// A formation goal: a point on the barrier and the barrier's velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Goal {
+    /// Fleet ENU metres.
+    pub pos_enu_m: Vec3,
+    /// Fleet ENU m/s.
+    pub vel_enu_mps: Vec3,
+}
+
+/// Everything one control step needs.
+#[derive(Debug, Clone, Copy)]
+pub struct ControlInput<'a> {
+    pub own: UavState,
+    /// The formation goal; without one the formation term is off (avoidance stays on).
+    pub goal: Option<Goal>,
+    /// Neighbours' states (any set: those beyond `r_d` contribute nothing).
+    pub neighbours: &'a [UavState],
+    /// Obstacles and buildings as seen from `own.pos_enu_m`.
+    pub obstacles: &'a [ObstacleView],
+    /// Barrier velocity (flight direction when hovering), fleet ENU m/s.
+    pub barrier_vel_enu_mps: Vec3,
+    /// Control period, s (for the speed limits).
+    pub dt_s: f64,
+}
+
+/// The individual terms, for logging and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Terms {
+    pub formation: Vec3,
+    pub collision: Vec3,
+    pub obstacle: Vec3,
+    pub shell: Vec3,
+}
+
+/// One control step's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// The acceleration setpoint, fleet ENU m/s^2: always finite and within the limits.
+    pub accel_enu_mps2: Vec3,
+    /// The terms before mixing.
+    pub terms: Terms,
+    /// Share of the formation term that fitted after the safety terms, in [0, 1].
+    pub formation_share: f64,
+    /// Obstacles detected by the pigeon law.
+    pub detected: u32,
+}
+
+/// Eq. 25 and the limits: `u = u_f + u_c + u_o`, where the safety terms (collision, obstacle and
+/// the safety shell) get the acceleration budget first.
+///
+/// Non-finite inputs never reach the output: a non-finite own state gives a zero command, and
+/// non-finite neighbours, obstacles or goals are ignored.
+pub fn compute(
+    params: &ControlParams,
+    limits: &Limits,
+    memory: &mut AvoidanceMemory,
+    input: &ControlInput,
+) -> Command {
+    let own = &input.own;
+    let zero = Command {
+        accel_enu_mps2: Vec3::zeros(),
+        terms: Terms::default(),
+        formation_share: 0.0,
+        detected: 0,
+    };
+    if !is_finite(&own.pos_enu_m) || !is_finite(&own.vel_enu_mps) {
+        return zero;
+    }
+    let barrier_vel = if is_finite(&input.barrier_vel_enu_mps) {
+        input.barrier_vel_enu_mps
+    } else {
+        Vec3::zeros()
+    };
+    let goal = input
+        .goal
+        .filter(|g| is_finite(&g.pos_enu_m) && is_finite(&g.vel_enu_mps));
+
+    let formation = goal.map_or(Vec3::zeros(), |g| {
+        formation::formation_term(
+            &params.kp,
+            &params.kv,
+            &own.pos_enu_m,
+            &own.vel_enu_mps,
+            &g.pos_enu_m,
+            &g.vel_enu_mps,
+        )
+    });
+
+    let mut collision = Vec3::zeros();
+    for n in input
+        .neighbours
+        .iter()
+        .filter(|n| is_finite(&n.pos_enu_m) && is_finite(&n.vel_enu_mps))
+    {
+        collision += collision::collision_term(
+            params.k_c1,
+            params.k_c2,
+            params.safety_range_m,
+            params.detection_range_m,
+            params.repulsion_max_mps2,
+            &own.pos_enu_m,
+            &own.vel_enu_mps,
+            &n.pos_enu_m,
+            &n.vel_enu_mps,
+        );
+    }
+
+    let obstacles: Vec<ObstacleView> = input
+        .obstacles
+        .iter()
+        .filter(|o| {
+            o.surface.clearance_m.is_finite()
+                && is_finite(&o.surface.outward)
+                && is_finite(&o.vel_enu_mps)
+        })
+        .copied()
+        .collect();
+    let mut shell = Vec3::zeros();
+    for o in &obstacles {
+        shell += collision::shell_term(
+            params.shell_gain,
+            params.k_c2,
+            params.shell_range_m,
+            params.repulsion_max_mps2,
+            o.surface.clearance_m,
+            &o.surface.outward,
+            &(own.vel_enu_mps - o.vel_enu_mps),
+        );
+    }
+    let pigeon = pigeon::obstacle_term(
+        params,
+        memory,
+        &own.pos_enu_m,
+        &own.vel_enu_mps,
+        &barrier_vel,
+        goal.as_ref().map(|g| &g.pos_enu_m),
+        &obstacles,
+    );
+
+    let safety = collision + shell + pigeon.accel_enu_mps2;
+    let safety = if is_finite(&safety) {
+        safety
+    } else {
+        Vec3::zeros()
+    };
+    let formation = if is_finite(&formation) {
+        formation
+    } else {
+        Vec3::zeros()
+    };
+    let (mixed, share) = limits::mix(&safety, &formation, limits);
+    let limited = limits::limit_speed(&mixed, &own.vel_enu_mps, input.dt_s, limits);
+    let accel = limits::clamp_accel(&limited, limits);
+    let accel = if is_finite(&accel) {
+        accel
+    } else {
+        Vec3::zeros()
+    };
+    Command {
+        accel_enu_mps2: accel,
+        terms: Terms {
+            formation,
+            collision,
+            obstacle: pigeon.accel_enu_mps2,
+            shell,
+        },
+        formation_share: share,
+        detected: pigeon.detected,
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,178 @@
+//! Inter-vehicle collision avoidance (Eq. 7-8) and the obstacle safety shell, both built on one
+//! monotone, finite repulsion profile.
+
+use crate::geom::Vec3;
+
+/// Magnitude of the repulsion at distance `d_m` (gap 2).
+///
+/// Eq. 8's `1 / (d - r_s)^2` is singular at `r_s` and, read literally, weakens again inside it.
+/// Here it is shifted to vanish at the range `r_d` (so a neighbour entering `N_i` does not kick the
+/// UAV), capped at `max`, and held at `max` for every `d <= r_s`: never weaker when closer, always
+/// finite.
+pub fn repulsion_magnitude(gain: f64, d_m: f64, r_s_m: f64, r_d_m: f64, max: f64) -> f64 {
+    if !d_m.is_finite() || d_m >= r_d_m {
+        return if d_m.is_nan() { max } else { 0.0 };
+    }
+    let gap = d_m - r_s_m;
+    if gap <= 0.0 {
+        return max;
+    }
+    let far = r_d_m - r_s_m;
+    let f = gain * (1.0 / (gap * gap) - 1.0 / (far * far));
+    f.clamp(0.0, max)
+}
+
+/// Eq. 7 for one neighbour: `u_c_ij = -k_c1 p_c + k_c2 v_ij`, with `p_ij = p_j - p_i` and
+/// `v_ij = v_j - v_i` (gap 1), so `-k_c1 p_c` pushes UAV i away from j and `k_c2 v_ij` damps the
+/// closing speed. Zero outside the detection range.
+#[allow(clippy::too_many_arguments)]
+pub fn collision_term(
+    k_c1: f64,
+    k_c2: f64,
+    r_s_m: f64,
+    r_d_m: f64,
+    max_mps2: f64,
+    own_pos_enu_m: &Vec3,
+    own_vel_enu_mps: &Vec3,
+    other_pos_enu_m: &Vec3,
+    other_vel_enu_mps: &Vec3,
+) -> Vec3 {
+    let p_ij = other_pos_enu_m - own_pos_enu_m;
+    let d = p_ij.norm();
+    if d >= r_d_m {
+        return Vec3::zeros();
+    }
+    // Coincident vehicles: push along a fixed axis rather than divide by zero. Deterministic, and
+    // the peer computes the opposite direction only if its id ordering differs, so break the tie by
+    // position ordering.
+    let dir = if d > 1e-9 {
+        p_ij / d
+    } else if own_pos_enu_m.x <= other_pos_enu_m.x {
+        Vec3::x()
+    } else {
+        -Vec3::x()
+    };
+    let push = -dir * repulsion_magnitude(k_c1, d, r_s_m, r_d_m, max_mps2);
+    let v_ij = other_vel_enu_mps - own_vel_enu_mps;
+    push + k_c2 * v_ij
+}
+
+/// The safety shell around an obstacle: repulsion along the outward normal when the clearance is
+/// below `shell_m`, plus damping of the speed towards the surface. Omnidirectional, unlike the
+/// pigeon law's field of view.
+pub fn shell_term(
+    gain: f64,
+    damping: f64,
+    shell_m: f64,
+    max_mps2: f64,
+    clearance_m: f64,
+    outward: &Vec3,
+    rel_vel_enu_mps: &Vec3,
+) -> Vec3 {
+    if clearance_m >= shell_m {
+        return Vec3::zeros();
+    }
+    // The shell's "r_s" is the surface itself.
+    let push = outward * repulsion_magnitude(gain, clearance_m, 0.0, shell_m, max_mps2);
+    let closing = rel_vel_enu_mps.dot(outward);
+    let brake = if closing < 0.0 {
+        -outward * (damping * closing)
+    } else {
+        Vec3::zeros()
+    };
+    push + brake
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn repulsion_profile_hand_values() {
+        // gain 1.5, r_s 1, r_d 2: at 1.5 m: 1.5 * (1/0.25 - 1) = 4.5.
+        assert!((repulsion_magnitude(1.5, 1.5, 1.0, 2.0, 20.0) - 4.5).abs() < 1e-12);
+        assert_eq!(repulsion_magnitude(1.5, 2.0, 1.0, 2.0, 20.0), 0.0);
+        assert_eq!(repulsion_magnitude(1.5, 1.0, 1.0, 2.0, 20.0), 20.0);
+        assert_eq!(repulsion_magnitude(1.5, 0.2, 1.0, 2.0, 20.0), 20.0);
+        assert_eq!(repulsion_magnitude(1.5, f64::NAN, 1.0, 2.0, 20.0), 20.0);
+    }
+
+    #[test]
+    fn pushes_away_and_is_antisymmetric() {
+        let a = Vec3::new(0.0, 0.0, 5.0);
+        let b = Vec3::new(1.5, 0.0, 5.0);
+        let z = Vec3::zeros();
+        let u_a = collision_term(1.5, 1.0, 1.0, 2.0, 20.0, &a, &z, &b, &z);
+        let u_b = collision_term(1.5, 1.0, 1.0, 2.0, 20.0, &b, &z, &a, &z);
+        assert!((u_a - Vec3::new(-4.5, 0.0, 0.0)).norm() < 1e-12);
+        assert!((u_a + u_b).norm() < 1e-12);
+    }
+
+    #[test]
+    fn damps_closing_speed() {
+        let a = Vec3::zeros();
+        let b = Vec3::new(1.9, 0.0, 0.0);
+        // b flies towards a at 1 m/s: v_ab = -1 x, so a is pushed away (-x) by the damping too.
+        let u = collision_term(
+            1.5,
+            1.0,
+            1.0,
+            2.0,
+            20.0,
+            &a,
+            &Vec3::zeros(),
+            &b,
+            &(-Vec3::x()),
+        );
+        assert!(u.x < -1.0);
+        // Out of range: nothing.
+        let far = Vec3::new(2.5, 0.0, 0.0);
+        assert_eq!(
+            collision_term(
+                1.5,
+                1.0,
+                1.0,
+                2.0,
+                20.0,
+                &a,
+                &Vec3::zeros(),
+                &far,
+                &(-Vec3::x())
+            ),
+            Vec3::zeros()
+        );
+    }
+
+    #[test]
+    fn coincident_vehicles_are_pushed_apart_finitely() {
+        let p = Vec3::new(1.0, 1.0, 1.0);
+        let u = collision_term(
+            1.5,
+            1.0,
+            1.0,
+            2.0,
+            20.0,
+            &p,
+            &Vec3::zeros(),
+            &p,
+            &Vec3::zeros(),
+        );
+        assert!(u.iter().all(|c| c.is_finite()));
+        assert!((u.norm() - 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn shell_pushes_out_and_brakes_only_when_closing() {
+        let n = Vec3::y();
+        let u = shell_term(1.5, 1.0, 1.0, 20.0, 0.5, &n, &Vec3::zeros());
+        assert!((u - n * 1.5 * (4.0 - 1.0)).norm() < 1e-12);
+        let closing = shell_term(1.5, 1.0, 1.0, 20.0, 0.5, &n, &Vec3::new(0.0, -2.0, 0.0));
+        assert!((closing - u - n * 2.0).norm() < 1e-12);
+        let leaving = shell_term(1.5, 1.0, 1.0, 20.0, 0.5, &n, &Vec3::new(0.0, 2.0, 0.0));
+        assert_eq!(leaving, u);
+        assert_eq!(
+            shell_term(1.5, 1.0, 1.0, 20.0, 1.0, &n, &Vec3::zeros()),
+            Vec3::zeros()
+        );
+    }
+}

@@ -1,0 +1,239 @@
+//! Controller gains (the paper's Table 2 as defaults), the gaps DESIGN.md asks us to decide, and
+//! the vehicle limits applied after the sum (Eq. 25).
+
+use serde::{Deserialize, Serialize};
+
+/// Which obstacle-avoidance law runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AvoidanceMode {
+    /// No obstacle term (the paper's case 1, Eq. 26). The safety shell stays on.
+    Off,
+    /// Planar pigeon detection and avoidance in the x-y plane (Eq. 9-17).
+    Planar,
+    /// Nonplanar detection and avoidance with 3D rotations (Eq. 18-24).
+    #[serde(rename = "3d")]
+    ThreeD,
+}
+
+/// Gains and ranges of the control law. Defaults are the paper's Table 2 where it gives a value.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlParams {
+    /// `r_d`: detection range for neighbours and obstacles, m. Default 2 (Table 2).
+    pub detection_range_m: f64,
+    /// `r_s`: safety range, m. Default 1 (Table 2).
+    pub safety_range_m: f64,
+    /// `K_p` diagonal of the formation law (Eq. 6), 1/s^2. Default [3, 3, 3] (Table 2).
+    pub kp: [f64; 3],
+    /// `K_v` diagonal of the formation law (Eq. 6), 1/s. Default [5, 5, 5] (Table 2).
+    pub kv: [f64; 3],
+    /// `k_c1` of the collision law (Eq. 7), m^3/s^2. Default 1.5: Table 2 gives none. With it
+    /// the repulsion from one neighbour reaches the 5 m/s^2 horizontal limit at 1.45 m, so a
+    /// braking UAV has 0.45 m left before `r_s`, enough to stop a 2 m/s closing speed at
+    /// 2 x 5 m/s^2 (0.2 m) with margin for actuator lag.
+    pub k_c1: f64,
+    /// `k_c2` of the collision law (Eq. 7), 1/s. Default 1: damps the closing speed of
+    /// neighbours inside `r_d` as strongly as `k_o2` damps near obstacles.
+    pub k_c2: f64,
+    /// Largest magnitude of one repulsion term (neighbour or safety shell), m/s^2. Default 20.
+    /// Keeps Eq. 8 finite at and inside `r_s` (gap 2); well above every vehicle limit so the
+    /// repulsion still wins after saturation.
+    pub repulsion_max_mps2: f64,
+    /// `k_v` diagonal of the planar/3D potential (Eq. 11), dimensionless. Default [0.1, 0.5, 0.1].
+    pub k_v: [f64; 3],
+    /// `k_r` of the rotational potential (Eq. 13, 20), 1/s^2. Default 0.5 (Table 2).
+    pub k_r: f64,
+    /// `k_o1` of the obstacle law (Eq. 17), 1/s^2. Default 5 (Table 2).
+    pub k_o1: f64,
+    /// `k_o2` velocity damping of the obstacle law (Eq. 17), 1/s. Default 1 (Table 2). Applied
+    /// once per UAV, and only while at least one obstacle is detected (gap 5): applied always it
+    /// would fight the barrier's motion and leave a steady formation lag of `k_o2 v / K_p`.
+    pub k_o2: f64,
+    /// `theta_FOV`: half-angle of the field of view around the flight direction, degrees.
+    /// Default 60 (Table 2).
+    pub fov_deg: f64,
+    /// Obstacle avoidance law. Default `planar`.
+    pub avoidance: AvoidanceMode,
+    /// Safety shell range around every obstacle and building, m. Default 1 (= `r_s`). Inside it an
+    /// omnidirectional repulsion of the collision law's shape acts, whatever the field of view:
+    /// the pigeon law only sees what lies ahead, the shell is what guarantees no contact.
+    pub shell_range_m: f64,
+    /// Gain of the safety shell, m^3/s^2 (as `k_c1`). Default 1.5.
+    pub shell_gain: f64,
+    /// Below this speed the flight direction is taken from the barrier velocity, m/s. Default 0.2.
+    pub min_flight_speed_mps: f64,
+}
+
+impl Default for ControlParams {
+    fn default() -> Self {
+        ControlParams {
+            detection_range_m: 2.0,
+            safety_range_m: 1.0,
+            kp: [3.0, 3.0, 3.0],
+            kv: [5.0, 5.0, 5.0],
+            k_c1: 1.5,
+            k_c2: 1.0,
+            repulsion_max_mps2: 20.0,
+            k_v: [0.1, 0.5, 0.1],
+            k_r: 0.5,
+            k_o1: 5.0,
+            k_o2: 1.0,
+            fov_deg: 60.0,
+            avoidance: AvoidanceMode::Planar,
+            shell_range_m: 1.0,
+            shell_gain: 1.5,
+            min_flight_speed_mps: 0.2,
+        }
+    }
+}
+
+/// Acceleration and speed limits applied after the sum (gap 11). Defaults follow PX4's
+/// multicopter position controller (MPC_ACC_HOR_MAX 5, MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Limits {
+    /// Largest horizontal acceleration, m/s^2. Default 5.
+    pub accel_hor_max_mps2: f64,
+    /// Largest upward acceleration, m/s^2. Default 4.
+    pub accel_up_max_mps2: f64,
+    /// Largest downward acceleration, m/s^2. Default 3.
+    pub accel_down_max_mps2: f64,
+    /// Largest horizontal speed, m/s. Default 5.
+    pub speed_hor_max_mps: f64,
+    /// Largest climb rate, m/s. Default 3.
+    pub speed_up_max_mps: f64,
+    /// Largest descent rate, m/s. Default 1.5.
+    pub speed_down_max_mps: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            accel_hor_max_mps2: 5.0,
+            accel_up_max_mps2: 4.0,
+            accel_down_max_mps2: 3.0,
+            speed_hor_max_mps: 5.0,
+            speed_up_max_mps: 3.0,
+            speed_down_max_mps: 1.5,
+        }
+    }
+}
+
+/// A parameter that failed validation: its key (as in the TOML) and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key}: {reason}")]
+pub struct InvalidParam {
+    pub key: String,
+    pub reason: String,
+}
+
+fn check(ok: bool, key: &str, reason: &str) -> Result<(), InvalidParam> {
+    if ok {
+        Ok(())
+    } else {
+        Err(InvalidParam {
+            key: key.to_string(),
+            reason: reason.to_string(),
+        })
+    }
+}
+
+fn positive(v: f64, key: &str) -> Result<(), InvalidParam> {
+    check(v.is_finite() && v > 0.0, key, "must be a finite number > 0")
+}
+
+fn non_negative(v: f64, key: &str) -> Result<(), InvalidParam> {
+    check(
+        v.is_finite() && v >= 0.0,
+        key,
+        "must be a finite number >= 0",
+    )
+}
+
+impl ControlParams {
+    /// Checks ranges once at start; keys are relative to the `[control]` table.
+    pub fn validate(&self) -> Result<(), InvalidParam> {
+        positive(self.detection_range_m, "detection_range_m")?;
+        positive(self.safety_range_m, "safety_range_m")?;
+        check(
+            self.safety_range_m < self.detection_range_m,
+            "safety_range_m",
+            "must be smaller than detection_range_m",
+        )?;
+        for (k, v) in self.kp.iter().enumerate() {
+            positive(*v, &format!("kp[{k}]"))?;
+        }
+        for (k, v) in self.kv.iter().enumerate() {
+            positive(*v, &format!("kv[{k}]"))?;
+        }
+        for (k, v) in self.k_v.iter().enumerate() {
+            positive(*v, &format!("k_v[{k}]"))?;
+        }
+        positive(self.k_c1, "k_c1")?;
+        non_negative(self.k_c2, "k_c2")?;
+        positive(self.repulsion_max_mps2, "repulsion_max_mps2")?;
+        non_negative(self.k_r, "k_r")?;
+        non_negative(self.k_o1, "k_o1")?;
+        non_negative(self.k_o2, "k_o2")?;
+        check(
+            self.fov_deg.is_finite() && self.fov_deg > 0.0 && self.fov_deg <= 180.0,
+            "fov_deg",
+            "must be in (0, 180]",
+        )?;
+        positive(self.shell_range_m, "shell_range_m")?;
+        non_negative(self.shell_gain, "shell_gain")?;
+        non_negative(self.min_flight_speed_mps, "min_flight_speed_mps")?;
+        Ok(())
+    }
+}
+
+impl Limits {
+    /// Checks ranges once at start; keys are relative to the `[limits]` table.
+    pub fn validate(&self) -> Result<(), InvalidParam> {
+        positive(self.accel_hor_max_mps2, "accel_hor_max_mps2")?;
+        positive(self.accel_up_max_mps2, "accel_up_max_mps2")?;
+        positive(self.accel_down_max_mps2, "accel_down_max_mps2")?;
+        positive(self.speed_hor_max_mps, "speed_hor_max_mps")?;
+        positive(self.speed_up_max_mps, "speed_up_max_mps")?;
+        positive(self.speed_down_max_mps, "speed_down_max_mps")?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_table_2_and_valid() {
+        let p = ControlParams::default();
+        assert_eq!(p.detection_range_m, 2.0);
+        assert_eq!(p.safety_range_m, 1.0);
+        assert_eq!(p.kp, [3.0; 3]);
+        assert_eq!(p.kv, [5.0; 3]);
+        assert_eq!(p.k_v, [0.1, 0.5, 0.1]);
+        assert_eq!((p.k_r, p.k_o1, p.k_o2, p.fov_deg), (0.5, 5.0, 1.0, 60.0));
+        p.validate().unwrap();
+        Limits::default().validate().unwrap();
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let p = ControlParams {
+            safety_range_m: 3.0,
+            ..Default::default()
+        };
+        assert_eq!(p.validate().unwrap_err().key, "safety_range_m");
+        let p = ControlParams {
+            kv: [5.0, -1.0, 5.0],
+            ..Default::default()
+        };
+        assert_eq!(p.validate().unwrap_err().key, "kv[1]");
+        let l = Limits {
+            speed_up_max_mps: f64::NAN,
+            ..Default::default()
+        };
+        assert_eq!(l.validate().unwrap_err().key, "speed_up_max_mps");
+    }
+}

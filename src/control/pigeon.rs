@@ -1,0 +1,472 @@
+//! Pigeon-inspired obstacle detection (planar Eq. 9-10, nonplanar Eq. 18-19) and avoidance
+//! (planar Eq. 11-17, nonplanar Eq. 20-24), with the rotation sense latched per obstacle.
+//!
+//! How obstacles enter (gap 4): every obstacle is reduced to its nearest surface point. The vector
+//! `d = p_i - o_k` of Eq. 11-14 points from the obstacle to the UAV with length `clearance + r_ok`,
+//! so for a sphere it is exactly `p_i - centre`, for a cylinder it is measured from its axis (or its
+//! cap), and a box (building) enters with `r_ok = 0` and `d` from its nearest surface point.
+//! Detection (Eq. 9/18: `||d|| <= r_d + r_ok`) is thus "clearance within `r_d`", and the rotation
+//! angle of Eq. 16 is scheduled on the clearance too, so an obstacle's size does not shift it.
+
+use super::params::{AvoidanceMode, ControlParams};
+use crate::geom::{wrap_angle, Vec3};
+use crate::world::SurfacePoint;
+use nalgebra::Matrix3;
+use std::f64::consts::FRAC_PI_2;
+
+/// One obstacle as the controller sees it at this instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstacleView {
+    /// Stable key of the obstacle (for the rotation-sense latch).
+    pub key: u32,
+    /// Nearest surface point, clearance and outward normal from the UAV's position.
+    pub surface: SurfacePoint,
+    /// `r_ok` of Eq. 9/11: radial size for spheres and cylinders, 0 for boxes.
+    pub radius_m: f64,
+    /// Obstacle velocity, fleet ENU m/s.
+    pub vel_enu_mps: Vec3,
+}
+
+/// The rotation senses chosen for an obstacle while it stays near (gap 6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sense {
+    /// Sense of the yaw rotation `T_rz`: +1 or -1.
+    pub yaw: i8,
+    /// Sense of the pitch rotation `T_ry`: +1 or -1.
+    pub pitch: i8,
+}
+
+/// Per-UAV memory of rotation senses, keyed by obstacle. The caller owns it and passes it to every
+/// control step; it is what keeps the avoidance from chattering between sides.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AvoidanceMemory {
+    latched: Vec<(u32, Sense)>,
+}
+
+impl AvoidanceMemory {
+    /// The latched sense for `key`, if any.
+    pub fn get(&self, key: u32) -> Option<Sense> {
+        self.latched
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, s)| *s)
+    }
+
+    fn set(&mut self, key: u32, s: Sense) {
+        match self.latched.iter_mut().find(|(k, _)| *k == key) {
+            Some(e) => e.1 = s,
+            None => self.latched.push((key, s)),
+        }
+    }
+
+    /// Forgets every obstacle not in `keep`.
+    fn retain(&mut self, keep: impl Fn(u32) -> bool) {
+        self.latched.retain(|(k, _)| keep(*k));
+    }
+
+    /// Number of latched obstacles.
+    pub fn len(&self) -> usize {
+        self.latched.len()
+    }
+
+    /// True when nothing is latched.
+    pub fn is_empty(&self) -> bool {
+        self.latched.is_empty()
+    }
+}
+
+/// The obstacle term and what it saw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PigeonOutput {
+    /// `u_o` of Eq. 17, fleet ENU m/s^2.
+    pub accel_enu_mps2: Vec3,
+    /// How many obstacles were detected.
+    pub detected: u32,
+}
+
+/// Flight direction used by the field of view: the UAV's velocity, or the barrier's when the UAV
+/// hovers. `None` when both are (near) zero: then the field of view is all around.
+pub fn flight_direction(
+    vel: &Vec3,
+    barrier_vel: &Vec3,
+    min_speed: f64,
+    planar: bool,
+) -> Option<Vec3> {
+    let flat = |v: &Vec3| if planar { Vec3::new(v.x, v.y, 0.0) } else { *v };
+    [flat(vel), flat(barrier_vel)]
+        .into_iter()
+        .find(|v| v.norm() > min_speed.max(1e-9))
+        .map(|v| v.normalize())
+}
+
+/// Eq. 10 (planar, with `atan2` and wrapped angles, gap 7) or Eq. 19 (3D cone): is the obstacle,
+/// seen along `to_obstacle`, inside the field of view around `dir`?
+///
+/// Eq. 10's second clause (`|atan((o_z - p_z)/(o_x - p_x))| <= theta`) is degenerate in planar flight:
+/// at equal heights it holds for any obstacle ahead in +x, whatever the azimuth, so the planar test
+/// uses the azimuth clause alone.
+pub fn in_field_of_view(
+    dir: Option<&Vec3>,
+    to_obstacle: &Vec3,
+    fov_rad: f64,
+    planar: bool,
+) -> bool {
+    let Some(dir) = dir else { return true };
+    if planar {
+        let az_obs = to_obstacle.y.atan2(to_obstacle.x);
+        let az_fly = dir.y.atan2(dir.x);
+        wrap_angle(az_obs - az_fly).abs() < fov_rad
+    } else {
+        let n = to_obstacle.norm();
+        if n < 1e-12 {
+            return true;
+        }
+        let c = (to_obstacle.dot(dir) / n).clamp(-1.0, 1.0);
+        c.acos() <= fov_rad
+    }
+}
+
+/// Eq. 16 with alpha clamped to [0, pi/2] (gap 4), scheduled on the clearance: pi/2 (a pure
+/// tangential push) at or inside `r_s`, 0 at or beyond `r_d`.
+pub fn rotation_angle(clearance_m: f64, r_s: f64, r_d: f64) -> f64 {
+    (FRAC_PI_2 * (r_d - clearance_m) / (r_d - r_s)).clamp(0.0, FRAC_PI_2)
+}
+
+fn rot_z(a: f64) -> Matrix3<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+fn rot_y(a: f64) -> Matrix3<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
+}
+
+/// Body frame whose x axis is the flight direction and z axis as close to world up as possible.
+/// Columns are the body axes in ENU.
+fn body_frame(dir: &Vec3) -> Matrix3<f64> {
+    let x = *dir;
+    let up = if x.z.abs() < 0.99 {
+        Vec3::z()
+    } else {
+        Vec3::y()
+    };
+    let z = (up - x * x.dot(&up)).normalize();
+    let y = z.cross(&x);
+    Matrix3::from_columns(&[x, y, z])
+}
+
+fn sign_or(v: f64, eps: f64, fallback: i8) -> i8 {
+    if v > eps {
+        1
+    } else if v < -eps {
+        -1
+    } else {
+        fallback
+    }
+}
+
+/// Chooses the rotation senses (gap 6): turn to the side where the UAV already is relative to the
+/// obstacle (lateral offset `a`, vertical offset `b` in the body frame); a head-on tie takes the
+/// side of the UAV's goal, and failing that +1. Once chosen, kept while the obstacle stays near.
+fn choose_sense(d_body: &Vec3, goal_body: Option<&Vec3>) -> Sense {
+    const EPS: f64 = 1e-3;
+    let goal_y = goal_body.map_or(0.0, |g| g.y);
+    let goal_z = goal_body.map_or(0.0, |g| g.z);
+    let yaw = sign_or(d_body.y, EPS, sign_or(goal_y, EPS, 1));
+    let up = sign_or(d_body.z, EPS, sign_or(goal_z, EPS, 1));
+    // With T_ry T_rz at alpha the vertical part of -T d is -s_pitch * s_yaw * a (see the module
+    // tests): pick s_pitch so that it points to the UAV's own vertical side.
+    let a_sign = if d_body.y.abs() > EPS {
+        d_body.y.signum() as i8
+    } else {
+        yaw
+    };
+    let pitch = -up * yaw * a_sign;
+    Sense { yaw, pitch }
+}
+
+/// Computes `u_o` (Eq. 17) for one UAV.
+///
+/// `goal_enu_m`, when known, only breaks head-on ties. Obstacles beyond `2 r_d` clearance are
+/// forgotten by the latch; those between `r_d` and `2 r_d` keep their sense (hysteresis).
+pub fn obstacle_term(
+    params: &ControlParams,
+    memory: &mut AvoidanceMemory,
+    pos_enu_m: &Vec3,
+    vel_enu_mps: &Vec3,
+    barrier_vel_enu_mps: &Vec3,
+    goal_enu_m: Option<&Vec3>,
+    obstacles: &[ObstacleView],
+) -> PigeonOutput {
+    let planar = match params.avoidance {
+        AvoidanceMode::Off => {
+            return PigeonOutput {
+                accel_enu_mps2: Vec3::zeros(),
+                detected: 0,
+            }
+        }
+        AvoidanceMode::Planar => true,
+        AvoidanceMode::ThreeD => false,
+    };
+    let r_d = params.detection_range_m;
+    let r_s = params.safety_range_m;
+    let fov = params.fov_deg.to_radians();
+    let flat = |v: Vec3| if planar { Vec3::new(v.x, v.y, 0.0) } else { v };
+    let dir = flight_direction(
+        vel_enu_mps,
+        barrier_vel_enu_mps,
+        params.min_flight_speed_mps,
+        planar,
+    );
+    let frame = dir.map(|d| body_frame(&d));
+    let k_v = Vec3::from(params.k_v);
+
+    memory.retain(|key| {
+        obstacles
+            .iter()
+            .any(|o| o.key == key && o.surface.clearance_m < 2.0 * r_d)
+    });
+
+    let mut sum = Vec3::zeros();
+    let mut detected = 0u32;
+    for o in obstacles {
+        let c = o.surface.clearance_m;
+        if !c.is_finite() || !crate::geom::is_finite(&o.surface.outward) {
+            continue;
+        }
+        // d = p_i - o_k: from the obstacle's "centre" to the UAV, length clearance + r_ok.
+        let d = flat(o.surface.outward * (c + o.radius_m));
+        let dn = d.norm();
+        // Eq. 9 / 18 and Eq. 10 / 19.
+        if c > r_d || dn < 1e-9 || !in_field_of_view(dir.as_ref(), &(-d), fov, planar) {
+            continue;
+        }
+        detected += 1;
+        let d_hat = d / dn;
+        // Eq. 12: grad U_p = (||k_v d|| - r_a) d_hat with r_a = r_d + r_ok.
+        let r_a = r_d + o.radius_m;
+        let grad_up = (k_v.component_mul(&d).norm() - r_a) * d_hat;
+        // Eq. 14 / 24: grad U_r = k_r T_r d, the rotation built in the body frame.
+        let alpha = rotation_angle(c, r_s, r_d);
+        let (body, world_of_body) = match frame {
+            Some(f) => (f.transpose(), f),
+            None => (Matrix3::identity(), Matrix3::identity()),
+        };
+        let d_body = body * d;
+        let goal_body = goal_enu_m.map(|g| body * flat(g - pos_enu_m));
+        let sense = match memory.get(o.key) {
+            Some(s) => s,
+            None => {
+                let s = choose_sense(&d_body, goal_body.as_ref());
+                memory.set(o.key, s);
+                s
+            }
+        };
+        let t_body = if planar {
+            rot_z(f64::from(sense.yaw) * alpha)
+        } else {
+            // Eq. 20: T_rx T_ry T_rz with T_rx = I (Eq. 21).
+            rot_y(f64::from(sense.pitch) * alpha) * rot_z(f64::from(sense.yaw) * alpha)
+        };
+        let grad_ur = params.k_r * (world_of_body * (t_body * d_body));
+        // Eq. 17, summed over detected obstacles.
+        sum += -params.k_o1 * grad_up - flat(grad_ur);
+    }
+    if detected > 0 {
+        sum -= params.k_o2 * flat(*vel_enu_mps);
+    }
+    PigeonOutput {
+        accel_enu_mps2: sum,
+        detected,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sphere_view(key: u32, centre: Vec3, r: f64, p: &Vec3) -> ObstacleView {
+        let d = p - centre;
+        let n = d.norm();
+        ObstacleView {
+            key,
+            surface: SurfacePoint {
+                point_enu_m: centre + d / n * r,
+                clearance_m: n - r,
+                outward: d / n,
+            },
+            radius_m: r,
+            vel_enu_mps: Vec3::zeros(),
+        }
+    }
+
+    fn planar() -> ControlParams {
+        ControlParams {
+            avoidance: AvoidanceMode::Planar,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn rotation_angle_schedule() {
+        assert_eq!(rotation_angle(2.5, 1.0, 2.0), 0.0);
+        assert_eq!(rotation_angle(2.0, 1.0, 2.0), 0.0);
+        assert!((rotation_angle(1.5, 1.0, 2.0) - FRAC_PI_2 / 2.0).abs() < 1e-12);
+        assert_eq!(rotation_angle(1.0, 1.0, 2.0), FRAC_PI_2);
+        assert_eq!(rotation_angle(0.2, 1.0, 2.0), FRAC_PI_2);
+    }
+
+    #[test]
+    fn field_of_view_planar_uses_wrapped_azimuth() {
+        let fov = 60f64.to_radians();
+        let dir = Vec3::new(-1.0, 0.0, 0.0); // flying west: azimuth pi
+                                             // Obstacle west-south-west: azimuth -170 deg, 10 deg from pi once wrapped.
+        let to = Vec3::new(-1.0, -(10f64.to_radians().tan()), 0.0);
+        assert!(in_field_of_view(Some(&dir), &to, fov, true));
+        assert!(!in_field_of_view(
+            Some(&dir),
+            &Vec3::new(0.0, 1.0, 0.0),
+            fov,
+            true
+        ));
+        assert!(in_field_of_view(None, &Vec3::new(0.0, 1.0, 0.0), fov, true));
+        // 3D cone: 45 deg above the flight direction is inside a 60 deg cone.
+        assert!(in_field_of_view(
+            Some(&Vec3::x()),
+            &Vec3::new(1.0, 0.0, 1.0),
+            fov,
+            false
+        ));
+        assert!(!in_field_of_view(
+            Some(&Vec3::x()),
+            &Vec3::new(-1.0, 0.0, 0.2),
+            fov,
+            false
+        ));
+    }
+
+    #[test]
+    fn hand_computed_planar_term_at_the_detection_edge() {
+        // UAV at origin flying +x at 1 m/s, sphere of r 1 straight ahead with clearance 2 (= r_d):
+        // alpha = 0, d = (-3, 0, 0), ||k_v d|| = 0.3, r_a = 3:
+        // -k_o1 grad U_p = -5 (0.3 - 3)(-1, 0, 0) = (-13.5, 0, 0);
+        // -grad U_r = -0.5 d = (1.5, 0, 0); -k_o2 v = (-1, 0, 0). Sum: (-13, 0, 0).
+        let p = Vec3::zeros();
+        let v = Vec3::x();
+        let o = sphere_view(1, Vec3::new(3.0, 0.0, 0.0), 1.0, &p);
+        let mut m = AvoidanceMemory::default();
+        let out = obstacle_term(&planar(), &mut m, &p, &v, &Vec3::x(), None, &[o]);
+        assert_eq!(out.detected, 1);
+        assert!(
+            (out.accel_enu_mps2 - Vec3::new(-13.0, 0.0, 0.0)).norm() < 1e-9,
+            "{:?}",
+            out
+        );
+    }
+
+    #[test]
+    fn rotation_turns_away_on_the_uavs_side_and_latches() {
+        // Obstacle ahead and slightly right of the UAV (UAV is left, +y): the tangential push must
+        // be to +y, and stay so even after the UAV drifts to the other side.
+        let v = Vec3::x();
+        let p = Vec3::new(0.0, 0.05, 0.0);
+        let o = sphere_view(7, Vec3::new(2.4, 0.0, 0.0), 1.0, &p); // clearance ~1.4
+        let params = ControlParams {
+            k_o1: 0.0,
+            k_o2: 0.0,
+            ..planar()
+        };
+        let mut m = AvoidanceMemory::default();
+        let out = obstacle_term(&params, &mut m, &p, &v, &v, None, &[o]);
+        assert!(out.accel_enu_mps2.y > 0.2, "{:?}", out);
+        assert_eq!(
+            m.get(7),
+            Some(Sense {
+                yaw: 1,
+                pitch: m.get(7).unwrap().pitch
+            })
+        );
+        let p2 = Vec3::new(0.0, -0.05, 0.0);
+        let o2 = sphere_view(7, Vec3::new(2.4, 0.0, 0.0), 1.0, &p2);
+        let out2 = obstacle_term(&params, &mut m, &p2, &v, &v, None, &[o2]);
+        assert!(
+            out2.accel_enu_mps2.y > 0.2,
+            "latched sense kept: {:?}",
+            out2
+        );
+        // Far away: forgotten.
+        let p3 = Vec3::new(-10.0, 0.0, 0.0);
+        let o3 = sphere_view(7, Vec3::new(2.4, 0.0, 0.0), 1.0, &p3);
+        obstacle_term(&params, &mut m, &p3, &v, &v, None, &[o3]);
+        assert!(m.is_empty());
+    }
+
+    #[test]
+    fn head_on_tie_goes_to_the_goal_side() {
+        let v = Vec3::x();
+        let p = Vec3::zeros();
+        let o = sphere_view(1, Vec3::new(2.4, 0.0, 0.0), 1.0, &p);
+        let params = ControlParams {
+            k_o1: 0.0,
+            k_o2: 0.0,
+            ..planar()
+        };
+        let mut m = AvoidanceMemory::default();
+        let goal = Vec3::new(5.0, -2.0, 0.0);
+        let out = obstacle_term(&params, &mut m, &p, &v, &v, Some(&goal), &[o]);
+        assert!(out.accel_enu_mps2.y < -0.2, "{:?}", out);
+    }
+
+    #[test]
+    fn behind_is_not_detected_and_no_damping_then() {
+        let p = Vec3::zeros();
+        let o = sphere_view(1, Vec3::new(-2.0, 0.0, 0.0), 1.0, &p);
+        let mut m = AvoidanceMemory::default();
+        let out = obstacle_term(&planar(), &mut m, &p, &Vec3::x(), &Vec3::x(), None, &[o]);
+        assert_eq!(out.detected, 0);
+        assert_eq!(out.accel_enu_mps2, Vec3::zeros());
+    }
+
+    #[test]
+    fn three_d_goes_over_when_above_the_centre() {
+        // UAV above-left of a sphere ahead: the rotational push has an upward part.
+        let p = Vec3::new(0.0, 0.3, 0.4);
+        let o = sphere_view(1, Vec3::new(2.3, 0.0, 0.0), 1.0, &p);
+        let params = ControlParams {
+            k_o1: 0.0,
+            k_o2: 0.0,
+            avoidance: AvoidanceMode::ThreeD,
+            ..Default::default()
+        };
+        let mut m = AvoidanceMemory::default();
+        let out = obstacle_term(&params, &mut m, &p, &Vec3::x(), &Vec3::x(), None, &[o]);
+        assert!(
+            out.accel_enu_mps2.z > 0.0 && out.accel_enu_mps2.y > 0.0,
+            "{:?}",
+            out
+        );
+        // And below-left goes under.
+        let p = Vec3::new(0.0, 0.3, -0.4);
+        let o = sphere_view(2, Vec3::new(2.3, 0.0, 0.0), 1.0, &p);
+        let out = obstacle_term(&params, &mut m, &p, &Vec3::x(), &Vec3::x(), None, &[o]);
+        assert!(out.accel_enu_mps2.z < 0.0, "{:?}", out);
+    }
+
+    #[test]
+    fn planar_mode_never_commands_vertical() {
+        let p = Vec3::new(0.0, 0.3, 0.4);
+        let o = sphere_view(1, Vec3::new(2.3, 0.0, 0.0), 1.0, &p);
+        let mut m = AvoidanceMemory::default();
+        let out = obstacle_term(
+            &planar(),
+            &mut m,
+            &p,
+            &Vec3::new(1.0, 0.0, 0.3),
+            &Vec3::x(),
+            None,
+            &[o],
+        );
+        assert_eq!(out.accel_enu_mps2.z, 0.0);
+    }
+}
