@@ -1,0 +1,99 @@
+//! Scenario parsing: a good file loads, and each kind of bad file names the key.
+
+use super::*;
+
+const GOOD: &str = r#"
+duration_s = 145.0
+dt_s = 0.1
+
+[swarm]
+n_uavs = 8
+
+[barrier]
+center = [0.0, 0.0, 5.0]
+size = [6.0, 12.0, 0.0]
+
+[[buildings]]
+min = [30.0, 3.0, 0.0]
+max = [45.0, 20.0, 20.0]
+
+[[obstacles]]
+shape = "sphere"
+center = [60.0, 0.0, 5.0]
+radius = 1.0
+velocity = [0.1, 0.025, 0.0]
+start_s = 42.0
+
+[[obstacles]]
+shape = "cylinder"
+center = [50.0, 1.0, 5.0]
+radius = 0.5
+height = 10.0
+"#;
+
+fn err(text: &str) -> ScenarioError {
+    Scenario::parse(text, Path::new("bad.toml")).expect_err("must fail")
+}
+
+#[test]
+fn good_file_loads_with_defaults() {
+    let s = Scenario::parse(GOOD, Path::new("case.toml")).unwrap();
+    assert_eq!(s.n_uavs(), 8);
+    assert_eq!(s.buildings.len(), 1);
+    assert_eq!(s.obstacles.len(), 2);
+    assert_eq!(s.obstacles[0].start_s, 42.0);
+    assert!(matches!(s.obstacles[1].shape, Shape::Cylinder { height_m, .. } if height_m == 10.0));
+    assert_eq!(s.file.control, ControlParams::default());
+    assert_eq!(s.file.barrier.velocity, [1.0, 0.0, 0.0]);
+    assert!(!s.is_3d());
+    assert_eq!(s.name(), "case");
+}
+
+#[test]
+fn missing_key_is_named() {
+    let e = err(&GOOD.replace("dt_s = 0.1", ""));
+    assert_eq!(e.key(), "dt_s");
+    let text = e.to_string();
+    assert!(text.starts_with("bad.toml: dt_s: "), "{text}");
+    let e = err(&GOOD.replace("radius = 0.5\n", ""));
+    assert_eq!(e.key(), "obstacles[1].radius", "{e}");
+}
+
+#[test]
+fn wrong_type_is_named_with_its_line() {
+    let e = err(&GOOD.replace("dt_s = 0.1", "dt_s = \"fast\""));
+    assert_eq!(e.key(), "dt_s");
+    assert!(e.to_string().contains("line 3"), "{e}");
+    let e = err(&GOOD.replace("n_uavs = 8", "n_uavs = -3"));
+    assert_eq!(e.key(), "swarm.n_uavs", "{e}");
+}
+
+#[test]
+fn unknown_keys_are_rejected() {
+    let e = err(&GOOD.replace("dt_s = 0.1", "dt_s = 0.1\ndtt_s = 0.2"));
+    assert_eq!(e.key(), "dtt_s", "{e}");
+    let e = err(&GOOD.replace("[swarm]", "[swarm]\nsize = 3"));
+    assert_eq!(e.key(), "swarm.size", "{e}");
+    let e = err(&format!("{GOOD}\n[control]\nk_p = [1.0, 1.0, 1.0]\n"));
+    assert_eq!(e.key(), "control.k_p", "{e}");
+}
+
+#[test]
+fn bad_values_are_named() {
+    assert_eq!(err(&GOOD.replace("radius = 1.0", "radius = -1.0")).key(), "obstacles[0].radius");
+    assert_eq!(err(&GOOD.replace("dt_s = 0.1", "dt_s = 0.0")).key(), "dt_s");
+    assert_eq!(err(&GOOD.replace("dt_s = 0.1", "dt_s = -0.1")).key(), "dt_s");
+    assert_eq!(err(&GOOD.replace("height = 10.0\n", "")).key(), "obstacles[1].height");
+    assert_eq!(err(&GOOD.replace("max = [45.0, 20.0, 20.0]", "max = [25.0, 20.0, 20.0]")).key(), "buildings[0].max");
+    assert_eq!(err(&format!("{GOOD}\n[control]\nfov_deg = 0.0\n")).key(), "control.fov_deg");
+    assert_eq!(err(&GOOD.replace("shape = \"sphere\"", "shape = \"cube\"")).key(), "obstacles[0].shape");
+}
+
+#[test]
+fn syntax_error_and_missing_file() {
+    let e = err("duration_s = = 3");
+    assert_eq!(e.key(), "<file>");
+    assert!(e.to_string().starts_with("bad.toml: "), "{e}");
+    let e = Scenario::load(Path::new("/nonexistent/x.toml")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/x.toml"));
+}
