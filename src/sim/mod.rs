@@ -1,6 +1,12 @@
 //! Headless simulator and metrics: the same control code the daemons run, on double-integrator
 //! dynamics (Eq. 1-2).
 
+pub mod metrics;
+pub mod montecarlo;
+pub mod output;
+pub mod run;
 pub mod trajectory;
 
+pub use metrics::{summarize, Summary};
+pub use run::{simulate, SimResult};
 pub use trajectory::{Sample, Trajectory};

@@ -1,0 +1,103 @@
+//! `aviary sim`: one flight or a Monte-Carlo batch of a scenario, headless.
+
+use anyhow::Context;
+use aviary::sim::montecarlo::run_many;
+use aviary::sim::output::{write_flight, write_json};
+use aviary::sim::simulate;
+use aviary::world::scenario::Scenario;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(clap::Args, Debug)]
+pub struct SimArgs {
+    /// Scenario file (TOML), e.g. config/case1.toml.
+    pub scenario: PathBuf,
+    /// Output folder: trajectory.csv, summary.json and plots (montecarlo.json with --runs).
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// Seed of the start positions, Lloyd sampling and noise (default: the scenario's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Monte-Carlo: fly this many seeds (seed, seed+1, ...) in parallel and write montecarlo.json.
+    #[arg(long)]
+    pub runs: Option<usize>,
+    /// Skip the plots (faster).
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+fn bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
+    let scn = Scenario::load(&args.scenario)?;
+    let seed = args.seed.unwrap_or(scn.file.seed);
+    let started = Instant::now();
+    if let Some(runs) = args.runs {
+        if runs == 0 {
+            return Err(crate::BadInput("--runs must be at least 1".into()).into());
+        }
+        let pb = bar(runs as u64, &format!("{} x{runs}", scn.name()));
+        let mut mc = run_many(&scn, runs, seed, &|done| pb.set_position(done as u64));
+        pb.finish_and_clear();
+        mc.wall_time_s = started.elapsed().as_secs_f64();
+        std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+        write_json(&args.out.join("montecarlo.json"), &mc)?;
+        println!(
+            "{}: {}/{} runs passed (success_rate {:.3}); worst pair {:.3} m, worst to UAV 1 {:.3} m, \
+             worst obstacle clearance {:.3} m, worst building clearance {:.3} m, worst final RMS {:.3} m; {:.1} s",
+            mc.scenario,
+            mc.results.iter().filter(|r| r.passed).count(),
+            mc.runs,
+            mc.success_rate,
+            mc.worst_min_pair_distance_m,
+            mc.worst_min_distance_to_uav1_m,
+            mc.worst_min_obstacle_clearance_m,
+            mc.worst_min_building_clearance_m,
+            mc.worst_final_formation_rms_m,
+            mc.wall_time_s
+        );
+        for r in mc.results.iter().filter(|r| !r.passed) {
+            println!("  seed {}: {}", r.seed, r.failures.join("; "));
+        }
+        return Ok(if mc.success_rate == 1.0 { ExitCode::SUCCESS } else { ExitCode::from(1) });
+    }
+    let steps = (scn.file.duration_s / scn.file.dt_s).round() as u64;
+    let pb = bar(steps, &scn.name());
+    let mut result = simulate(&scn, seed, &mut |f| pb.set_position((f * steps as f64) as u64));
+    pb.finish_and_clear();
+    result.summary.wall_time_s = started.elapsed().as_secs_f64();
+    let files = write_flight(&args.out, &scn, &result.traj, &result.summary, !args.no_plots)?;
+    let s = &result.summary;
+    println!(
+        "{}: {} ({} UAVs, {:.0} s): min pair {:.3} m, min to UAV 1 {:.3} m, obstacle clearance {:.3} m, \
+         building clearance {:.3} m, final RMS {:.3} m; {:.1} s wall",
+        s.scenario,
+        if s.passed { "PASSED" } else { "FAILED" },
+        s.n_uavs,
+        s.duration_s,
+        s.min_pair_distance_m,
+        s.min_distance_to_uav1_m,
+        s.min_obstacle_clearance_m,
+        s.min_building_clearance_m,
+        s.final_formation_rms_m,
+        s.wall_time_s
+    );
+    for f in &s.failures {
+        println!("  {f}");
+    }
+    for f in files {
+        println!("  wrote {}", f.display());
+    }
+    Ok(if s.passed { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}

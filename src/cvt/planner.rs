@@ -1,0 +1,91 @@
+//! The coordinator's formation planner: the barrier, warm-started Lloyd in barrier-local
+//! coordinates, and the goals it hands each UAV. One generator per UAV, kept across steps.
+
+use super::barrier::Barrier;
+use super::{Density, Lloyd, LloydParams};
+use crate::control::Goal;
+use crate::geom::Vec3;
+use crate::world::Obstacle;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+/// Barrier + Lloyd + the RNG that samples for it. Time comes in through [`FormationPlanner::step`].
+#[derive(Debug, Clone)]
+pub struct FormationPlanner {
+    barrier: Barrier,
+    lloyd: Lloyd,
+    params: LloydParams,
+    density: Density,
+    iters_per_step: usize,
+    rng: StdRng,
+}
+
+impl FormationPlanner {
+    /// Starts from the UAVs' positions (fleet ENU): each UAV's generator starts at its own position
+    /// mapped into the barrier, then `initial_iters` Lloyd iterations deploy the formation.
+    pub fn new(
+        barrier: Barrier,
+        start_enu_m: &[Vec3],
+        params: LloydParams,
+        density: Density,
+        initial_iters: usize,
+        iters_per_step: usize,
+        seed: u64,
+    ) -> Self {
+        let region = barrier.region_local();
+        let origin = barrier.origin_enu_m();
+        let gens = start_enu_m.iter().map(|p| region.clamp(&(p - origin))).collect();
+        let mut planner = FormationPlanner {
+            barrier,
+            lloyd: Lloyd::new(gens),
+            params,
+            density,
+            iters_per_step,
+            rng: StdRng::seed_from_u64(seed),
+        };
+        // Spread coincident starts (clamping can merge them) so every generator owns a cell.
+        planner.jitter_duplicates();
+        for _ in 0..initial_iters {
+            planner.lloyd.step(&region, &planner.density, &planner.params, &mut planner.rng);
+        }
+        planner
+    }
+
+    fn jitter_duplicates(&mut self) {
+        use rand::Rng;
+        let region = self.barrier.region_local();
+        let mut gens = self.lloyd.generators().to_vec();
+        for i in 0..gens.len() {
+            while (0..i).any(|j| (gens[j] - gens[i]).norm() < 1e-6) {
+                let span = region.max_m - region.min_m;
+                let p = Vec3::from_fn(|k, _| region.min_m[k] + span[k] * self.rng.random::<f64>());
+                gens[i] = p;
+            }
+        }
+        self.lloyd.set_generators(gens);
+    }
+
+    /// The barrier.
+    pub fn barrier(&self) -> &Barrier {
+        &self.barrier
+    }
+
+    /// Advances to `t_s`: moves the barrier (narrowing or recovering at buildings), clamps the
+    /// generators into the new region and runs the configured Lloyd iterations.
+    pub fn step(&mut self, t_s: f64, buildings: &[Obstacle]) {
+        self.barrier.step(t_s, buildings);
+        let region = self.barrier.region_local();
+        let clamped: Vec<Vec3> = self.lloyd.generators().iter().map(|g| region.clamp(g)).collect();
+        self.lloyd.set_generators(clamped);
+        for _ in 0..self.iters_per_step {
+            self.lloyd.step(&region, &self.density, &self.params, &mut self.rng);
+        }
+    }
+
+    /// Goal of every UAV (index i = UAV i+1), fleet ENU.
+    pub fn goals(&self) -> Vec<Goal> {
+        let origin = self.barrier.origin_enu_m();
+        let vel = self.barrier.velocity_enu_mps();
+        self.lloyd.generators().iter().map(|g| Goal { pos_enu_m: origin + g, vel_enu_mps: vel }).collect()
+    }
+}

@@ -1,2 +1,0 @@
-//! The `aviary` command: a thin CLI over the library.
-fn main() {}

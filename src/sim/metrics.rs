@@ -1,0 +1,127 @@
+//! Flight metrics and the pass/fail verdict, computed from a trajectory alone (so a recorded or
+//! SITL flight goes through the same checks as a simulated one).
+
+use super::trajectory::Trajectory;
+use crate::world::scenario::Scenario;
+use serde::{Deserialize, Serialize};
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub n_uavs: usize,
+    pub duration_s: f64,
+    pub seed: u64,
+    /// Smallest distance between any two UAVs over the whole flight, m.
+    pub min_pair_distance_m: f64,
+    /// When and between whom it happened.
+    pub min_pair_t_s: f64,
+    pub min_pair_ids: [usize; 2],
+    /// Smallest distance from UAV 1 to any other (the paper's Fig. 5B claim), m.
+    pub min_distance_to_uav1_m: f64,
+    /// Smallest clearance of any UAV to any obstacle's solid, m (infinite without obstacles).
+    pub min_obstacle_clearance_m: f64,
+    /// Smallest clearance of any UAV to any building, m (infinite without buildings).
+    pub min_building_clearance_m: f64,
+    /// RMS distance of the UAVs to their CVT goals at the end, m (NaN without goals).
+    pub final_formation_rms_m: f64,
+    /// Largest distance of a UAV from the formation height (the barrier's centre height), m.
+    pub max_height_deviation_m: f64,
+    /// Every UAV ended past the far side of every building.
+    pub past_buildings: bool,
+    /// Safety range the pair distance is checked against, m.
+    pub safety_range_m: f64,
+    pub passed: bool,
+    /// Why not, when not.
+    pub failures: Vec<String>,
+    /// Wall-clock time of the run, s (filled in by the caller; 0 when unknown).
+    pub wall_time_s: f64,
+}
+
+/// Computes the summary of a flight of `scn`.
+pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
+    let f = &scn.file;
+    let r_s = f.control.safety_range_m;
+    let mut min_pair = f64::INFINITY;
+    let mut min_pair_t = 0.0;
+    let mut min_pair_ids = [0, 0];
+    let mut min_uav1 = f64::INFINITY;
+    let mut min_obs = f64::INFINITY;
+    let mut min_bld = f64::INFINITY;
+    let mut max_dz: f64 = 0.0;
+    let z0 = f.barrier.center[2];
+    for s in &traj.samples {
+        let p = &s.pos_enu_m;
+        for i in 0..p.len() {
+            for j in (i + 1)..p.len() {
+                let d = (p[i] - p[j]).norm();
+                if d < min_pair {
+                    min_pair = d;
+                    min_pair_t = s.t_s;
+                    min_pair_ids = [i + 1, j + 1];
+                }
+                if i == 0 {
+                    min_uav1 = min_uav1.min(d);
+                }
+            }
+            for o in &scn.obstacles {
+                min_obs = min_obs.min(o.clearance(&p[i], s.t_s));
+            }
+            for b in &scn.buildings {
+                min_bld = min_bld.min(b.clearance(&p[i], s.t_s));
+            }
+        }
+        // Height deviation counts once the swarm has climbed (after the first fifth of the flight).
+        if s.t_s > 0.2 * f.duration_s {
+            for q in p {
+                max_dz = max_dz.max((q.z - z0).abs());
+            }
+        }
+    }
+    let last = traj.samples.last();
+    let rms = last
+        .and_then(|s| s.goal_enu_m.as_ref().map(|g| (s, g)))
+        .map(|(s, g)| {
+            let sum: f64 = s.pos_enu_m.iter().zip(g).map(|(p, c)| (p - c).norm_squared()).sum();
+            (sum / s.pos_enu_m.len().max(1) as f64).sqrt()
+        })
+        .unwrap_or(f64::NAN);
+    let far_x = scn.buildings.iter().map(|b| b.aabb_at(0.0).1.x).fold(f64::NEG_INFINITY, f64::max);
+    let past = last.is_some_and(|s| s.pos_enu_m.iter().all(|p| p.x > far_x));
+
+    let mut failures = Vec::new();
+    if !(min_pair >= r_s) {
+        failures.push(format!("UAVs {} and {} came within {min_pair:.3} m (< r_s = {r_s} m) at t = {min_pair_t:.1} s", min_pair_ids[0], min_pair_ids[1]));
+    }
+    if !(min_obs > 0.0) {
+        failures.push(format!("a UAV touched an obstacle (clearance {min_obs:.3} m)"));
+    }
+    if !(min_bld > 0.0) {
+        failures.push(format!("a UAV touched a building (clearance {min_bld:.3} m)"));
+    }
+    if !(rms <= f.checks.formation_rms_max_m) {
+        failures.push(format!("final formation RMS {rms:.3} m > {} m", f.checks.formation_rms_max_m));
+    }
+    if f.checks.require_past_buildings && !scn.buildings.is_empty() && !past {
+        failures.push("the swarm did not get past the buildings".into());
+    }
+    Summary {
+        scenario: scn.name(),
+        n_uavs: traj.n_uavs,
+        duration_s: last.map_or(0.0, |s| s.t_s),
+        seed: f.seed,
+        min_pair_distance_m: min_pair,
+        min_pair_t_s: min_pair_t,
+        min_pair_ids,
+        min_distance_to_uav1_m: min_uav1,
+        min_obstacle_clearance_m: min_obs,
+        min_building_clearance_m: min_bld,
+        final_formation_rms_m: rms,
+        max_height_deviation_m: max_dz,
+        past_buildings: past,
+        safety_range_m: r_s,
+        passed: failures.is_empty(),
+        failures,
+        wall_time_s: 0.0,
+    }
+}

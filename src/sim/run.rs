@@ -1,0 +1,144 @@
+//! One simulated flight: the coordinator's planner, every UAV's control law and double-integrator
+//! dynamics (Eq. 1-2), stepped on simulated time only.
+
+use super::metrics::{summarize, Summary};
+use super::trajectory::{Sample, Trajectory};
+use crate::control::{self, AvoidanceMemory, ControlInput, Goal, UavState};
+use crate::cvt::barrier::Barrier;
+use crate::cvt::planner::FormationPlanner;
+use crate::geom::Vec3;
+use crate::world::scenario::Scenario;
+use crate::world::obstacle_views;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+/// The outcome of one flight.
+#[derive(Debug, Clone)]
+pub struct SimResult {
+    pub traj: Trajectory,
+    pub summary: Summary,
+}
+
+/// Draws N start positions on the launch pad, no two closer than the spacing (gap 10: the paper's
+/// 1 m square would put them inside r_s). Rejection sampling; the pad grows if it is too small.
+pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Vec<Vec3> {
+    let s = &scn.file.swarm;
+    let n = s.n_uavs;
+    let c = Vec3::from(s.launch_center);
+    let mut side = s.launch_side_m.unwrap_or_else(|| s.launch_spacing_m * ((n as f64).sqrt() + 1.0) * 1.5);
+    let mut out: Vec<Vec3> = Vec::with_capacity(n);
+    let mut tries = 0usize;
+    while out.len() < n {
+        let p = c + Vec3::new((rng.random::<f64>() - 0.5) * side, (rng.random::<f64>() - 0.5) * side, 0.0);
+        if out.iter().all(|q| (q - p).norm() >= s.launch_spacing_m) {
+            out.push(p);
+            tries = 0;
+        } else {
+            tries += 1;
+            if tries > 10_000 {
+                side *= 1.2;
+                tries = 0;
+            }
+        }
+    }
+    out
+}
+
+fn gaussian(rng: &mut StdRng) -> f64 {
+    // Box-Muller; u1 in (0, 1] keeps the log finite.
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// Flies the scenario with this seed. `progress` is called with the fraction done after every
+/// sample. Deterministic: the same scenario and seed give the same flight.
+pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> SimResult {
+    let f = &scn.file;
+    let n = f.swarm.n_uavs;
+    let dt = f.dt_s;
+    let sub = f.swarm.substeps.max(1);
+    let h = dt / sub as f64;
+    let steps = (f.duration_s / dt).round() as usize;
+    let mut rng = StdRng::seed_from_u64(seed);
+    let start = start_positions(scn, &mut rng);
+    let mut noise_rng = StdRng::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15);
+
+    let mut planner = FormationPlanner::new(
+        Barrier::new(f.barrier),
+        &start,
+        f.lloyd,
+        f.formation.density,
+        f.formation.initial_iters,
+        f.formation.iters_per_step,
+        seed.wrapping_add(1),
+    );
+    let mut pos: Vec<Vec3> = start;
+    let mut vel: Vec<Vec3> = vec![Vec3::zeros(); n];
+    let mut acc: Vec<Vec3> = vec![Vec3::zeros(); n];
+    let mut memory: Vec<AvoidanceMemory> = vec![AvoidanceMemory::default(); n];
+    let range = 2.0 * f.control.detection_range_m + f.control.shell_range_m;
+    let sigma = f.noise.position_sigma_m;
+    let tau = f.noise.actuator_tau_s;
+
+    let mut traj = Trajectory { n_uavs: n, samples: Vec::with_capacity(steps + 1) };
+    let mut goals: Vec<Goal> = planner.goals();
+    let record = |t: f64, pos: &[Vec3], vel: &[Vec3], goals: &[Goal]| Sample {
+        t_s: t,
+        pos_enu_m: pos.to_vec(),
+        vel_enu_mps: vel.to_vec(),
+        goal_enu_m: Some(goals.iter().map(|g| g.pos_enu_m).collect()),
+    };
+    traj.samples.push(record(0.0, &pos, &vel, &goals));
+
+    for k in 0..steps {
+        for s in 0..sub {
+            let t = k as f64 * dt + s as f64 * h;
+            // What each UAV measures: its own and its neighbours' states, with noise.
+            let measured: Vec<UavState> = (0..n)
+                .map(|i| UavState {
+                    pos_enu_m: pos[i]
+                        + if sigma > 0.0 {
+                            Vec3::from_fn(|_, _| sigma * gaussian(&mut noise_rng))
+                        } else {
+                            Vec3::zeros()
+                        },
+                    vel_enu_mps: vel[i],
+                })
+                .collect();
+            let barrier_vel = planner.barrier().velocity_enu_mps();
+            let mut cmds = Vec::with_capacity(n);
+            let mut neighbours = Vec::with_capacity(n);
+            for i in 0..n {
+                neighbours.clear();
+                neighbours.extend(
+                    (0..n).filter(|&j| j != i).map(|j| measured[j]).filter(|m| (m.pos_enu_m - measured[i].pos_enu_m).norm() < range),
+                );
+                let views = obstacle_views(&measured[i].pos_enu_m, t, &scn.buildings, &scn.obstacles, range);
+                let input = ControlInput {
+                    own: measured[i],
+                    goal: Some(goals[i]),
+                    neighbours: &neighbours,
+                    obstacles: &views,
+                    barrier_vel_enu_mps: barrier_vel,
+                    dt_s: h,
+                };
+                cmds.push(control::compute(&f.control, &f.limits, &mut memory[i], &input).accel_enu_mps2);
+            }
+            for i in 0..n {
+                // First-order actuator lag (exact discretisation), then exact double integration.
+                acc[i] = if tau > 0.0 { cmds[i] + (acc[i] - cmds[i]) * (-h / tau).exp() } else { cmds[i] };
+                pos[i] += vel[i] * h + acc[i] * (0.5 * h * h);
+                vel[i] += acc[i] * h;
+            }
+        }
+        let t = (k + 1) as f64 * dt;
+        planner.step(t, &scn.buildings);
+        goals = planner.goals();
+        traj.samples.push(record(t, &pos, &vel, &goals));
+        progress((k + 1) as f64 / steps as f64);
+    }
+    let mut summary = summarize(scn, &traj);
+    summary.seed = seed;
+    SimResult { traj, summary }
+}
