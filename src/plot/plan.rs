@@ -1,0 +1,277 @@
+//! The plan view (x-y, equal aspect, the paper's Fig. 5A/6A): buildings, obstacles and their
+//! paths, every UAV's trajectory, and the formation at each snapshot time.
+
+use super::scene::{circle_pts, fmt_time, Scene};
+use super::style::{self, KeyItem, BUILDING_EDGE, BUILDING_FILL, GRID, OBSTACLE};
+use super::{de, Figure};
+use crate::world::obstacle::{Obstacle, Shape};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, VPos};
+use std::ops::Range;
+
+const WIDTH: u32 = 1600;
+const KEY_W: u32 = 250;
+const TITLE_H: u32 = 56;
+const MARGIN: u32 = 20;
+const X_LABEL_H: u32 = 64;
+const Y_LABEL_W: u32 = 84;
+
+pub struct PlanView<'s, 'a> {
+    scene: &'s Scene<'a>,
+    height: u32,
+    x: Range<f64>,
+    y: Range<f64>,
+}
+
+impl<'s, 'a> PlanView<'s, 'a> {
+    /// Chooses the picture height and the axis ranges so that 1 m is as long on both axes.
+    pub fn new(scene: &'s Scene<'a>) -> Self {
+        let (lo, hi) = (scene.min, scene.max);
+        let pad = |a: f64, b: f64| {
+            let p = ((b - a) * 0.04).max(3.0);
+            (a - p, b + p)
+        };
+        let (mut x0, mut x1) = pad(lo.x, hi.x);
+        let (mut y0, mut y1) = pad(lo.y, hi.y);
+        // Room above each formation for its time label.
+        y1 += 0.03 * (x1 - x0).max(y1 - y0);
+        let plot_w = (WIDTH - KEY_W - 2 * MARGIN - Y_LABEL_W) as f64;
+        let fixed = TITLE_H + 2 * MARGIN + X_LABEL_H;
+        let want_h = plot_w * (y1 - y0) / (x1 - x0);
+        let height = (fixed as f64 + want_h).clamp(600.0, 1200.0).round() as u32;
+        let plot_h = (height - fixed) as f64;
+        // Widen whichever axis is short so that metres per pixel match.
+        let m_per_px = ((x1 - x0) / plot_w).max((y1 - y0) / plot_h);
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        x0 = cx - m_per_px * plot_w / 2.0;
+        x1 = cx + m_per_px * plot_w / 2.0;
+        y0 = cy - m_per_px * plot_h / 2.0;
+        y1 = cy + m_per_px * plot_h / 2.0;
+        PlanView {
+            scene,
+            height,
+            x: x0..x1,
+            y: y0..y1,
+        }
+    }
+}
+
+impl Figure for PlanView<'_, '_> {
+    fn size_px(&self) -> (u32, u32) {
+        (WIDTH, self.height)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let s = self.scene;
+        let n = s.n_uavs;
+        root.fill(&WHITE).map_err(de)?;
+        let (top, body) = root.split_vertically(TITLE_H);
+        top.draw(&Text::new(
+            format!("{} \u{2014} plan view", s.input.title),
+            ((WIDTH / 2) as i32, (TITLE_H / 2) as i32),
+            style::anchored(style::bold(style::TITLE_PX), HPos::Center, VPos::Center),
+        ))
+        .map_err(de)?;
+        let (left, key) = body.split_horizontally(WIDTH - KEY_W);
+
+        let mut chart = ChartBuilder::on(&left)
+            .margin(MARGIN)
+            .x_label_area_size(X_LABEL_H)
+            .y_label_area_size(Y_LABEL_W)
+            .build_cartesian_2d(self.x.clone(), self.y.clone())
+            .map_err(de)?;
+        chart
+            .configure_mesh()
+            .x_desc("x east (m)")
+            .y_desc("y north (m)")
+            .axis_desc_style(style::text(style::AXIS_DESC_PX))
+            .label_style(style::text(style::TICK_PX))
+            .light_line_style(GRID.mix(0.5))
+            .bold_line_style(GRID)
+            .x_labels(14)
+            .y_labels(10)
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .draw()
+            .map_err(de)?;
+
+        for b in s.input.buildings {
+            let (lo, hi) = b.aabb_at(s.t0);
+            let r = [(lo.x, lo.y), (hi.x, hi.y)];
+            chart
+                .draw_series([
+                    Rectangle::new(r, BUILDING_FILL.filled()),
+                    Rectangle::new(r, BUILDING_EDGE.stroke_width(1)),
+                ])
+                .map_err(de)?;
+        }
+
+        for o in s.input.obstacles {
+            self.draw_obstacle(&mut chart, o)?;
+        }
+
+        for (i, line) in s.lines.iter().enumerate() {
+            let c = style::uav_colour(i, n);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    line.iter().map(|(_, p)| (p.x, p.y)).collect::<Vec<_>>(),
+                    c.mix(0.85).stroke_width(1),
+                )))
+                .map_err(de)?;
+        }
+
+        let label = style::anchored(style::text(style::LABEL_PX), HPos::Center, VPos::Bottom);
+        for snap in &s.snapshots {
+            if let Some(goals) = &snap.goals {
+                chart
+                    .draw_series(goals.iter().enumerate().map(|(i, g)| {
+                        Cross::new((g.x, g.y), 5, style::uav_colour(i, n).stroke_width(2))
+                    }))
+                    .map_err(de)?;
+            }
+            let pts: Vec<_> = snap
+                .pos
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| crate::geom::is_finite(p))
+                .collect();
+            chart
+                .draw_series(
+                    pts.iter().map(|(i, p)| {
+                        Circle::new((p.x, p.y), 5, style::uav_colour(*i, n).filled())
+                    }),
+                )
+                .map_err(de)?;
+            chart
+                .draw_series(
+                    pts.iter()
+                        .map(|(_, p)| Circle::new((p.x, p.y), 5, BLACK.stroke_width(1))),
+                )
+                .map_err(de)?;
+            if pts.is_empty() {
+                continue;
+            }
+            let cx = pts.iter().map(|(_, p)| p.x).sum::<f64>() / pts.len() as f64;
+            let top = pts.iter().map(|(_, p)| p.y).fold(f64::MIN, f64::max);
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((cx, top))
+                        + Text::new(fmt_time(snap.t_s), (0, -12), label.clone()),
+                ))
+                .map_err(de)?;
+        }
+
+        let mut items = vec![KeyItem::Line(BLACK.mix(0.7), 1, "trajectory")];
+        if !s.snapshots.is_empty() {
+            items.push(KeyItem::Disc(BLACK.mix(0.4), "formation at t"));
+        }
+        if s.snapshots.iter().any(|x| x.goals.is_some()) {
+            items.push(KeyItem::Cross(BLACK.mix(0.8), "goal at t"));
+        }
+        if !s.input.buildings.is_empty() {
+            items.push(KeyItem::Rect(
+                BUILDING_FILL.into(),
+                BUILDING_EDGE.into(),
+                "building",
+            ));
+        }
+        if !s.input.obstacles.is_empty() {
+            items.push(KeyItem::Ring(OBSTACLE.into(), "obstacle"));
+        }
+        if s.input.obstacles.iter().any(|o| s.moves(o)) {
+            items.push(KeyItem::Ring(OBSTACLE.mix(0.3), "moving obstacle path"));
+        }
+        let key = key.margin(TITLE_H / 2, 10, 0, 10);
+        style::draw_key(&key, "UAVs", n, &items)
+    }
+}
+
+impl PlanView<'_, '_> {
+    fn draw_obstacle<DB: DrawingBackend>(
+        &self,
+        chart: &mut ChartContext<DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+        o: &Obstacle,
+    ) -> Result<(), String> {
+        let s = self.scene;
+        let r = match o.shape {
+            Shape::Sphere { radius_m } | Shape::Cylinder { radius_m, .. } => radius_m,
+            Shape::Box { half_extents_m } => half_extents_m.x.max(half_extents_m.y),
+        };
+        let outline = |t: f64| -> Vec<(f64, f64)> {
+            let c = o.center_at(t);
+            match o.shape {
+                Shape::Box { half_extents_m: h } => vec![
+                    (c.x - h.x, c.y - h.y),
+                    (c.x + h.x, c.y - h.y),
+                    (c.x + h.x, c.y + h.y),
+                    (c.x - h.x, c.y + h.y),
+                    (c.x - h.x, c.y - h.y),
+                ],
+                _ => circle_pts(c.x, c.y, r, 48),
+            }
+        };
+        let solid = |chart: &mut ChartContext<DB, _>, t: f64| -> Result<(), String> {
+            let pts = outline(t);
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    pts.clone(),
+                    OBSTACLE.mix(0.45).filled(),
+                )))
+                .map_err(de)?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    pts,
+                    OBSTACLE.stroke_width(2),
+                )))
+                .map_err(de)?;
+            Ok(())
+        };
+        if !s.moves(o) {
+            return solid(chart, s.t0);
+        }
+        // Faded along the path, then solid at each snapshot, labelled with its time.
+        let times = s.path_times(16);
+        for &t in &times {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    outline(t),
+                    OBSTACLE.mix(0.22).stroke_width(1),
+                )))
+                .map_err(de)?;
+        }
+        let path: Vec<(f64, f64)> = s
+            .path_times(64)
+            .iter()
+            .map(|&t| {
+                let c = o.center_at(t);
+                (c.x, c.y)
+            })
+            .collect();
+        chart
+            .draw_series(std::iter::once(DashedPathElement::new(
+                path,
+                6,
+                4,
+                OBSTACLE.mix(0.5).stroke_width(1),
+            )))
+            .map_err(de)?;
+        let small = style::anchored(style::text(style::SMALL_PX), HPos::Left, VPos::Center);
+        for snap in &s.snapshots {
+            solid(chart, snap.t_s)?;
+            let c = o.center_at(snap.t_s);
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((c.x + r, c.y))
+                        + Text::new(format!("{:.0} s", snap.t_s), (4, 0), small.clone()),
+                ))
+                .map_err(de)?;
+        }
+        if s.snapshots.is_empty() {
+            solid(chart, s.t0)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,295 @@
+//! The 3D view (the paper's Fig. 7A): trajectories, wireframe buildings and obstacles,
+//! formation snapshots and their ground projections, on plotters' 3D cartesian chart.
+//!
+//! plotters' 3D chart has its Y axis up, so ENU (x, y, z) is drawn at chart (x, z, y).
+
+use super::scene::{circle_pts, fmt_time, Scene};
+use super::style::{self, KeyItem, BUILDING_EDGE, OBSTACLE};
+use super::{de, Figure, FIGURE_SIZE_PX};
+use crate::geom::Vec3;
+use crate::world::obstacle::{Obstacle, Shape};
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, VPos};
+use std::ops::Range;
+
+const KEY_W: u32 = 250;
+const TITLE_H: u32 = 56;
+
+type P3 = (f64, f64, f64);
+
+/// ENU point to chart coordinates.
+fn c3(p: &Vec3) -> P3 {
+    (p.x, p.z, p.y)
+}
+
+pub struct View3d<'s, 'a> {
+    scene: &'s Scene<'a>,
+    east: Range<f64>,
+    up: Range<f64>,
+    north: Range<f64>,
+}
+
+impl<'s, 'a> View3d<'s, 'a> {
+    pub fn new(scene: &'s Scene<'a>) -> Self {
+        let (lo, hi) = (scene.min, scene.max);
+        let pad = |a: f64, b: f64, f: f64| {
+            let p = ((b - a) * f).max(1.0);
+            (a - p)..(b + p)
+        };
+        let up0 = lo.z.min(0.0);
+        View3d {
+            scene,
+            east: pad(lo.x, hi.x, 0.03),
+            up: up0..(hi.z + ((hi.z - up0) * 0.08).max(1.0)),
+            north: pad(lo.y, hi.y, 0.05),
+        }
+    }
+
+    /// Wireframe edges of an obstacle at time `t` (chart coordinates).
+    fn wireframe(o: &Obstacle, t: f64) -> Vec<Vec<P3>> {
+        let c = o.center_at(t);
+        let ring = |r: f64, z: f64| -> Vec<P3> {
+            circle_pts(c.x, c.y, r, 36)
+                .into_iter()
+                .map(|(x, y)| (x, z, y))
+                .collect()
+        };
+        match o.shape {
+            Shape::Box { half_extents_m: h } => {
+                let (a, b) = (c - h, c + h);
+                let v = |i: u8| -> P3 {
+                    let x = if i & 1 == 0 { a.x } else { b.x };
+                    let y = if i & 2 == 0 { a.y } else { b.y };
+                    let z = if i & 4 == 0 { a.z } else { b.z };
+                    (x, z, y)
+                };
+                let mut edges = Vec::new();
+                for i in 0u8..8 {
+                    for bit in [1u8, 2, 4] {
+                        if i & bit == 0 {
+                            edges.push(vec![v(i), v(i | bit)]);
+                        }
+                    }
+                }
+                edges
+            }
+            Shape::Cylinder { radius_m, height_m } => {
+                let (z0, z1) = (c.z - height_m / 2.0, c.z + height_m / 2.0);
+                let mut e = vec![ring(radius_m, z0), ring(radius_m, z1)];
+                if height_m > 4.0 * radius_m {
+                    e.push(ring(radius_m, c.z));
+                }
+                for (x, y) in circle_pts(c.x, c.y, radius_m, 8).into_iter().take(8) {
+                    e.push(vec![(x, z0, y), (x, z1, y)]);
+                }
+                e
+            }
+            Shape::Sphere { radius_m } => {
+                let mut e: Vec<Vec<P3>> = [-0.6f64, 0.0, 0.6]
+                    .iter()
+                    .map(|&s| ring(radius_m * (1.0 - s * s).sqrt(), c.z + radius_m * s))
+                    .collect();
+                for k in 0..4 {
+                    let a = std::f64::consts::PI * k as f64 / 4.0;
+                    e.push(
+                        (0..=36)
+                            .map(|i| {
+                                let b = std::f64::consts::TAU * i as f64 / 36.0;
+                                let (h, z) = (radius_m * b.cos(), radius_m * b.sin());
+                                (c.x + h * a.cos(), c.z + z, c.y + h * a.sin())
+                            })
+                            .collect(),
+                    );
+                }
+                e
+            }
+        }
+    }
+}
+
+impl Figure for View3d<'_, '_> {
+    fn size_px(&self) -> (u32, u32) {
+        FIGURE_SIZE_PX
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let s = self.scene;
+        let n = s.n_uavs;
+        let (w, _) = FIGURE_SIZE_PX;
+        root.fill(&WHITE).map_err(de)?;
+        let (top, body) = root.split_vertically(TITLE_H);
+        top.draw(&Text::new(
+            format!("{} \u{2014} 3D view", s.input.title),
+            ((w / 2) as i32, (TITLE_H / 2) as i32),
+            style::anchored(style::bold(style::TITLE_PX), HPos::Center, VPos::Center),
+        ))
+        .map_err(de)?;
+        let (left, key) = body.split_horizontally(w - KEY_W);
+        let mut chart = ChartBuilder::on(&left)
+            .margin(10)
+            .build_cartesian_3d(self.east.clone(), self.up.clone(), self.north.clone())
+            .map_err(de)?;
+        // Pixel extents: true proportions, but thin axes are exaggerated to stay readable.
+        let dx = self.east.end - self.east.start;
+        let dz = self.up.end - self.up.start;
+        let dy = self.north.end - self.north.start;
+        let sx = 820.0;
+        let sy = (sx * dz / dx).clamp(0.22 * sx, 0.5 * sx);
+        let sz = (sx * dy / dx).clamp(0.3 * sx, 0.8 * sx);
+        chart.set_3d_pixel_range((sx as i32, sy as i32, sz as i32));
+        chart.with_projection(|mut pb| {
+            pb.yaw = 0.45;
+            pb.pitch = 0.5;
+            pb.scale = 0.92;
+            pb.into_matrix()
+        });
+        chart
+            .configure_axes()
+            .label_style(style::text(style::SMALL_PX))
+            .tick_size(6)
+            .x_labels(10)
+            .y_labels(5)
+            .z_labels(6)
+            .max_light_lines(1)
+            .axis_panel_style(RGBColor(240, 240, 245).mix(0.6))
+            .bold_grid_style(RGBColor(200, 200, 210).mix(0.8))
+            .light_grid_style(RGBColor(225, 225, 230).mix(0.5))
+            .x_formatter(&|v| format!("{v:.0}"))
+            .y_formatter(&|v| format!("{v:.0}"))
+            .z_formatter(&|v| format!("{v:.0}"))
+            .draw()
+            .map_err(de)?;
+
+        let desc = style::text(style::LABEL_PX);
+        let (e, u, nr) = (&self.east, &self.up, &self.north);
+        for (txt, at) in [
+            (
+                "x east (m)",
+                ((e.start + e.end) / 2.0, u.start, nr.start - 0.12 * dy),
+            ),
+            (
+                "y north (m)",
+                (e.end + 0.06 * dx, u.start, (nr.start + nr.end) / 2.0),
+            ),
+            ("z up (m)", (e.start, u.end + 0.08 * dz, nr.end)),
+        ] {
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    txt,
+                    at,
+                    style::anchored(desc.clone(), HPos::Center, VPos::Center),
+                )))
+                .map_err(de)?;
+        }
+
+        for b in s.input.buildings {
+            chart
+                .draw_series(
+                    Self::wireframe(b, s.t0)
+                        .into_iter()
+                        .map(|p| PathElement::new(p, BUILDING_EDGE.stroke_width(1))),
+                )
+                .map_err(de)?;
+        }
+        for o in s.input.obstacles {
+            let times: Vec<f64> = if s.moves(o) && !s.snapshots.is_empty() {
+                s.snapshots.iter().map(|x| x.t_s).collect()
+            } else {
+                vec![s.t0]
+            };
+            for t in times {
+                chart
+                    .draw_series(
+                        Self::wireframe(o, t)
+                            .into_iter()
+                            .map(|p| PathElement::new(p, OBSTACLE.mix(0.8).stroke_width(1))),
+                    )
+                    .map_err(de)?;
+            }
+            if s.moves(o) {
+                let path: Vec<P3> = s
+                    .path_times(64)
+                    .iter()
+                    .map(|&t| c3(&o.center_at(t)))
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(DashedPathElement::new(
+                        path,
+                        6,
+                        4,
+                        OBSTACLE.mix(0.5).stroke_width(1),
+                    )))
+                    .map_err(de)?;
+            }
+        }
+
+        for (i, line) in s.lines.iter().enumerate() {
+            let c = style::uav_colour(i, n);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    line.iter().map(|(_, p)| c3(p)).collect::<Vec<_>>(),
+                    c.mix(0.85).stroke_width(1),
+                )))
+                .map_err(de)?;
+        }
+
+        let label = style::anchored(style::text(style::LABEL_PX), HPos::Center, VPos::Bottom);
+        for snap in &s.snapshots {
+            let pts: Vec<(usize, &Vec3)> = snap
+                .pos
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| crate::geom::is_finite(p))
+                .collect();
+            chart
+                .draw_series(pts.iter().map(|(i, p)| {
+                    Circle::new(
+                        (p.x, self.up.start.max(0.0), p.y),
+                        3,
+                        style::uav_colour(*i, n).mix(0.35).filled(),
+                    )
+                }))
+                .map_err(de)?;
+            chart
+                .draw_series(pts.iter().map(|(i, p)| {
+                    EmptyElement::at(c3(p))
+                        + Circle::new((0, 0), 5, style::uav_colour(*i, n).filled())
+                        + Circle::new((0, 0), 5, BLACK.stroke_width(1))
+                }))
+                .map_err(de)?;
+            if pts.is_empty() {
+                continue;
+            }
+            let k = pts.len() as f64;
+            let cx = pts.iter().map(|(_, p)| p.x).sum::<f64>() / k;
+            let cy = pts.iter().map(|(_, p)| p.y).sum::<f64>() / k;
+            let zt = pts.iter().map(|(_, p)| p.z).fold(f64::MIN, f64::max);
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((cx, zt, cy))
+                        + Text::new(fmt_time(snap.t_s), (0, -14), label.clone()),
+                ))
+                .map_err(de)?;
+        }
+
+        let mut items = vec![KeyItem::Line(BLACK.mix(0.7), 1, "trajectory")];
+        if !s.snapshots.is_empty() {
+            items.push(KeyItem::Disc(BLACK.mix(0.4), "formation at t"));
+            items.push(KeyItem::Disc(BLACK.mix(0.12), "ground projection"));
+        }
+        if !s.input.buildings.is_empty() {
+            items.push(KeyItem::Rect(
+                WHITE.into(),
+                BUILDING_EDGE.into(),
+                "building",
+            ));
+        }
+        if !s.input.obstacles.is_empty() {
+            items.push(KeyItem::Ring(OBSTACLE.into(), "obstacle at t"));
+        }
+        let key = key.margin(TITLE_H / 2, 10, 0, 10);
+        style::draw_key(&key, "UAVs", n, &items)
+    }
+}
