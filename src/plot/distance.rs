@@ -88,6 +88,7 @@ impl Figure for DistancePlot<'_, '_> {
         let n = s.n_uavs;
         let (w, _) = FIGURE_SIZE_PX;
         let r_s = s.input.safety_radius_m;
+        let y_max = self.y_max;
         root.fill(&WHITE).map_err(de)?;
         let (top, body) = root.split_vertically(TITLE_H);
         top.draw(&Text::new(
@@ -111,14 +112,23 @@ impl Figure for DistancePlot<'_, '_> {
             .y_desc("distance (m)")
             .axis_desc_style(style::text(style::AXIS_DESC_PX))
             .label_style(style::text(style::TICK_PX))
-            .light_line_style(GRID.mix(0.5))
+            .light_line_style(GRID.mix(0.45))
+            .max_light_lines(4)
             .bold_line_style(GRID)
             .x_labels(14)
             .y_labels(10)
+            .y_label_formatter(&|v| {
+                if y_max >= 10.0 {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.1}")
+                }
+            })
+            .x_label_formatter(&|v| format!("{v:.0}"))
             .draw()
             .map_err(de)?;
 
-        let label = style::anchored(style::text(style::SMALL_PX), HPos::Center, VPos::Bottom);
+        let label = style::anchored(style::text(style::TICK_PX - 2), HPos::Center, VPos::Bottom);
         for snap in &s.snapshots {
             let t = snap.t_s;
             chart
@@ -139,8 +149,9 @@ impl Figure for DistancePlot<'_, '_> {
 
         for (k, line) in self.from_first.iter().enumerate() {
             let c = style::uav_colour(k + 1, n);
+            let width = if n > 10 { 1 } else { 2 };
             chart
-                .draw_series(LineSeries::new(line.iter().copied(), c.stroke_width(2)))
+                .draw_series(LineSeries::new(line.iter().copied(), c.stroke_width(width)))
                 .map_err(de)?;
         }
         if !self.min_pair.is_empty() {
@@ -159,21 +170,13 @@ impl Figure for DistancePlot<'_, '_> {
                 MIN_RED.stroke_width(3),
             ))
             .map_err(de)?;
-        let side = style::anchored(style::text(style::LABEL_PX), HPos::Right, VPos::Bottom);
-        chart
-            .draw_series(std::iter::once(
-                EmptyElement::at((t1, r_s))
-                    + Text::new(format!("r_s = {r_s:.2} m"), (-6, -6), side.color(&MIN_RED)),
-            ))
-            .map_err(de)?;
         if let Some((t, d)) = self.global_min {
-            let below = style::anchored(style::bold(style::LABEL_PX), HPos::Left, VPos::Top);
             chart
-                .draw_series(std::iter::once(
-                    EmptyElement::at((t, d))
-                        + Circle::new((0, 0), 6, BLACK.stroke_width(2))
-                        + Text::new(format!("min {d:.2} m at t = {t:.1} s"), (8, 6), below),
-                ))
+                .draw_series(std::iter::once(Circle::new(
+                    (t, d),
+                    7,
+                    BLACK.stroke_width(2),
+                )))
                 .map_err(de)?;
         } else {
             let mid = style::anchored(style::text(style::LABEL_PX), HPos::Center, VPos::Center);
@@ -186,13 +189,17 @@ impl Figure for DistancePlot<'_, '_> {
                 .map_err(de)?;
         }
 
-        let items = vec![
+        let mut items = vec![
             KeyItem::Line(BLACK.into(), 4, "min over all pairs"),
             KeyItem::Dashed(MIN_RED.into(), 3, format!("r_s = {r_s:.2} m")),
             KeyItem::Dashed(RGBColor(120, 120, 120).into(), 1, "snapshot time".into()),
         ];
+        if let Some((t, d)) = self.global_min {
+            items.push(KeyItem::Ring(BLACK.into(), "overall minimum:"));
+            items.push(KeyItem::Note(format!("{d:.2} m at t = {t:.1} s")));
+        }
         let key = key.margin(TITLE_H / 2, 10, 0, 10);
         let header = if n > 1 { "d(UAV 1, UAV k)" } else { "UAVs" };
-        style::draw_key(&key, header, n, &items)
+        style::draw_key(&key, header, n, n > 1, &items)
     }
 }

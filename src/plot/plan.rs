@@ -89,7 +89,8 @@ impl Figure for PlanView<'_, '_> {
             .y_desc("y north (m)")
             .axis_desc_style(style::text(style::AXIS_DESC_PX))
             .label_style(style::text(style::TICK_PX))
-            .light_line_style(GRID.mix(0.5))
+            .light_line_style(GRID.mix(0.45))
+            .max_light_lines(4)
             .bold_line_style(GRID)
             .x_labels(14)
             .y_labels(10)
@@ -185,7 +186,7 @@ impl Figure for PlanView<'_, '_> {
             items.push(KeyItem::Ring(OBSTACLE.mix(0.3), "moving obstacle path"));
         }
         let key = key.margin(TITLE_H / 2, 10, 0, 10);
-        style::draw_key(&key, "UAVs", n, &items)
+        style::draw_key(&key, "UAVs", n, false, &items)
     }
 }
 

@@ -13,6 +13,7 @@ pub const TITLE_PX: u32 = 30;
 pub const AXIS_DESC_PX: u32 = 22;
 pub const TICK_PX: u32 = 18;
 pub const LABEL_PX: u32 = 18;
+pub const KEY_PX: u32 = 17;
 pub const SMALL_PX: u32 = 15;
 
 pub const BUILDING_FILL: RGBColor = RGBColor(170, 170, 170);
@@ -91,6 +92,8 @@ pub enum KeyItem {
     Ring(RGBAColor, &'static str),
     Disc(RGBAColor, &'static str),
     Cross(RGBAColor, &'static str),
+    /// A line of text without a symbol.
+    Note(String),
 }
 
 /// Draws the key: a header, a swatch per UAV (in columns when the fleet is large), then the
@@ -99,13 +102,14 @@ pub fn draw_key<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     header: &str,
     n_uavs: usize,
+    first_is_reference: bool,
     items: &[KeyItem],
 ) -> Result<(), String> {
     let (w, h) = area.dim_in_pixel();
     let (w, h) = (w as i32, h as i32);
     let row = 24;
     let mut y = 10;
-    let tl = anchored(text(LABEL_PX), HPos::Left, VPos::Center);
+    let tl = anchored(text(KEY_PX), HPos::Left, VPos::Center);
     area.draw(&Text::new(
         header.to_string(),
         (10, y + 8),
@@ -129,7 +133,9 @@ pub fn draw_key<DB: DrawingBackend>(
         .map_err(de)?;
         area.draw(&Circle::new((x0 + 11, yy), 4, col.filled()))
             .map_err(de)?;
-        let label = if cols == 1 {
+        let label = if cols == 1 && i == 0 && first_is_reference {
+            "UAV 1 (reference)".to_string()
+        } else if cols == 1 {
             format!("UAV {}", i + 1)
         } else {
             format!("{}", i + 1)
@@ -183,6 +189,12 @@ pub fn draw_key<DB: DrawingBackend>(
                 area.draw(&Cross::new((22, yy), 5, c.stroke_width(2)))
                     .map_err(de)?;
                 l
+            }
+            KeyItem::Note(l) => {
+                area.draw(&Text::new(l.clone(), (x0, yy), tl.clone()))
+                    .map_err(de)?;
+                y += row;
+                continue;
             }
         };
         area.draw(&Text::new(label.to_string(), (x1 + 8, yy), tl.clone()))

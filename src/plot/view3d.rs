@@ -1,7 +1,8 @@
 //! The 3D view (the paper's Fig. 7A): trajectories, wireframe buildings and obstacles,
 //! formation snapshots and their ground projections, on plotters' 3D cartesian chart.
 //!
-//! plotters' 3D chart has its Y axis up, so ENU (x, y, z) is drawn at chart (x, z, y).
+//! plotters' 3D chart has its Y axis up and is left-handed on screen, so ENU (x, y, z) is
+//! drawn at chart (x, z, -y) (the north labels are negated back).
 
 use super::scene::{circle_pts, fmt_time, Scene};
 use super::style::{self, KeyItem, BUILDING_EDGE, OBSTACLE};
@@ -21,7 +22,7 @@ type P3 = (f64, f64, f64);
 
 /// ENU point to chart coordinates.
 fn c3(p: &Vec3) -> P3 {
-    (p.x, p.z, p.y)
+    (p.x, p.z, -p.y)
 }
 
 pub struct View3d<'s, 'a> {
@@ -43,7 +44,7 @@ impl<'s, 'a> View3d<'s, 'a> {
             scene,
             east: pad(lo.x, hi.x, 0.03),
             up: up0..(hi.z + ((hi.z - up0) * 0.08).max(1.0)),
-            north: pad(lo.y, hi.y, 0.05),
+            north: pad(-hi.y, -lo.y, 0.05),
         }
     }
 
@@ -53,7 +54,7 @@ impl<'s, 'a> View3d<'s, 'a> {
         let ring = |r: f64, z: f64| -> Vec<P3> {
             circle_pts(c.x, c.y, r, 36)
                 .into_iter()
-                .map(|(x, y)| (x, z, y))
+                .map(|(x, y)| (x, z, -y))
                 .collect()
         };
         match o.shape {
@@ -63,7 +64,7 @@ impl<'s, 'a> View3d<'s, 'a> {
                     let x = if i & 1 == 0 { a.x } else { b.x };
                     let y = if i & 2 == 0 { a.y } else { b.y };
                     let z = if i & 4 == 0 { a.z } else { b.z };
-                    (x, z, y)
+                    (x, z, -y)
                 };
                 let mut edges = Vec::new();
                 for i in 0u8..8 {
@@ -82,7 +83,7 @@ impl<'s, 'a> View3d<'s, 'a> {
                     e.push(ring(radius_m, c.z));
                 }
                 for (x, y) in circle_pts(c.x, c.y, radius_m, 8).into_iter().take(8) {
-                    e.push(vec![(x, z0, y), (x, z1, y)]);
+                    e.push(vec![(x, z0, -y), (x, z1, -y)]);
                 }
                 e
             }
@@ -98,7 +99,7 @@ impl<'s, 'a> View3d<'s, 'a> {
                             .map(|i| {
                                 let b = std::f64::consts::TAU * i as f64 / 36.0;
                                 let (h, z) = (radius_m * b.cos(), radius_m * b.sin());
-                                (c.x + h * a.cos(), c.z + z, c.y + h * a.sin())
+                                (c.x + h * a.cos(), c.z + z, -(c.y + h * a.sin()))
                             })
                             .collect(),
                     );
@@ -135,14 +136,23 @@ impl Figure for View3d<'_, '_> {
         let dx = self.east.end - self.east.start;
         let dz = self.up.end - self.up.start;
         let dy = self.north.end - self.north.start;
-        let sx = 820.0;
+        let sx = 1100.0;
         let sy = (sx * dz / dx).clamp(0.22 * sx, 0.5 * sx);
         let sz = (sx * dy / dx).clamp(0.3 * sx, 0.8 * sx);
+        // Shrink (or grow) uniformly so that the projected box fits the drawing area.
+        let (yaw, pitch) = (0.45f64, 0.5f64);
+        let (aw, ah) = left.dim_in_pixel();
+        let w_proj = sx * yaw.cos() + sz * yaw.sin();
+        let h_proj = sy * pitch.cos() + (sx * yaw.sin() + sz * yaw.cos()) * pitch.sin();
+        let f = (0.84 * aw as f64 / w_proj)
+            .min(0.8 * ah as f64 / h_proj)
+            .min(1.2);
+        let (sx, sy, sz) = (sx * f, sy * f, sz * f);
         chart.set_3d_pixel_range((sx as i32, sy as i32, sz as i32));
         chart.with_projection(|mut pb| {
-            pb.yaw = 0.45;
-            pb.pitch = 0.5;
-            pb.scale = 0.92;
+            pb.yaw = yaw;
+            pb.pitch = pitch;
+            pb.scale = 1.0;
             pb.into_matrix()
         });
         chart
@@ -158,7 +168,7 @@ impl Figure for View3d<'_, '_> {
             .light_grid_style(RGBColor(225, 225, 230).mix(0.5))
             .x_formatter(&|v| format!("{v:.0}"))
             .y_formatter(&|v| format!("{v:.0}"))
-            .z_formatter(&|v| format!("{v:.0}"))
+            .z_formatter(&|v| format!("{:.0}", -v + 0.0))
             .draw()
             .map_err(de)?;
 
@@ -167,13 +177,13 @@ impl Figure for View3d<'_, '_> {
         for (txt, at) in [
             (
                 "x east (m)",
-                ((e.start + e.end) / 2.0, u.start, nr.start - 0.12 * dy),
+                ((e.start + e.end) / 2.0, u.start, nr.end + 0.3 * dy),
             ),
             (
                 "y north (m)",
-                (e.end + 0.06 * dx, u.start, (nr.start + nr.end) / 2.0),
+                (e.end + 0.1 * dx, u.start, (nr.start + nr.end) / 2.0),
             ),
-            ("z up (m)", (e.start, u.end + 0.08 * dz, nr.end)),
+            ("z up (m)", (e.end, u.end + 0.12 * dz, nr.start)),
         ] {
             chart
                 .draw_series(std::iter::once(Text::new(
@@ -243,10 +253,19 @@ impl Figure for View3d<'_, '_> {
                 .enumerate()
                 .filter(|(_, p)| crate::geom::is_finite(p))
                 .collect();
+            let ground = self.up.start.max(0.0);
+            chart
+                .draw_series(pts.iter().map(|(i, p)| {
+                    PathElement::new(
+                        vec![c3(p), (p.x, ground, -p.y)],
+                        style::uav_colour(*i, n).mix(0.18).stroke_width(1),
+                    )
+                }))
+                .map_err(de)?;
             chart
                 .draw_series(pts.iter().map(|(i, p)| {
                     Circle::new(
-                        (p.x, self.up.start.max(0.0), p.y),
+                        (p.x, ground, -p.y),
                         3,
                         style::uav_colour(*i, n).mix(0.35).filled(),
                     )
@@ -268,7 +287,7 @@ impl Figure for View3d<'_, '_> {
             let zt = pts.iter().map(|(_, p)| p.z).fold(f64::MIN, f64::max);
             chart
                 .draw_series(std::iter::once(
-                    EmptyElement::at((cx, zt, cy))
+                    EmptyElement::at((cx, zt, -cy))
                         + Text::new(fmt_time(snap.t_s), (0, -14), label.clone()),
                 ))
                 .map_err(de)?;
@@ -290,6 +309,6 @@ impl Figure for View3d<'_, '_> {
             items.push(KeyItem::Ring(OBSTACLE.into(), "obstacle at t"));
         }
         let key = key.margin(TITLE_H / 2, 10, 0, 10);
-        style::draw_key(&key, "UAVs", n, &items)
+        style::draw_key(&key, "UAVs", n, false, &items)
     }
 }
