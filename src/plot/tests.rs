@@ -176,6 +176,10 @@ fn single_uav_and_no_extras_still_plot() {
     let dir = tempfile::tempdir().unwrap();
     let paths = write_all(dir.path(), &input(&traj, &[], &[], &[], true)).unwrap();
     assert_eq!(paths.len(), 6);
+    // One sample only: degenerate ranges must not panic.
+    let mut one = synthetic(3, 0.0);
+    one.samples.truncate(1);
+    write_all(dir.path(), &input(&one, &[], &[], &[0.0, 99.0], true)).unwrap();
 }
 
 #[test]
