@@ -13,20 +13,29 @@ pub struct Summary {
     pub duration_s: f64,
     pub seed: u64,
     /// Smallest distance between any two UAVs over the whole flight, m.
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_pair_distance_m: f64,
     /// When and between whom it happened.
     pub min_pair_t_s: f64,
     pub min_pair_ids: [usize; 2],
     /// Smallest distance from UAV 1 to any other (the paper's Fig. 5B claim), m.
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_distance_to_uav1_m: f64,
     /// Smallest clearance of any UAV to any obstacle's solid, m (infinite without obstacles).
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_obstacle_clearance_m: f64,
     /// Smallest clearance of any UAV to any building, m (infinite without buildings).
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_building_clearance_m: f64,
     /// RMS distance of the UAVs to their CVT goals at the end, m (NaN without goals).
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub final_formation_rms_m: f64,
     /// Largest distance of a UAV from the formation height (the barrier's centre height), m.
     pub max_height_deviation_m: f64,
+    /// Largest height of a UAV above its own goal once deployed (passing over), m.
+    pub max_above_goal_m: f64,
+    /// Largest depth of a UAV below its own goal once deployed (passing under), m.
+    pub max_below_goal_m: f64,
     /// Every UAV ended past the far side of every building.
     pub past_buildings: bool,
     /// Safety range the pair distance is checked against, m.
@@ -50,6 +59,9 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
     let mut min_bld = f64::INFINITY;
     let mut max_dz: f64 = 0.0;
     let z0 = f.barrier.center[2];
+    let (mut above, mut below): (f64, f64) = (0.0, 0.0);
+    // Deployed: the climb from the pad is over.
+    let deployed_s = f.barrier.start_s + 15.0;
     for s in &traj.samples {
         let p = &s.pos_enu_m;
         for i in 0..p.len() {
@@ -71,6 +83,12 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
                 min_bld = min_bld.min(b.clearance(&p[i], s.t_s));
             }
         }
+        if let (true, Some(goals)) = (s.t_s > deployed_s, s.goal_enu_m.as_ref()) {
+            for (q, g) in p.iter().zip(goals) {
+                above = above.max(q.z - g.z);
+                below = below.max(g.z - q.z);
+            }
+        }
         // Height deviation counts once the swarm has climbed (after the first fifth of the flight).
         if s.t_s > 0.2 * f.duration_s {
             for q in p {
@@ -82,25 +100,44 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
     let rms = last
         .and_then(|s| s.goal_enu_m.as_ref().map(|g| (s, g)))
         .map(|(s, g)| {
-            let sum: f64 = s.pos_enu_m.iter().zip(g).map(|(p, c)| (p - c).norm_squared()).sum();
+            let sum: f64 = s
+                .pos_enu_m
+                .iter()
+                .zip(g)
+                .map(|(p, c)| (p - c).norm_squared())
+                .sum();
             (sum / s.pos_enu_m.len().max(1) as f64).sqrt()
         })
         .unwrap_or(f64::NAN);
-    let far_x = scn.buildings.iter().map(|b| b.aabb_at(0.0).1.x).fold(f64::NEG_INFINITY, f64::max);
+    let far_x = scn
+        .buildings
+        .iter()
+        .map(|b| b.aabb_at(0.0).1.x)
+        .fold(f64::NEG_INFINITY, f64::max);
     let past = last.is_some_and(|s| s.pos_enu_m.iter().all(|p| p.x > far_x));
 
     let mut failures = Vec::new();
     if !(min_pair >= r_s) {
-        failures.push(format!("UAVs {} and {} came within {min_pair:.3} m (< r_s = {r_s} m) at t = {min_pair_t:.1} s", min_pair_ids[0], min_pair_ids[1]));
+        failures.push(format!(
+            "UAVs {} and {} came within {min_pair:.3} m (< r_s = {r_s} m) at t = {min_pair_t:.1} s",
+            min_pair_ids[0], min_pair_ids[1]
+        ));
     }
     if !(min_obs > 0.0) {
-        failures.push(format!("a UAV touched an obstacle (clearance {min_obs:.3} m)"));
+        failures.push(format!(
+            "a UAV touched an obstacle (clearance {min_obs:.3} m)"
+        ));
     }
     if !(min_bld > 0.0) {
-        failures.push(format!("a UAV touched a building (clearance {min_bld:.3} m)"));
+        failures.push(format!(
+            "a UAV touched a building (clearance {min_bld:.3} m)"
+        ));
     }
     if !(rms <= f.checks.formation_rms_max_m) {
-        failures.push(format!("final formation RMS {rms:.3} m > {} m", f.checks.formation_rms_max_m));
+        failures.push(format!(
+            "final formation RMS {rms:.3} m > {} m",
+            f.checks.formation_rms_max_m
+        ));
     }
     if f.checks.require_past_buildings && !scn.buildings.is_empty() && !past {
         failures.push("the swarm did not get past the buildings".into());
@@ -118,10 +155,30 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         min_building_clearance_m: min_bld,
         final_formation_rms_m: rms,
         max_height_deviation_m: max_dz,
+        max_above_goal_m: above,
+        max_below_goal_m: below,
         past_buildings: past,
         safety_range_m: r_s,
         passed: failures.is_empty(),
         failures,
         wall_time_s: 0.0,
+    }
+}
+
+/// JSON has no infinity: a minimum over an empty set (no obstacles) is written as `null` and read
+/// back as infinity; NaN (no goals) is written as `null` too.
+pub mod inf_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
     }
 }

@@ -12,10 +12,15 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 pub struct RunFigures {
     pub seed: u64,
     pub passed: bool,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_pair_distance_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_distance_to_uav1_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_obstacle_clearance_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub min_building_clearance_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub final_formation_rms_m: f64,
     pub failures: Vec<String>,
 }
@@ -44,10 +49,15 @@ pub struct MonteCarlo {
     pub first_seed: u64,
     /// Fraction of runs that passed, in [0, 1].
     pub success_rate: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub worst_min_pair_distance_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub worst_min_distance_to_uav1_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub worst_min_obstacle_clearance_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub worst_min_building_clearance_m: f64,
+    #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub worst_final_formation_rms_m: f64,
     pub wall_time_s: f64,
     pub results: Vec<RunFigures>,
@@ -55,7 +65,12 @@ pub struct MonteCarlo {
 
 /// Flies `runs` seeds `first_seed..first_seed + runs` in parallel. `progress` gets the number of
 /// finished runs (from any thread).
-pub fn run_many(scn: &Scenario, runs: usize, first_seed: u64, progress: &(dyn Fn(usize) + Sync)) -> MonteCarlo {
+pub fn run_many(
+    scn: &Scenario,
+    runs: usize,
+    first_seed: u64,
+    progress: &(dyn Fn(usize) + Sync),
+) -> MonteCarlo {
     let done = AtomicUsize::new(0);
     let results: Vec<RunFigures> = (0..runs as u64)
         .into_par_iter()
@@ -74,11 +89,23 @@ pub fn run_many(scn: &Scenario, runs: usize, first_seed: u64, progress: &(dyn Fn
         n_uavs: scn.n_uavs(),
         runs,
         first_seed,
-        success_rate: if runs == 0 { 0.0 } else { passed as f64 / runs as f64 },
+        success_rate: if runs == 0 {
+            0.0
+        } else {
+            passed as f64 / runs as f64
+        },
         worst_min_pair_distance_m: fold(|r| r.min_pair_distance_m, f64::min, f64::INFINITY),
         worst_min_distance_to_uav1_m: fold(|r| r.min_distance_to_uav1_m, f64::min, f64::INFINITY),
-        worst_min_obstacle_clearance_m: fold(|r| r.min_obstacle_clearance_m, f64::min, f64::INFINITY),
-        worst_min_building_clearance_m: fold(|r| r.min_building_clearance_m, f64::min, f64::INFINITY),
+        worst_min_obstacle_clearance_m: fold(
+            |r| r.min_obstacle_clearance_m,
+            f64::min,
+            f64::INFINITY,
+        ),
+        worst_min_building_clearance_m: fold(
+            |r| r.min_building_clearance_m,
+            f64::min,
+            f64::INFINITY,
+        ),
         worst_final_formation_rms_m: fold(|r| r.final_formation_rms_m, f64::max, 0.0),
         wall_time_s: 0.0,
         results,

@@ -11,18 +11,27 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("plots: {0}")]
     Plot(#[from] plot::PlotError),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io { path: path.to_path_buf(), source }
+    move |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Writes any serialisable value as pretty JSON.
 pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), OutputError> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| OutputError::Io { path: path.to_path_buf(), source: e.into() })?;
+    let text = serde_json::to_string_pretty(value).map_err(|e| OutputError::Io {
+        path: path.to_path_buf(),
+        source: e.into(),
+    })?;
     std::fs::write(path, text + "\n").map_err(io_err(path))
 }
 
@@ -41,8 +50,13 @@ pub fn snapshot_times(scn: &Scenario, traj: &Trajectory) -> Vec<f64> {
     }
     marks.extend(scn.obstacles.iter().map(|o| o.center0_enu_m.x));
     marks.sort_by(f64::total_cmp);
-    let centroid_x = |s: &super::Sample| s.pos_enu_m.iter().map(|p| p.x).sum::<f64>() / s.pos_enu_m.len().max(1) as f64;
-    let mut times = vec![traj.samples.get(traj.samples.len() / 10).map_or(0.0, |s| s.t_s)];
+    let centroid_x = |s: &super::Sample| {
+        s.pos_enu_m.iter().map(|p| p.x).sum::<f64>() / s.pos_enu_m.len().max(1) as f64
+    };
+    let mut times = vec![traj
+        .samples
+        .get(traj.samples.len() / 10)
+        .map_or(0.0, |s| s.t_s)];
     for m in marks {
         if let Some(s) = traj.samples.iter().find(|s| centroid_x(s) >= m) {
             if times.iter().all(|t| (t - s.t_s).abs() > 5.0) {
@@ -61,7 +75,13 @@ pub fn snapshot_times(scn: &Scenario, traj: &Trajectory) -> Vec<f64> {
 }
 
 /// Writes trajectory.csv, summary.json and, unless `plots` is false, the plots. Returns the files.
-pub fn write_flight(out: &Path, scn: &Scenario, traj: &Trajectory, summary: &Summary, plots: bool) -> Result<Vec<PathBuf>, OutputError> {
+pub fn write_flight(
+    out: &Path,
+    scn: &Scenario,
+    traj: &Trajectory,
+    summary: &Summary,
+    plots: bool,
+) -> Result<Vec<PathBuf>, OutputError> {
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let csv = out.join("trajectory.csv");
     let file = std::fs::File::create(&csv).map_err(io_err(&csv))?;

@@ -7,8 +7,8 @@ use crate::control::{self, AvoidanceMemory, ControlInput, Goal, UavState};
 use crate::cvt::barrier::Barrier;
 use crate::cvt::planner::FormationPlanner;
 use crate::geom::Vec3;
-use crate::world::scenario::Scenario;
 use crate::world::obstacle_views;
+use crate::world::scenario::Scenario;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -25,11 +25,17 @@ pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Vec<Vec3> {
     let s = &scn.file.swarm;
     let n = s.n_uavs;
     let c = Vec3::from(s.launch_center);
-    let mut side = s.launch_side_m.unwrap_or_else(|| s.launch_spacing_m * ((n as f64).sqrt() + 1.0) * 1.5);
+    let mut side = s
+        .launch_side_m
+        .unwrap_or_else(|| s.launch_spacing_m * ((n as f64).sqrt() + 1.0) * 1.5);
     let mut out: Vec<Vec3> = Vec::with_capacity(n);
     let mut tries = 0usize;
     while out.len() < n {
-        let p = c + Vec3::new((rng.random::<f64>() - 0.5) * side, (rng.random::<f64>() - 0.5) * side, 0.0);
+        let p = c + Vec3::new(
+            (rng.random::<f64>() - 0.5) * side,
+            (rng.random::<f64>() - 0.5) * side,
+            0.0,
+        );
         if out.iter().all(|q| (q - p).norm() >= s.launch_spacing_m) {
             out.push(p);
             tries = 0;
@@ -81,7 +87,10 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let sigma = f.noise.position_sigma_m;
     let tau = f.noise.actuator_tau_s;
 
-    let mut traj = Trajectory { n_uavs: n, samples: Vec::with_capacity(steps + 1) };
+    let mut traj = Trajectory {
+        n_uavs: n,
+        samples: Vec::with_capacity(steps + 1),
+    };
     let mut goals: Vec<Goal> = planner.goals();
     let record = |t: f64, pos: &[Vec3], vel: &[Vec3], goals: &[Goal]| Sample {
         t_s: t,
@@ -112,9 +121,18 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
             for i in 0..n {
                 neighbours.clear();
                 neighbours.extend(
-                    (0..n).filter(|&j| j != i).map(|j| measured[j]).filter(|m| (m.pos_enu_m - measured[i].pos_enu_m).norm() < range),
+                    (0..n)
+                        .filter(|&j| j != i)
+                        .map(|j| measured[j])
+                        .filter(|m| (m.pos_enu_m - measured[i].pos_enu_m).norm() < range),
                 );
-                let views = obstacle_views(&measured[i].pos_enu_m, t, &scn.buildings, &scn.obstacles, range);
+                let views = obstacle_views(
+                    &measured[i].pos_enu_m,
+                    t,
+                    &scn.buildings,
+                    &scn.obstacles,
+                    range,
+                );
                 let input = ControlInput {
                     own: measured[i],
                     goal: Some(goals[i]),
@@ -123,11 +141,17 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
                     barrier_vel_enu_mps: barrier_vel,
                     dt_s: h,
                 };
-                cmds.push(control::compute(&f.control, &f.limits, &mut memory[i], &input).accel_enu_mps2);
+                cmds.push(
+                    control::compute(&f.control, &f.limits, &mut memory[i], &input).accel_enu_mps2,
+                );
             }
             for i in 0..n {
                 // First-order actuator lag (exact discretisation), then exact double integration.
-                acc[i] = if tau > 0.0 { cmds[i] + (acc[i] - cmds[i]) * (-h / tau).exp() } else { cmds[i] };
+                acc[i] = if tau > 0.0 {
+                    cmds[i] + (acc[i] - cmds[i]) * (-h / tau).exp()
+                } else {
+                    cmds[i]
+                };
                 pos[i] += vel[i] * h + acc[i] * (0.5 * h * h);
                 vel[i] += acc[i] * h;
             }

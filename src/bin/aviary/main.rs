@@ -30,7 +30,11 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => {
             let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
         }
     };
     tracing_subscriber::fmt()
@@ -46,7 +50,9 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("aviary: error: {e:#}");
-            let bad_input = e.downcast_ref::<aviary::world::scenario::ScenarioError>().is_some()
+            let bad_input = e
+                .downcast_ref::<aviary::world::scenario::ScenarioError>()
+                .is_some()
                 || e.downcast_ref::<BadInput>().is_some();
             ExitCode::from(if bad_input { 2 } else { 1 })
         }

@@ -51,7 +51,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         let mut mc = run_many(&scn, runs, seed, &|done| pb.set_position(done as u64));
         pb.finish_and_clear();
         mc.wall_time_s = started.elapsed().as_secs_f64();
-        std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating {}", args.out.display()))?;
         write_json(&args.out.join("montecarlo.json"), &mc)?;
         println!(
             "{}: {}/{} runs passed (success_rate {:.3}); worst pair {:.3} m, worst to UAV 1 {:.3} m, \
@@ -70,14 +71,26 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         for r in mc.results.iter().filter(|r| !r.passed) {
             println!("  seed {}: {}", r.seed, r.failures.join("; "));
         }
-        return Ok(if mc.success_rate == 1.0 { ExitCode::SUCCESS } else { ExitCode::from(1) });
+        return Ok(if mc.success_rate == 1.0 {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        });
     }
     let steps = (scn.file.duration_s / scn.file.dt_s).round() as u64;
     let pb = bar(steps, &scn.name());
-    let mut result = simulate(&scn, seed, &mut |f| pb.set_position((f * steps as f64) as u64));
+    let mut result = simulate(&scn, seed, &mut |f| {
+        pb.set_position((f * steps as f64) as u64)
+    });
     pb.finish_and_clear();
     result.summary.wall_time_s = started.elapsed().as_secs_f64();
-    let files = write_flight(&args.out, &scn, &result.traj, &result.summary, !args.no_plots)?;
+    let files = write_flight(
+        &args.out,
+        &scn,
+        &result.traj,
+        &result.summary,
+        !args.no_plots,
+    )?;
     let s = &result.summary;
     println!(
         "{}: {} ({} UAVs, {:.0} s): min pair {:.3} m, min to UAV 1 {:.3} m, obstacle clearance {:.3} m, \
@@ -99,5 +112,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     for f in files {
         println!("  wrote {}", f.display());
     }
-    Ok(if s.passed { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if s.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
