@@ -172,7 +172,9 @@ impl Barrier {
         let mut blocked: Vec<(f64, f64)> = buildings
             .iter()
             .map(|b| b.aabb_at(self.t_s))
-            .filter(|(mn, mx)| mn.x - m < x_hi && mx.x + m > x_lo && mn.z - m < z_hi && mx.z + m > z_lo)
+            .filter(|(mn, mx)| {
+                mn.x - m < x_hi && mx.x + m > x_lo && mn.z - m < z_hi && mx.z + m > z_lo
+            })
             .map(|(mn, mx)| (mn.y - m, mx.y + m))
             .filter(|(lo, hi)| *hi > nominal.0 && *lo < nominal.1)
             .collect();
@@ -257,7 +259,10 @@ mod tests {
             let (lo, hi) = b.region_enu_m();
             // Once any part of the barrier is between the buildings, it lies inside the corridor.
             if hi.x > 30.0 && lo.x < 45.0 {
-                assert!(hi.y <= 3.0 - 1.5 + 1e-9 && lo.y >= -3.0 + 1.5 - 1e-9, "t = {t}: {lo:?} {hi:?}");
+                assert!(
+                    hi.y <= 3.0 - 1.5 + 1e-9 && lo.y >= -3.0 + 1.5 - 1e-9,
+                    "t = {t}: {lo:?} {hi:?}"
+                );
                 width_at_gap_entry.get_or_insert(b.width_m());
             }
             min_width = min_width.min(b.width_m());
@@ -281,19 +286,34 @@ mod tests {
         assert!((b.half_length_m() - 6.0).abs() < 1e-12);
         b.y_lo_m = -0.5;
         b.y_hi_m = 0.5;
-        assert!((b.half_length_m() - 9.0).abs() < 1e-12, "capped at max_stretch");
+        assert!(
+            (b.half_length_m() - 9.0).abs() < 1e-12,
+            "capped at max_stretch"
+        );
     }
 
     #[test]
     fn picks_the_widest_free_piece_and_keeps_course_when_blocked() {
         let b = Barrier::new(spec());
         // A building covering y in [-6, -1] ahead: free pieces [-6,-7.5]=none... [1+1.5, 6] = [2.5, 6].
-        let one = vec![Obstacle::building(1, Vec3::new(5.0, -8.0, 0.0), Vec3::new(8.0, -1.0, 20.0))];
+        let one = vec![Obstacle::building(
+            1,
+            Vec3::new(5.0, -8.0, 0.0),
+            Vec3::new(8.0, -1.0, 20.0),
+        )];
         assert_eq!(b.target_corridor(&one), (0.5, 6.0));
-        let wall = vec![Obstacle::building(1, Vec3::new(5.0, -30.0, 0.0), Vec3::new(8.0, 30.0, 20.0))];
+        let wall = vec![Obstacle::building(
+            1,
+            Vec3::new(5.0, -30.0, 0.0),
+            Vec3::new(8.0, 30.0, 20.0),
+        )];
         assert_eq!(b.target_corridor(&wall), (-6.0, 6.0));
         // A low building under the barrier's height band does not narrow it.
-        let low = vec![Obstacle::building(1, Vec3::new(5.0, -30.0, 0.0), Vec3::new(8.0, 30.0, 2.0))];
+        let low = vec![Obstacle::building(
+            1,
+            Vec3::new(5.0, -30.0, 0.0),
+            Vec3::new(8.0, 30.0, 2.0),
+        )];
         assert_eq!(b.target_corridor(&low), (-6.0, 6.0));
     }
 }

@@ -34,7 +34,10 @@ impl FormationPlanner {
     ) -> Self {
         let region = barrier.region_local();
         let origin = barrier.origin_enu_m();
-        let gens = start_enu_m.iter().map(|p| region.clamp(&(p - origin))).collect();
+        let gens = start_enu_m
+            .iter()
+            .map(|p| region.clamp(&(p - origin)))
+            .collect();
         let mut planner = FormationPlanner {
             barrier,
             lloyd: Lloyd::new(gens),
@@ -46,7 +49,9 @@ impl FormationPlanner {
         // Spread coincident starts (clamping can merge them) so every generator owns a cell.
         planner.jitter_duplicates();
         for _ in 0..initial_iters {
-            planner.lloyd.step(&region, &planner.density, &planner.params, &mut planner.rng);
+            planner
+                .lloyd
+                .step(&region, &planner.density, &planner.params, &mut planner.rng);
         }
         planner
     }
@@ -75,10 +80,16 @@ impl FormationPlanner {
     pub fn step(&mut self, t_s: f64, buildings: &[Obstacle]) {
         self.barrier.step(t_s, buildings);
         let region = self.barrier.region_local();
-        let clamped: Vec<Vec3> = self.lloyd.generators().iter().map(|g| region.clamp(g)).collect();
+        let clamped: Vec<Vec3> = self
+            .lloyd
+            .generators()
+            .iter()
+            .map(|g| region.clamp(g))
+            .collect();
         self.lloyd.set_generators(clamped);
         for _ in 0..self.iters_per_step {
-            self.lloyd.step(&region, &self.density, &self.params, &mut self.rng);
+            self.lloyd
+                .step(&region, &self.density, &self.params, &mut self.rng);
         }
     }
 
@@ -86,6 +97,13 @@ impl FormationPlanner {
     pub fn goals(&self) -> Vec<Goal> {
         let origin = self.barrier.origin_enu_m();
         let vel = self.barrier.velocity_enu_mps();
-        self.lloyd.generators().iter().map(|g| Goal { pos_enu_m: origin + g, vel_enu_mps: vel }).collect()
+        self.lloyd
+            .generators()
+            .iter()
+            .map(|g| Goal {
+                pos_enu_m: origin + g,
+                vel_enu_mps: vel,
+            })
+            .collect()
     }
 }

@@ -97,7 +97,11 @@ pub struct FormationSpec {
 
 impl Default for FormationSpec {
     fn default() -> Self {
-        FormationSpec { initial_iters: 200, iters_per_step: 1, density: Density::Uniform }
+        FormationSpec {
+            initial_iters: 200,
+            iters_per_step: 1,
+            density: Density::Uniform,
+        }
     }
 }
 
@@ -125,7 +129,10 @@ pub struct ChecksSpec {
 
 impl Default for ChecksSpec {
     fn default() -> Self {
-        ChecksSpec { formation_rms_max_m: 0.25, require_past_buildings: true }
+        ChecksSpec {
+            formation_rms_max_m: 0.25,
+            require_past_buildings: true,
+        }
     }
 }
 
@@ -179,9 +186,16 @@ pub struct Scenario {
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     #[error("{path}: cannot read: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: {key}: {msg}")]
-    Invalid { path: PathBuf, key: String, msg: String },
+    Invalid {
+        path: PathBuf,
+        key: String,
+        msg: String,
+    },
 }
 
 impl ScenarioError {
@@ -197,14 +211,20 @@ impl ScenarioError {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ScenarioError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Scenario::parse(&text, path)
     }
 
     /// Parses and validates scenario text; `path` only names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
-        let invalid = |key: String, msg: String| ScenarioError::Invalid { path: path.to_path_buf(), key, msg };
+        let invalid = |key: String, msg: String| ScenarioError::Invalid {
+            path: path.to_path_buf(),
+            key,
+            msg,
+        };
         let de = toml::Deserializer::new(text);
         let file: ScenarioFile = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
@@ -237,19 +257,29 @@ impl Scenario {
                 id: i as u32 + 1,
                 shape: match o.shape {
                     ShapeKind::Sphere => Shape::Sphere { radius_m: o.radius },
-                    ShapeKind::Cylinder => Shape::Cylinder { radius_m: o.radius, height_m: o.height.unwrap_or(0.0) },
+                    ShapeKind::Cylinder => Shape::Cylinder {
+                        radius_m: o.radius,
+                        height_m: o.height.unwrap_or(0.0),
+                    },
                 },
                 center0_enu_m: Vec3::from(o.center),
                 vel_enu_mps: Vec3::from(o.velocity.unwrap_or([0.0; 3])),
                 start_s: o.start_s.unwrap_or(0.0),
             })
             .collect();
-        Ok(Scenario { source: path.to_path_buf(), file, buildings, obstacles })
+        Ok(Scenario {
+            source: path.to_path_buf(),
+            file,
+            buildings,
+            obstacles,
+        })
     }
 
     /// The scenario's name: its file stem.
     pub fn name(&self) -> String {
-        self.source.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned())
+        self.source
+            .file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned())
     }
 
     /// True when the formation and avoidance are three-dimensional.
@@ -288,55 +318,156 @@ fn need(ok: bool, key: impl Into<String>, msg: &str) -> Check {
 }
 
 fn finite3(v: &[f64; 3], key: &str) -> Check {
-    need(v.iter().all(|c| c.is_finite()), key, "must be three finite numbers")
+    need(
+        v.iter().all(|c| c.is_finite()),
+        key,
+        "must be three finite numbers",
+    )
 }
 
 fn validate(f: &ScenarioFile) -> Check {
     need(f.dt_s.is_finite() && f.dt_s > 0.0, "dt_s", "must be > 0")?;
-    need(f.duration_s.is_finite() && f.duration_s > 0.0, "duration_s", "must be > 0")?;
-    need(f.duration_s / f.dt_s <= 1e7, "dt_s", "too many steps (duration_s / dt_s > 1e7)")?;
+    need(
+        f.duration_s.is_finite() && f.duration_s > 0.0,
+        "duration_s",
+        "must be > 0",
+    )?;
+    need(
+        f.duration_s / f.dt_s <= 1e7,
+        "dt_s",
+        "too many steps (duration_s / dt_s > 1e7)",
+    )?;
     let s = &f.swarm;
-    need(s.n_uavs >= 1 && s.n_uavs <= 10_000, "swarm.n_uavs", "must be in 1..=10000")?;
+    need(
+        s.n_uavs >= 1 && s.n_uavs <= 10_000,
+        "swarm.n_uavs",
+        "must be in 1..=10000",
+    )?;
     finite3(&s.launch_center, "swarm.launch_center")?;
-    need(s.launch_spacing_m.is_finite() && s.launch_spacing_m > 0.0, "swarm.launch_spacing_m", "must be > 0")?;
+    need(
+        s.launch_spacing_m.is_finite() && s.launch_spacing_m > 0.0,
+        "swarm.launch_spacing_m",
+        "must be > 0",
+    )?;
     if let Some(side) = s.launch_side_m {
-        need(side.is_finite() && side > 0.0, "swarm.launch_side_m", "must be > 0")?;
+        need(
+            side.is_finite() && side > 0.0,
+            "swarm.launch_side_m",
+            "must be > 0",
+        )?;
     }
-    need(s.substeps >= 1 && s.substeps <= 1000, "swarm.substeps", "must be in 1..=1000")?;
+    need(
+        s.substeps >= 1 && s.substeps <= 1000,
+        "swarm.substeps",
+        "must be in 1..=1000",
+    )?;
     let b = &f.barrier;
     finite3(&b.center, "barrier.center")?;
     finite3(&b.velocity, "barrier.velocity")?;
-    need(b.size[0] > 0.0 && b.size[1] > 0.0 && b.size[2] >= 0.0 && b.size.iter().all(|c| c.is_finite()),
-        "barrier.size", "length and width must be > 0, height >= 0")?;
-    need(b.velocity[1] == 0.0 && b.velocity[2] == 0.0, "barrier.velocity", "the barrier travels along x: y and z must be 0")?;
-    need(b.start_s.is_finite() && b.start_s >= 0.0, "barrier.start_s", "must be >= 0")?;
-    need(b.margin_m.is_finite() && b.margin_m >= 0.0, "barrier.margin_m", "must be >= 0")?;
-    need(b.lookahead_m.is_finite() && b.lookahead_m >= 0.0, "barrier.lookahead_m", "must be >= 0")?;
-    need(b.resize_rate_mps.is_finite() && b.resize_rate_mps > 0.0, "barrier.resize_rate_mps", "must be > 0")?;
-    need(b.max_stretch.is_finite() && b.max_stretch >= 1.0, "barrier.max_stretch", "must be >= 1")?;
-    f.control.validate().map_err(|e| (format!("control.{}", e.key), e.reason))?;
-    f.limits.validate().map_err(|e| (format!("limits.{}", e.key), e.reason))?;
-    f.lloyd.validate().map_err(|e| ("lloyd".to_string(), e.to_string()))?;
-    f.formation.density.validate().map_err(|e| ("formation.density".to_string(), e.to_string()))?;
-    need(f.formation.iters_per_step <= 100, "formation.iters_per_step", "must be <= 100")?;
-    need(f.formation.initial_iters <= 100_000, "formation.initial_iters", "must be <= 100000")?;
+    need(
+        b.size[0] > 0.0
+            && b.size[1] > 0.0
+            && b.size[2] >= 0.0
+            && b.size.iter().all(|c| c.is_finite()),
+        "barrier.size",
+        "length and width must be > 0, height >= 0",
+    )?;
+    need(
+        b.velocity[1] == 0.0 && b.velocity[2] == 0.0,
+        "barrier.velocity",
+        "the barrier travels along x: y and z must be 0",
+    )?;
+    need(
+        b.start_s.is_finite() && b.start_s >= 0.0,
+        "barrier.start_s",
+        "must be >= 0",
+    )?;
+    need(
+        b.margin_m.is_finite() && b.margin_m >= 0.0,
+        "barrier.margin_m",
+        "must be >= 0",
+    )?;
+    need(
+        b.lookahead_m.is_finite() && b.lookahead_m >= 0.0,
+        "barrier.lookahead_m",
+        "must be >= 0",
+    )?;
+    need(
+        b.resize_rate_mps.is_finite() && b.resize_rate_mps > 0.0,
+        "barrier.resize_rate_mps",
+        "must be > 0",
+    )?;
+    need(
+        b.max_stretch.is_finite() && b.max_stretch >= 1.0,
+        "barrier.max_stretch",
+        "must be >= 1",
+    )?;
+    f.control
+        .validate()
+        .map_err(|e| (format!("control.{}", e.key), e.reason))?;
+    f.limits
+        .validate()
+        .map_err(|e| (format!("limits.{}", e.key), e.reason))?;
+    f.lloyd
+        .validate()
+        .map_err(|e| ("lloyd".to_string(), e.to_string()))?;
+    f.formation
+        .density
+        .validate()
+        .map_err(|e| ("formation.density".to_string(), e.to_string()))?;
+    need(
+        f.formation.iters_per_step <= 100,
+        "formation.iters_per_step",
+        "must be <= 100",
+    )?;
+    need(
+        f.formation.initial_iters <= 100_000,
+        "formation.initial_iters",
+        "must be <= 100000",
+    )?;
     let n = &f.noise;
-    need(n.position_sigma_m.is_finite() && n.position_sigma_m >= 0.0, "noise.position_sigma_m", "must be >= 0")?;
-    need(n.actuator_tau_s.is_finite() && n.actuator_tau_s >= 0.0, "noise.actuator_tau_s", "must be >= 0")?;
-    need(f.checks.formation_rms_max_m.is_finite() && f.checks.formation_rms_max_m > 0.0, "checks.formation_rms_max_m", "must be > 0")?;
+    need(
+        n.position_sigma_m.is_finite() && n.position_sigma_m >= 0.0,
+        "noise.position_sigma_m",
+        "must be >= 0",
+    )?;
+    need(
+        n.actuator_tau_s.is_finite() && n.actuator_tau_s >= 0.0,
+        "noise.actuator_tau_s",
+        "must be >= 0",
+    )?;
+    need(
+        f.checks.formation_rms_max_m.is_finite() && f.checks.formation_rms_max_m > 0.0,
+        "checks.formation_rms_max_m",
+        "must be > 0",
+    )?;
     for (i, bd) in f.buildings.iter().enumerate() {
         finite3(&bd.min, &format!("buildings[{i}].min"))?;
         finite3(&bd.max, &format!("buildings[{i}].max"))?;
-        need((0..3).all(|k| bd.max[k] > bd.min[k]), format!("buildings[{i}].max"), "must exceed min on every axis")?;
+        need(
+            (0..3).all(|k| bd.max[k] > bd.min[k]),
+            format!("buildings[{i}].max"),
+            "must exceed min on every axis",
+        )?;
     }
     for (i, o) in f.obstacles.iter().enumerate() {
         let k = |name: &str| format!("obstacles[{i}].{name}");
         finite3(&o.center, &k("center"))?;
-        need(o.radius.is_finite() && o.radius > 0.0, k("radius"), "must be > 0")?;
+        need(
+            o.radius.is_finite() && o.radius > 0.0,
+            k("radius"),
+            "must be > 0",
+        )?;
         match (o.shape, o.height) {
-            (ShapeKind::Cylinder, None) => return Err((k("height"), "cylinders need a height".into())),
-            (ShapeKind::Cylinder, Some(h)) => need(h.is_finite() && h > 0.0, k("height"), "must be > 0")?,
-            (ShapeKind::Sphere, Some(_)) => return Err((k("height"), "only cylinders have a height".into())),
+            (ShapeKind::Cylinder, None) => {
+                return Err((k("height"), "cylinders need a height".into()))
+            }
+            (ShapeKind::Cylinder, Some(h)) => {
+                need(h.is_finite() && h > 0.0, k("height"), "must be > 0")?
+            }
+            (ShapeKind::Sphere, Some(_)) => {
+                return Err((k("height"), "only cylinders have a height".into()))
+            }
             (ShapeKind::Sphere, None) => {}
         }
         if let Some(v) = &o.velocity {

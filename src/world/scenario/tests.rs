@@ -80,13 +80,31 @@ fn unknown_keys_are_rejected() {
 
 #[test]
 fn bad_values_are_named() {
-    assert_eq!(err(&GOOD.replace("radius = 1.0", "radius = -1.0")).key(), "obstacles[0].radius");
+    assert_eq!(
+        err(&GOOD.replace("radius = 1.0", "radius = -1.0")).key(),
+        "obstacles[0].radius"
+    );
     assert_eq!(err(&GOOD.replace("dt_s = 0.1", "dt_s = 0.0")).key(), "dt_s");
-    assert_eq!(err(&GOOD.replace("dt_s = 0.1", "dt_s = -0.1")).key(), "dt_s");
-    assert_eq!(err(&GOOD.replace("height = 10.0\n", "")).key(), "obstacles[1].height");
-    assert_eq!(err(&GOOD.replace("max = [45.0, 20.0, 20.0]", "max = [25.0, 20.0, 20.0]")).key(), "buildings[0].max");
-    assert_eq!(err(&format!("{GOOD}\n[control]\nfov_deg = 0.0\n")).key(), "control.fov_deg");
-    assert_eq!(err(&GOOD.replace("shape = \"sphere\"", "shape = \"cube\"")).key(), "obstacles[0].shape");
+    assert_eq!(
+        err(&GOOD.replace("dt_s = 0.1", "dt_s = -0.1")).key(),
+        "dt_s"
+    );
+    assert_eq!(
+        err(&GOOD.replace("height = 10.0\n", "")).key(),
+        "obstacles[1].height"
+    );
+    assert_eq!(
+        err(&GOOD.replace("max = [45.0, 20.0, 20.0]", "max = [25.0, 20.0, 20.0]")).key(),
+        "buildings[0].max"
+    );
+    assert_eq!(
+        err(&format!("{GOOD}\n[control]\nfov_deg = 0.0\n")).key(),
+        "control.fov_deg"
+    );
+    assert_eq!(
+        err(&GOOD.replace("shape = \"sphere\"", "shape = \"cube\"")).key(),
+        "obstacles[0].shape"
+    );
 }
 
 #[test]
