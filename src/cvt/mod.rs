@@ -5,3 +5,7 @@ pub mod barrier;
 pub mod density;
 pub mod index;
 pub mod lloyd;
+
+pub use density::{Density, DensityError};
+pub use index::{dist2, nearest_brute, GridIndex};
+pub use lloyd::{empirical_energy, BoxRegion, Lloyd, LloydError, LloydParams, RunStats, StepStats};
