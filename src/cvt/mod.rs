@@ -5,6 +5,7 @@ pub mod barrier;
 pub mod density;
 pub mod index;
 pub mod lloyd;
+pub mod planner;
 
 pub use density::{Density, DensityError};
 pub use index::{dist2, nearest_brute, GridIndex};
