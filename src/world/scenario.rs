@@ -293,14 +293,12 @@ impl Scenario {
     }
 }
 
-/// Extracts the field named in serde's "missing field `x`" / "unknown field `x`" messages.
+/// Extracts the field named in serde's "missing field `x`" message (serde_path_to_error's path
+/// stops at the parent table then; for unknown fields it already ends with the key).
 fn missing_or_unknown(msg: &str) -> Option<String> {
-    for prefix in ["missing field `", "unknown field `"] {
-        if let Some(rest) = msg.strip_prefix(prefix) {
-            return rest.split('`').next().map(str::to_string);
-        }
-    }
-    None
+    msg.strip_prefix("missing field `")
+        .and_then(|rest| rest.split('`').next())
+        .map(str::to_string)
 }
 
 fn line_of(text: &str, byte: usize) -> usize {
