@@ -156,7 +156,7 @@ impl Density {
     fn axes(&self, region: &BoxRegion) -> [Axis; 3] {
         std::array::from_fn(|a| {
             let (lo, hi) = (region.min_m[a], region.max_m[a]);
-            if !(hi > lo) {
+            if !matches!(hi.partial_cmp(&lo), Some(std::cmp::Ordering::Greater)) {
                 return Axis::Fixed(lo);
             }
             match self {

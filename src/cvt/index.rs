@@ -27,20 +27,21 @@ pub fn dist2(a: &Vec3, b: &Vec3) -> f64 {
 /// Returns `None` when `points` holds no point at a non-NaN distance (e.g. it is empty).
 #[inline]
 pub fn nearest_brute(points: &[Vec3], q: &Vec3) -> Option<(usize, f64)> {
-    let mut best: Option<(usize, f64)> = None;
+    let mut best_d2 = f64::INFINITY;
+    let mut best_i = usize::MAX;
     for (i, p) in points.iter().enumerate() {
         let d2 = dist2(p, q);
-        match best {
-            Some((_, b)) if !(d2 < b) => {}
-            _ if d2.is_nan() => {}
-            _ => best = Some((i, d2)),
+        // NaN never compares true; an infinite distance is taken only while nothing better is known.
+        if d2 < best_d2 || (best_i == usize::MAX && d2 == f64::INFINITY) {
+            best_d2 = d2;
+            best_i = i;
         }
     }
-    best
+    (best_i != usize::MAX).then_some((best_i, best_d2))
 }
 
 /// Average number of points per grid cell the index aims for.
-const TARGET_POINTS_PER_CELL: f64 = 2.0;
+const TARGET_POINTS_PER_CELL: f64 = 1.0;
 /// Upper bound on cells along one axis (keeps pathological inputs from allocating without bound).
 const MAX_CELLS_PER_AXIS: usize = 1 << 12;
 /// Upper bound on the total number of cells.
@@ -208,18 +209,37 @@ impl GridIndex {
             let x1 = (c[0] + r).min(nx - 1);
             for z in z0..=z1 {
                 let z_edge = z.abs_diff(c[2]) == r;
+                let gz = self.gap(2, z, q);
                 for y in y0..=y1 {
+                    // Prune whole rows and single cells that cannot hold a point as close as the best
+                    // (strict, after the slack: a tie is never pruned).
+                    let gy = self.gap(1, y, q);
+                    let base = gz * gz + gy * gy;
+                    if base > best_d2 {
+                        continue;
+                    }
                     let row = (z * ny + y) * nx;
                     if z_edge || y.abs_diff(c[1]) == r {
-                        self.scan(row + x0, row + x1 + 1, q, &mut best_d2, &mut best_i);
+                        for x in x0..=x1 {
+                            let gx = self.gap(0, x, q);
+                            if base + gx * gx <= best_d2 {
+                                self.scan(row + x, row + x + 1, q, &mut best_d2, &mut best_i);
+                            }
+                        }
                     } else {
                         if c[0] >= r {
                             let x = c[0] - r;
-                            self.scan(row + x, row + x + 1, q, &mut best_d2, &mut best_i);
+                            let gx = self.gap(0, x, q);
+                            if base + gx * gx <= best_d2 {
+                                self.scan(row + x, row + x + 1, q, &mut best_d2, &mut best_i);
+                            }
                         }
                         if r > 0 && c[0] + r < nx {
                             let x = c[0] + r;
-                            self.scan(row + x, row + x + 1, q, &mut best_d2, &mut best_i);
+                            let gx = self.gap(0, x, q);
+                            if base + gx * gx <= best_d2 {
+                                self.scan(row + x, row + x + 1, q, &mut best_d2, &mut best_i);
+                            }
                         }
                     }
                 }
@@ -227,7 +247,7 @@ impl GridIndex {
             // Lower bound on the distance from q to any cell outside the visited block.
             let mut bound = f64::INFINITY;
             for a in 0..3 {
-                if c[a] >= r + 1 {
+                if c[a] > r {
                     let face = self.origin[a] + (c[a] - r) as f64 * self.cell[a];
                     bound = bound.min((q[a] - face).max(0.0));
                 }
@@ -261,6 +281,20 @@ impl GridIndex {
                 *best_i = i;
             }
         }
+    }
+
+    /// Lower bound (m) on the distance along axis `a` from `q` to a point binned in cell `k`, less the
+    /// slack (so rounding in binning and distances can never prune a point that is as close as the
+    /// best); 0 on single-cell axes.
+    #[inline(always)]
+    fn gap(&self, a: usize, k: usize, q: &Vec3) -> f64 {
+        if self.dims[a] == 1 {
+            return 0.0;
+        }
+        let lo = self.origin[a] + k as f64 * self.cell[a];
+        let hi = lo + self.cell[a];
+        let g = (lo - q[a]).max(q[a] - hi);
+        (g - self.slack_m).max(0.0)
     }
 
     /// Cell of a point, clamped into the grid.
