@@ -41,7 +41,7 @@ pub fn nearest_brute(points: &[Vec3], q: &Vec3) -> Option<(usize, f64)> {
 }
 
 /// Average number of points per grid cell the index aims for.
-const TARGET_POINTS_PER_CELL: f64 = 1.0;
+const TARGET_POINTS_PER_CELL: f64 = 2.0;
 /// Upper bound on cells along one axis (keeps pathological inputs from allocating without bound).
 const MAX_CELLS_PER_AXIS: usize = 1 << 12;
 /// Upper bound on the total number of cells.

@@ -292,12 +292,23 @@ pub struct RunStats {
 ///
 /// Each UAV keeps its own generator: index `i` is stable across steps, and [`push`](Self::push) and
 /// [`remove`](Self::remove) handle UAVs joining and leaving.
-#[derive(Clone, Default)]
+#[derive(Default)]
 pub struct Lloyd {
     generators: Vec<Vec3>,
     counters: Vec<u64>,
     /// Reused sample buffer of [`step`](Self::step) (not part of the state).
     scratch: Vec<Vec3>,
+}
+
+impl Clone for Lloyd {
+    /// Clones the state (generators and counters), not the scratch sample buffer.
+    fn clone(&self) -> Self {
+        Lloyd {
+            generators: self.generators.clone(),
+            counters: self.counters.clone(),
+            scratch: Vec::new(),
+        }
+    }
 }
 
 impl std::fmt::Debug for Lloyd {
