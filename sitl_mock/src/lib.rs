@@ -1,1 +1,32 @@
-//! sitl_mock: mock PX4 and ArduPilot flight controllers over MAVLink 2 / UDP (see issue 3).
+//! sitl_mock: mock PX4 and ArduPilot flight controllers over MAVLink 2 / UDP for
+//! software-in-the-loop tests. Pure cores (dynamics, autopilot, codec, faults) with a thin
+//! tokio UDP adapter (`server`) and a library API (`fleet`).
+
+pub mod autopilot;
+pub mod bench;
+pub mod codec;
+pub mod commands;
+pub mod config;
+pub mod dynamics;
+pub mod error;
+pub mod faults;
+pub mod fleet;
+pub mod geo;
+pub mod guidance;
+pub mod modes;
+pub mod params;
+pub mod server;
+pub mod stats;
+pub mod telemetry;
+pub mod truth;
+pub mod vehicle;
+
+pub use config::{FleetConfig, NoiseConfig, Spawn, WindConfig};
+pub use error::SitlError;
+pub use faults::{FaultConfig, Window};
+pub use fleet::{Fleet, FleetHandle, VehicleHandle};
+pub use geo::Geodetic;
+pub use modes::{AutopilotKind, CopterMode, Mode, Px4Mode};
+pub use stats::StatsSnapshot;
+pub use telemetry::StreamRates;
+pub use vehicle::TruthSample;

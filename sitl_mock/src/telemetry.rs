@@ -1,0 +1,389 @@
+//! Telemetry streams (their rates in simulated time) and the messages that carry the state.
+//!
+//! Rates are set by SET_MESSAGE_INTERVAL (and ArduPilot's REQUEST_DATA_STREAM); a stream with
+//! no interval is off. Message builders convert the local ENU state to MAVLink units and NED.
+
+use crate::dynamics::{attitude_for, State};
+use crate::geo::{enu_to_geodetic, enu_to_ned, Geodetic};
+use crate::modes::{AutopilotKind, Mode};
+use mavlink::dialects::ardupilotmega::*;
+
+/// HEARTBEAT.
+pub const ID_HEARTBEAT: u32 = 0;
+/// SYS_STATUS.
+pub const ID_SYS_STATUS: u32 = 1;
+/// ATTITUDE.
+pub const ID_ATTITUDE: u32 = 30;
+/// LOCAL_POSITION_NED.
+pub const ID_LOCAL_POSITION_NED: u32 = 32;
+/// GLOBAL_POSITION_INT.
+pub const ID_GLOBAL_POSITION_INT: u32 = 33;
+/// VFR_HUD.
+pub const ID_VFR_HUD: u32 = 74;
+/// AUTOPILOT_VERSION (on request only).
+pub const ID_AUTOPILOT_VERSION: u32 = 148;
+/// HOME_POSITION.
+pub const ID_HOME_POSITION: u32 = 242;
+/// EXTENDED_SYS_STATE.
+pub const ID_EXTENDED_SYS_STATE: u32 = 245;
+
+/// The messages that can be streamed.
+pub const STREAMABLE: [u32; 8] = [
+    ID_HEARTBEAT,
+    ID_SYS_STATUS,
+    ID_ATTITUDE,
+    ID_LOCAL_POSITION_NED,
+    ID_GLOBAL_POSITION_INT,
+    ID_VFR_HUD,
+    ID_HOME_POSITION,
+    ID_EXTENDED_SYS_STATE,
+];
+
+/// Default stream rates at boot, Hz of simulated time (0 = off).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamRates {
+    /// HEARTBEAT, Hz. Default 1.
+    pub heartbeat_hz: f64,
+    /// LOCAL_POSITION_NED and GLOBAL_POSITION_INT, Hz. Default 10.
+    pub position_hz: f64,
+    /// ATTITUDE, Hz. Default 10.
+    pub attitude_hz: f64,
+    /// SYS_STATUS, EXTENDED_SYS_STATE, Hz. Default 1.
+    pub status_hz: f64,
+    /// HOME_POSITION and VFR_HUD, Hz. Default 0.5.
+    pub slow_hz: f64,
+}
+
+impl Default for StreamRates {
+    fn default() -> Self {
+        Self {
+            heartbeat_hz: 1.0,
+            position_hz: 10.0,
+            attitude_hz: 10.0,
+            status_hz: 1.0,
+            slow_hz: 0.5,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Stream {
+    id: u32,
+    default_interval: Option<f64>,
+    interval: Option<f64>,
+    next_due: f64,
+}
+
+/// The schedule of every streamable message.
+#[derive(Debug, Clone)]
+pub struct Streams {
+    entries: Vec<Stream>,
+}
+
+fn interval(hz: f64) -> Option<f64> {
+    (hz > 0.0 && hz.is_finite()).then(|| 1.0 / hz)
+}
+
+impl Streams {
+    /// Streams at the boot rates.
+    pub fn new(r: &StreamRates) -> Self {
+        let hz = |id| match id {
+            ID_HEARTBEAT => r.heartbeat_hz,
+            ID_LOCAL_POSITION_NED | ID_GLOBAL_POSITION_INT => r.position_hz,
+            ID_ATTITUDE => r.attitude_hz,
+            ID_SYS_STATUS | ID_EXTENDED_SYS_STATE => r.status_hz,
+            _ => r.slow_hz,
+        };
+        let entries = STREAMABLE
+            .iter()
+            .map(|&id| Stream {
+                id,
+                default_interval: interval(hz(id)),
+                interval: interval(hz(id)),
+                next_due: 0.0,
+            })
+            .collect();
+        Self { entries }
+    }
+
+    /// SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, otherwise microseconds.
+    /// Returns false for a message that cannot be streamed.
+    pub fn set_interval_us(&mut self, id: u32, interval_us: f32, now: f64) -> bool {
+        let Some(e) = self.entries.iter_mut().find(|e| e.id == id) else {
+            return false;
+        };
+        e.interval = if interval_us < -0.5 {
+            None
+        } else if interval_us.abs() < 0.5 {
+            e.default_interval
+        } else {
+            Some(interval_us as f64 * 1e-6)
+        };
+        e.next_due = now;
+        true
+    }
+
+    /// Current interval in microseconds (-1 = off), or None for an unknown message.
+    pub fn interval_us(&self, id: u32) -> Option<i32> {
+        let e = self.entries.iter().find(|e| e.id == id)?;
+        Some(e.interval.map(|i| (i * 1e6).round() as i32).unwrap_or(-1))
+    }
+
+    /// Calls `f` with each message id due at `now` and reschedules it.
+    pub fn for_each_due(&mut self, now: f64, mut f: impl FnMut(u32)) {
+        for e in &mut self.entries {
+            if let Some(iv) = e.interval {
+                if now + 1e-9 >= e.next_due {
+                    f(e.id);
+                    e.next_due += iv;
+                    if e.next_due < now {
+                        e.next_due = now + iv;
+                    }
+                }
+            }
+        }
+    }
+
+    /// ArduPilot REQUEST_DATA_STREAM: the messages of `stream_id` at `hz` (0 or stop = off).
+    pub fn request_data_stream(&mut self, stream_id: u8, hz: u16, start: bool, now: f64) {
+        let ids: &[u32] = match stream_id {
+            0 => &[
+                ID_SYS_STATUS,
+                ID_EXTENDED_SYS_STATE,
+                ID_LOCAL_POSITION_NED,
+                ID_GLOBAL_POSITION_INT,
+                ID_ATTITUDE,
+                ID_VFR_HUD,
+            ],
+            2 => &[ID_SYS_STATUS, ID_EXTENDED_SYS_STATE],
+            6 => &[ID_LOCAL_POSITION_NED, ID_GLOBAL_POSITION_INT],
+            10 => &[ID_ATTITUDE],
+            11 => &[ID_VFR_HUD],
+            _ => &[],
+        };
+        let us = if start && hz > 0 {
+            1e6 / hz as f32
+        } else {
+            -1.0
+        };
+        for &id in ids {
+            self.set_interval_us(id, us, now);
+        }
+    }
+}
+
+/// What the message builders need to know about the vehicle.
+#[derive(Debug, Clone, Copy)]
+pub struct Snapshot<'a> {
+    /// Simulated time since boot, s.
+    pub now: f64,
+    /// Which autopilot.
+    pub kind: AutopilotKind,
+    /// Current mode.
+    pub mode: Mode,
+    /// Armed.
+    pub armed: bool,
+    /// MAV_LANDED_STATE.
+    pub landed: MavLandedState,
+    /// The (possibly noisy) estimate in the local ENU frame.
+    pub est: &'a State,
+    /// The geodetic position of the local origin (home = fleet home + spawn offset).
+    pub origin: Geodetic,
+}
+
+fn ms(now: f64) -> u32 {
+    (now * 1000.0) as u32
+}
+
+/// The message `id` for `snap`, or None if it is not one the mock produces.
+pub fn build(id: u32, snap: &Snapshot) -> Option<MavMessage> {
+    let s = snap.est;
+    let pos = enu_to_ned(s.pos);
+    let vel = enu_to_ned(s.vel);
+    Some(match id {
+        ID_HEARTBEAT => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: snap.mode.custom_mode(),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: match snap.kind {
+                AutopilotKind::Px4 => MavAutopilot::MAV_AUTOPILOT_PX4,
+                AutopilotKind::ArduPilot => MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            },
+            base_mode: snap.mode.base_mode(snap.armed),
+            system_status: if snap.armed {
+                MavState::MAV_STATE_ACTIVE
+            } else {
+                MavState::MAV_STATE_STANDBY
+            },
+            mavlink_version: 3,
+        }),
+        ID_SYS_STATUS => {
+            let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS;
+            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                onboard_control_sensors_present: sensors,
+                onboard_control_sensors_enabled: sensors,
+                onboard_control_sensors_health: sensors,
+                load: 250,
+                voltage_battery: 16_200,
+                current_battery: if snap.armed { 1_000 } else { 50 },
+                battery_remaining: 100,
+                ..Default::default()
+            })
+        }
+        ID_ATTITUDE => {
+            let (roll, pitch) = attitude_for(s.acc, s.yaw);
+            MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: ms(snap.now),
+                roll: roll as f32,
+                pitch: pitch as f32,
+                yaw: s.yaw as f32,
+                rollspeed: 0.0,
+                pitchspeed: 0.0,
+                yawspeed: s.yaw_rate as f32,
+            })
+        }
+        ID_LOCAL_POSITION_NED => MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            time_boot_ms: ms(snap.now),
+            x: pos[0] as f32,
+            y: pos[1] as f32,
+            z: pos[2] as f32,
+            vx: vel[0] as f32,
+            vy: vel[1] as f32,
+            vz: vel[2] as f32,
+        }),
+        ID_GLOBAL_POSITION_INT => {
+            let g = enu_to_geodetic(snap.origin, s.pos);
+            let hdg = s.yaw.to_degrees().rem_euclid(360.0);
+            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: ms(snap.now),
+                lat: (g.lat_deg * 1e7).round() as i32,
+                lon: (g.lon_deg * 1e7).round() as i32,
+                alt: (g.alt_m * 1000.0).round() as i32,
+                relative_alt: (s.pos[2] * 1000.0).round() as i32,
+                vx: (vel[0] * 100.0).round() as i16,
+                vy: (vel[1] * 100.0).round() as i16,
+                vz: (vel[2] * 100.0).round() as i16,
+                hdg: ((hdg * 100.0).round() as u16) % 36_000,
+            })
+        }
+        ID_VFR_HUD => MavMessage::VFR_HUD(VFR_HUD_DATA {
+            airspeed: s.speed() as f32,
+            groundspeed: (s.vel[0].hypot(s.vel[1])) as f32,
+            alt: (snap.origin.alt_m + s.pos[2]) as f32,
+            climb: s.vel[2] as f32,
+            heading: (s.yaw.to_degrees().rem_euclid(360.0)) as i16,
+            throttle: if snap.armed { 50 } else { 0 },
+        }),
+        ID_HOME_POSITION => MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+            latitude: (snap.origin.lat_deg * 1e7).round() as i32,
+            longitude: (snap.origin.lon_deg * 1e7).round() as i32,
+            altitude: (snap.origin.alt_m * 1000.0).round() as i32,
+            q: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        }),
+        ID_EXTENDED_SYS_STATE => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: snap.landed,
+        }),
+        ID_AUTOPILOT_VERSION => {
+            let mut caps = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT;
+            caps |= match snap.kind {
+                AutopilotKind::Px4 => {
+                    MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                }
+                AutopilotKind::ArduPilot => {
+                    MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                }
+            };
+            MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+                capabilities: caps,
+                // PX4 v1.14.0 / ArduCopter 4.5.0, release type FIRMWARE_VERSION_TYPE_OFFICIAL.
+                flight_sw_version: match snap.kind {
+                    AutopilotKind::Px4 => 0x010E_00FF,
+                    AutopilotKind::ArduPilot => 0x0405_00FF,
+                },
+                uid: 0x5154_4c00,
+                ..Default::default()
+            })
+        }
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intervals_follow_set_message_interval_semantics() {
+        let mut st = Streams::new(&StreamRates::default());
+        assert_eq!(st.interval_us(ID_LOCAL_POSITION_NED), Some(100_000));
+        assert!(st.set_interval_us(ID_LOCAL_POSITION_NED, 20_000.0, 0.0));
+        assert_eq!(st.interval_us(ID_LOCAL_POSITION_NED), Some(20_000));
+        st.set_interval_us(ID_LOCAL_POSITION_NED, -1.0, 0.0);
+        assert_eq!(st.interval_us(ID_LOCAL_POSITION_NED), Some(-1));
+        st.set_interval_us(ID_LOCAL_POSITION_NED, 0.0, 0.0);
+        assert_eq!(st.interval_us(ID_LOCAL_POSITION_NED), Some(100_000));
+        assert!(!st.set_interval_us(9999, 1000.0, 0.0));
+        assert_eq!(st.interval_us(9999), None);
+    }
+
+    #[test]
+    fn due_streams_fire_at_their_rate() {
+        let mut st = Streams::new(&StreamRates::default());
+        let mut n_hb = 0;
+        let mut n_pos = 0;
+        for k in 0..=1000 {
+            st.for_each_due(k as f64 * 0.005, |id| match id {
+                ID_HEARTBEAT => n_hb += 1,
+                ID_LOCAL_POSITION_NED => n_pos += 1,
+                _ => {}
+            });
+        }
+        // 5 s of time: 1 Hz heartbeat, 10 Hz position (both fire at t = 0).
+        assert_eq!(n_hb, 6);
+        assert_eq!(n_pos, 51);
+    }
+
+    #[test]
+    fn data_stream_request_maps_groups() {
+        let mut st = Streams::new(&StreamRates::default());
+        st.request_data_stream(10, 25, true, 0.0);
+        assert_eq!(st.interval_us(ID_ATTITUDE), Some(40_000));
+        st.request_data_stream(6, 5, false, 0.0);
+        assert_eq!(st.interval_us(ID_GLOBAL_POSITION_INT), Some(-1));
+    }
+
+    #[test]
+    fn global_position_is_home_plus_local() {
+        let s = State {
+            pos: [0.0, 111.0, 5.0],
+            vel: [1.0, 2.0, -0.5],
+            ..Default::default()
+        };
+        let snap = Snapshot {
+            now: 1.5,
+            kind: AutopilotKind::Px4,
+            mode: Mode::boot(AutopilotKind::Px4),
+            armed: false,
+            landed: MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            est: &s,
+            origin: Geodetic::PX4_SITL_HOME,
+        };
+        let Some(MavMessage::GLOBAL_POSITION_INT(g)) = build(ID_GLOBAL_POSITION_INT, &snap) else {
+            panic!()
+        };
+        assert!((g.lat - 473_977_420 - 9_984).abs() < 30, "{}", g.lat);
+        assert_eq!(g.lon, 85_455_940);
+        assert_eq!(g.alt, 493_000);
+        assert_eq!(g.relative_alt, 5_000);
+        assert_eq!((g.vx, g.vy, g.vz), (200, 100, 50));
+        assert_eq!(g.time_boot_ms, 1500);
+    }
+}
