@@ -3,6 +3,8 @@
 //! tokio UDP adapter (`server`) and a library API (`fleet`).
 
 pub mod autopilot;
+#[cfg(test)]
+mod autopilot_tests;
 pub mod bench;
 pub mod codec;
 pub mod commands;

@@ -65,7 +65,7 @@ pub struct VehicleCore {
     stats: Arc<VehicleStats>,
     peers: Vec<SocketAddr>,
     fixed: Vec<SocketAddr>,
-    inbox: VecDeque<(f64, Vec<u8>)>,
+    inbox: VecDeque<(f64, SocketAddr, Vec<u8>)>,
     delayed: VecDeque<(f64, Vec<u8>)>,
     ready: Vec<Vec<u8>>,
     outs: Vec<Out>,
@@ -154,10 +154,9 @@ impl VehicleCore {
         let now = self.now();
         match self.faults.judge(now) {
             Verdict::Drop => VehicleStats::inc(&self.stats.drop_fault),
-            Verdict::DeliverAt(t) if t > now => self.inbox.push_back((t, bytes.to_vec())),
-            Verdict::DeliverAt(_) => self.process(bytes),
+            Verdict::DeliverAt(t) if t > now => self.inbox.push_back((t, from, bytes.to_vec())),
+            Verdict::DeliverAt(_) => self.process(from, bytes),
         }
-        self.remember(from);
         self.flush_outs();
     }
 
@@ -175,13 +174,18 @@ impl VehicleCore {
         self.peers.push(from);
     }
 
-    fn process(&mut self, bytes: &[u8]) {
+    /// Decodes and handles one datagram; a sender with at least one valid frame becomes a peer
+    /// (so junk or unsigned traffic cannot push real clients out of the peer list).
+    fn process(&mut self, from: SocketAddr, bytes: &[u8]) {
         let now = self.now();
         let mut frames: Vec<Inbound> = Vec::new();
         self.codec.decode(bytes, |r| match r {
             Ok(f) => frames.push(f),
             Err(reason) => self.stats.count_drop(reason),
         });
+        if !frames.is_empty() {
+            self.remember(from);
+        }
         for f in frames {
             VehicleStats::inc(&self.stats.rx_frames);
             match f {
@@ -220,9 +224,9 @@ impl VehicleCore {
 
     fn step_once(&mut self) {
         let now = self.now();
-        while self.inbox.front().is_some_and(|(t, _)| *t <= now) {
-            let (_, b) = self.inbox.pop_front().expect("front checked");
-            self.process(&b);
+        while self.inbox.front().is_some_and(|(t, _, _)| *t <= now) {
+            let (_, from, b) = self.inbox.pop_front().expect("front checked");
+            self.process(from, &b);
         }
         let mut inp = self.ap.control(now, &self.state, &mut self.outs);
         if self.wind.gust_sigma_mps2 > 0.0 {
