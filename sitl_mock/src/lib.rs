@@ -13,6 +13,7 @@ pub mod dynamics;
 pub mod error;
 pub mod faults;
 pub mod fleet;
+pub mod flight;
 pub mod geo;
 pub mod guidance;
 pub mod modes;
