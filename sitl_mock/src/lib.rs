@@ -23,6 +23,8 @@ pub mod stats;
 pub mod telemetry;
 pub mod truth;
 pub mod vehicle;
+#[cfg(test)]
+mod vehicle_tests;
 
 pub use config::{FleetConfig, NoiseConfig, Spawn, WindConfig};
 pub use error::SitlError;

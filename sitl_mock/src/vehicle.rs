@@ -255,6 +255,8 @@ impl VehicleCore {
             self.state
         };
         self.ap.telemetry(now, &est, &mut self.outs);
+        // Encode now, so latency counts from the step that produced the message.
+        self.flush_outs();
     }
 
     /// Encodes pending messages into datagrams and applies outgoing faults.
