@@ -7,7 +7,9 @@
 
 pub mod control;
 pub mod cvt;
+pub mod fleet;
 pub mod geom;
 pub mod plot;
 pub mod sim;
+pub mod swarm;
 pub mod world;

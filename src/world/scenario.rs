@@ -225,23 +225,7 @@ impl Scenario {
             key,
             msg,
         };
-        let de = toml::Deserializer::new(text);
-        let file: ScenarioFile = serde_path_to_error::deserialize(de).map_err(|e| {
-            let key = e.path().to_string();
-            let inner = e.into_inner();
-            let msg = inner.message().trim().to_string();
-            let key = match (key.as_str(), missing_or_unknown(&msg)) {
-                (".", Some(k)) => k,
-                (_, Some(k)) => format!("{key}.{k}"),
-                (".", None) => "<file>".to_string(),
-                _ => key,
-            };
-            let at = inner
-                .span()
-                .map(|s| line_of(text, s.start))
-                .map_or(String::new(), |l| format!(" (line {l})"));
-            invalid(key, format!("{msg}{at}"))
-        })?;
+        let file: ScenarioFile = deserialize_toml(text).map_err(|(k, m)| invalid(k, m))?;
         validate(&file).map_err(|(k, m)| invalid(k, m))?;
         let buildings = file
             .buildings
@@ -293,6 +277,29 @@ impl Scenario {
     }
 }
 
+/// Strict TOML deserialisation that reports the failing key path (`buildings[0].min`) and the line.
+pub(crate) fn deserialize_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+) -> Result<T, (String, String)> {
+    let de = toml::Deserializer::new(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let inner = e.into_inner();
+        let msg = inner.message().trim().to_string();
+        let key = match (key.as_str(), missing_or_unknown(&msg)) {
+            (".", Some(k)) => k,
+            (_, Some(k)) => format!("{key}.{k}"),
+            (".", None) => "<file>".to_string(),
+            _ => key,
+        };
+        let at = inner
+            .span()
+            .map(|s| line_of(text, s.start))
+            .map_or(String::new(), |l| format!(" (line {l})"));
+        (key, format!("{msg}{at}"))
+    })
+}
+
 /// Extracts the field named in serde's "missing field `x`" message (serde_path_to_error's path
 /// stops at the parent table then; for unknown fields it already ends with the key).
 fn missing_or_unknown(msg: &str) -> Option<String> {
@@ -323,7 +330,8 @@ fn finite3(v: &[f64; 3], key: &str) -> Check {
     )
 }
 
-fn validate(f: &ScenarioFile) -> Check {
+/// Checks every value once; the error is (key, reason).
+pub(crate) fn validate(f: &ScenarioFile) -> Check {
     need(f.dt_s.is_finite() && f.dt_s > 0.0, "dt_s", "must be > 0")?;
     need(
         f.duration_s.is_finite() && f.duration_s > 0.0,

@@ -1,0 +1,113 @@
+//! Fleet files: a good one loads and round-trips, bad ones name the key.
+
+use super::*;
+
+pub(crate) const GOOD: &str = r#"
+[fleet]
+origin_lat_deg = 47.397742
+origin_lon_deg = 8.545594
+origin_alt_m = 488.0
+signing_key_hex = "000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f"
+
+[swarm]
+coordinator_addr = "127.0.0.1:15000"
+
+[barrier]
+center = [0.0, 0.0, 5.0]
+size = [6.0, 12.0, 0.0]
+
+[[uav]]
+id = 1
+link = "udpout:127.0.0.1:14540"
+swarm_addr = "127.0.0.1:15101"
+
+[[uav]]
+id = 2
+link = "udpin:0.0.0.0:14541"
+swarm_addr = "127.0.0.1:15102"
+position_source = "local"
+local_origin_enu_m = [2.0, 0.0, 0.0]
+shutdown = "land"
+"#;
+
+fn err(text: &str) -> FleetError {
+    FleetConfig::parse(text, Path::new("fleet.toml")).expect_err("must fail")
+}
+
+fn key(e: &FleetError) -> &str {
+    match e {
+        FleetError::Invalid { key, .. } => key,
+        _ => "<other>",
+    }
+}
+
+#[test]
+fn good_file_loads_and_round_trips() {
+    let c = FleetConfig::parse(GOOD, Path::new("fleet.toml")).unwrap();
+    assert_eq!(c.uav.len(), 2);
+    assert_eq!(c.uav(2).unwrap().position_source, PositionSource::Local);
+    assert_eq!(c.uav(1).unwrap().startup, StartupMode::Auto);
+    assert_eq!(c.rates.control_hz, 50.0);
+    assert_eq!(c.swarm.coordinator_system_id, 250);
+    assert_eq!(c.signing_key().unwrap()[31], 0x1f);
+    let again = FleetConfig::parse(&c.to_toml(), Path::new("again.toml")).unwrap();
+    assert_eq!(again, c);
+}
+
+#[test]
+fn bad_values_name_the_key() {
+    assert_eq!(key(&err(&GOOD.replace("id = 2", "id = 1"))), "uav[1].id");
+    assert_eq!(
+        key(&err(&GOOD.replace("udpin:0.0.0.0:14541", "udp://x"))),
+        "uav[1].link"
+    );
+    assert_eq!(
+        key(&err(&GOOD.replace(
+            "origin_lat_deg = 47.397742",
+            "origin_lat_deg = 97.0"
+        ))),
+        "fleet.origin_lat_deg"
+    );
+    assert_eq!(
+        key(&err(&GOOD.replace("1c1d1e1f\"", "1c1d1e\""))),
+        "fleet.signing_key_hex"
+    );
+    assert_eq!(
+        key(&err(&GOOD.replace("[swarm]", "[swarm]\nport = 3"))),
+        "swarm.port"
+    );
+    assert_eq!(
+        key(&err(&format!("{GOOD}\n[rates]\ncontrol_hz = 0.0\n"))),
+        "rates.control_hz"
+    );
+    assert_eq!(
+        key(&err(
+            &GOOD.replace("shutdown = \"land\"", "shutdown = \"crash\"")
+        )),
+        "uav[1].shutdown"
+    );
+    let e = err(&GOOD.replace("swarm_addr = \"127.0.0.1:15102\"", ""));
+    assert_eq!(key(&e), "uav[1].swarm_addr", "{e}");
+    assert!(e.to_string().starts_with("fleet.toml: "));
+}
+
+#[test]
+fn link_strings() {
+    for ok in [
+        "udpin:0.0.0.0:14540",
+        "udpout:127.0.0.1:14550",
+        "tcpout:10.0.0.1:5760",
+        "serial:/dev/ttyACM0:921600",
+    ] {
+        assert!(link_ok(ok), "{ok}");
+    }
+    for bad in [
+        "udp:1.2.3.4:5",
+        "udpin:0.0.0.0",
+        "serial:/dev/ttyS0",
+        "udpout::14550",
+        "",
+    ] {
+        assert!(!link_ok(bad), "{bad}");
+    }
+}

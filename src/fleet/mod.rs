@@ -1,0 +1,5 @@
+//! The fleet file: one TOML for the coordinator and every daemon (`--id` picks the UAV).
+
+pub mod config;
+
+pub use config::{FleetConfig, FleetError, PositionSource, ShutdownAction, StartupMode, UavConfig};

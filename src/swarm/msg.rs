@@ -1,0 +1,58 @@
+//! The swarm messages in the fleet frame, and the transport trait they travel through.
+
+use crate::geom::Vec3;
+
+/// One message of swarm traffic, in fleet ENU (the wire format converts to NED).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SwarmMsg {
+    /// A UAV's fleet-frame state (sent by its daemon at `rates.state_hz`).
+    /// On the wire: LOCAL_POSITION_NED from (sysid = uav id, MAV_COMP_ID_ONBOARD_COMPUTER).
+    State {
+        uav_id: u8,
+        time_boot_ms: u32,
+        pos_enu_m: Vec3,
+        vel_enu_mps: Vec3,
+    },
+    /// The coordinator's goal for one UAV. On the wire: SET_POSITION_TARGET_LOCAL_NED (position +
+    /// velocity mask, LOCAL_NED = fleet NED) addressed to (uav id, MAV_COMP_ID_ONBOARD_COMPUTER).
+    Goal {
+        uav_id: u8,
+        time_boot_ms: u32,
+        pos_enu_m: Vec3,
+        vel_enu_mps: Vec3,
+    },
+    /// A dynamic obstacle seen by someone. On the wire: OBSTACLE_DISTANCE_3D (ardupilotmega),
+    /// obstacle id, fleet-frame position; the radius travels in `min_distance`.
+    Obstacle {
+        obstacle_id: u16,
+        time_boot_ms: u32,
+        pos_enu_m: Vec3,
+        radius_m: f64,
+    },
+    /// A heartbeat of a swarm participant (MAV_TYPE_ONBOARD_CONTROLLER or MAV_TYPE_GCS).
+    Heartbeat { system_id: u8 },
+}
+
+/// Why a transport call failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("i/o: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("transport closed")]
+    Closed,
+}
+
+/// The narrow seam between the swarm logic and whatever carries its bytes (UDP sockets in the
+/// daemons, in-memory channels in tests). Malformed, unauthenticated or foreign frames never come
+/// out of `recv`: the implementation drops, counts and logs them.
+pub trait SwarmTransport: Send {
+    /// Sends one message to every peer this transport knows.
+    fn send(
+        &mut self,
+        msg: &SwarmMsg,
+    ) -> impl std::future::Future<Output = Result<(), TransportError>> + Send;
+    /// Waits for the next valid message.
+    fn recv(
+        &mut self,
+    ) -> impl std::future::Future<Output = Result<SwarmMsg, TransportError>> + Send;
+}
