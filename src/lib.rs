@@ -11,5 +11,6 @@ pub mod fleet;
 pub mod geom;
 pub mod plot;
 pub mod sim;
+pub mod sitl;
 pub mod swarm;
 pub mod world;

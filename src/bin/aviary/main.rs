@@ -2,6 +2,7 @@
 //! its checks or a runtime error, 2 bad input (a scenario or config file, a bad argument).
 
 mod sim;
+mod sitl;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,6 +19,8 @@ struct Cli {
 enum Command {
     /// Headless simulation of the whole controller (no sockets): trajectory.csv, summary.json, plots.
     Sim(sim::SimArgs),
+    /// The whole stack on loopback: sitl_mock, the coordinator and one daemon per UAV as processes.
+    Sitl(sitl::SitlArgs),
 }
 
 /// An error that is the user's input's fault: exit code 2.
@@ -45,6 +48,7 @@ fn main() -> ExitCode {
         .init();
     let result = match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Sitl(args) => sitl::run(args),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,323 @@
+//! `aviary sitl`: the whole stack on loopback — sitl_mock, the coordinator and one `aviary uav`
+//! per UAV as separate processes over real UDP — then the simulator's checks and plots on the
+//! mock's ground truth. Every child is stopped on success, failure and Ctrl-C alike.
+
+use anyhow::{bail, Context};
+use aviary::sim::output::write_flight;
+use aviary::sim::Trajectory;
+use aviary::sitl::{derive_fleet, spawn_file, summarize_sitl, SitlAddrs};
+use aviary::world::scenario::Scenario;
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::SeedableRng;
+use std::net::{SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::{ExitCode, Stdio};
+use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, BufReader};
+use tokio::process::{Child, Command};
+
+#[derive(clap::Args, Debug)]
+pub struct SitlArgs {
+    /// Scenario file (TOML), e.g. config/case1.toml.
+    pub scenario: PathBuf,
+    /// Output folder: trajectory.csv, summary.json, plots, fleet.toml, goals.csv, logs/.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// Run simulated time this many times faster than the wall clock (sitl_mock, coordinator and
+    /// daemons all follow it).
+    #[arg(long, default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// Which autopilot sitl_mock imitates: px4 or ardupilot.
+    #[arg(long, default_value = "px4", value_parser = ["px4", "ardupilot"])]
+    pub autopilot: String,
+    /// Seed of the start positions (default: the scenario's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Extra simulated seconds after the scenario's duration for take-off and hand-over.
+    #[arg(long, default_value_t = 10.0)]
+    pub startup_s: f64,
+    /// Skip the plots.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// Children, stopped in reverse order of start; dropped children are killed (kill_on_drop).
+struct Stack {
+    children: Vec<(String, Child)>,
+}
+
+impl Stack {
+    fn spawn(&mut self, name: &str, mut cmd: Command, log: &Path) -> anyhow::Result<()> {
+        let file =
+            std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+        cmd.stderr(Stdio::from(file))
+            .stdin(Stdio::null())
+            .kill_on_drop(true);
+        // If aviary itself dies, the kernel tells the child too: nothing is left behind.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let child = cmd.spawn().with_context(|| format!("starting {name}"))?;
+        self.children.push((name.to_string(), child));
+        Ok(())
+    }
+
+    /// The first child that has exited, if any.
+    fn exited(&mut self) -> Option<(String, std::process::ExitStatus)> {
+        self.children
+            .iter_mut()
+            .find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), s)))
+    }
+
+    /// SIGTERM to everyone (daemons first: they leave their vehicles holding), then wait, then
+    /// SIGKILL whatever is still there.
+    async fn stop(&mut self) {
+        for (_, c) in self.children.iter().rev() {
+            if let Some(pid) = c.id() {
+                unsafe {
+                    libc::kill(pid as i32, libc::SIGTERM);
+                }
+            }
+        }
+        for (name, c) in self.children.iter_mut().rev() {
+            match tokio::time::timeout(Duration::from_secs(10), c.wait()).await {
+                Ok(Ok(status)) => tracing::info!(%name, ?status, "stopped"),
+                _ => {
+                    tracing::warn!(%name, "did not stop on SIGTERM; killing");
+                    let _ = c.kill().await;
+                }
+            }
+        }
+        self.children.clear();
+    }
+}
+
+fn free_udp_addr() -> anyhow::Result<SocketAddr> {
+    let s = UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port")?;
+    Ok(s.local_addr()?)
+}
+
+fn sibling(name: &str, env: &str) -> anyhow::Result<PathBuf> {
+    if let Ok(p) = std::env::var(env) {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe().context("locating the aviary binary")?;
+    let p = exe.with_file_name(name);
+    if !p.is_file() {
+        bail!(
+            "{} not found next to {} (build the workspace, or set {env})",
+            name,
+            exe.display()
+        );
+    }
+    Ok(p)
+}
+
+pub fn run(args: SitlArgs) -> anyhow::Result<ExitCode> {
+    if !(args.time_scale.is_finite() && args.time_scale > 0.0 && args.time_scale <= 100.0) {
+        return Err(crate::BadInput("--time-scale must be in (0, 100]".into()).into());
+    }
+    let scn = Scenario::load(&args.scenario)?;
+    if scn.n_uavs() > 249 {
+        return Err(crate::BadInput(format!(
+            "{}: swarm.n_uavs: {} UAVs do not fit one MAVLink network (254 system ids, 250 is the \
+             coordinator); split the fleet into several networks",
+            args.scenario.display(),
+            scn.n_uavs()
+        ))
+        .into());
+    }
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?
+        .block_on(fly(args, scn))
+}
+
+async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
+    let out = &args.out;
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let seed = args.seed.unwrap_or(scn.file.seed);
+    let n = scn.n_uavs();
+    let k = args.time_scale;
+
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let start = aviary::sim::run::start_positions(&scn, &mut rng);
+    let spawn = out.join("spawn.csv");
+    std::fs::write(&spawn, spawn_file(&start))
+        .with_context(|| format!("writing {}", spawn.display()))?;
+    let truth = out.join("truth.csv");
+    let _ = std::fs::remove_file(&truth);
+
+    let mut stack = Stack {
+        children: Vec::new(),
+    };
+    let result = async {
+        // 1. The mock autopilots, on ephemeral ports; they print `vehicle I udp ADDR` then `ready`.
+        let mut cmd = Command::new(sibling("sitl_mock", "SITL_MOCK_BIN")?);
+        cmd.args([
+            "--vehicles",
+            &n.to_string(),
+            "--autopilot",
+            &args.autopilot,
+            "--base-port",
+            "0",
+        ])
+        .args([
+            "--spawn-file",
+            spawn.to_str().unwrap(),
+            "--truth-csv",
+            truth.to_str().unwrap(),
+        ])
+        .args(["--time-scale", &k.to_string(), "--seed", &seed.to_string()])
+        .args(["--truth-period", &scn.file.dt_s.to_string()])
+        .stdout(Stdio::piped());
+        stack.spawn("sitl_mock", cmd, &logs.join("sitl_mock.log"))?;
+        let stdout = stack.children[0]
+            .1
+            .stdout
+            .take()
+            .context("sitl_mock stdout")?;
+        let mut lines = BufReader::new(stdout).lines();
+        let mut autopilots = vec![None; n];
+        let wait_ready = async {
+            while let Some(line) = lines.next_line().await? {
+                let f: Vec<&str> = line.split_whitespace().collect();
+                match f.as_slice() {
+                    ["vehicle", id, "udp", addr] => {
+                        let id: usize = id.parse()?;
+                        autopilots[id - 1] = Some(addr.parse::<SocketAddr>()?);
+                    }
+                    ["ready"] => return anyhow::Ok(()),
+                    _ => {}
+                }
+            }
+            bail!(
+                "sitl_mock exited before it was ready (see {})",
+                logs.join("sitl_mock.log").display()
+            )
+        };
+        tokio::time::timeout(Duration::from_secs(30), wait_ready)
+            .await
+            .context("sitl_mock did not get ready in 30 s")??;
+        let autopilots: Vec<SocketAddr> = autopilots
+            .into_iter()
+            .enumerate()
+            .map(|(i, a)| a.with_context(|| format!("no address for vehicle {}", i + 1)))
+            .collect::<Result<_, _>>()?;
+
+        // 2. The fleet file, kept for the user.
+        let addrs = SitlAddrs {
+            autopilots,
+            coordinator: free_udp_addr()?,
+            daemons: (0..n).map(|_| free_udp_addr()).collect::<Result<_, _>>()?,
+        };
+        let fleet = derive_fleet(&scn, &addrs, None);
+        let fleet_path = out.join("fleet.toml");
+        std::fs::write(&fleet_path, fleet.to_toml())
+            .with_context(|| format!("writing {}", fleet_path.display()))?;
+
+        // 3. Coordinator and daemons.
+        let me = std::env::current_exe()?;
+        let mut cmd = Command::new(&me);
+        cmd.args([
+            "coordinator",
+            "--config",
+            fleet_path.to_str().unwrap(),
+            "--time-scale",
+            &k.to_string(),
+        ])
+        .args(["--goals-csv", out.join("goals.csv").to_str().unwrap()])
+        .stdout(Stdio::null());
+        stack.spawn("coordinator", cmd, &logs.join("coordinator.log"))?;
+        for id in 1..=n {
+            let mut cmd = Command::new(&me);
+            cmd.args([
+                "uav",
+                "--config",
+                fleet_path.to_str().unwrap(),
+                "--id",
+                &id.to_string(),
+            ])
+            .args(["--time-scale", &k.to_string()])
+            .stdout(Stdio::null());
+            stack.spawn(
+                &format!("uav {id}"),
+                cmd,
+                &logs.join(format!("uav-{id}.log")),
+            )?;
+        }
+
+        // 4. Fly: the scenario's duration plus the take-off allowance, in simulated time.
+        let sim_s = scn.file.duration_s + args.startup_s;
+        let wall = Duration::from_secs_f64(sim_s / k);
+        let pb = ProgressBar::new(sim_s.round() as u64);
+        pb.set_style(
+            ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} s ({eta})")
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        pb.set_message(format!("{} sitl x{k}", scn.name()));
+        let t0 = tokio::time::Instant::now();
+        let mut tick = tokio::time::interval(Duration::from_millis(200));
+        loop {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => { pb.finish_and_clear(); bail!("interrupted"); }
+                _ = tick.tick() => {}
+            }
+            let el = t0.elapsed();
+            pb.set_position((el.as_secs_f64() * k) as u64);
+            if let Some((name, status)) = stack.exited() {
+                pb.finish_and_clear();
+                bail!("{name} exited early ({status}); see {}", logs.display());
+            }
+            if el >= wall {
+                break;
+            }
+        }
+        pb.finish_and_clear();
+        anyhow::Ok(())
+    }
+    .await;
+    stack.stop().await;
+    result?;
+
+    // 5. The same checks and plots as `aviary sim`, on the mock's ground truth.
+    let text =
+        std::fs::read_to_string(&truth).with_context(|| format!("reading {}", truth.display()))?;
+    let mut traj = Trajectory::read_csv(text.as_bytes())
+        .with_context(|| format!("parsing {}", truth.display()))?;
+    let goals_path = out.join("goals.csv");
+    let goals = std::fs::read_to_string(&goals_path)
+        .ok()
+        .and_then(|t| Trajectory::read_csv(t.as_bytes()).ok());
+    let mut summary = summarize_sitl(&scn, &mut traj, goals.as_ref());
+    summary.seed = seed;
+    summary.wall_time_s = 0.0;
+    let files = write_flight(out, &scn, &traj, &summary, !args.no_plots)?;
+    let s = &summary;
+    println!(
+        "{} sitl ({}, x{k}): {}: min pair {:.3} m, obstacle clearance {:.3} m, building clearance {:.3} m, final RMS {:.3} m",
+        s.scenario,
+        args.autopilot,
+        if s.passed { "PASSED" } else { "FAILED" },
+        s.min_pair_distance_m,
+        s.min_obstacle_clearance_m,
+        s.min_building_clearance_m,
+        s.final_formation_rms_m
+    );
+    for f in &s.failures {
+        println!("  {f}");
+    }
+    for f in files {
+        println!("  wrote {}", f.display());
+    }
+    Ok(if s.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
