@@ -2,6 +2,14 @@
 //! format (encode/decode on byte slices, signing) and the narrow transport trait sockets and
 //! in-memory channels implement.
 
+pub mod mem;
 pub mod msg;
+pub mod stats;
+pub mod udp;
+pub mod wire;
 
+pub use mem::{channel_pair, MemHub, MemSwarm};
 pub use msg::{SwarmMsg, SwarmTransport, TransportError};
+pub use stats::{SwarmStats, SwarmStatsSnapshot};
+pub use udp::UdpSwarm;
+pub use wire::{DropReason, Header, Identity, SwarmCodec};

@@ -1,0 +1,338 @@
+use super::*;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+const KEY: [u8; 32] = [7u8; 32];
+
+fn state() -> SwarmMsg {
+    SwarmMsg::State {
+        uav_id: 3,
+        time_boot_ms: 12_345,
+        pos_enu_m: Vec3::new(10.25, -4.5, 7.125),
+        vel_enu_mps: Vec3::new(1.0, 0.5, -0.25),
+    }
+}
+
+fn goal() -> SwarmMsg {
+    SwarmMsg::Goal {
+        uav_id: 3,
+        time_boot_ms: 99,
+        pos_enu_m: Vec3::new(123.456, 78.9, 5.0),
+        vel_enu_mps: Vec3::new(1.0, 0.0, 0.0),
+    }
+}
+
+fn obstacle() -> SwarmMsg {
+    SwarmMsg::Obstacle {
+        obstacle_id: 513,
+        time_boot_ms: 7,
+        pos_enu_m: Vec3::new(60.0, 0.3, 5.0),
+        radius_m: 1.0,
+    }
+}
+
+fn one(codec: &mut SwarmCodec, bytes: &[u8]) -> Decoded {
+    let mut v = codec.decode(bytes);
+    assert_eq!(v.len(), 1, "{v:?}");
+    v.pop().unwrap()
+}
+
+fn close(a: &SwarmMsg, b: &SwarmMsg) {
+    let tol = 1e-4;
+    match (a, b) {
+        (
+            SwarmMsg::State {
+                uav_id: i1,
+                time_boot_ms: t1,
+                pos_enu_m: p1,
+                vel_enu_mps: v1,
+            },
+            SwarmMsg::State {
+                uav_id: i2,
+                time_boot_ms: t2,
+                pos_enu_m: p2,
+                vel_enu_mps: v2,
+            },
+        )
+        | (
+            SwarmMsg::Goal {
+                uav_id: i1,
+                time_boot_ms: t1,
+                pos_enu_m: p1,
+                vel_enu_mps: v1,
+            },
+            SwarmMsg::Goal {
+                uav_id: i2,
+                time_boot_ms: t2,
+                pos_enu_m: p2,
+                vel_enu_mps: v2,
+            },
+        ) => {
+            assert_eq!((i1, t1), (i2, t2));
+            assert!((p1 - p2).norm() < tol, "{p1} vs {p2}");
+            assert!((v1 - v2).norm() < tol, "{v1} vs {v2}");
+        }
+        (
+            SwarmMsg::Obstacle {
+                obstacle_id: i1,
+                time_boot_ms: t1,
+                pos_enu_m: p1,
+                radius_m: r1,
+            },
+            SwarmMsg::Obstacle {
+                obstacle_id: i2,
+                time_boot_ms: t2,
+                pos_enu_m: p2,
+                radius_m: r2,
+            },
+        ) => {
+            assert_eq!((i1, t1), (i2, t2));
+            assert!((p1 - p2).norm() < tol);
+            assert!((r1 - r2).abs() < tol);
+        }
+        _ => assert_eq!(a, b),
+    }
+}
+
+#[test]
+fn every_variant_round_trips_unsigned_and_signed() {
+    for key in [None, Some(KEY)] {
+        let mut uav = SwarmCodec::new(Identity::uav(3), key);
+        let mut coord = SwarmCodec::new(Identity::coordinator(250), key);
+        for m in [state(), obstacle(), SwarmMsg::Heartbeat { system_id: 3 }] {
+            let (h, back) = one(&mut coord, &uav.encode(&m)).expect("accepted");
+            assert_eq!(
+                h,
+                Header {
+                    system_id: 3,
+                    component_id: 191
+                }
+            );
+            close(&m, &back);
+        }
+        let (h, back) = one(&mut uav, &coord.encode(&goal())).expect("accepted");
+        assert_eq!(
+            h,
+            Header {
+                system_id: 250,
+                component_id: 190
+            }
+        );
+        close(&goal(), &back);
+        let (_, hb) = one(
+            &mut uav,
+            &coord.encode(&SwarmMsg::Heartbeat { system_id: 0 }),
+        )
+        .unwrap();
+        assert_eq!(hb, SwarmMsg::Heartbeat { system_id: 250 });
+    }
+}
+
+#[test]
+fn f32_tolerance_far_from_origin() {
+    // 5 km from the origin f32 keeps better than 1 mm.
+    let m = SwarmMsg::State {
+        uav_id: 3,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::new(5000.123_456, -4999.987_654, 120.5),
+        vel_enu_mps: Vec3::new(12.345_678, -0.000_123, 3.3),
+    };
+    let mut a = SwarmCodec::new(Identity::uav(3), None);
+    let (_, back) = one(&mut a.clone_for_test(), &a.encode(&m)).unwrap();
+    let (SwarmMsg::State { pos_enu_m: p1, .. }, SwarmMsg::State { pos_enu_m: p2, .. }) = (m, back)
+    else {
+        panic!()
+    };
+    assert!((p1 - p2).abs().max() < 1e-3);
+}
+
+impl SwarmCodec {
+    fn clone_for_test(&self) -> SwarmCodec {
+        SwarmCodec::new(self.identity, self.key)
+    }
+}
+
+#[test]
+fn wire_is_ned_with_the_documented_fields() {
+    let mut uav = SwarmCodec::new(Identity::uav(3), None);
+    let mav = uav.to_mavlink(&state());
+    let MavMessage::LOCAL_POSITION_NED(d) = mav else {
+        panic!()
+    };
+    // ENU (10.25, -4.5, 7.125) -> NED (n = y, e = x, d = -z).
+    assert_eq!((d.x, d.y, d.z), (-4.5, 10.25, -7.125));
+    assert_eq!((d.vx, d.vy, d.vz), (0.5, 1.0, 0.25));
+
+    let coord = SwarmCodec::new(Identity::coordinator(250), None);
+    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(g) = coord.to_mavlink(&goal()) else {
+        panic!()
+    };
+    assert_eq!(g.type_mask.bits(), 0x0DC0);
+    assert_eq!((g.target_system, g.target_component), (3, 191));
+    assert_eq!(g.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
+    assert_eq!((g.x, g.y, g.z), (78.9, 123.456, -5.0));
+    assert_eq!((g.vx, g.vy), (0.0, 1.0));
+
+    let MavMessage::OBSTACLE_DISTANCE_3D(o) = coord.to_mavlink(&obstacle()) else {
+        panic!()
+    };
+    assert_eq!((o.obstacle_id, o.min_distance), (513, 1.0));
+    assert_eq!(o.frame, MavFrame::MAV_FRAME_LOCAL_NED);
+    assert_eq!((o.x, o.y, o.z), (0.3, 60.0, -5.0));
+
+    let MavMessage::HEARTBEAT(h) = uav.to_mavlink(&SwarmMsg::Heartbeat { system_id: 3 }) else {
+        panic!()
+    };
+    assert_eq!(h.mavtype, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+    let MavMessage::HEARTBEAT(h) = coord.to_mavlink(&SwarmMsg::Heartbeat { system_id: 250 }) else {
+        panic!()
+    };
+    assert_eq!(h.mavtype, MavType::MAV_TYPE_GCS);
+    // Sequence numbers increment.
+    let a = uav.encode(&state());
+    let b = uav.encode(&state());
+    assert_eq!(b[4], a[4].wrapping_add(1));
+    assert_eq!(a[0], 0xFD);
+}
+
+#[test]
+fn signed_link_drops_unsigned_wrong_key_and_replays() {
+    let mut rx = SwarmCodec::new(Identity::coordinator(250), Some(KEY));
+    let mut good = SwarmCodec::new(Identity::uav(1), Some(KEY));
+    let mut unsigned = SwarmCodec::new(Identity::uav(2), None);
+    let mut forger = SwarmCodec::new(Identity::uav(1), Some([8u8; 32]));
+
+    let frame = good.encode(&state());
+    assert!(frame[2] & 1 == 1, "signed flag");
+    assert!(one(&mut rx, &frame).is_ok());
+    assert_eq!(one(&mut rx, &frame), Err(DropReason::Replay));
+    assert_eq!(
+        one(&mut rx, &unsigned.encode(&state())),
+        Err(DropReason::Unsigned)
+    );
+    assert_eq!(
+        one(&mut rx, &forger.encode(&state())),
+        Err(DropReason::BadSignature)
+    );
+    // Tampering with a signed frame's payload and fixing the CRC still fails the signature.
+    let mut tampered = good.encode(&state());
+    tampered[12] ^= 0x40;
+    let plen = tampered[1] as usize;
+    let crc = calculate_crc(&tampered[1..10 + plen], MavMessage::extra_crc(32));
+    tampered[10 + plen..12 + plen].copy_from_slice(&crc.to_le_bytes());
+    assert_eq!(one(&mut rx, &tampered), Err(DropReason::BadSignature));
+    // Valid traffic keeps flowing.
+    assert!(one(&mut rx, &good.encode(&state())).is_ok());
+    // An unsigned link accepts signed frames too (it cannot check them).
+    let mut open = SwarmCodec::new(Identity::coordinator(250), None);
+    assert!(one(&mut open, &good.encode(&state())).is_ok());
+}
+
+#[test]
+fn several_frames_per_datagram_and_junk_between() {
+    let mut tx = SwarmCodec::new(Identity::uav(4), Some(KEY));
+    let mut rx = SwarmCodec::new(Identity::coordinator(250), Some(KEY));
+    let mut buf = tx.encode(&state());
+    buf.extend_from_slice(&[1, 2, 3]);
+    buf.extend(tx.encode(&obstacle()));
+    buf.extend(tx.encode(&SwarmMsg::Heartbeat { system_id: 4 }));
+    let v = rx.decode(&buf);
+    assert_eq!(v.len(), 4, "{v:?}");
+    assert!(v[0].is_ok() && v[2].is_ok() && v[3].is_ok());
+    assert_eq!(v[1], Err(DropReason::Malformed));
+    // A truncated frame is malformed.
+    let f = tx.encode(&state());
+    assert_eq!(
+        rx.decode(&f[..f.len() - 3]),
+        vec![Err(DropReason::Malformed)]
+    );
+}
+
+#[test]
+fn bad_crc_unsupported_and_non_finite() {
+    let mut tx = SwarmCodec::new(Identity::uav(4), None);
+    let mut rx = SwarmCodec::new(Identity::coordinator(250), None);
+    let mut f = tx.encode(&state());
+    let n = f.len();
+    f[n - 1] ^= 0xFF;
+    assert_eq!(one(&mut rx, &f), Err(DropReason::BadCrc));
+
+    let nan = SwarmMsg::State {
+        uav_id: 4,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::new(f64::NAN, 0.0, 0.0),
+        vel_enu_mps: Vec3::zeros(),
+    };
+    assert_eq!(one(&mut rx, &tx.encode(&nan)), Err(DropReason::NonFinite));
+    let inf = SwarmMsg::Obstacle {
+        obstacle_id: 1,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::zeros(),
+        radius_m: f64::INFINITY,
+    };
+    assert_eq!(one(&mut rx, &tx.encode(&inf)), Err(DropReason::NonFinite));
+
+    // A valid message we do not use.
+    let other =
+        MavMessage::SYSTEM_TIME(mavlink::dialects::ardupilotmega::SYSTEM_TIME_DATA::default());
+    assert_eq!(
+        one(&mut rx, &tx.encode_mavlink(&other)),
+        Err(DropReason::Unsupported)
+    );
+    // LOCAL_POSITION_NED from an autopilot (component 1) is not fleet-frame state.
+    let mut ap = SwarmCodec::new(
+        Identity {
+            system_id: 4,
+            component_id: 1,
+        },
+        None,
+    );
+    assert_eq!(
+        one(&mut rx, &ap.encode(&state())),
+        Err(DropReason::Unsupported)
+    );
+    // A position target in another frame.
+    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut g) = tx.to_mavlink(&goal()) else {
+        panic!()
+    };
+    g.coordinate_frame = MavFrame::MAV_FRAME_BODY_FRD;
+    assert_eq!(
+        one(
+            &mut rx,
+            &tx.encode_mavlink(&MavMessage::SET_POSITION_TARGET_LOCAL_NED(g))
+        ),
+        Err(DropReason::Unsupported)
+    );
+}
+
+#[test]
+fn random_bytes_never_panic_and_are_counted() {
+    let mut rng = StdRng::seed_from_u64(42);
+    let mut tx = SwarmCodec::new(Identity::uav(5), Some(KEY));
+    for key in [None, Some(KEY)] {
+        let mut rx = SwarmCodec::new(Identity::coordinator(250), key);
+        let mut drops = 0usize;
+        for i in 0..5000 {
+            let len = rng.random_range(0..400);
+            let mut buf: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+            if i % 3 == 0 {
+                // Mutate a real frame: flips, truncations, start bytes.
+                let mut f = tx.encode(&state());
+                let k = rng.random_range(0..f.len());
+                f[k] ^= rng.random::<u8>() | 1;
+                if i % 2 == 0 {
+                    f.truncate(rng.random_range(0..f.len()));
+                }
+                buf = f;
+            } else if i % 3 == 1 && !buf.is_empty() {
+                buf[0] = 0xFD;
+            }
+            let v = rx.decode(&buf);
+            if !buf.is_empty() {
+                assert!(!v.is_empty(), "non-empty input yields verdicts");
+            }
+            drops += v.iter().filter(|r| r.is_err()).count();
+        }
+        assert!(drops > 4000, "{drops}");
+    }
+}
