@@ -5,7 +5,9 @@
 //! global: time and state come in as arguments, so the simulator, the daemons and the tests all
 //! run one and the same math.
 
+pub mod clock;
 pub mod control;
+pub mod coordinator;
 pub mod cvt;
 pub mod fleet;
 pub mod geom;

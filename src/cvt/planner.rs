@@ -48,7 +48,11 @@ impl FormationPlanner {
         };
         // Spread coincident starts (clamping can merge them) so every generator owns a cell.
         planner.jitter_duplicates();
-        for _ in 0..initial_iters {
+        for _ in 0..if planner.lloyd.is_empty() {
+            0
+        } else {
+            initial_iters
+        } {
             planner
                 .lloyd
                 .step(&region, &planner.density, &planner.params, &mut planner.rng);
@@ -87,7 +91,54 @@ impl FormationPlanner {
             .map(|g| region.clamp(g))
             .collect();
         self.lloyd.set_generators(clamped);
+        if self.lloyd.is_empty() {
+            return;
+        }
         for _ in 0..self.iters_per_step {
+            self.lloyd
+                .step(&region, &self.density, &self.params, &mut self.rng);
+        }
+    }
+
+    /// Number of generators (UAVs in the formation).
+    pub fn len(&self) -> usize {
+        self.lloyd.len()
+    }
+
+    /// True when no UAV is in the formation.
+    pub fn is_empty(&self) -> bool {
+        self.lloyd.is_empty()
+    }
+
+    /// A UAV joins: a new generator at its position (fleet ENU) mapped into the barrier (moved
+    /// off any generator it would coincide with). Returns its index. Call
+    /// [`FormationPlanner::redeploy`] once the membership is settled.
+    pub fn add_member(&mut self, pos_enu_m: Vec3) -> usize {
+        let region = self.barrier.region_local();
+        let g = region.clamp(&(pos_enu_m - self.barrier.origin_enu_m()));
+        let i = self.lloyd.push(g);
+        self.jitter_duplicates();
+        i
+    }
+
+    /// A UAV leaves: its generator `i` goes; later indices shift down by one.
+    ///
+    /// # Panics
+    /// If `i >= len()`.
+    pub fn remove_member(&mut self, i: usize) {
+        self.lloyd.remove(i);
+    }
+
+    /// Redeploys the CVT for the UAVs present after a membership change: restarts Lloyd's
+    /// counters (so the cells move freely again) and runs `iters` iterations in the current
+    /// region.
+    pub fn redeploy(&mut self, iters: usize) {
+        if self.lloyd.is_empty() {
+            return;
+        }
+        self.lloyd.reset_counters();
+        let region = self.barrier.region_local();
+        for _ in 0..iters {
             self.lloyd
                 .step(&region, &self.density, &self.params, &mut self.rng);
         }

@@ -134,7 +134,7 @@ fn f32_tolerance_far_from_origin() {
     let m = SwarmMsg::State {
         uav_id: 3,
         time_boot_ms: 0,
-        pos_enu_m: Vec3::new(5000.123_456, -4999.987_654, 120.5),
+        pos_enu_m: Vec3::new(5_000.123_456, -4_999.987_654, 120.5),
         vel_enu_mps: Vec3::new(12.345_678, -0.000_123, 3.3),
     };
     let mut a = SwarmCodec::new(Identity::uav(3), None);

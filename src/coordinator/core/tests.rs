@@ -1,0 +1,203 @@
+//! The coordinator core with explicit times.
+
+use super::*;
+use std::path::Path;
+
+fn fleet(extra: &str) -> FleetConfig {
+    let text = format!(
+        r#"
+[fleet]
+origin_lat_deg = 47.0
+origin_lon_deg = 8.0
+origin_alt_m = 400.0
+
+[swarm]
+coordinator_addr = "127.0.0.1:15000"
+
+[barrier]
+center = [0.0, 0.0, 5.0]
+size = [6.0, 12.0, 0.0]
+
+[lloyd]
+samples_per_iter = 1000
+
+[formation]
+initial_iters = 100
+
+[[uav]]
+id = 1
+link = "udpout:127.0.0.1:14540"
+swarm_addr = "127.0.0.1:15101"
+
+[[uav]]
+id = 2
+link = "udpout:127.0.0.1:14541"
+swarm_addr = "127.0.0.1:15102"
+
+[[uav]]
+id = 3
+link = "udpout:127.0.0.1:14542"
+swarm_addr = "127.0.0.1:15103"
+{extra}
+"#
+    );
+    FleetConfig::parse(&text, Path::new("test.toml")).expect("valid fleet")
+}
+
+fn start(id: u8) -> Vec3 {
+    Vec3::new(-2.0, id as f64 * 1.5 - 3.0, 5.0)
+}
+
+/// Feeds states of `ids` (held at their start positions) every 0.1 s over [t0, t1) and ticks.
+fn fly(c: &mut Coordinator, ids: &[u8], t0: f64, t1: f64) -> Vec<(u8, Goal)> {
+    let mut goals = Vec::new();
+    let mut t = t0;
+    while t < t1 - 1e-9 {
+        for &id in ids {
+            c.on_state(id, start(id), Vec3::zeros(), t);
+        }
+        goals = c.tick(t);
+        t += 0.1;
+    }
+    goals
+}
+
+fn local(c: &Coordinator, g: &Goal) -> Vec3 {
+    g.pos_enu_m - c.planner().unwrap().barrier().origin_enu_m()
+}
+
+fn min_pair(goals: &[(u8, Goal)]) -> f64 {
+    let mut d = f64::INFINITY;
+    for i in 0..goals.len() {
+        for j in 0..i {
+            d = d.min((goals[i].1.pos_enu_m - goals[j].1.pos_enu_m).norm());
+        }
+    }
+    d
+}
+
+#[test]
+fn no_goals_before_anyone_is_heard_and_unknown_ids_are_ignored() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    assert!(c.tick(0.0).is_empty());
+    assert!(!c.on_state(9, Vec3::zeros(), Vec3::zeros(), 0.0));
+    assert!(!c.on_state(1, Vec3::new(f64::NAN, 0.0, 0.0), Vec3::zeros(), 0.0));
+    assert!(c.tick(0.1).is_empty());
+}
+
+#[test]
+fn uavs_join_and_the_barrier_starts_when_all_are_heard() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    c.on_state(1, start(1), Vec3::zeros(), 0.0);
+    let g = c.tick(0.0);
+    assert_eq!(g.iter().map(|(id, _)| *id).collect::<Vec<_>>(), vec![1]);
+    assert_eq!(c.t_barrier(), None, "waits for the others");
+    c.on_state(2, start(2), Vec3::zeros(), 0.5);
+    c.on_state(3, start(3), Vec3::zeros(), 0.6);
+    let g = c.tick(0.6);
+    assert_eq!(
+        g.iter().map(|(id, _)| *id).collect::<Vec<_>>(),
+        vec![1, 2, 3]
+    );
+    assert_eq!(c.t_barrier(), Some(0.0));
+    // Deployed: distinct goals inside the barrier, moving with it.
+    let (mn, mx) = c.planner().unwrap().barrier().region_enu_m();
+    for (_, goal) in &g {
+        let p = goal.pos_enu_m;
+        assert!(
+            (0..2).all(|k| p[k] >= mn[k] - 1e-9 && p[k] <= mx[k] + 1e-9),
+            "{p}"
+        );
+        assert!((goal.vel_enu_mps - Vec3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
+    }
+    assert!(min_pair(&g) > 2.0, "spread: {}", min_pair(&g));
+}
+
+#[test]
+fn the_barrier_starts_after_the_wait_when_one_uav_is_silent() {
+    let mut c = Coordinator::new(&fleet(""), 2);
+    fly(&mut c, &[1, 2], 0.0, START_WAIT_S - 0.5);
+    assert_eq!(c.t_barrier(), None);
+    let g = fly(&mut c, &[1, 2], START_WAIT_S - 0.5, START_WAIT_S + 1.0);
+    assert!(c.t_barrier().is_some());
+    assert_eq!(g.len(), 2, "goals for present UAVs only");
+}
+
+#[test]
+fn the_barrier_moves_at_its_velocity() {
+    let mut c = Coordinator::new(&fleet(""), 3);
+    fly(&mut c, &[1, 2, 3], 0.0, 0.1);
+    let x0 = c.planner().unwrap().barrier().origin_enu_m().x;
+    let g0 = c.tick(0.0);
+    let g = fly(&mut c, &[1, 2, 3], 0.1, 10.05);
+    let t = c.t_barrier().unwrap();
+    let x1 = c.planner().unwrap().barrier().origin_enu_m().x;
+    assert!(
+        (x1 - x0 - t).abs() < 1e-9,
+        "1 m/s: moved {} in {t} s",
+        x1 - x0
+    );
+    let mean = |g: &[(u8, Goal)]| g.iter().map(|(_, g)| g.pos_enu_m.x).sum::<f64>() / 3.0;
+    assert!((mean(&g) - mean(&g0) - t).abs() < 1.0);
+}
+
+#[test]
+fn a_lost_uav_leaves_and_the_others_goals_are_redistributed() {
+    let mut c = Coordinator::new(&fleet(""), 4);
+    let before = fly(&mut c, &[1, 2, 3], 0.0, 2.0);
+    assert_eq!(before.len(), 3);
+    let lb: Vec<Vec3> = before[..2].iter().map(|(_, g)| local(&c, g)).collect();
+    // UAV 3 falls silent; after uav_lost_s (3 s) it leaves.
+    let mid = fly(&mut c, &[1, 2], 2.0, 4.9);
+    assert_eq!(mid.len(), 3, "not yet lost");
+    let after = fly(&mut c, &[1, 2], 4.9, 6.0);
+    assert_eq!(c.members(), &[1, 2]);
+    assert_eq!(
+        after.iter().map(|(id, _)| *id).collect::<Vec<_>>(),
+        vec![1, 2]
+    );
+    let la: Vec<Vec3> = after.iter().map(|(_, g)| local(&c, g)).collect();
+    let moved = (la[0] - lb[0]).norm().max((la[1] - lb[1]).norm());
+    assert!(
+        moved > 0.5,
+        "the two remaining goals are redeployed (moved {moved})"
+    );
+    // Two generators in a 6 x 12 box split it in halves: their goals are ~6 m apart.
+    assert!(min_pair(&after) > 4.0, "{}", min_pair(&after));
+    // It rejoins when heard again.
+    let back = fly(&mut c, &[1, 2, 3], 6.0, 6.5);
+    assert_eq!(back.len(), 3);
+}
+
+#[test]
+fn buildings_narrow_the_barrier_and_the_formation() {
+    let extra = r#"
+[[buildings]]
+min = [20.0, 3.0, 0.0]
+max = [40.0, 20.0, 20.0]
+
+[[buildings]]
+min = [20.0, -20.0, 0.0]
+max = [40.0, -3.0, 20.0]
+"#;
+    let mut c = Coordinator::new(&fleet(extra), 5);
+    let g0 = fly(&mut c, &[1, 2, 3], 0.0, 0.1);
+    let spread = |g: &[(u8, Goal)]| {
+        let ys: Vec<f64> = g.iter().map(|(_, g)| g.pos_enu_m.y).collect();
+        ys.iter().cloned().fold(f64::MIN, f64::max) - ys.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    assert!((c.planner().unwrap().barrier().width_m() - 12.0).abs() < 1e-9);
+    let g = fly(&mut c, &[1, 2, 3], 0.1, 30.0);
+    let w = c.planner().unwrap().barrier().width_m();
+    // The corridor is y in [-3, 3] minus the 1.5 m margin: 3 m wide.
+    assert!(w <= 3.0 + 1e-6, "narrowed to {w}");
+    for (_, goal) in &g {
+        assert!(goal.pos_enu_m.y.abs() <= 1.5 + 1e-6, "{}", goal.pos_enu_m);
+    }
+    assert!(
+        spread(&g) < spread(&g0),
+        "{} vs {}",
+        spread(&g),
+        spread(&g0)
+    );
+}

@@ -1,0 +1,8 @@
+//! The formation coordinator: a pure state machine ([`core`]) fed by a tokio runtime ([`run`])
+//! that receives UAV states and sends goals over the swarm transport.
+
+pub mod core;
+pub mod run;
+
+pub use self::core::Coordinator;
+pub use run::{run, RunOptions};

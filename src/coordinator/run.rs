@@ -1,0 +1,248 @@
+//! The coordinator process: the [`Coordinator`] core on a UDP swarm socket.
+//!
+//! One loop task owns the socket and the core and `select!`s between: cancellation, incoming
+//! swarm messages (States go to the core, timestamped with the scaled clock), the goal timer
+//! (`rates.goal_hz` per scaled second: a goal to each UAV present, sent to that UAV's
+//! `swarm_addr` only) and the heartbeat timer (`rates.heartbeat_hz`, MAV_TYPE_GCS, to every
+//! UAV). A second task logs the swarm counters every 10 s. Both live in one `TaskTracker` and
+//! stop when the caller's token is cancelled (the CLI cancels it on SIGINT/SIGTERM).
+
+use super::core::Coordinator;
+use crate::clock::ScaledClock;
+use crate::fleet::FleetConfig;
+use crate::swarm::stats::SwarmStats;
+use crate::swarm::{
+    Identity, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError, UdpSwarm,
+};
+use std::collections::HashMap;
+use std::io::Write;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::time::{interval, MissedTickBehavior};
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+use tracing::Instrument;
+
+/// How to run the coordinator (beside the fleet file).
+#[derive(Debug)]
+pub struct RunOptions {
+    /// Time scale K: `now_s = K * wall time`; every period lasts `1/K` of its wall time. Must
+    /// match the `--time-scale` of sitl_mock and the daemons. Default 1.
+    pub time_scale: f64,
+    /// Write every goal sent after the barrier started to this CSV: header `t,id,x,y,z,vx,vy,vz`,
+    /// `t` in scaled seconds since the barrier started, fleet ENU. Flushed every second.
+    pub goals_csv: Option<PathBuf>,
+    /// Seed of Lloyd's sampling. Default 1.
+    pub seed: u64,
+    /// Told the bound swarm address once the socket is up (tests bind port 0).
+    pub on_bound: Option<tokio::sync::oneshot::Sender<SocketAddr>>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            time_scale: 1.0,
+            goals_csv: None,
+            seed: 1,
+            on_bound: None,
+        }
+    }
+}
+
+/// Why the coordinator stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("swarm socket {addr}: {source}")]
+    Swarm {
+        addr: SocketAddr,
+        source: TransportError,
+    },
+    #[error("goals csv {path}: {source}")]
+    GoalsCsv {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("time scale must be finite and > 0, got {0}")]
+    TimeScale(f64),
+    #[error("coordinator task failed: {0}")]
+    Task(String),
+}
+
+/// What a finished run did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunReport {
+    /// The swarm counters at the end.
+    pub stats: SwarmStatsSnapshot,
+    /// Goal messages sent.
+    pub goals_sent: u64,
+}
+
+/// Runs the coordinator until `cancel` is cancelled (or a fatal socket error).
+pub async fn run(
+    cfg: FleetConfig,
+    opts: RunOptions,
+    cancel: CancellationToken,
+) -> Result<RunReport, RunError> {
+    if !(opts.time_scale.is_finite() && opts.time_scale > 0.0) {
+        return Err(RunError::TimeScale(opts.time_scale));
+    }
+    let csv = match &opts.goals_csv {
+        Some(path) => {
+            let mut w = std::fs::File::create(path)
+                .map(std::io::BufWriter::new)
+                .map_err(|source| RunError::GoalsCsv {
+                    path: path.clone(),
+                    source,
+                })?;
+            writeln!(w, "t,id,x,y,z,vx,vy,vz").map_err(|source| RunError::GoalsCsv {
+                path: path.clone(),
+                source,
+            })?;
+            Some((path.clone(), w))
+        }
+        None => None,
+    };
+    let addr = cfg.swarm.coordinator_addr;
+    let peers: Vec<SocketAddr> = cfg.uav.iter().map(|u| u.swarm_addr).collect();
+    let swarm = UdpSwarm::bind(
+        addr,
+        peers,
+        Identity::coordinator(cfg.swarm.coordinator_system_id),
+        cfg.signing_key(),
+    )
+    .await
+    .map_err(|source| RunError::Swarm { addr, source })?;
+    let local = swarm.local_addr();
+    tracing::info!(%local, uavs = cfg.uav.len(), signed = cfg.signing_key().is_some(),
+        time_scale = opts.time_scale, "coordinator up");
+    if let Some(tx) = opts.on_bound {
+        let _ = tx.send(local);
+    }
+    let stats = swarm.stats_handle();
+    let tracker = TaskTracker::new();
+    let main = tracker.spawn(
+        coordinator_loop(
+            cfg,
+            swarm,
+            ScaledClock::new(opts.time_scale),
+            opts.seed,
+            csv,
+            cancel.clone(),
+        )
+        .instrument(tracing::info_span!("coordinator", %local)),
+    );
+    tracker.spawn(report_stats(Arc::clone(&stats), cancel.clone()));
+    tracker.close();
+    let result = main.await;
+    // The loop only ends on cancellation or a fatal error: stop the rest either way.
+    cancel.cancel();
+    tracker.wait().await;
+    let goals_sent = result.map_err(|e| RunError::Task(e.to_string()))??;
+    let report = RunReport {
+        stats: stats.snapshot(),
+        goals_sent,
+    };
+    tracing::info!(?report, "coordinator stopped");
+    Ok(report)
+}
+
+#[tracing::instrument(skip_all)]
+async fn report_stats(stats: Arc<SwarmStats>, cancel: CancellationToken) {
+    let mut every = interval(Duration::from_secs(10));
+    every.tick().await;
+    loop {
+        tokio::select! {
+            _ = cancel.cancelled() => return,
+            _ = every.tick() => {
+                let s = stats.snapshot();
+                tracing::info!(received = s.received, sent = s.sent, send_errors = s.send_errors,
+                    dropped = s.dropped_total(), "swarm counters");
+            }
+        }
+    }
+}
+
+type Csv = (PathBuf, std::io::BufWriter<std::fs::File>);
+
+async fn coordinator_loop(
+    cfg: FleetConfig,
+    mut swarm: UdpSwarm,
+    clock: ScaledClock,
+    seed: u64,
+    mut csv: Option<Csv>,
+    cancel: CancellationToken,
+) -> Result<u64, RunError> {
+    let addr = swarm.local_addr();
+    let addrs: HashMap<u8, SocketAddr> = cfg.uav.iter().map(|u| (u.id, u.swarm_addr)).collect();
+    let mut core = Coordinator::new(&cfg, seed);
+    let mut goal_timer = interval(clock.period(cfg.rates.goal_hz));
+    goal_timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut hb_timer = interval(clock.period(cfg.rates.heartbeat_hz));
+    hb_timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut flush_timer = interval(Duration::from_secs(1));
+    flush_timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut goals_sent = 0u64;
+    let csv_err = |path: &PathBuf, source| RunError::GoalsCsv {
+        path: path.clone(),
+        source,
+    };
+    let result = 'run: loop {
+        tokio::select! {
+            _ = cancel.cancelled() => break Ok(goals_sent),
+            r = swarm.recv_with_header() => match r {
+                Ok((h, SwarmMsg::State { uav_id, pos_enu_m, vel_enu_mps, .. })) => {
+                    if !core.on_state(uav_id, pos_enu_m, vel_enu_mps, clock.now_s()) {
+                        tracing::debug!(sysid = h.system_id, "state from a UAV not in the fleet ignored");
+                    }
+                }
+                Ok((h, m)) => tracing::trace!(sysid = h.system_id, ?m, "swarm message ignored"),
+                Err(source) => break Err(RunError::Swarm { addr, source }),
+            },
+            _ = goal_timer.tick() => {
+                let now_s = clock.now_s();
+                let goals = core.tick(now_s);
+                let t_barrier = core.t_barrier();
+                let time_boot_ms = (now_s * 1000.0) as u32;
+                for (id, g) in goals {
+                    let msg = SwarmMsg::Goal {
+                        uav_id: id,
+                        time_boot_ms,
+                        pos_enu_m: g.pos_enu_m,
+                        vel_enu_mps: g.vel_enu_mps,
+                    };
+                    if let Some(&to) = addrs.get(&id) {
+                        // Failures are logged and counted by the transport.
+                        if swarm.send_to(&msg, to).await.is_ok() {
+                            goals_sent += 1;
+                        }
+                    }
+                    if let (Some((path, w)), Some(t)) = (&mut csv, t_barrier) {
+                        let (p, v) = (g.pos_enu_m, g.vel_enu_mps);
+                        if let Err(e) = writeln!(w, "{t:.3},{id},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
+                            p.x, p.y, p.z, v.x, v.y, v.z) {
+                            break 'run Err(csv_err(path, e));
+                        }
+                    }
+                }
+            }
+            _ = hb_timer.tick() => {
+                let _ = swarm.send(&SwarmMsg::Heartbeat { system_id: cfg.swarm.coordinator_system_id }).await;
+            }
+            _ = flush_timer.tick() => {
+                if let Some((path, w)) = &mut csv {
+                    if let Err(e) = w.flush() {
+                        break Err(csv_err(path, e));
+                    }
+                }
+            }
+        }
+    };
+    if let Some((path, w)) = &mut csv {
+        if let Err(e) = w.flush() {
+            return Err(csv_err(path, e));
+        }
+    }
+    result
+}
