@@ -1,6 +1,7 @@
 //! The `aviary` command: a thin CLI over the library. Exit codes: 0 success, 1 a run that failed
 //! its checks or a runtime error, 2 bad input (a scenario or config file, a bad argument).
 
+mod coordinator;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -18,6 +19,8 @@ struct Cli {
 enum Command {
     /// Headless simulation of the whole controller (no sockets): trajectory.csv, summary.json, plots.
     Sim(sim::SimArgs),
+    /// The formation coordinator: receives UAV states, sends each UAV its CVT goal.
+    Coordinator(coordinator::Args),
 }
 
 /// An error that is the user's input's fault: exit code 2.
@@ -45,6 +48,7 @@ fn main() -> ExitCode {
         .init();
     let result = match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Coordinator(args) => coordinator::run(args),
     };
     match result {
         Ok(code) => code,
@@ -53,6 +57,7 @@ fn main() -> ExitCode {
             let bad_input = e
                 .downcast_ref::<aviary::world::scenario::ScenarioError>()
                 .is_some()
+                || e.downcast_ref::<aviary::fleet::FleetError>().is_some()
                 || e.downcast_ref::<BadInput>().is_some();
             ExitCode::from(if bad_input { 2 } else { 1 })
         }

@@ -1,0 +1,90 @@
+//! `aviary coordinator`: the formation coordinator on the fleet's swarm network.
+
+use crate::BadInput;
+use aviary::coordinator::run::{run as run_coordinator, RunError, RunOptions};
+use aviary::fleet::FleetConfig;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tokio_util::sync::CancellationToken;
+
+/// Receives every UAV's state on `swarm.coordinator_addr`, deploys the formation (probabilistic
+/// Lloyd CVT of the moving barrier, redeployed when UAVs join or are lost) and sends each UAV its
+/// goal at `rates.goal_hz`. Stops cleanly on SIGINT/SIGTERM.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Fleet file (TOML): swarm addresses, UAVs, barrier, rates, timeouts, signing key.
+    #[arg(long, value_name = "FLEET.toml")]
+    pub config: PathBuf,
+    /// Time scale K: run K times faster than real time (simulated seconds = K x wall seconds).
+    /// Must match `sitl_mock --time-scale` and the daemons'.
+    #[arg(long, value_name = "K", default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// Write every goal sent to this CSV (header `t,id,x,y,z,vx,vy,vz`; `t` in scaled seconds
+    /// since the barrier started; fleet ENU metres and m/s).
+    #[arg(long, value_name = "PATH")]
+    pub goals_csv: Option<PathBuf>,
+    /// Seed of Lloyd's random sampling.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
+        return Err(BadInput(format!(
+            "--time-scale: must be finite and > 0, got {}",
+            args.time_scale
+        ))
+        .into());
+    }
+    let cfg = FleetConfig::load(&args.config)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let root = CancellationToken::new();
+        let signals = tokio::spawn(cancel_on_signal(root.clone())?);
+        let opts = RunOptions {
+            time_scale: args.time_scale,
+            goals_csv: args.goals_csv,
+            seed: args.seed,
+            on_bound: None,
+        };
+        let r = run_coordinator(cfg, opts, root).await;
+        signals.abort();
+        match r {
+            Ok(_) => Ok(ExitCode::SUCCESS),
+            Err(e @ RunError::GoalsCsv { .. }) | Err(e @ RunError::TimeScale(_)) => {
+                Err(BadInput(e.to_string()).into())
+            }
+            Err(e) => Err(e.into()),
+        }
+    })
+}
+
+/// Cancels `root` on the first SIGINT or SIGTERM. The handlers are installed before this
+/// returns (so a signal right after start-up is not lost); the future waits for the signal.
+fn cancel_on_signal(
+    root: CancellationToken,
+) -> std::io::Result<impl std::future::Future<Output = ()>> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut term = signal(SignalKind::terminate())?;
+        let mut int = signal(SignalKind::interrupt())?;
+        Ok(async move {
+            tokio::select! {
+                _ = int.recv() => tracing::info!("SIGINT: shutting down"),
+                _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
+            }
+            root.cancel();
+        })
+    }
+    #[cfg(not(unix))]
+    {
+        Ok(async move {
+            let _ = tokio::signal::ctrl_c().await;
+            root.cancel();
+        })
+    }
+}
