@@ -5,11 +5,14 @@
 //! global: time and state come in as arguments, so the simulator, the daemons and the tests all
 //! run one and the same math.
 
+pub mod clock;
 pub mod control;
 pub mod cvt;
 pub mod fleet;
 pub mod geom;
+pub mod link;
 pub mod plot;
 pub mod sim;
 pub mod swarm;
+pub mod uav;
 pub mod world;

@@ -227,30 +227,8 @@ impl Scenario {
         };
         let file: ScenarioFile = deserialize_toml(text).map_err(|(k, m)| invalid(k, m))?;
         validate(&file).map_err(|(k, m)| invalid(k, m))?;
-        let buildings = file
-            .buildings
-            .iter()
-            .enumerate()
-            .map(|(i, b)| Obstacle::building(i as u32 + 1, Vec3::from(b.min), Vec3::from(b.max)))
-            .collect();
-        let obstacles = file
-            .obstacles
-            .iter()
-            .enumerate()
-            .map(|(i, o)| Obstacle {
-                id: i as u32 + 1,
-                shape: match o.shape {
-                    ShapeKind::Sphere => Shape::Sphere { radius_m: o.radius },
-                    ShapeKind::Cylinder => Shape::Cylinder {
-                        radius_m: o.radius,
-                        height_m: o.height.unwrap_or(0.0),
-                    },
-                },
-                center0_enu_m: Vec3::from(o.center),
-                vel_enu_mps: Vec3::from(o.velocity.unwrap_or([0.0; 3])),
-                start_s: o.start_s.unwrap_or(0.0),
-            })
-            .collect();
+        let buildings = buildings_from_specs(&file.buildings);
+        let obstacles = obstacles_from_specs(&file.obstacles);
         Ok(Scenario {
             source: path.to_path_buf(),
             file,
@@ -275,6 +253,36 @@ impl Scenario {
     pub fn n_uavs(&self) -> usize {
         self.file.swarm.n_uavs
     }
+}
+
+/// `[[buildings]]` as obstacles: boxes with ids 1.. in file order (scenario and fleet files).
+pub fn buildings_from_specs(specs: &[BuildingSpec]) -> Vec<Obstacle> {
+    specs
+        .iter()
+        .enumerate()
+        .map(|(i, b)| Obstacle::building(i as u32 + 1, Vec3::from(b.min), Vec3::from(b.max)))
+        .collect()
+}
+
+/// `[[obstacles]]` as obstacles: ids 1.. in file order (scenario and fleet files).
+pub fn obstacles_from_specs(specs: &[ObstacleSpec]) -> Vec<Obstacle> {
+    specs
+        .iter()
+        .enumerate()
+        .map(|(i, o)| Obstacle {
+            id: i as u32 + 1,
+            shape: match o.shape {
+                ShapeKind::Sphere => Shape::Sphere { radius_m: o.radius },
+                ShapeKind::Cylinder => Shape::Cylinder {
+                    radius_m: o.radius,
+                    height_m: o.height.unwrap_or(0.0),
+                },
+            },
+            center0_enu_m: Vec3::from(o.center),
+            vel_enu_mps: Vec3::from(o.velocity.unwrap_or([0.0; 3])),
+            start_s: o.start_s.unwrap_or(0.0),
+        })
+        .collect()
 }
 
 /// Strict TOML deserialisation that reports the failing key path (`buildings[0].min`) and the line.

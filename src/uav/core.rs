@@ -1,0 +1,330 @@
+//! The daemon's pure core: no clock, no socket. Everything arrives with its time `now_s`
+//! (scaled seconds of the daemon's clock); [`UavCore::step`] decides one control tick.
+//!
+//! Failsafes (times are receive times on this daemon's clock):
+//! - own position older than `timeouts.position_stale_s` (or none yet): [`Decision::Hold`], no
+//!   acceleration setpoint. The runtime then streams zero-velocity setpoints: PX4 (OFFBOARD) and
+//!   ArduPilot (GUIDED) brake and hover on their own estimator and stay in the mode, so control
+//!   resumes as soon as positions return. If the autopilot link itself is gone, nothing reaches
+//!   the vehicle and the autopilot's own offboard-loss failsafe (PX4 COM_OF_LOSS_T, ArduPilot
+//!   GUID_TIMEOUT) takes over, as its users configured it.
+//! - goal: while younger than `goal_hold_after_s` the goal is extrapolated with its velocity,
+//!   `goal.pos + goal.vel * age` (fresh up to `goal_stale_s`, [`GoalSource::Extrapolated`]
+//!   after); older, the UAV holds where it was when holding started (formation term towards that
+//!   point with zero velocity, avoidance still on) until a new goal arrives.
+//! - before any goal: hold at the point the link driver engaged with (PX4: takeoff altitude above
+//!   the arming point), or with no hold point, formation term off (avoidance only).
+//! - neighbours not heard for `neighbour_stale_s` are dropped; live obstacles (swarm Obstacle
+//!   messages, spheres, velocity estimated from successive reports) expire after
+//!   `goal_hold_after_s`. Scripted obstacles of the fleet file are timed from the daemon's start.
+
+use crate::control::{
+    self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
+};
+use crate::fleet::config::Timeouts;
+use crate::fleet::FleetConfig;
+use crate::geom::{is_finite, Vec3};
+use crate::swarm::SwarmMsg;
+use crate::world::scenario::{buildings_from_specs, obstacles_from_specs};
+use crate::world::{obstacle_views, Obstacle, Shape};
+use std::collections::BTreeMap;
+
+/// Ids of live obstacles start here (fleet-file obstacles are 1..).
+pub const LIVE_OBSTACLE_ID_BASE: u32 = 100_000;
+
+/// The constants of the core.
+#[derive(Debug, Clone)]
+pub struct CoreConfig {
+    pub uav_id: u8,
+    pub control: ControlParams,
+    pub limits: Limits,
+    pub timeouts: Timeouts,
+    /// Control period, s.
+    pub dt_s: f64,
+    pub buildings: Vec<Obstacle>,
+    pub obstacles: Vec<Obstacle>,
+}
+
+impl CoreConfig {
+    /// From a fleet file, for UAV `uav_id`.
+    pub fn from_fleet(fleet: &FleetConfig, uav_id: u8) -> Self {
+        CoreConfig {
+            uav_id,
+            control: fleet.control,
+            limits: fleet.limits,
+            timeouts: fleet.timeouts,
+            dt_s: 1.0 / fleet.rates.control_hz,
+            buildings: buildings_from_specs(&fleet.buildings),
+            obstacles: obstacles_from_specs(&fleet.obstacles),
+        }
+    }
+}
+
+/// Where this tick's formation goal came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GoalSource {
+    /// A goal younger than `goal_stale_s` (extrapolated by its age).
+    Fresh,
+    /// An older goal, extrapolated with its velocity.
+    Extrapolated,
+    /// Holding at a point (goal lost, or the engage point before any goal).
+    Hold,
+    /// No goal: avoidance only.
+    None,
+}
+
+/// Why the core will not command an acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HoldReason {
+    NoPosition,
+    PositionStale { age_s: f64 },
+}
+
+/// One tick's decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Decision {
+    /// Stream this acceleration (finite, within the limits).
+    Accel {
+        command: Command,
+        goal: Option<Goal>,
+        source: GoalSource,
+    },
+    /// Do not command an acceleration; hold (zero velocity).
+    Hold(HoldReason),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct LiveObstacle {
+    obstacle: Obstacle,
+    heard_s: f64,
+}
+
+/// The daemon's pure core.
+#[derive(Debug, Clone)]
+pub struct UavCore {
+    cfg: CoreConfig,
+    own: Option<(UavState, f64)>,
+    neighbours: BTreeMap<u8, (UavState, f64)>,
+    goal: Option<(Goal, f64)>,
+    hold: Option<Vec3>,
+    memory: AvoidanceMemory,
+    live: BTreeMap<u16, LiveObstacle>,
+}
+
+impl UavCore {
+    pub fn new(cfg: CoreConfig) -> Self {
+        UavCore {
+            cfg,
+            own: None,
+            neighbours: BTreeMap::new(),
+            goal: None,
+            hold: None,
+            memory: AvoidanceMemory::default(),
+            live: BTreeMap::new(),
+        }
+    }
+
+    pub fn uav_id(&self) -> u8 {
+        self.cfg.uav_id
+    }
+
+    /// Own fleet-frame state measured at `now_s`.
+    pub fn on_own_state(&mut self, now_s: f64, state: UavState) {
+        if is_finite(&state.pos_enu_m) && is_finite(&state.vel_enu_mps) {
+            self.own = Some((state, now_s));
+        }
+    }
+
+    /// The last own state and its time.
+    pub fn own(&self) -> Option<(UavState, f64)> {
+        self.own
+    }
+
+    /// Hold at `p` until a goal arrives (the point the driver engaged with).
+    pub fn set_hold(&mut self, p_enu_m: Vec3) {
+        if is_finite(&p_enu_m) {
+            self.hold = Some(p_enu_m);
+        }
+    }
+
+    /// One swarm message received at `now_s`. Our own State and Goals for other UAVs are ignored.
+    pub fn on_swarm(&mut self, now_s: f64, msg: &SwarmMsg) {
+        match *msg {
+            SwarmMsg::State {
+                uav_id,
+                pos_enu_m,
+                vel_enu_mps,
+                ..
+            } if uav_id != self.cfg.uav_id => {
+                if is_finite(&pos_enu_m) && is_finite(&vel_enu_mps) {
+                    self.neighbours.insert(
+                        uav_id,
+                        (
+                            UavState {
+                                pos_enu_m,
+                                vel_enu_mps,
+                            },
+                            now_s,
+                        ),
+                    );
+                }
+            }
+            SwarmMsg::Goal {
+                uav_id,
+                pos_enu_m,
+                vel_enu_mps,
+                ..
+            } if uav_id == self.cfg.uav_id => {
+                if is_finite(&pos_enu_m) && is_finite(&vel_enu_mps) {
+                    self.goal = Some((
+                        Goal {
+                            pos_enu_m,
+                            vel_enu_mps,
+                        },
+                        now_s,
+                    ));
+                    self.hold = None;
+                }
+            }
+            SwarmMsg::Obstacle {
+                obstacle_id,
+                pos_enu_m,
+                radius_m,
+                ..
+            } => {
+                if !is_finite(&pos_enu_m) || !radius_m.is_finite() || radius_m <= 0.0 {
+                    return;
+                }
+                let vel = match self.live.get(&obstacle_id) {
+                    Some(prev) => {
+                        let dt = now_s - prev.heard_s;
+                        if dt > 0.05 && dt < 2.0 {
+                            (pos_enu_m - prev.obstacle.center0_enu_m) / dt
+                        } else {
+                            prev.obstacle.vel_enu_mps
+                        }
+                    }
+                    None => Vec3::zeros(),
+                };
+                self.live.insert(
+                    obstacle_id,
+                    LiveObstacle {
+                        obstacle: Obstacle {
+                            id: LIVE_OBSTACLE_ID_BASE + obstacle_id as u32,
+                            shape: Shape::Sphere { radius_m },
+                            center0_enu_m: pos_enu_m,
+                            vel_enu_mps: if is_finite(&vel) { vel } else { Vec3::zeros() },
+                            start_s: now_s,
+                        },
+                        heard_s: now_s,
+                    },
+                );
+            }
+            _ => {}
+        }
+    }
+
+    /// Neighbours currently known (after the last step's pruning).
+    pub fn neighbour_ids(&self) -> Vec<u8> {
+        self.neighbours.keys().copied().collect()
+    }
+
+    /// Live obstacles currently known.
+    pub fn live_obstacle_count(&self) -> usize {
+        self.live.len()
+    }
+
+    /// The goal for `now_s` and where it came from (given the own position for a new hold).
+    fn goal_at(&mut self, now_s: f64, own_pos: Vec3) -> (Option<Goal>, GoalSource) {
+        let t = &self.cfg.timeouts;
+        let hold_goal = |p: Vec3| Goal {
+            pos_enu_m: p,
+            vel_enu_mps: Vec3::zeros(),
+        };
+        match self.goal {
+            Some((g, heard)) if now_s - heard <= t.goal_hold_after_s => {
+                let age = (now_s - heard).max(0.0);
+                let src = if age <= t.goal_stale_s {
+                    GoalSource::Fresh
+                } else {
+                    GoalSource::Extrapolated
+                };
+                (
+                    Some(Goal {
+                        pos_enu_m: g.pos_enu_m + g.vel_enu_mps * age,
+                        vel_enu_mps: g.vel_enu_mps,
+                    }),
+                    src,
+                )
+            }
+            Some(_) => {
+                let p = *self.hold.get_or_insert(own_pos);
+                (Some(hold_goal(p)), GoalSource::Hold)
+            }
+            None => match self.hold {
+                Some(p) => (Some(hold_goal(p)), GoalSource::Hold),
+                None => (None, GoalSource::None),
+            },
+        }
+    }
+
+    /// Decides the control tick at `now_s`.
+    pub fn step(&mut self, now_s: f64) -> Decision {
+        let t = self.cfg.timeouts;
+        self.neighbours
+            .retain(|_, (_, heard)| now_s - *heard <= t.neighbour_stale_s);
+        self.live
+            .retain(|_, o| now_s - o.heard_s <= t.goal_hold_after_s);
+        let Some((own, heard)) = self.own else {
+            return Decision::Hold(HoldReason::NoPosition);
+        };
+        let age = now_s - heard;
+        if age > t.position_stale_s {
+            return Decision::Hold(HoldReason::PositionStale { age_s: age });
+        }
+        let (goal, source) = self.goal_at(now_s, own.pos_enu_m);
+        let neighbours: Vec<UavState> = self.neighbours.values().map(|(s, _)| *s).collect();
+        let mut obstacles = self.cfg.obstacles.clone();
+        obstacles.extend(self.live.values().map(|o| o.obstacle));
+        let p = &self.cfg.control;
+        let range = 2.0 * p.detection_range_m + p.shell_range_m;
+        let views = obstacle_views(
+            &own.pos_enu_m,
+            now_s,
+            &self.cfg.buildings,
+            &obstacles,
+            range,
+        );
+        let barrier_vel = match source {
+            GoalSource::Fresh | GoalSource::Extrapolated => {
+                goal.map_or(Vec3::zeros(), |g| g.vel_enu_mps)
+            }
+            _ => Vec3::zeros(),
+        };
+        let input = ControlInput {
+            own,
+            goal,
+            neighbours: &neighbours,
+            obstacles: &views,
+            barrier_vel_enu_mps: barrier_vel,
+            dt_s: self.cfg.dt_s,
+        };
+        let mut command = control::compute(
+            &self.cfg.control,
+            &self.cfg.limits,
+            &mut self.memory,
+            &input,
+        );
+        if !is_finite(&command.accel_enu_mps2) {
+            command.accel_enu_mps2 = Vec3::zeros();
+        }
+        Decision::Accel {
+            command,
+            goal,
+            source,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

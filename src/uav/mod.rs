@@ -1,0 +1,8 @@
+//! The `aviary uav` daemon: a pure core ([`UavCore`]: state, neighbours, goal, obstacles,
+//! failsafes, one call of the control law per tick) and the tokio runtime around it
+//! ([`run::run`]: autopilot link, swarm and control tasks, one shutdown path).
+
+pub mod core;
+pub mod run;
+
+pub use self::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
