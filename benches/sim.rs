@@ -9,9 +9,13 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("simulation");
     g.sample_size(10);
     for case in ["case3", "case4"] {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(format!("{case}.toml"));
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("config")
+            .join(format!("{case}.toml"));
         let scn = Scenario::load(&path).expect("scenario");
-        g.bench_function(format!("{case}_whole_flight"), |b| b.iter(|| simulate(&scn, 1, &mut |_| {})));
+        g.bench_function(format!("{case}_whole_flight"), |b| {
+            b.iter(|| simulate(&scn, 1, &mut |_| {}))
+        });
     }
     g.finish();
 }

@@ -1,1 +1,432 @@
-//! placeholder
+//! The daemon's runtime: three tokio tasks owning their state and talking over channels, around
+//! the pure [`UavCore`](super::UavCore) and [`Driver`](crate::link::driver::Driver).
+//!
+//! - link task: the MAVLink connection to the autopilot (a reader sub-task forwards frames), the
+//!   driver's startup sequence, the setpoint stream; no message for `timeouts.link_lost_s` ->
+//!   logged and reconnected. On cancellation it runs the shutdown sequence (hold or land, see
+//!   the driver) for up to 5 s of scaled time, then ends.
+//! - swarm task: the [`SwarmTransport`]: sends own State at `rates.state_hz` and a Heartbeat at
+//!   `rates.heartbeat_hz`; forwards received messages to the control task.
+//! - control task: at `rates.control_hz`, [`UavCore::step`] -> an acceleration setpoint, or a
+//!   zero-velocity setpoint when the core holds.
+//!
+//! One shutdown path: the caller's root [`CancellationToken`]; each task gets a child token and
+//! runs in a [`TaskTracker`]; [`run`] returns when all of them have ended.
+
+use super::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
+use crate::clock::ScaledClock;
+use crate::control::UavState;
+use crate::fleet::FleetConfig;
+use crate::geom::Vec3;
+use crate::link::driver::{Driver, DriverConfig, DriverEvent, Fix};
+use crate::link::{self, AutopilotConnection, LinkAddress, LinkError};
+use crate::swarm::{SwarmMsg, SwarmTransport, TransportError};
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{AsyncMavConnection, MavHeader};
+use std::sync::Arc;
+use tokio::sync::{mpsc, watch};
+use tokio::time::MissedTickBehavior;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+use tracing::{debug, error, info, instrument, warn};
+
+/// Why the daemon could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("uav: no UAV with id {0} in the fleet file")]
+    UnknownUav(u8),
+    #[error(transparent)]
+    Link(#[from] LinkError),
+}
+
+/// What the link task tells the control task.
+#[derive(Debug, Clone, Copy)]
+enum LinkEvent {
+    Fix { t_s: f64, fix: Fix },
+    Driver(DriverEvent),
+}
+
+/// What the control task asks the link task to stream.
+#[derive(Debug, Clone, Copy)]
+enum SetpointCmd {
+    Accel(Vec3),
+    ZeroVelocity,
+}
+
+/// Scaled seconds the shutdown sequence may take before the daemon gives up and exits.
+pub const SHUTDOWN_TIMEOUT_S: f64 = 5.0;
+
+/// Runs the daemon of UAV `id` until `cancel` is cancelled, then leaves the vehicle holding or
+/// landing (per `[[uav]].shutdown`) and returns.
+pub async fn run<T: SwarmTransport + 'static>(
+    fleet: &FleetConfig,
+    id: u8,
+    clock: ScaledClock,
+    transport: T,
+    cancel: CancellationToken,
+) -> Result<(), RunError> {
+    let uav = fleet.uav(id).ok_or(RunError::UnknownUav(id))?;
+    LinkAddress::parse(&uav.link)?;
+    let driver_cfg = DriverConfig::from_fleet(fleet, id).ok_or(RunError::UnknownUav(id))?;
+    let core = UavCore::new(CoreConfig::from_fleet(fleet, id));
+    let signing = if fleet.fleet.sign_autopilot_links {
+        fleet.signing_key()
+    } else {
+        None
+    };
+    info!(
+        uav = id,
+        link = %uav.link,
+        startup = ?uav.startup,
+        shutdown = ?uav.shutdown,
+        time_scale = clock.scale(),
+        signed = signing.is_some(),
+        "uav daemon starting"
+    );
+    let (link_tx, link_rx) = mpsc::channel(256);
+    let (swarm_tx, swarm_rx) = mpsc::channel(256);
+    let (sp_tx, sp_rx) = mpsc::channel(8);
+    let (state_tx, state_rx) = watch::channel(None);
+    let tracker = TaskTracker::new();
+    tracker.spawn(link_task(LinkTask {
+        id,
+        link: uav.link.clone(),
+        signing,
+        driver: Driver::new(driver_cfg),
+        clock,
+        link_lost_s: fleet.timeouts.link_lost_s,
+        events: link_tx,
+        setpoints: sp_rx,
+        cancel: cancel.child_token(),
+    }));
+    tracker.spawn(swarm_task(
+        id,
+        transport,
+        clock,
+        fleet.rates.state_hz,
+        fleet.rates.heartbeat_hz,
+        state_rx,
+        swarm_tx,
+        cancel.child_token(),
+    ));
+    tracker.spawn(control_task(
+        core,
+        clock,
+        fleet.rates.control_hz,
+        link_rx,
+        swarm_rx,
+        sp_tx,
+        state_tx,
+        cancel.child_token(),
+    ));
+    tracker.close();
+    tracker.wait().await;
+    info!(uav = id, "uav daemon stopped");
+    Ok(())
+}
+
+fn interval(clock: &ScaledClock, period_s: f64) -> tokio::time::Interval {
+    let mut i = tokio::time::interval(clock.wall(period_s));
+    i.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    i
+}
+
+struct LinkTask {
+    id: u8,
+    link: String,
+    signing: Option<[u8; 32]>,
+    driver: Driver,
+    clock: ScaledClock,
+    link_lost_s: f64,
+    events: mpsc::Sender<LinkEvent>,
+    setpoints: mpsc::Receiver<SetpointCmd>,
+    cancel: CancellationToken,
+}
+
+type Frames = mpsc::Receiver<(MavHeader, MavMessage)>;
+
+impl LinkTask {
+    async fn send(&self, conn: &AutopilotConnection, msg: &MavMessage) {
+        if let Err(e) = conn.send(&link::header(self.id), msg).await {
+            debug!(error = %e, "autopilot send failed");
+        }
+    }
+
+    async fn forward_events(&mut self) {
+        for e in self.driver.take_events() {
+            match e {
+                DriverEvent::Engaged { hold_enu_m } => info!(
+                    autopilot = ?self.driver.autopilot(),
+                    hold = ?hold_enu_m.as_slice(),
+                    "vehicle engaged: following our setpoints"
+                ),
+                DriverEvent::Released { custom_mode, armed } => warn!(
+                    custom_mode,
+                    armed, "vehicle left our control (pilot or failsafe); not taking it back"
+                ),
+            }
+            let _ = self.events.send(LinkEvent::Driver(e)).await;
+        }
+    }
+
+    async fn on_frame(&mut self, h: MavHeader, m: MavMessage) {
+        let now = self.clock.now_s();
+        let before = (
+            self.driver.phase(),
+            self.driver.custom_mode(),
+            self.driver.armed(),
+        );
+        if let Some(fix) = self.driver.on_message(now, &h, &m) {
+            let _ = self.events.send(LinkEvent::Fix { t_s: now, fix }).await;
+        }
+        let after = (
+            self.driver.phase(),
+            self.driver.custom_mode(),
+            self.driver.armed(),
+        );
+        if before != after {
+            info!(
+                phase = ?after.0,
+                custom_mode = after.1,
+                armed = after.2,
+                autopilot = ?self.driver.autopilot(),
+                "autopilot state"
+            );
+        }
+        self.forward_events().await;
+    }
+
+    /// The shutdown sequence on an open connection.
+    async fn shutdown(&mut self, conn: &AutopilotConnection, frames: &mut Frames) {
+        let now = self.clock.now_s();
+        self.driver.begin_shutdown(now);
+        let deadline = tokio::time::Instant::now() + self.clock.wall(SHUTDOWN_TIMEOUT_S);
+        let mut tick = interval(&self.clock, 0.05);
+        while !self.driver.shutdown_done() {
+            tokio::select! {
+                biased;
+                _ = tokio::time::sleep_until(deadline) => {
+                    warn!(phase = ?self.driver.phase(), "shutdown command not acknowledged in time");
+                    return;
+                }
+                Some((h, m)) = frames.recv() => self.on_frame(h, m).await,
+                _ = tick.tick() => {
+                    for m in self.driver.poll(self.clock.now_s()) {
+                        self.send(conn, &m).await;
+                    }
+                }
+            }
+        }
+        info!(
+            custom_mode = self.driver.custom_mode(),
+            "vehicle left holding/landing"
+        );
+    }
+}
+
+fn spawn_reader(conn: Arc<AutopilotConnection>) -> (Frames, tokio::task::JoinHandle<()>) {
+    let (tx, rx) = mpsc::channel(512);
+    let h = tokio::spawn(async move {
+        loop {
+            match conn.recv().await {
+                Ok(frame) => {
+                    if tx.send(frame).await.is_err() {
+                        return;
+                    }
+                }
+                Err(mavlink::error::MessageReadError::Io(e)) => {
+                    warn!(error = %e, "autopilot link read failed");
+                    return;
+                }
+                Err(e) => debug!(error = %e, "undecodable autopilot frame dropped"),
+            }
+        }
+    });
+    (rx, h)
+}
+
+#[instrument(name = "link", skip_all, fields(uav = t.id, link = %t.link))]
+async fn link_task(mut t: LinkTask) {
+    let mut attempt = 0u32;
+    loop {
+        let conn = tokio::select! {
+            _ = t.cancel.cancelled() => return,
+            c = link::connect(&t.link, t.signing) => c,
+        };
+        let conn = match conn {
+            Ok(c) => Arc::new(c),
+            Err(e) => {
+                attempt += 1;
+                warn!(error = %e, attempt, "cannot open the autopilot link; retrying");
+                tokio::select! {
+                    _ = t.cancel.cancelled() => return,
+                    _ = tokio::time::sleep(t.clock.wall(1.0)) => continue,
+                }
+            }
+        };
+        info!("autopilot link open");
+        let (mut frames, reader) = spawn_reader(conn.clone());
+        let opened_s = t.clock.now_s();
+        let mut tick = interval(&t.clock, 0.05);
+        let lost = loop {
+            tokio::select! {
+                biased;
+                _ = t.cancel.cancelled() => break false,
+                Some((h, m)) = frames.recv() => t.on_frame(h, m).await,
+                Some(sp) = t.setpoints.recv() => {
+                    if t.driver.wants_setpoints() {
+                        let now = t.clock.now_s();
+                        let msg = match sp {
+                            SetpointCmd::Accel(a) => t.driver.accel_setpoint(now, a),
+                            SetpointCmd::ZeroVelocity => t.driver.zero_velocity_setpoint(now),
+                        };
+                        t.send(&conn, &msg).await;
+                        t.driver.on_setpoint_sent(now);
+                    }
+                }
+                _ = tick.tick() => {
+                    let now = t.clock.now_s();
+                    for m in t.driver.poll(now) {
+                        t.send(&conn, &m).await;
+                    }
+                    t.forward_events().await;
+                    let heard = t.driver.heard_s().map_or(opened_s, |h| h.max(opened_s));
+                    if now - heard > t.link_lost_s {
+                        break true;
+                    }
+                }
+            }
+        };
+        if lost {
+            warn!(
+                silent_s = t.link_lost_s,
+                phase = ?t.driver.phase(),
+                "autopilot link lost: no message; reconnecting"
+            );
+            reader.abort();
+            t.driver.on_link_lost();
+            continue;
+        }
+        t.shutdown(&conn, &mut frames).await;
+        reader.abort();
+        return;
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[instrument(name = "swarm", skip_all, fields(uav = id))]
+async fn swarm_task<T: SwarmTransport>(
+    id: u8,
+    mut transport: T,
+    clock: ScaledClock,
+    state_hz: f64,
+    heartbeat_hz: f64,
+    own: watch::Receiver<Option<UavState>>,
+    to_control: mpsc::Sender<(f64, SwarmMsg)>,
+    cancel: CancellationToken,
+) {
+    let mut state_tick = interval(&clock, 1.0 / state_hz);
+    let mut hb_tick = interval(&clock, 1.0 / heartbeat_hz);
+    let mut send_errors = 0u64;
+    let mut receiving = true;
+    loop {
+        let out = tokio::select! {
+            biased;
+            _ = cancel.cancelled() => return,
+            r = transport.recv(), if receiving => {
+                match r {
+                    Ok(msg) => {
+                        let _ = to_control.send((clock.now_s(), msg)).await;
+                    }
+                    Err(TransportError::Closed) => {
+                        error!("swarm transport closed: no more goals or neighbours");
+                        receiving = false;
+                    }
+                    Err(e) => warn!(error = %e, "swarm receive failed"),
+                }
+                None
+            }
+            _ = state_tick.tick() => {
+                let s = *own.borrow();
+                s.map(|s| SwarmMsg::State {
+                    uav_id: id,
+                    time_boot_ms: (clock.now_s() * 1000.0) as u32,
+                    pos_enu_m: s.pos_enu_m,
+                    vel_enu_mps: s.vel_enu_mps,
+                })
+            }
+            _ = hb_tick.tick() => Some(SwarmMsg::Heartbeat { system_id: id }),
+        };
+        if let Some(msg) = out {
+            if let Err(e) = transport.send(&msg).await {
+                send_errors += 1;
+                if send_errors.is_power_of_two() {
+                    warn!(error = %e, send_errors, "swarm send failed");
+                }
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    Control(GoalSource),
+    Hold(&'static str),
+}
+
+#[allow(clippy::too_many_arguments)]
+#[instrument(name = "control", skip_all, fields(uav = core.uav_id()))]
+async fn control_task(
+    mut core: UavCore,
+    clock: ScaledClock,
+    control_hz: f64,
+    mut link: mpsc::Receiver<LinkEvent>,
+    mut swarm: mpsc::Receiver<(f64, SwarmMsg)>,
+    setpoints: mpsc::Sender<SetpointCmd>,
+    own: watch::Sender<Option<UavState>>,
+    cancel: CancellationToken,
+) {
+    let mut tick = interval(&clock, 1.0 / control_hz);
+    let mut mode = None;
+    loop {
+        tokio::select! {
+            biased;
+            _ = cancel.cancelled() => return,
+            Some(ev) = link.recv() => match ev {
+                LinkEvent::Fix { t_s, fix } => core.on_own_state(t_s, UavState {
+                    pos_enu_m: fix.pos_enu_m,
+                    vel_enu_mps: fix.vel_enu_mps,
+                }),
+                LinkEvent::Driver(DriverEvent::Engaged { hold_enu_m }) => core.set_hold(hold_enu_m),
+                LinkEvent::Driver(DriverEvent::Released { .. }) => {}
+            },
+            Some((t_s, msg)) = swarm.recv() => core.on_swarm(t_s, &msg),
+            _ = tick.tick() => {
+                let now = clock.now_s();
+                let decision = core.step(now);
+                let (cmd, m) = match decision {
+                    Decision::Accel { command, source, .. } => {
+                        (SetpointCmd::Accel(command.accel_enu_mps2), Mode::Control(source))
+                    }
+                    Decision::Hold(r) => (SetpointCmd::ZeroVelocity, Mode::Hold(match r {
+                        HoldReason::NoPosition => "no position yet",
+                        HoldReason::PositionStale { .. } => "position stale",
+                    })),
+                };
+                if mode != Some(m) {
+                    match m {
+                        Mode::Control(GoalSource::Fresh) => info!(goal = "fresh", "control"),
+                        Mode::Control(GoalSource::Extrapolated) => warn!(goal = "extrapolated", "goal stale: extrapolating with its velocity"),
+                        Mode::Control(GoalSource::Hold) => info!(goal = "hold", "holding position (no goal)"),
+                        Mode::Control(GoalSource::None) => info!(goal = "none", "no goal: avoidance only"),
+                        Mode::Hold(reason) => warn!(reason, "failsafe: zero-velocity hold"),
+                    }
+                    mode = Some(m);
+                }
+                let fresh = matches!(m, Mode::Control(_));
+                own.send_replace(if fresh { core.own().map(|(s, _)| s) } else { None });
+                let _ = setpoints.try_send(cmd);
+            }
+        }
+    }
+}
