@@ -1,0 +1,430 @@
+//! The `aviary uav` daemon against in-process sitl_mock vehicles (ephemeral loopback ports,
+//! time scale 5), with a tiny in-memory swarm transport standing in for UDP: PX4 offboard flight
+//! to an injected goal and shutdown to AUTO.LOITER; ArduPilot guided take-off, flight and BRAKE
+//! on shutdown; goal loss -> extrapolation, then hold. Synchronised on conditions, never on
+//! fixed sleeps.
+
+use aviary::clock::ScaledClock;
+use aviary::fleet::FleetConfig;
+use aviary::geom::Vec3;
+use aviary::swarm::{SwarmMsg, SwarmTransport, TransportError};
+use mavlink::dialects::ardupilotmega::*;
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+use sitl_mock::{AutopilotKind, Fleet, FleetConfig as SitlConfig, FleetHandle, StreamRates};
+use std::net::SocketAddr;
+use std::path::Path;
+use std::time::Duration;
+use tokio::net::UdpSocket;
+use tokio::sync::mpsc;
+use tokio::time::{timeout, Instant};
+use tokio_util::sync::CancellationToken;
+
+const SCALE: f64 = 5.0;
+
+/// The in-memory swarm: the test holds the other ends.
+struct MemSwarm {
+    inbox: mpsc::UnboundedReceiver<SwarmMsg>,
+    outbox: mpsc::UnboundedSender<SwarmMsg>,
+}
+
+impl SwarmTransport for MemSwarm {
+    async fn send(&mut self, msg: &SwarmMsg) -> Result<(), TransportError> {
+        self.outbox.send(*msg).map_err(|_| TransportError::Closed)
+    }
+    async fn recv(&mut self) -> Result<SwarmMsg, TransportError> {
+        self.inbox.recv().await.ok_or(TransportError::Closed)
+    }
+}
+
+fn fleet_file(port: u16, extra_uav: &str) -> FleetConfig {
+    let text = format!(
+        r#"
+[fleet]
+origin_lat_deg = 47.397742
+origin_lon_deg = 8.545594
+origin_alt_m = 488.0
+
+[swarm]
+coordinator_addr = "127.0.0.1:1"
+
+[rates]
+control_hz = 20.0
+state_hz = 5.0
+telemetry_hz = 20.0
+
+[timeouts]
+goal_stale_s = 1.0
+goal_hold_after_s = 3.0
+
+[barrier]
+center = [0.0, 0.0, 4.0]
+size = [6.0, 12.0, 0.0]
+
+[[uav]]
+id = 1
+link = "udpout:127.0.0.1:{port}"
+swarm_addr = "127.0.0.1:0"
+takeoff_alt_m = 3.0
+{extra_uav}
+"#
+    );
+    FleetConfig::parse(&text, Path::new("test-fleet.toml")).expect("test fleet file")
+}
+
+struct Rig {
+    sitl: FleetHandle,
+    cancel: CancellationToken,
+    daemon: tokio::task::JoinHandle<Result<(), aviary::uav::run::RunError>>,
+    goals: mpsc::UnboundedSender<SwarmMsg>,
+    out: mpsc::UnboundedReceiver<SwarmMsg>,
+}
+
+async fn rig(kind: AutopilotKind, extra_uav: &str) -> Rig {
+    let sitl = Fleet::start(SitlConfig {
+        vehicles: 1,
+        autopilot: kind,
+        base_port: 0,
+        time_scale: SCALE,
+        rates: StreamRates {
+            position_hz: 10.0,
+            attitude_hz: 1.0,
+            ..StreamRates::default()
+        },
+        ..SitlConfig::default()
+    })
+    .await
+    .expect("sitl_mock");
+    let fleet = fleet_file(sitl.addr(1).unwrap().port(), extra_uav);
+    let (goals, inbox) = mpsc::unbounded_channel();
+    let (outbox, out) = mpsc::unbounded_channel();
+    let cancel = CancellationToken::new();
+    let c = cancel.clone();
+    let daemon = tokio::spawn(async move {
+        aviary::uav::run::run(
+            &fleet,
+            1,
+            ScaledClock::new(SCALE),
+            MemSwarm { inbox, outbox },
+            c,
+        )
+        .await
+    });
+    Rig {
+        sitl,
+        cancel,
+        daemon,
+        goals,
+        out,
+    }
+}
+
+fn goal(p: Vec3, v: Vec3) -> SwarmMsg {
+    SwarmMsg::Goal {
+        uav_id: 1,
+        time_boot_ms: 0,
+        pos_enu_m: p,
+        vel_enu_mps: v,
+    }
+}
+
+/// Streams goals `f(sim time)` at 10 Hz of simulated time until the token is cancelled.
+fn stream_goals(
+    rig: &Rig,
+    stop: CancellationToken,
+    f: impl Fn(f64) -> (Vec3, Vec3) + Send + 'static,
+) -> tokio::task::JoinHandle<(Vec3, Vec3)> {
+    let tx = rig.goals.clone();
+    let t0 = Instant::now();
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_secs_f64(0.1 / SCALE));
+        let mut last = f(0.0);
+        loop {
+            tokio::select! {
+                _ = stop.cancelled() => return last,
+                _ = tick.tick() => {
+                    last = f(t0.elapsed().as_secs_f64() * SCALE);
+                    // A goal for another UAV must be ignored.
+                    let _ = tx.send(SwarmMsg::Goal { uav_id: 7, time_boot_ms: 0, pos_enu_m: Vec3::new(-50.0, 0.0, 9.0), vel_enu_mps: Vec3::zeros() });
+                    if tx.send(goal(last.0, last.1)).is_err() { return last; }
+                }
+            }
+        }
+    })
+}
+
+/// Polls `f` every 10 ms of wall time until it is true; panics with `what` after `d`.
+async fn until(d: Duration, what: &str, mut f: impl FnMut() -> bool) {
+    let r = timeout(d, async {
+        let mut tick = tokio::time::interval(Duration::from_millis(10));
+        loop {
+            tick.tick().await;
+            if f() {
+                return;
+            }
+        }
+    })
+    .await;
+    assert!(r.is_ok(), "timed out waiting for: {what}");
+}
+
+fn pos(sitl: &FleetHandle) -> Vec3 {
+    Vec3::from(sitl.truth(1).unwrap().pos)
+}
+fn speed(sitl: &FleetHandle) -> f64 {
+    Vec3::from(sitl.truth(1).unwrap().vel).norm()
+}
+
+/// A ground-station probe that reads the vehicle's HEARTBEAT.
+struct Probe {
+    sock: UdpSocket,
+    to: SocketAddr,
+}
+
+impl Probe {
+    async fn new(to: SocketAddr) -> Self {
+        Probe {
+            sock: UdpSocket::bind("127.0.0.1:0").await.unwrap(),
+            to,
+        }
+    }
+
+    async fn ping(&self) {
+        let mut buf = Vec::new();
+        let hdr = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            mavlink_version: 3,
+            ..Default::default()
+        });
+        mavlink::write_v2_msg_signed(&mut buf, hdr, &hb, None).unwrap();
+        self.sock.send_to(&buf, self.to).await.unwrap();
+    }
+
+    /// Sets a REAL32 parameter of vehicle 1 and waits for its PARAM_VALUE echo.
+    async fn set_param(&self, name: &str, value: f32) {
+        let r = timeout(Duration::from_secs(10), async {
+            let mut buf = vec![0u8; 65536];
+            loop {
+                let mut out = Vec::new();
+                let hdr = MavHeader {
+                    system_id: 255,
+                    component_id: 190,
+                    sequence: 0,
+                };
+                let msg = MavMessage::PARAM_SET(PARAM_SET_DATA {
+                    param_value: value,
+                    target_system: 1,
+                    target_component: 1,
+                    param_id: name.into(),
+                    param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+                });
+                mavlink::write_v2_msg_signed(&mut out, hdr, &msg, None).unwrap();
+                self.sock.send_to(&out, self.to).await.unwrap();
+                let deadline = Instant::now() + Duration::from_millis(300);
+                while let Ok(Ok((n, _))) =
+                    tokio::time::timeout_at(deadline, self.sock.recv_from(&mut buf)).await
+                {
+                    let mut r = MavlinkReader::new(&buf[..n]);
+                    while let Ok((_, m)) =
+                        r.read_message_signed::<MavMessage>(MavlinkVersion::V2, None)
+                    {
+                        if let MavMessage::PARAM_VALUE(p) = m {
+                            if p.param_id.to_str() == Ok(name) && p.param_value == value {
+                                return;
+                            }
+                        }
+                    }
+                }
+            }
+        })
+        .await;
+        assert!(r.is_ok(), "parameter {name} not set");
+    }
+
+    /// Waits for a HEARTBEAT of vehicle 1 with `pred`, returning it.
+    async fn wait_heartbeat(
+        &self,
+        d: Duration,
+        what: &str,
+        pred: impl Fn(&HEARTBEAT_DATA) -> bool,
+    ) -> HEARTBEAT_DATA {
+        let r = timeout(d, async {
+            let mut buf = vec![0u8; 65536];
+            let mut last_ping = Instant::now() - Duration::from_secs(1);
+            loop {
+                if last_ping.elapsed() > Duration::from_millis(200) {
+                    self.ping().await;
+                    last_ping = Instant::now();
+                }
+                let Ok(Ok((n, _))) =
+                    timeout(Duration::from_millis(100), self.sock.recv_from(&mut buf)).await
+                else {
+                    continue;
+                };
+                let mut r = MavlinkReader::new(&buf[..n]);
+                while let Ok((h, m)) = r.read_message_signed::<MavMessage>(MavlinkVersion::V2, None)
+                {
+                    if let MavMessage::HEARTBEAT(hb) = m {
+                        if h.system_id == 1 && pred(&hb) {
+                            return hb;
+                        }
+                    }
+                }
+            }
+        })
+        .await;
+        r.unwrap_or_else(|_| panic!("timed out waiting for heartbeat: {what}"))
+    }
+}
+
+fn armed(hb: &HEARTBEAT_DATA) -> bool {
+    hb.base_mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
+}
+
+const PX4_OFFBOARD: u32 = 6 << 16;
+const PX4_LOITER: u32 = (4 << 16) | (3 << 24);
+const LONG: Duration = Duration::from_secs(40);
+
+/// Cancels the daemon and checks that its future returns.
+async fn stop(rig: Rig) -> FleetHandle {
+    rig.cancel.cancel();
+    let r = timeout(Duration::from_secs(10), rig.daemon)
+        .await
+        .expect("daemon returns after cancel");
+    r.expect("daemon task").expect("daemon result");
+    rig.sitl
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn px4_offboard_arm_fly_to_goal_then_loiter_on_cancel() {
+    let mut rig = rig(AutopilotKind::Px4, "").await;
+    let probe = Probe::new(rig.sitl.addr(1).unwrap()).await;
+    // PX4's own offboard-loss failsafe (also a hold) must not mask the daemon's shutdown.
+    probe.set_param("COM_OF_LOSS_T", 60.0).await;
+    let hb = probe
+        .wait_heartbeat(LONG, "OFFBOARD and armed", |hb| {
+            hb.custom_mode == PX4_OFFBOARD && armed(hb)
+        })
+        .await;
+    assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
+    // Before any goal it climbs to the take-off altitude (3 m above where it was armed).
+    until(LONG, "take-off altitude", || {
+        (pos(&rig.sitl).z - 3.0).abs() < 0.5
+    })
+    .await;
+    let target = Vec3::new(4.0, 3.0, 4.0);
+    let stop_goals = CancellationToken::new();
+    let g = stream_goals(&rig, stop_goals.clone(), move |_| (target, Vec3::zeros()));
+    until(LONG, "vehicle at the goal", || {
+        (pos(&rig.sitl) - target).norm() < 0.4 && speed(&rig.sitl) < 0.3
+    })
+    .await;
+    // The daemon publishes its fleet-frame state to the swarm.
+    let mut state = None;
+    while let Ok(m) = rig.out.try_recv() {
+        if let SwarmMsg::State {
+            uav_id, pos_enu_m, ..
+        } = m
+        {
+            state = Some((uav_id, pos_enu_m));
+        }
+    }
+    let (uav_id, p) = state.expect("State messages");
+    assert_eq!(uav_id, 1);
+    assert!(
+        (p - pos(&rig.sitl)).norm() < 1.0,
+        "{p} vs truth {}",
+        pos(&rig.sitl)
+    );
+    stop_goals.cancel();
+    g.await.unwrap();
+    let sitl = stop(rig).await;
+    let hb = probe
+        .wait_heartbeat(Duration::from_secs(5), "AUTO.LOITER", |hb| {
+            hb.custom_mode == PX4_LOITER
+        })
+        .await;
+    assert!(armed(&hb), "still armed, holding in the air");
+    assert!(pos(&sitl).z > 3.0);
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ardupilot_guided_arm_takeoff_fly_to_goal_then_brake_on_cancel() {
+    let rig = rig(AutopilotKind::ArduPilot, "").await;
+    let probe = Probe::new(rig.sitl.addr(1).unwrap()).await;
+    let hb = probe
+        .wait_heartbeat(LONG, "GUIDED and armed", |hb| {
+            hb.custom_mode == 4 && armed(hb)
+        })
+        .await;
+    assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
+    until(LONG, "take-off to 3 m", || pos(&rig.sitl).z > 2.6).await;
+    let target = Vec3::new(-3.0, 4.0, 5.0);
+    let stop_goals = CancellationToken::new();
+    let g = stream_goals(&rig, stop_goals.clone(), move |_| (target, Vec3::zeros()));
+    until(LONG, "vehicle at the goal", || {
+        (pos(&rig.sitl) - target).norm() < 0.4 && speed(&rig.sitl) < 0.3
+    })
+    .await;
+    stop_goals.cancel();
+    g.await.unwrap();
+    let sitl = stop(rig).await;
+    let hb = probe
+        .wait_heartbeat(Duration::from_secs(5), "BRAKE after shutdown", |hb| {
+            hb.custom_mode == 17
+        })
+        .await;
+    assert!(armed(&hb));
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn goal_loss_extrapolates_then_holds() {
+    let rig = rig(AutopilotKind::Px4, "").await;
+    until(LONG, "airborne", || pos(&rig.sitl).z > 2.5).await;
+    let v = Vec3::new(0.5, 0.0, 0.0);
+    let p0 = Vec3::new(0.0, 0.0, 4.0);
+    let stop_goals = CancellationToken::new();
+    let g = stream_goals(&rig, stop_goals.clone(), move |t| (p0 + v * t, v));
+    until(LONG, "tracking the moving goal", || {
+        let p = pos(&rig.sitl);
+        p.x > 2.0
+            && (p.z - 4.0).abs() < 0.3
+            && (Vec3::from(rig.sitl.truth(1).unwrap().vel) - v).norm() < 0.15
+    })
+    .await;
+    stop_goals.cancel();
+    let (last, _) = g.await.unwrap();
+    let x_stop = pos(&rig.sitl).x;
+    // Extrapolation: it keeps flying on at the goal velocity for goal_hold_after_s (3 s).
+    until(LONG, "keeps moving after the goals stop", || {
+        pos(&rig.sitl).x > last.x + 0.8
+    })
+    .await;
+    // Then it holds: comes to rest and stays.
+    until(LONG, "comes to rest", || speed(&rig.sitl) < 0.05).await;
+    let rest = pos(&rig.sitl);
+    let t_rest = rig.sitl.sim_time();
+    assert!(
+        rest.x > x_stop + 0.8 && rest.x < last.x + 0.5 * 3.0 + 1.5,
+        "held at {rest}, goals stopped at {last} (vehicle at x {x_stop})"
+    );
+    until(LONG, "2 s of simulated time", || {
+        rig.sitl.sim_time() > t_rest + 2.0
+    })
+    .await;
+    assert!(
+        (pos(&rig.sitl) - rest).norm() < 0.3,
+        "holds: {} vs {rest}",
+        pos(&rig.sitl)
+    );
+    let sitl = stop(rig).await;
+    sitl.shutdown().await;
+}
