@@ -1,10 +1,11 @@
-//! Scaled time for the daemons: with `--time-scale K` the autopilot (sitl_mock, PX4 lockstep)
-//! runs K times faster than the wall clock, so every period is divided by K in wall time and
-//! `now_s` is K times the wall time elapsed.
+//! The one clock of a running process, scaled: `now_s = scale * wall time since start`, and a
+//! simulated period of `s` seconds lasts `s / scale` of wall time. `sitl_mock --time-scale K`
+//! runs its simulated time K times faster; the coordinator and the daemons use the same K.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use tokio::time::Instant;
 
-/// A monotonic clock that runs `scale` times faster than the wall clock.
+/// Scaled time since a start instant.
 #[derive(Debug, Clone, Copy)]
 pub struct ScaledClock {
     start: Instant,
@@ -12,7 +13,7 @@ pub struct ScaledClock {
 }
 
 impl ScaledClock {
-    /// A clock starting at 0 now. `scale` must be finite and > 0 (1 = real time).
+    /// Starts now. `scale` must be finite and > 0 (1 = real time).
     pub fn new(scale: f64) -> Self {
         assert!(scale.is_finite() && scale > 0.0, "time scale must be > 0");
         ScaledClock {
@@ -26,14 +27,19 @@ impl ScaledClock {
         self.scale
     }
 
-    /// Scaled seconds since the clock started.
+    /// Scaled seconds since the start.
     pub fn now_s(&self) -> f64 {
         self.start.elapsed().as_secs_f64() * self.scale
     }
 
-    /// The wall-clock duration of `sim_s` scaled seconds (at least 1 ms, so timers stay sane).
+    /// The wall duration of `sim_s` scaled seconds.
     pub fn wall(&self, sim_s: f64) -> Duration {
-        Duration::from_secs_f64((sim_s / self.scale).max(0.001))
+        Duration::from_secs_f64((sim_s / self.scale).max(0.0))
+    }
+
+    /// The wall period of a rate of `hz` per scaled second.
+    pub fn period(&self, hz: f64) -> Duration {
+        self.wall(1.0 / hz)
     }
 }
 
@@ -41,11 +47,16 @@ impl ScaledClock {
 mod tests {
     use super::*;
 
-    #[test]
-    fn periods_are_divided_by_the_scale() {
-        let c = ScaledClock::new(5.0);
-        assert_eq!(c.wall(1.0), Duration::from_millis(200));
-        assert_eq!(c.wall(0.0), Duration::from_millis(1));
-        assert!(c.now_s() >= 0.0);
+    #[tokio::test]
+    async fn scaled_time_and_periods() {
+        let c = ScaledClock::new(4.0);
+        assert_eq!(c.wall(2.0), Duration::from_millis(500));
+        assert_eq!(c.period(10.0), Duration::from_millis(25));
+        let wall = Instant::now();
+        let a = c.now_s();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        let b = c.now_s();
+        let w = wall.elapsed().as_secs_f64();
+        assert!(a >= 0.0 && b - a >= 4.0 * 0.02 - 1e-9 && b - a <= 4.0 * w + 1e-9);
     }
 }

@@ -7,6 +7,7 @@
 
 pub mod clock;
 pub mod control;
+pub mod coordinator;
 pub mod cvt;
 pub mod fleet;
 pub mod geom;
