@@ -2,6 +2,7 @@
 //! its checks or a runtime error, 2 bad input (a scenario or config file, a bad argument).
 
 mod sim;
+mod uav;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,6 +19,28 @@ struct Cli {
 enum Command {
     /// Headless simulation of the whole controller (no sockets): trajectory.csv, summary.json, plots.
     Sim(sim::SimArgs),
+    /// The daemon on UAV N's companion computer: MAVLink to its PX4/ArduPilot, swarm over UDP.
+    ///
+    /// Talks MAVLink 2 to the flight controller over `[[uav]].link` (udpin:HOST:PORT,
+    /// udpout:HOST:PORT, tcpout:HOST:PORT, serial:DEVICE:BAUD; signed when
+    /// `fleet.sign_autopilot_links`), exchanges states, goals and obstacles with the other daemons
+    /// and the coordinator over UDP (`swarm_addr`, signed with `fleet.signing_key_hex`), and streams
+    /// acceleration setpoints (formation + collision + obstacle avoidance) at `rates.control_hz`.
+    ///
+    /// Startup (`[[uav]].startup`): `auto` streams setpoints, switches to OFFBOARD (PX4) or GUIDED
+    /// (ArduPilot), arms and takes off to `takeoff_alt_m`; `wait_for_pilot` streams and waits for
+    /// the pilot to arm and select that mode. A later mode change or disarm by the pilot or a
+    /// failsafe is respected: the daemon never takes the vehicle back.
+    ///
+    /// Failsafes: own position older than `timeouts.position_stale_s` -> zero-velocity hold; no
+    /// goal for `goal_stale_s` -> the last goal is extrapolated with its velocity until
+    /// `goal_hold_after_s`, then the UAV holds in place (avoidance on); neighbours not heard for
+    /// `neighbour_stale_s` are dropped; no autopilot message for `link_lost_s` -> reconnect.
+    ///
+    /// SIGINT/SIGTERM: leave the vehicle holding (PX4 AUTO.LOITER, ArduPilot BRAKE) or landing
+    /// (`shutdown = "land"`), then exit 0. Exit 2: bad fleet file (file and key named), unknown
+    /// id or bad argument; 1: runtime error. Logs on stderr, RUST_LOG=info for more.
+    Uav(uav::Args),
 }
 
 /// An error that is the user's input's fault: exit code 2.
@@ -45,6 +68,7 @@ fn main() -> ExitCode {
         .init();
     let result = match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Uav(args) => uav::run(args),
     };
     match result {
         Ok(code) => code,
@@ -53,6 +77,7 @@ fn main() -> ExitCode {
             let bad_input = e
                 .downcast_ref::<aviary::world::scenario::ScenarioError>()
                 .is_some()
+                || e.downcast_ref::<aviary::fleet::FleetError>().is_some()
                 || e.downcast_ref::<BadInput>().is_some();
             ExitCode::from(if bad_input { 2 } else { 1 })
         }

@@ -1,0 +1,107 @@
+//! `aviary uav`: the daemon on one UAV's companion computer.
+
+use crate::BadInput;
+use anyhow::Context;
+use aviary::clock::ScaledClock;
+use aviary::fleet::{FleetConfig, FleetError};
+use aviary::swarm::udp::UdpSwarm;
+use aviary::swarm::wire::Identity;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tokio_util::sync::CancellationToken;
+
+/// `aviary uav` options (the long help is on the subcommand in main.rs).
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The fleet file (TOML): origin, [[uav]] links and swarm addresses, rates, timeouts, gains,
+    /// limits, buildings and obstacles.
+    #[arg(long, value_name = "FLEET.toml")]
+    pub config: PathBuf,
+    /// This UAV's id (its [[uav]].id, = the MAVLink system id of the vehicle and of this daemon).
+    #[arg(long, value_name = "N")]
+    pub id: u8,
+    /// Simulated seconds per wall second, matching `sitl_mock --time-scale` (or PX4 lockstep
+    /// speed-up): every period of the daemon is divided by K. 1 on real vehicles.
+    #[arg(long, value_name = "K", default_value_t = 1.0)]
+    pub time_scale: f64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if !(args.time_scale.is_finite() && args.time_scale > 0.0 && args.time_scale <= 1000.0) {
+        return Err(BadInput(format!(
+            "--time-scale {}: must be in (0, 1000]",
+            args.time_scale
+        ))
+        .into());
+    }
+    let fleet = FleetConfig::load(&args.config)?;
+    let Some(uav) = fleet.uav(args.id).cloned() else {
+        return Err(FleetError::NoSuchUav {
+            path: args.config.clone(),
+            id: args.id,
+        }
+        .into());
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    rt.block_on(async move {
+        // States go to every other daemon and to the coordinator.
+        let mut peers: Vec<_> = fleet
+            .uav
+            .iter()
+            .filter(|u| u.id != uav.id)
+            .map(|u| u.swarm_addr)
+            .collect();
+        peers.push(fleet.swarm.coordinator_addr);
+        let swarm = UdpSwarm::bind(
+            uav.swarm_addr,
+            peers,
+            Identity::uav(uav.id),
+            fleet.signing_key(),
+        )
+        .await
+        .with_context(|| format!("binding the swarm socket {}", uav.swarm_addr))?;
+        let cancel = CancellationToken::new();
+        let on_signal = cancel.clone();
+        tokio::spawn(async move {
+            wait_for_signal().await;
+            tracing::info!("signal received: shutting down");
+            on_signal.cancel();
+        });
+        aviary::uav::run::run(
+            &fleet,
+            uav.id,
+            ScaledClock::new(args.time_scale),
+            swarm,
+            cancel,
+        )
+        .await
+        .context("uav daemon")?;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+async fn wait_for_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
