@@ -218,8 +218,8 @@ impl LinkTask {
             }
         }
         info!(
-            custom_mode = self.driver.custom_mode(),
-            "vehicle left holding/landing"
+            last_custom_mode = self.driver.custom_mode(),
+            "shutdown command accepted: vehicle left holding or landing"
         );
     }
 }
