@@ -275,9 +275,7 @@ impl Driver {
         }
         match msg {
             MavMessage::HEARTBEAT(hb) => {
-                let Some(kind) = Autopilot::from_heartbeat(hb.autopilot) else {
-                    return None;
-                };
+                let kind = Autopilot::from_heartbeat(hb.autopilot)?;
                 self.heard_s = Some(now_s);
                 self.autopilot_component = h.component_id;
                 self.autopilot = Some(kind);
