@@ -4,6 +4,7 @@
 mod coordinator;
 mod sim;
 mod sitl;
+mod uav;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -24,6 +25,28 @@ enum Command {
     Coordinator(coordinator::Args),
     /// The whole stack on loopback: sitl_mock, the coordinator and one daemon per UAV as processes.
     Sitl(sitl::SitlArgs),
+    /// The daemon on UAV N's companion computer: MAVLink to its PX4/ArduPilot, swarm over UDP.
+    ///
+    /// Talks MAVLink 2 to the flight controller over `[[uav]].link` (udpin:HOST:PORT,
+    /// udpout:HOST:PORT, tcpout:HOST:PORT, serial:DEVICE:BAUD; signed when
+    /// `fleet.sign_autopilot_links`), exchanges states, goals and obstacles with the other daemons
+    /// and the coordinator over UDP (`swarm_addr`, signed with `fleet.signing_key_hex`), and streams
+    /// acceleration setpoints (formation + collision + obstacle avoidance) at `rates.control_hz`.
+    ///
+    /// Startup (`[[uav]].startup`): `auto` streams setpoints, switches to OFFBOARD (PX4) or GUIDED
+    /// (ArduPilot), arms and takes off to `takeoff_alt_m`; `wait_for_pilot` streams and waits for
+    /// the pilot to arm and select that mode. A later mode change or disarm by the pilot or a
+    /// failsafe is respected: the daemon never takes the vehicle back.
+    ///
+    /// Failsafes: own position older than `timeouts.position_stale_s` -> zero-velocity hold; no
+    /// goal for `goal_stale_s` -> the last goal is extrapolated with its velocity until
+    /// `goal_hold_after_s`, then the UAV holds in place (avoidance on); neighbours not heard for
+    /// `neighbour_stale_s` are dropped; no autopilot message for `link_lost_s` -> reconnect.
+    ///
+    /// SIGINT/SIGTERM: leave the vehicle holding (PX4 AUTO.LOITER, ArduPilot BRAKE) or landing
+    /// (`shutdown = "land"`), then exit 0. Exit 2: bad fleet file (file and key named), unknown
+    /// id or bad argument; 1: runtime error. Logs on stderr, RUST_LOG=info for more.
+    Uav(uav::Args),
 }
 
 /// An error that is the user's input's fault: exit code 2.
@@ -53,6 +76,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim::run(args),
         Command::Coordinator(args) => coordinator::run(args),
         Command::Sitl(args) => sitl::run(args),
+        Command::Uav(args) => uav::run(args),
     };
     match result {
         Ok(code) => code,
