@@ -89,7 +89,7 @@ impl VehicleCore {
         });
         let seed = cfg.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let dt = 1.0 / cfg.physics_hz;
-        Self {
+        let mut core = Self {
             id,
             spawn,
             codec: Codec::new(id, 1, cfg.signing_key),
@@ -112,7 +112,11 @@ impl VehicleCore {
             ready: Vec::new(),
             outs: Vec::new(),
             truth: Vec::new(),
-        }
+        };
+        // The ground truth starts at t = 0 (the spawn point), like a trajectory.csv.
+        let first = core.truth_now();
+        core.truth.push(first);
+        core
     }
 
     /// System id.
