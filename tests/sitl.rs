@@ -1,0 +1,112 @@
+//! The whole stack through `aviary sitl`: sitl_mock, the coordinator and one `aviary uav` per UAV
+//! as real processes over real UDP, checked on the mock's ground truth by the same checks as the
+//! simulator. A time scale keeps them inside CI's budget.
+
+mod common;
+
+use aviary::sim::{Summary, Trajectory};
+use common::{check_csv, load};
+use std::process::Command;
+
+/// Simulated time runs this many times faster than the wall clock.
+const TIME_SCALE: &str = "5";
+
+/// One stack at a time: each is a dozen real-time processes, and on a 2-core machine several at
+/// once would measure the machine, not the controller.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn sitl(case: &str, autopilot: &str) -> (Trajectory, Summary) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_aviary"))
+        .args([
+            "sitl",
+            &format!("config/{case}"),
+            "--out",
+            dir.path().to_str().unwrap(),
+        ])
+        .args([
+            "--time-scale",
+            TIME_SCALE,
+            "--autopilot",
+            autopilot,
+            "--no-plots",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("aviary runs");
+    let logs = |name: &str| {
+        std::fs::read_to_string(dir.path().join("logs").join(name)).unwrap_or_default()
+    };
+    assert!(
+        out.status.success(),
+        "aviary sitl {case} failed:\n{}\n{}\ncoordinator log tail:\n{}\nuav 1 log tail:\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+        tail(&logs("coordinator.log")),
+        tail(&logs("uav-1.log")),
+    );
+    for f in [
+        "trajectory.csv",
+        "summary.json",
+        "fleet.toml",
+        "truth.csv",
+        "goals.csv",
+    ] {
+        assert!(dir.path().join(f).is_file(), "{f} written");
+    }
+    // The fleet file kept for the user is a valid fleet file.
+    aviary::fleet::FleetConfig::load(&dir.path().join("fleet.toml")).expect("fleet.toml loads");
+    let text = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
+    let traj = Trajectory::read_csv(text.as_bytes()).unwrap();
+    let summary: Summary =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    (traj, summary)
+}
+
+fn tail(s: &str) -> String {
+    let lines: Vec<&str> = s.lines().collect();
+    lines[lines.len().saturating_sub(15)..].join("\n")
+}
+
+fn check(case: &str, autopilot: &str) {
+    let scn = load(case);
+    let (traj, summary) = sitl(case, autopilot);
+    assert!(
+        traj.samples.last().unwrap().t_s >= scn.file.duration_s,
+        "flew the whole scenario"
+    );
+    check_csv_whole_flight(&scn, &traj, &summary);
+}
+
+/// Like the simulator's checks; the SITL flight lasts a little longer (take-off allowance).
+fn check_csv_whole_flight(
+    scn: &aviary::world::scenario::Scenario,
+    traj: &Trajectory,
+    summary: &Summary,
+) {
+    let mut scn = scn.clone();
+    scn.file.duration_s = traj.samples.last().unwrap().t_s;
+    check_csv(&scn, traj, summary);
+}
+
+#[test]
+fn case1_px4() {
+    check("case1.toml", "px4");
+}
+
+#[test]
+fn case2_px4() {
+    check("case2.toml", "px4");
+}
+
+#[test]
+fn case3_px4() {
+    check("case3.toml", "px4");
+}
+
+#[test]
+fn case1_ardupilot() {
+    check("case1.toml", "ardupilot");
+}
