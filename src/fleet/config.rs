@@ -254,7 +254,7 @@ impl FleetConfig {
 
     /// Writes the file as TOML (what `aviary sitl` keeps in its output folder).
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("fleet config serialises")
+        toml::to_string(self).expect("fleet config serialises")
     }
 
     /// The UAV with this id.

@@ -111,3 +111,11 @@ fn link_strings() {
         assert!(!link_ok(bad), "{bad}");
     }
 }
+
+#[test]
+fn the_example_fleet_file_loads() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/fleet-example.toml");
+    let c = FleetConfig::load(&path).unwrap();
+    assert_eq!(c.uav.len(), 3);
+    assert_eq!(c.uav(2).unwrap().startup, StartupMode::WaitForPilot);
+}
