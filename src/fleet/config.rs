@@ -214,7 +214,7 @@ fn default_shutdown() -> ShutdownAction {
 /// Why a fleet file could not be loaded. Displays as `FILE: KEY: what is wrong`.
 #[derive(Debug, thiserror::Error)]
 pub enum FleetError {
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read")]
     Io {
         path: PathBuf,
         source: std::io::Error,

@@ -185,7 +185,7 @@ pub struct Scenario {
 /// Why a scenario could not be loaded. Displays as `FILE: KEY: what is wrong`.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read")]
     Io {
         path: PathBuf,
         source: std::io::Error,

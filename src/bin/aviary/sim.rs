@@ -91,11 +91,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         &result.summary,
         !args.no_plots,
     )?;
-    let s = &result.summary;
+    Ok(report(&scn.name(), &result.summary, &files))
+}
+
+/// Prints a flight's verdict, its figures, its failures and the files written; the exit code.
+pub fn report(label: &str, s: &aviary::sim::Summary, files: &[PathBuf]) -> ExitCode {
     println!(
-        "{}: {} ({} UAVs, {:.0} s): min pair {:.3} m, min to UAV 1 {:.3} m, obstacle clearance {:.3} m, \
+        "{label}: {} ({} UAVs, {:.0} s): min pair {:.3} m, min to UAV 1 {:.3} m, obstacle clearance {:.3} m, \
          building clearance {:.3} m, final RMS {:.3} m; {:.1} s wall",
-        s.scenario,
         if s.passed { "PASSED" } else { "FAILED" },
         s.n_uavs,
         s.duration_s,
@@ -112,9 +115,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     for f in files {
         println!("  wrote {}", f.display());
     }
-    Ok(if s.passed {
+    if s.passed {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
-    })
+    }
 }

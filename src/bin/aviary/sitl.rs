@@ -143,6 +143,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let seed = args.seed.unwrap_or(scn.file.seed);
     let n = scn.n_uavs();
     let k = args.time_scale;
+    let started = std::time::Instant::now();
 
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let start = aviary::sim::run::start_positions(&scn, &mut rng);
@@ -296,28 +297,11 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         .and_then(|t| Trajectory::read_csv(t.as_bytes()).ok());
     let mut summary = summarize_sitl(&scn, &mut traj, goals.as_ref());
     summary.seed = seed;
-    summary.wall_time_s = 0.0;
+    summary.wall_time_s = started.elapsed().as_secs_f64();
     let files = write_flight(out, &scn, &traj, &summary, !args.no_plots)?;
-    let s = &summary;
-    println!(
-        "{} sitl ({}, x{k}): {}: min pair {:.3} m, obstacle clearance {:.3} m, building clearance {:.3} m, final RMS {:.3} m",
-        s.scenario,
-        args.autopilot,
-        if s.passed { "PASSED" } else { "FAILED" },
-        s.min_pair_distance_m,
-        s.min_obstacle_clearance_m,
-        s.min_building_clearance_m,
-        s.final_formation_rms_m
-    );
-    for f in &s.failures {
-        println!("  {f}");
-    }
-    for f in files {
-        println!("  wrote {}", f.display());
-    }
-    Ok(if s.passed {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(crate::sim::report(
+        &format!("{} sitl ({}, x{k})", scn.name(), args.autopilot),
+        &summary,
+        &files,
+    ))
 }
