@@ -16,5 +16,6 @@ pub mod plot;
 pub mod sim;
 pub mod sitl;
 pub mod swarm;
+pub mod tlog;
 pub mod uav;
 pub mod world;

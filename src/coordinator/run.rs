@@ -38,6 +38,8 @@ pub struct RunOptions {
     pub seed: u64,
     /// Told the bound swarm address once the socket is up (tests bind port 0).
     pub on_bound: Option<tokio::sync::oneshot::Sender<SocketAddr>>,
+    /// Record every swarm frame sent and received to this .tlog.
+    pub tlog: Option<crate::tlog::TlogSink>,
 }
 
 impl Default for RunOptions {
@@ -47,6 +49,7 @@ impl Default for RunOptions {
             goals_csv: None,
             seed: 1,
             on_bound: None,
+            tlog: None,
         }
     }
 }
@@ -106,7 +109,7 @@ pub async fn run(
     };
     let addr = cfg.swarm.coordinator_addr;
     let peers: Vec<SocketAddr> = cfg.uav.iter().map(|u| u.swarm_addr).collect();
-    let swarm = UdpSwarm::bind(
+    let mut swarm = UdpSwarm::bind(
         addr,
         peers,
         Identity::coordinator(cfg.swarm.coordinator_system_id),
@@ -114,6 +117,9 @@ pub async fn run(
     )
     .await
     .map_err(|source| RunError::Swarm { addr, source })?;
+    if let Some(sink) = opts.tlog.clone() {
+        swarm.set_tlog(sink);
+    }
     let local = swarm.local_addr();
     tracing::info!(%local, uavs = cfg.uav.len(), signed = cfg.signing_key().is_some(),
         time_scale = opts.time_scale, "coordinator up");

@@ -24,6 +24,8 @@ pub struct UdpSwarm {
     stats: Arc<SwarmStats>,
     pending: VecDeque<(Header, SwarmMsg)>,
     buf: Vec<u8>,
+    /// Where every datagram sent and received is recorded, when asked.
+    tlog: Option<crate::tlog::TlogSink>,
 }
 
 impl UdpSwarm {
@@ -46,7 +48,13 @@ impl UdpSwarm {
             stats: Arc::new(SwarmStats::new()),
             pending: VecDeque::new(),
             buf: vec![0u8; 65_536],
+            tlog: None,
         })
+    }
+
+    /// Records every datagram this transport sends or receives (valid or not) to a .tlog.
+    pub fn set_tlog(&mut self, sink: crate::tlog::TlogSink) {
+        self.tlog = Some(sink);
     }
 
     /// The bound address (with the real port when bound to port 0).
@@ -96,6 +104,9 @@ impl UdpSwarm {
     async fn send_frame(&mut self, frame: &[u8], peer: SocketAddr) -> std::io::Result<()> {
         match self.socket.send_to(frame, peer).await {
             Ok(_) => {
+                if let Some(t) = &self.tlog {
+                    t.record(frame);
+                }
                 self.stats.add_sent();
                 if self.failing.remove(&peer) {
                     tracing::info!(%peer, "swarm peer reachable again");
@@ -138,6 +149,9 @@ impl UdpSwarm {
                 }
                 Err(e) => return Err(TransportError::Io(e)),
             };
+            if let Some(t) = &self.tlog {
+                t.record(&self.buf[..n]);
+            }
             for verdict in self.codec.decode(&self.buf[..n]) {
                 match verdict {
                     Ok(m) => self.pending.push_back(m),

@@ -65,6 +65,19 @@ pub async fn run<T: SwarmTransport + 'static>(
     transport: T,
     cancel: CancellationToken,
 ) -> Result<(), RunError> {
+    run_recorded(fleet, id, clock, transport, cancel, None).await
+}
+
+/// [`run`], recording the autopilot link's traffic to a .tlog (the swarm transport records its
+/// own, see `UdpSwarm::set_tlog`).
+pub async fn run_recorded<T: SwarmTransport + 'static>(
+    fleet: &FleetConfig,
+    id: u8,
+    clock: ScaledClock,
+    transport: T,
+    cancel: CancellationToken,
+    tlog: Option<crate::tlog::TlogSink>,
+) -> Result<(), RunError> {
     let uav = fleet.uav(id).ok_or(RunError::UnknownUav(id))?;
     LinkAddress::parse(&uav.link)?;
     let driver_cfg = DriverConfig::from_fleet(fleet, id).ok_or(RunError::UnknownUav(id))?;
@@ -98,6 +111,7 @@ pub async fn run<T: SwarmTransport + 'static>(
         events: link_tx,
         setpoints: sp_rx,
         cancel: cancel.child_token(),
+        tlog,
     }));
     tracker.spawn(swarm_task(
         id,
@@ -141,14 +155,24 @@ struct LinkTask {
     events: mpsc::Sender<LinkEvent>,
     setpoints: mpsc::Receiver<SetpointCmd>,
     cancel: CancellationToken,
+    /// Records the autopilot link's frames, when asked.
+    tlog: Option<crate::tlog::TlogSink>,
 }
 
 type Frames = mpsc::Receiver<(MavHeader, MavMessage)>;
 
 impl LinkTask {
     async fn send(&self, conn: &AutopilotConnection, msg: &MavMessage) {
-        if let Err(e) = conn.send(&link::header(self.id), msg).await {
-            debug!(error = %e, "autopilot send failed");
+        let header = link::header(self.id);
+        match conn.send(&header, msg).await {
+            Ok(_) => {
+                if let Some(t) = &self.tlog {
+                    t.record(&crate::tlog::mavlink2_bytes(header, msg));
+                }
+            }
+            // The link task notices a dead link by its silence and reconnects; each failed send
+            // is still reported.
+            Err(e) => warn!(error = %e, "autopilot send failed"),
         }
     }
 
@@ -170,6 +194,9 @@ impl LinkTask {
     }
 
     async fn on_frame(&mut self, h: MavHeader, m: MavMessage) {
+        if let Some(t) = &self.tlog {
+            t.record(&crate::tlog::mavlink2_bytes(h, &m));
+        }
         let now = self.clock.now_s();
         let before = (
             self.driver.phase(),

@@ -1,6 +1,7 @@
 //! `aviary coordinator`: the formation coordinator on the fleet's swarm network.
 
 use crate::BadInput;
+use anyhow::Context;
 use aviary::coordinator::run::{run as run_coordinator, RunError, RunOptions};
 use aviary::fleet::FleetConfig;
 use std::path::PathBuf;
@@ -26,6 +27,10 @@ pub struct Args {
     /// Seed of Lloyd's random sampling.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Record every swarm frame sent and received to this .tlog (8-byte big-endian microseconds
+    /// before each frame; pymavlink's mavlogdump reads it).
+    #[arg(long, value_name = "PATH")]
+    pub tlog: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -42,6 +47,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()?;
     rt.block_on(async move {
+        let (sink, writer) = match &args.tlog {
+            Some(path) => {
+                let (s, w) = aviary::tlog::open(path).map_err(|e| BadInput(format!("{e:#}")))?;
+                (Some(s), Some(w))
+            }
+            None => (None, None),
+        };
         let root = CancellationToken::new();
         let signals = tokio::spawn(cancel_on_signal(root.clone())?);
         let opts = RunOptions {
@@ -49,9 +61,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             goals_csv: args.goals_csv,
             seed: args.seed,
             on_bound: None,
+            tlog: sink,
         };
         let r = run_coordinator(cfg, opts, root).await;
         signals.abort();
+        if let Some(w) = writer {
+            w.await
+                .context("tlog writer")?
+                .context("writing the tlog")?;
+        }
         match r {
             Ok(_) => Ok(ExitCode::SUCCESS),
             Err(e @ RunError::GoalsCsv { .. }) | Err(e @ RunError::TimeScale(_)) => {

@@ -20,7 +20,7 @@ use tokio::process::{Child, Command};
 pub struct SitlArgs {
     /// Scenario file (TOML), e.g. config/case1.toml.
     pub scenario: PathBuf,
-    /// Output folder: trajectory.csv, summary.json, plots, fleet.toml, goals.csv, logs/.
+    /// Output folder: trajectory.csv, summary.json, plots, fleet.toml, goals.csv, logs/, tlogs/.
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
     /// Run simulated time this many times faster than the wall clock (sitl_mock, coordinator and
@@ -140,6 +140,9 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let out = &args.out;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    // Every link is recorded: each daemon's autopilot and swarm links, the coordinator's swarm.
+    let tlogs = out.join("tlogs");
+    std::fs::create_dir_all(&tlogs).with_context(|| format!("creating {}", tlogs.display()))?;
     let seed = args.seed.unwrap_or(scn.file.seed);
     let n = scn.n_uavs();
     let k = args.time_scale;
@@ -232,6 +235,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             &k.to_string(),
         ])
         .args(["--goals-csv", out.join("goals.csv").to_str().unwrap()])
+        .args(["--tlog", tlogs.join("coordinator.tlog").to_str().unwrap()])
         .stdout(Stdio::null());
         stack.spawn("coordinator", cmd, &logs.join("coordinator.log"))?;
         for id in 1..=n {
@@ -244,6 +248,10 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
                 &id.to_string(),
             ])
             .args(["--time-scale", &k.to_string()])
+            .args([
+                "--tlog",
+                tlogs.join(format!("uav-{id}.tlog")).to_str().unwrap(),
+            ])
             .stdout(Stdio::null());
             stack.spawn(
                 &format!("uav {id}"),

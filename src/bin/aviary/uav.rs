@@ -24,6 +24,10 @@ pub struct Args {
     /// speed-up): every period of the daemon is divided by K. 1 on real vehicles.
     #[arg(long, value_name = "K", default_value_t = 1.0)]
     pub time_scale: f64,
+    /// Record every MAVLink frame of the autopilot link and the swarm link to this .tlog
+    /// (8-byte big-endian microseconds before each frame; pymavlink's mavlogdump reads it).
+    #[arg(long, value_name = "PATH")]
+    pub tlog: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -56,7 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .map(|u| u.swarm_addr)
             .collect();
         peers.push(fleet.swarm.coordinator_addr);
-        let swarm = UdpSwarm::bind(
+        let mut swarm = UdpSwarm::bind(
             uav.swarm_addr,
             peers,
             Identity::uav(uav.id),
@@ -64,6 +68,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
         .await
         .with_context(|| format!("binding the swarm socket {}", uav.swarm_addr))?;
+        let tlog = match &args.tlog {
+            Some(path) => Some(aviary::tlog::open(path).map_err(|e| BadInput(format!("{e:#}")))?),
+            None => None,
+        };
+        if let Some((sink, _)) = &tlog {
+            swarm.set_tlog(sink.clone());
+        }
         let cancel = CancellationToken::new();
         let on_signal = cancel.clone();
         tokio::spawn(async move {
@@ -71,15 +82,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             tracing::info!("signal received: shutting down");
             on_signal.cancel();
         });
-        aviary::uav::run::run(
+        let (sink, writer) = tlog.unzip();
+        aviary::uav::run::run_recorded(
             &fleet,
             uav.id,
             ScaledClock::new(args.time_scale),
             swarm,
             cancel,
+            sink,
         )
         .await
         .context("uav daemon")?;
+        // Every sink is gone with the tasks: the writer flushes and ends.
+        if let Some(w) = writer {
+            w.await
+                .context("tlog writer")?
+                .context("writing the tlog")?;
+        }
         Ok(ExitCode::SUCCESS)
     })
 }

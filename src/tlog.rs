@@ -1,0 +1,207 @@
+//! MAVLink telemetry logs (.tlog), the format QGroundControl, MAVProxy and pymavlink's mavlogdump
+//! read: every frame preceded by its time as an 8-byte big-endian count of microseconds since the
+//! Unix epoch. The record format is encoded and split on byte slices; a writer task owns the file.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use tokio::sync::mpsc;
+
+/// MAVLink 1 and 2 start bytes.
+const STX_V1: u8 = 0xFE;
+const STX_V2: u8 = 0xFD;
+/// MAVLink 2 incompatibility flag: the frame carries a 13-byte signature.
+const IFLAG_SIGNED: u8 = 0x01;
+
+/// Appends one record: `t_us` big-endian, then the frame.
+pub fn encode_record(t_us: u64, frame: &[u8], out: &mut Vec<u8>) {
+    out.extend_from_slice(&t_us.to_be_bytes());
+    out.extend_from_slice(frame);
+}
+
+/// Length of the MAVLink frame at the start of `bytes`, if one is there whole.
+pub fn frame_len(bytes: &[u8]) -> Option<usize> {
+    let len = match *bytes.first()? {
+        STX_V1 => 6 + usize::from(*bytes.get(1)?) + 2,
+        STX_V2 => {
+            let signed = bytes.get(2)? & IFLAG_SIGNED != 0;
+            10 + usize::from(*bytes.get(1)?) + 2 + if signed { 13 } else { 0 }
+        }
+        _ => return None,
+    };
+    (len <= bytes.len()).then_some(len)
+}
+
+/// Splits a datagram into its MAVLink frames (a datagram may carry several). Bytes that do not
+/// start a frame end the split: what follows is not MAVLink and is not logged.
+pub fn split_frames(datagram: &[u8]) -> Vec<&[u8]> {
+    let mut out = Vec::new();
+    let mut rest = datagram;
+    while let Some(n) = frame_len(rest) {
+        out.push(&rest[..n]);
+        rest = &rest[n..];
+    }
+    out
+}
+
+/// Reads a .tlog back: (time in µs, frame) records, stopping at the first incomplete one.
+pub fn records(bytes: &[u8]) -> Vec<(u64, &[u8])> {
+    let mut out = Vec::new();
+    let mut rest = bytes;
+    while rest.len() >= 8 {
+        let t = u64::from_be_bytes(rest[..8].try_into().expect("8 bytes"));
+        let Some(n) = frame_len(&rest[8..]) else {
+            break;
+        };
+        out.push((t, &rest[8..8 + n]));
+        rest = &rest[8 + n..];
+    }
+    out
+}
+
+/// The MAVLink 2 wire bytes of a decoded message (for links whose transport hands over messages,
+/// not bytes: the autopilot link). A frame that arrived signed is logged unsigned.
+pub fn mavlink2_bytes(
+    header: mavlink::MavHeader,
+    msg: &mavlink::dialects::ardupilotmega::MavMessage,
+) -> Vec<u8> {
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    raw.serialize_message(header, msg);
+    raw.raw_bytes().to_vec()
+}
+
+/// Errors opening a log.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: cannot create the .tlog")]
+pub struct TlogError {
+    pub path: PathBuf,
+    #[source]
+    pub source: std::io::Error,
+}
+
+/// Where transports send the frames they see. Cheap to clone; recording never blocks a sender.
+#[derive(Debug, Clone)]
+pub struct TlogSink {
+    tx: mpsc::UnboundedSender<(u64, Vec<u8>)>,
+}
+
+impl TlogSink {
+    /// Records every frame of `datagram`, stamped with the wall clock now.
+    pub fn record(&self, datagram: &[u8]) {
+        let t_us = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as u64);
+        for frame in split_frames(datagram) {
+            // A closed writer means shutdown is under way: the frame is not needed any more.
+            let _ = self.tx.send((t_us, frame.to_vec()));
+        }
+    }
+}
+
+/// Opens `path` and starts the writer task. The task ends, with the file flushed, when every
+/// sink clone has been dropped; await the handle to be sure the file is complete.
+pub fn open(
+    path: &Path,
+) -> Result<(TlogSink, tokio::task::JoinHandle<std::io::Result<u64>>), TlogError> {
+    let file = std::fs::File::create(path).map_err(|source| TlogError {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let (tx, mut rx) = mpsc::unbounded_channel::<(u64, Vec<u8>)>();
+    let path = path.to_path_buf();
+    let handle = tokio::task::spawn_blocking(move || {
+        let mut w = std::io::BufWriter::new(file);
+        let mut buf = Vec::with_capacity(512);
+        let mut n = 0u64;
+        while let Some((t, frame)) = rx.blocking_recv() {
+            buf.clear();
+            encode_record(t, &frame, &mut buf);
+            if let Err(e) = w.write_all(&buf) {
+                tracing::error!(path = %path.display(), error = %e, "tlog write failed");
+                return Err(e);
+            }
+            n += 1;
+            if rx.is_empty() {
+                w.flush()?;
+            }
+        }
+        w.flush()?;
+        Ok(n)
+    });
+    Ok((TlogSink { tx }, handle))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v2(payload: usize, signed: bool) -> Vec<u8> {
+        let mut f = vec![STX_V2, payload as u8, if signed { IFLAG_SIGNED } else { 0 }];
+        f.resize(10 + payload + 2 + if signed { 13 } else { 0 }, 0xAA);
+        f
+    }
+
+    #[test]
+    fn frame_lengths() {
+        assert_eq!(frame_len(&v2(9, false)), Some(21));
+        assert_eq!(frame_len(&v2(9, true)), Some(34));
+        let mut v1 = vec![STX_V1, 9];
+        v1.resize(17, 0);
+        assert_eq!(frame_len(&v1), Some(17));
+        assert_eq!(frame_len(&v2(9, false)[..20]), None, "truncated");
+        assert_eq!(frame_len(&[0x00, 1, 2]), None, "not MAVLink");
+    }
+
+    #[test]
+    fn records_round_trip_and_split_datagrams() {
+        let mut datagram = v2(28, false);
+        datagram.extend(v2(3, true));
+        datagram.extend([1, 2, 3]); // trailing garbage is not logged
+        let frames = split_frames(&datagram);
+        assert_eq!(frames.len(), 2);
+        let mut log = Vec::new();
+        encode_record(0x0102_0304_0506_0708, frames[0], &mut log);
+        encode_record(7, frames[1], &mut log);
+        assert_eq!(
+            &log[..8],
+            &[1, 2, 3, 4, 5, 6, 7, 8],
+            "big-endian microseconds"
+        );
+        let back = records(&log);
+        assert_eq!(back.len(), 2);
+        assert_eq!(back[1].0, 7);
+        assert_eq!(back[1].1, frames[1]);
+    }
+
+    #[test]
+    fn decoded_messages_become_whole_frames() {
+        use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA};
+        let h = mavlink::MavHeader {
+            system_id: 3,
+            component_id: 191,
+            sequence: 9,
+        };
+        let bytes = mavlink2_bytes(h, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        assert_eq!(frame_len(&bytes), Some(bytes.len()));
+        assert_eq!(
+            (bytes[0], bytes[4], bytes[5], bytes[6]),
+            (STX_V2, 9, 3, 191)
+        );
+    }
+
+    #[tokio::test]
+    async fn writer_task_writes_every_frame_and_finishes() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.tlog");
+        let (sink, handle) = open(&path).unwrap();
+        let copy = sink.clone();
+        sink.record(&v2(5, false));
+        copy.record(&[v2(1, false), v2(2, false)].concat());
+        drop((sink, copy));
+        assert_eq!(handle.await.unwrap().unwrap(), 3);
+        let bytes = std::fs::read(&path).unwrap();
+        let recs = records(&bytes);
+        assert_eq!(recs.len(), 3);
+        assert!(recs[0].0 > 1_600_000_000_000_000, "Unix microseconds");
+        assert!(open(Path::new("/nonexistent/dir/x.tlog")).is_err());
+    }
+}

@@ -1,0 +1,94 @@
+"""A recording of case 2 through `aviary sitl`, read back by pymavlink: every UAV's acceleration
+setpoints at the control rate, and heartbeats from every system.
+
+Needs the built workspace: $AVIARY_BIN (default target/debug/aviary) and sitl_mock beside it.
+"""
+import json
+import os
+import subprocess
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+TIME_SCALE = 5.0
+ACCEL_ONLY = 0x0C3F
+COMP_ONBOARD = 191
+
+
+def aviary_bin() -> Path:
+    p = Path(os.environ.get("AVIARY_BIN", REPO_ROOT / "target" / "debug" / "aviary"))
+    if not p.is_file():
+        pytest.fail(f"aviary binary not found at {p}: run `cargo build --workspace` or set AVIARY_BIN")
+    return p
+
+
+@pytest.fixture(scope="module")
+def case2_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("case2")
+    proc = subprocess.run(
+        [str(aviary_bin()), "sitl", "config/case2.toml", "--out", str(out),
+         "--time-scale", str(TIME_SCALE), "--no-plots"],
+        cwd=REPO_ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
+
+
+def read(path: Path):
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    while True:
+        m = log.recv_match(blocking=False)
+        if m is None:
+            return
+        if m.get_type() != "BAD_DATA":
+            yield m
+
+
+def test_every_uav_streams_acceleration_setpoints_at_the_control_rate(case2_run):
+    summary = json.loads((case2_run / "summary.json").read_text())
+    assert summary["passed"], summary["failures"]
+    fleet_n = summary["n_uavs"]
+    for uid in range(1, fleet_n + 1):
+        times = []
+        for m in read(case2_run / "tlogs" / f"uav-{uid}.tlog"):
+            if (m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcSystem() == uid
+                    and m.get_srcComponent() == COMP_ONBOARD and m.type_mask == ACCEL_ONLY):
+                assert m.coordinate_frame == mavutil.mavlink.MAV_FRAME_LOCAL_NED
+                for a in (m.afx, m.afy, m.afz):
+                    assert a == a and abs(a) <= 5.0 + 1e-3, f"uav {uid}: setpoint {a} out of limits"
+                times.append(m._timestamp)
+        assert len(times) > 1000, f"uav {uid}: only {len(times)} acceleration setpoints"
+        # tlog times are wall-clock; the stack ran TIME_SCALE times faster than real time.
+        span_sim_s = (times[-1] - times[0]) * TIME_SCALE
+        rate_hz = (len(times) - 1) / span_sim_s
+        assert 40.0 <= rate_hz <= 55.0, f"uav {uid}: {rate_hz:.1f} Hz of simulated time"
+
+
+def test_heartbeats_from_every_system(case2_run):
+    summary = json.loads((case2_run / "summary.json").read_text())
+    n = summary["n_uavs"]
+    seen = defaultdict(Counter)
+    for uid in range(1, n + 1):
+        for m in read(case2_run / "tlogs" / f"uav-{uid}.tlog"):
+            if m.get_type() == "HEARTBEAT":
+                seen[uid][(m.get_srcSystem(), m.get_srcComponent(), m.type)] += 1
+    for uid in range(1, n + 1):
+        # Its own autopilot (a quadrotor) and every other daemon (onboard controllers).
+        assert seen[uid][(uid, 1, mavutil.mavlink.MAV_TYPE_QUADROTOR)] > 50, dict(seen[uid])
+        for other in range(1, n + 1):
+            if other != uid:
+                assert seen[uid][(other, COMP_ONBOARD, mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER)] > 50, \
+                    f"uav {uid} heard no heartbeats from daemon {other}"
+    # The coordinator's log holds every daemon's heartbeat and its own (a GCS).
+    coord = Counter()
+    for m in read(case2_run / "tlogs" / "coordinator.tlog"):
+        if m.get_type() == "HEARTBEAT":
+            coord[(m.get_srcSystem(), m.type)] += 1
+    assert coord[(250, mavutil.mavlink.MAV_TYPE_GCS)] > 50, dict(coord)
+    for uid in range(1, n + 1):
+        assert coord[(uid, mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER)] > 50, dict(coord)
