@@ -6,6 +6,7 @@ Needs the built workspace: $AVIARY_BIN (default target/debug/aviary) and sitl_mo
 import json
 import os
 import subprocess
+import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 
@@ -92,3 +93,38 @@ def test_heartbeats_from_every_system(case2_run):
     assert coord[(250, mavutil.mavlink.MAV_TYPE_GCS)] > 50, dict(coord)
     for uid in range(1, n + 1):
         assert coord[(uid, mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER)] > 50, dict(coord)
+
+
+def test_a_recording_converts_to_a_trajectory_that_passes_the_checks(case2_run):
+    csv = case2_run / "recorded.csv"
+    proc = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "tools" / "tlog2csv.py"), str(case2_run / "tlogs" / "coordinator.tlog"), str(csv),
+         "--time-scale", str(TIME_SCALE)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = csv.read_text().splitlines()
+    assert lines[0] == "t,id,x,y,z,vx,vy,vz"
+    rows = [l.split(",") for l in lines[1:]]
+    n = json.loads((case2_run / "summary.json").read_text())["n_uavs"]
+    assert {int(r[1]) for r in rows} == set(range(1, n + 1))
+    by_t = defaultdict(dict)
+    for r in rows:
+        by_t[float(r[0])][int(r[1])] = tuple(map(float, r[2:5]))
+    times = sorted(by_t)
+    assert times[0] == 0.0 and times[-1] > 130.0, (times[0], times[-1])
+    # The recorded flight keeps every pair beyond r_s, like the ground truth.
+    worst = min(
+        sum((a - b) ** 2 for a, b in zip(ps[i], ps[j])) ** 0.5
+        for ps in by_t.values() for i in ps for j in ps if i < j
+    )
+    assert worst >= 1.0, worst
+    # And it ends where the mock's ground truth ends (within the state rate's lag).
+    truth = [l.split(",") for l in (case2_run / "trajectory.csv").read_text().splitlines()[1:]]
+    t_end = max(float(r[0]) for r in truth)
+    truth_end = {int(r[1]): tuple(map(float, r[2:5])) for r in truth if float(r[0]) == t_end}
+    rec_end = by_t[times[-1]]
+    for i in range(1, n + 1):
+        # Lateral and vertical: the barrier moves along x, so compare y and z only.
+        assert abs(rec_end[i][1] - truth_end[i][1]) < 0.5 and abs(rec_end[i][2] - truth_end[i][2]) < 0.5, \
+            (i, rec_end[i], truth_end[i])
