@@ -387,11 +387,15 @@ async fn control_task(
     cancel: CancellationToken,
 ) {
     let mut tick = interval(&clock, 1.0 / control_hz);
+    let mut loop_stats = LoopStats::new(clock.wall(1.0 / control_hz));
     let mut mode = None;
     loop {
         tokio::select! {
             biased;
-            _ = cancel.cancelled() => return,
+            _ = cancel.cancelled() => {
+                loop_stats.log();
+                return;
+            }
             Some(ev) = link.recv() => match ev {
                 LinkEvent::Fix { t_s, fix } => core.on_own_state(t_s, UavState {
                     pos_enu_m: fix.pos_enu_m,
@@ -402,6 +406,7 @@ async fn control_task(
             },
             Some((t_s, msg)) = swarm.recv() => core.on_swarm(t_s, &msg),
             _ = tick.tick() => {
+                loop_stats.on_tick(tokio::time::Instant::now());
                 let now = clock.now_s();
                 let decision = core.step(now);
                 let (cmd, m) = match decision {
@@ -428,5 +433,62 @@ async fn control_task(
                 let _ = setpoints.try_send(cmd);
             }
         }
+    }
+}
+
+/// The control loop's timing, logged at shutdown: did it keep its rate? A tick is late when it
+/// comes more than 1.5 periods after the previous one (the interval skips missed ticks).
+struct LoopStats {
+    period: std::time::Duration,
+    first: Option<tokio::time::Instant>,
+    last: Option<tokio::time::Instant>,
+    ticks: u64,
+    late: u64,
+    max_gap: std::time::Duration,
+}
+
+impl LoopStats {
+    fn new(period: std::time::Duration) -> Self {
+        LoopStats {
+            period,
+            first: None,
+            last: None,
+            ticks: 0,
+            late: 0,
+            max_gap: std::time::Duration::ZERO,
+        }
+    }
+
+    fn on_tick(&mut self, t: tokio::time::Instant) {
+        if let Some(last) = self.last {
+            let gap = t - last;
+            if gap > self.period.mul_f64(1.5) {
+                self.late += 1;
+            }
+            self.max_gap = self.max_gap.max(gap);
+        }
+        self.first.get_or_insert(t);
+        self.last = Some(t);
+        self.ticks += 1;
+    }
+
+    fn log(&self) {
+        let span_s = match (self.first, self.last) {
+            (Some(a), Some(b)) => (b - a).as_secs_f64(),
+            _ => 0.0,
+        };
+        let rate_hz = if span_s > 0.0 {
+            (self.ticks - 1) as f64 / span_s
+        } else {
+            0.0
+        };
+        info!(
+            ticks = self.ticks,
+            late = self.late,
+            max_gap_ms = format_args!("{:.1}", self.max_gap.as_secs_f64() * 1e3),
+            rate_hz = format_args!("{rate_hz:.2}"),
+            wall_s = format_args!("{span_s:.1}"),
+            "control loop timing"
+        );
     }
 }
