@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# Measures the largest fleet `aviary sitl` flies in real time (time scale 1) on this machine.
+#
+# For each N it writes a short planar scenario (no buildings, hovering formation, barrier area
+# ~9 m^2 per UAV), runs `aviary sitl` and reads the logs:
+#   - every daemon's "control loop timing" line (achieved control rate, late ticks > 1.5 periods),
+#   - sitl_mock's final stats (frames received per vehicle per second, physics tick overruns),
+#   - the flight's PASSED/FAILED checks.
+# "Real time" = flight PASSED, the slowest daemon's control loop >= 47.5 Hz (95 % of 50 Hz)
+# and <= 1 % late ticks in every daemon. Stops at the first N that fails.
+#
+# Usage: scripts/bench_fleet.sh [N ...]        (default: 8 16 32 64 96)
+#   env: PROFILE=release to build and run release binaries (default: dev), DURATION_S=20.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+: "${CARGO_TARGET_DIR:=target}"
+PROFILE="${PROFILE:-dev}"
+DURATION_S="${DURATION_S:-20}"
+cargo build --workspace --bins --profile "$PROFILE" -q
+dir="$CARGO_TARGET_DIR/$([ "$PROFILE" = dev ] && echo debug || echo "$PROFILE")"
+AVIARY="$dir/aviary"
+export SITL_MOCK_BIN="$dir/sitl_mock" RUST_LOG=info NO_COLOR=1
+out_root="${OUT:-/tmp/aviary-bench-fleet}"
+mkdir -p "$out_root"
+printf '%5s %8s %12s %12s %10s %14s %10s %s\n' N result min_ctrl_hz max_late_% max_gap_ms mock_rx/veh/s mock_ovr verdict
+for n in "${@:-8 16 32 64 96}"; do
+  for n in $n; do
+  a=$(python3 -c "import math;print(round(math.sqrt(4.5*$n),2))")
+  scn="$out_root/fleet$n.toml"
+  cat >"$scn" <<TOML
+# Fleet capacity benchmark: $n UAVs, planar hovering formation, no buildings.
+duration_s = $DURATION_S
+dt_s = 0.1
+seed = 1
+[swarm]
+n_uavs = $n
+launch_center = [0.0, 0.0, 0.0]
+launch_spacing_m = 1.5
+[barrier]
+center = [0.0, 0.0, 5.0]
+size = [$a, $(python3 -c "print(2*$a)"), 0.0]
+velocity = [0.0, 0.0, 0.0]
+start_s = 5.0
+[checks]
+formation_rms_max_m = 1.0
+require_past_buildings = false
+TOML
+  out="$out_root/n$n"; rm -rf "$out"
+  if "$AVIARY" sitl "$scn" --out "$out" --time-scale 1 --no-plots >"$out.stdout" 2>"$out.stderr"; then res=PASSED; else res=FAILED; fi
+  stats=$(cat "$out"/logs/uav-*.log | grep "control loop timing" || true)
+  min_hz=$(grep -o 'rate_hz=[0-9.]*' <<<"$stats" | cut -d= -f2 | sort -g | head -1)
+  max_late=$(grep -o 'ticks=[0-9]* late=[0-9]*' <<<"$stats" | awk -F'[= ]' '{p=100*$4/$2; if(p>m)m=p} END{printf "%.2f", m}')
+  max_gap=$(grep -o 'max_gap_ms=[0-9.]*' <<<"$stats" | cut -d= -f2 | sort -g | tail -1)
+  nstats=$(grep -c "control loop timing" <<<"$stats" || true)
+  # sitl_mock's final line: total stats; frames received / vehicles / its lifetime.
+  mock="$out/logs/sitl_mock.log"
+  rx=$(grep -o 'rx_frames: [0-9]*' "$mock" | tail -1 | awk '{print $2}')
+  ovr=$(grep -o 'tick_overruns: [0-9]*' "$mock" | tail -1 | awk '{print $2}')
+  t0=$(head -1 "$mock" | awk '{print $1}'); t1=$(grep stopped "$mock" | tail -1 | awk '{print $1}')
+  life=$(python3 -c "from datetime import datetime as d;f=lambda s:d.fromisoformat(s.rstrip('Z'));print((f('$t1')-f('$t0')).total_seconds())" 2>/dev/null || echo 0)
+  rxps=$(python3 -c "print(f'{${rx:-0}/$n/max($life,1e-9):.1f}')")
+  ok=$(python3 -c "print('yes' if '$res'=='PASSED' and $nstats==$n and float('${min_hz:-0}')>=47.5 and float('${max_late:-100}')<=1.0 else 'NO')")
+  printf '%5s %8s %12s %12s %10s %14s %10s %s\n' "$n" "$res" "${min_hz:-?}" "$max_late" "${max_gap:-?}" "$rxps" "${ovr:-?}" "$ok"
+  [ "$ok" = yes ] || exit 0
+  done
+done
