@@ -9,7 +9,7 @@
 //! random -10..+10 ms (the mean rate stays 50 Hz) and all phases are sampled.
 //!
 //! Split: the daemon's ticks lie on a fixed 20 ms grid (tokio interval); its phase is fitted
-//! from the earliest setpoints. processing = arrival - grid tick (relative to the fastest
+//! from the earliest setpoints. processing = arrival - grid tick (relative to the 1st-percentile
 //! setpoint), loop wait = latency - processing = the share due to the loop period.
 //!
 //! Run: `cargo bench --bench stack_latency` (release) or
@@ -205,8 +205,11 @@ fn main() {
             phase.push(r as f64 / 1e6);
         }
     }
-    let min_phase = phase.iter().copied().fold(f64::INFINITY, f64::min);
-    let mut proc_ms: Vec<f64> = phase.iter().map(|p| p - min_phase).collect();
+    // The grid's phase: the 1st percentile of the arrival phases (robust to a stray early one).
+    let mut sorted_phase = phase.clone();
+    sorted_phase.sort_by(f64::total_cmp);
+    let base = pct(&sorted_phase, 0.01);
+    let mut proc_ms: Vec<f64> = phase.iter().map(|p| (p - base).max(0.0)).collect();
     let mut wait_ms: Vec<f64> = lat.iter().zip(&proc_ms).map(|(l, p)| l - p).collect();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let share = mean(&wait_ms) / mean(&lat);
@@ -223,7 +226,7 @@ fn main() {
     for (name, v) in [
         ("latency position -> setpoint", &lat),
         ("  loop wait (period share)", &wait_ms),
-        ("  processing above fastest", &proc_ms),
+        ("  processing above grid", &proc_ms),
     ] {
         println!(
             "{name:30} ms: mean {:6.2}  p50 {:6.2}  p99 {:6.2}  max {:6.2}  min {:6.2}",
