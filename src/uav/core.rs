@@ -283,7 +283,18 @@ impl UavCore {
             return Decision::Hold(HoldReason::PositionStale { age_s: age });
         }
         let (goal, source) = self.goal_at(now_s, own.pos_enu_m);
-        let neighbours: Vec<UavState> = self.neighbours.values().map(|(s, _)| *s).collect();
+        // Neighbours are heard at `state_hz` over a lossy link: carry each one on with its velocity
+        // for the age of its last state, so the collision term sees where it is now, not where it
+        // was up to a state period (and a network delay) ago.
+        let neighbours: Vec<UavState> = self
+            .neighbours
+            .values()
+            .map(|(s, heard)| UavState {
+                pos_enu_m: s.pos_enu_m
+                    + s.vel_enu_mps * (now_s - heard).clamp(0.0, t.neighbour_stale_s),
+                vel_enu_mps: s.vel_enu_mps,
+            })
+            .collect();
         let mut obstacles = self.cfg.obstacles.clone();
         obstacles.extend(self.live.values().map(|o| o.obstacle));
         let p = &self.cfg.control;

@@ -165,3 +165,23 @@ fn live_obstacles_are_avoided_and_expire() {
     c.step(5.5);
     assert_eq!(c.live_obstacle_count(), 0);
 }
+
+#[test]
+fn neighbours_are_carried_on_with_their_velocity() {
+    // A neighbour heard 0.5 s ago at 3 m, closing at 2 m/s: it is at 2 m now... and 0.4 s later
+    // at 1.2 m, inside r_d, so the UAV is pushed away although no new state arrived.
+    let mut c = core();
+    c.on_swarm(
+        0.0,
+        &SwarmMsg::State {
+            uav_id: 3,
+            time_boot_ms: 0,
+            pos_enu_m: Vec3::new(3.0, 0.0, 5.0),
+            vel_enu_mps: Vec3::new(-2.0, 0.0, 0.0),
+        },
+    );
+    c.on_own_state(0.9, state([0.0, 0.0, 5.0], [0.0; 3]));
+    let (a, _, _) = accel(c.step(0.9));
+    assert!(a.x < -1.0, "repelled by where the neighbour is now: {a}");
+    // Without the carry-on it would have sat at 3 m, beyond r_d: no push at all.
+}
