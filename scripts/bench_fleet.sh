@@ -8,7 +8,7 @@
 #   - the flight's PASSED/FAILED checks.
 # "Real time" = flight PASSED, the slowest daemon's control loop >= 47.5 Hz (95 % of 50 Hz)
 # and <= 1 % late ticks in every daemon. Stops at the first N that fails (see OUT/nN.stdout
-# for the failed check; launch spacing 2.5 m: 1.5 m gave a take-off near miss at N = 16).
+# for the failed check). Launch spacing: SPACING_M (default 1.5 m, as the cases).
 #
 # Usage: scripts/bench_fleet.sh [N ...]        (default: 8 16 32 64 96)
 #   env: PROFILE=release to build and run release binaries (default: dev), DURATION_S=20.
@@ -36,7 +36,7 @@ seed = 1
 [swarm]
 n_uavs = $n
 launch_center = [0.0, 0.0, 0.0]
-launch_spacing_m = 2.5
+launch_spacing_m = ${SPACING_M:-1.5}
 [barrier]
 center = [0.0, 0.0, 5.0]
 size = [$a, $(python3 -c "print(2*$a)"), 0.0]
