@@ -110,3 +110,56 @@ fn case3_px4() {
 fn case1_ardupilot() {
     check("case1.toml", "ardupilot");
 }
+
+/// Processes whose command line mentions `needle` (the run's output folder).
+fn processes_mentioning(needle: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(needle) {
+                out.push(cmd);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn ctrl_c_stops_every_process() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_aviary"))
+        .args([
+            "sitl",
+            "config/case1.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--time-scale",
+            TIME_SCALE,
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait (bounded) until the whole stack is up: the last daemon has written to its log.
+    let needle = out.to_str().unwrap().to_string();
+    let up = (0..600).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        processes_mentioning(&needle).len() >= 10 // sitl_mock, coordinator, 8 daemons (+ aviary)
+    });
+    assert!(up, "stack came up: {:?}", processes_mentioning(&needle));
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGINT);
+    }
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "an interrupted run is not a passed run");
+    // Everything it started is gone (give the kernel a moment to reap, bounded).
+    let gone = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        processes_mentioning(&needle).is_empty()
+    });
+    assert!(gone, "left behind: {:?}", processes_mentioning(&needle));
+}
