@@ -103,6 +103,38 @@ impl<T: SwarmTransport> SwarmTransport for Lossy<T> {
     }
 }
 
+/// Every log line of the stack (INFO and up), for the tests that check what a daemon said.
+static LOGS: Mutex<Vec<u8>> = Mutex::new(Vec::new());
+
+struct LogWriter;
+impl std::io::Write for LogWriter {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        LOGS.lock().unwrap().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+fn capture_logs() {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(|| LogWriter)
+        .with_ansi(false)
+        .with_max_level(tracing::Level::INFO)
+        .try_init();
+    LOGS.lock().unwrap().clear();
+}
+
+/// Log lines containing every one of `parts`.
+fn log_lines(parts: &[&str]) -> Vec<String> {
+    String::from_utf8_lossy(&LOGS.lock().unwrap())
+        .lines()
+        .filter(|l| parts.iter().all(|p| l.contains(p)))
+        .map(str::to_string)
+        .collect()
+}
+
 type Task<T> = (CancellationToken, JoinHandle<T>);
 
 struct Stack {
@@ -134,6 +166,7 @@ const CLEAN: Opts = Opts {
 impl Stack {
     async fn start(o: Opts) -> Stack {
         let one = ONE_AT_A_TIME.lock().await;
+        capture_logs();
         let scn = Scenario::parse(SCENARIO, Path::new("failsafes.toml")).expect("scenario");
         let spawn: Vec<[f64; 3]> = (0..N).map(|i| [0.0, -3.0 + 3.0 * i as f64, 0.0]).collect();
         let sitl = Fleet::start(SitlConfig {
@@ -644,6 +677,116 @@ async fn one_daemon_killed() {
          {width_after:.2} m; min pair {min_pair:.3} m at t {t_min:.1} s; now {closest:.2} m away",
         hold.as_slice()
     );
+    assert!(
+        min_pair >= s.r_s(),
+        "min pair {min_pair} < r_s at t {t_min}"
+    );
+    s.shutdown().await;
+}
+
+/// 3. 20 % loss on the swarm traffic: every daemon's transport drops 20 % of its sends and 20 %
+/// of its receives (so daemon-to-daemon States lose ~36 %, coordinator traffic 20 % each way: the
+/// coordinator owns its socket, so its side of the loss is applied at the daemons). About 30 s of
+/// simulated flight: all pairs stay beyond r_s and the formation converges on its goals.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lossy_swarm_traffic() {
+    let s = Stack::start(Opts { loss: 0.2, ..CLEAN }).await;
+    let all: [u8; 3] = [1, 2, 3];
+    s.formation_flying(&all).await;
+    until(LONG, "30 s of simulated flight", || {
+        s.sitl.sim_time() > 30.0
+    })
+    .await;
+    // Converged: each UAV within 0.5 m of its (fresh) goal, at the barrier's speed.
+    s.formation_flying(&all).await;
+    let errs: Vec<f64> = all.iter().map(|&i| s.goal_err(i)).collect();
+    let (min_pair, t_min) = s.min_pair();
+    eprintln!(
+        "20 % loss: at sim {:.1} s goal errors {errs:.3?} m, min pair {min_pair:.3} m at t {t_min:.1} s, x {:?}",
+        s.sitl.sim_time(),
+        all.iter().map(|&i| s.pos(i).x).collect::<Vec<_>>()
+    );
+    assert!(errs.iter().all(|e| *e < 0.5), "{errs:?}");
+    assert!(s.pos(1).x > 8.0, "flew with the barrier");
+    assert!(
+        min_pair >= s.r_s(),
+        "min pair {min_pair} < r_s at t {t_min}"
+    );
+    s.shutdown().await;
+}
+
+/// 4. The autopilot link of UAV 2 goes down from sim 14 s to 17 s. The daemon notices (no message
+/// for link_lost_s) and reconnects; meanwhile PX4's COM_OF_LOSS_T (1 s) failsafe puts the vehicle
+/// in AUTO.LOITER, and the daemon, by design, does not take a vehicle back once it left its
+/// control: the vehicle holds where the failsafe caught it, armed, while the others fly on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn autopilot_link_outage_and_reconnect() {
+    let (t0, t1) = (14.0, 17.0);
+    let s = Stack::start(Opts {
+        outage: Some((2, t0, t1)),
+        ..CLEAN
+    })
+    .await;
+    let all: [u8; 3] = [1, 2, 3];
+    s.formation_flying(&all).await;
+    assert!(s.sitl.sim_time() < t0, "in formation before the outage");
+    let addr = s.sitl.addr(2).unwrap();
+    let hb = wait_heartbeat(addr, 2, "OFFBOARD before the outage", |hb| {
+        hb.custom_mode == PX4_OFFBOARD
+    })
+    .await;
+    assert!(armed(&hb));
+    until(LONG, "the outage is over", || s.sitl.sim_time() > t1 + 0.5).await;
+    let hb = wait_heartbeat(addr, 2, "the vehicle answers after the outage", |_| true).await;
+    let t_after = s.sitl.sim_time();
+    eprintln!(
+        "after the outage (sim {t_after:.1} s): custom_mode {:#x}, armed {}",
+        hb.custom_mode,
+        armed(&hb)
+    );
+    assert!(armed(&hb), "still armed and flying");
+    // The daemon is connected again: it publishes UAV 2's state (the others and the coordinator
+    // hear it) — the coordinator keeps sending it goals.
+    let goal_at = s.taps[1].lock().unwrap().unwrap().0;
+    until(LONG, "goals for UAV 2 after the outage", || {
+        s.taps[1].lock().unwrap().unwrap().0 > goal_at
+    })
+    .await;
+    s.sim_wait(4.0).await;
+    let hb = wait_heartbeat(addr, 2, "mode after the outage", |_| true).await;
+    let p2 = s.pos(2);
+    let e2 = s.goal_err(2);
+    let (min_pair, t_min) = s.min_pair();
+    eprintln!(
+        "link outage: uav 2 mode {:#x} at sim {:.1} s, at {:?}, goal error {e2:.2} m; \
+         others' errors {:.3} {:.3}; min pair {min_pair:.3} m at t {t_min:.1} s",
+        hb.custom_mode,
+        s.sitl.sim_time(),
+        p2.as_slice(),
+        s.goal_err(1),
+        s.goal_err(3)
+    );
+    // The daemon noticed and reconnected.
+    let lost = log_lines(&["uav=2", "autopilot link lost"]);
+    let reopened = log_lines(&["uav=2", "autopilot link open"]);
+    let released = log_lines(&["uav=2", "not taking it back"]);
+    eprintln!(
+        "link outage logs:\n{}",
+        [&lost[..], &released[..]].concat().join("\n")
+    );
+    assert!(!lost.is_empty(), "the daemon logs the lost link");
+    assert!(reopened.len() >= 2, "and opens it again: {reopened:?}");
+    assert!(log_lines(&["uav=1", "autopilot link lost"]).is_empty());
+    if hb.custom_mode == PX4_OFFBOARD {
+        // Under control again: it follows its goals.
+        until(LONG, "uav 2 follows its goal again", || s.goal_err(2) < 0.5).await;
+    } else {
+        // The finding: PX4's failsafe took it; the daemon does not re-engage. It holds safely.
+        assert_eq!(hb.custom_mode, PX4_LOITER, "PX4 offboard-loss hold");
+        assert!(!released.is_empty(), "the daemon logs that it lost control");
+        assert!(s.vel(2).norm() < 0.1 && p2.z > 3.0, "holding in the air");
+        s.formation_flying(&[1, 3]).await;
+    }
     assert!(
         min_pair >= s.r_s(),
         "min pair {min_pair} < r_s at t {t_min}"
