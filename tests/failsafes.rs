@@ -831,3 +831,45 @@ async fn autopilot_link_outage_and_reconnect() {
     );
     s.shutdown().await;
 }
+
+/// 2b. The same kill before the barrier moves, the worst case of this layout: the redeployed
+/// middle UAV's new goal (y ~ +3) lies about 1 m across from where the killed one holds (y ~ +4),
+/// and nobody avoids a vehicle it no longer hears (dropped after neighbour_stale_s). What keeps
+/// r_s here is geometry only: the barrier has moved on by the time the coordinator redeploys
+/// (uav_lost_s later), so the new goal passes ahead of the holding vehicle.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_daemon_killed_before_the_barrier_moves() {
+    let mut s = Stack::start(CLEAN).await;
+    let all: [u8; 3] = [1, 2, 3];
+    until(LONG, "formation deployed, barrier still waiting", || {
+        all.iter()
+            .all(|&i| s.goal_err(i) < 0.3 && s.vel(i).norm() < 0.1 && s.pos(i).z > 3.5)
+    })
+    .await;
+    s.reset_min();
+    let killed = all
+        .iter()
+        .copied()
+        .max_by(|&a, &b| s.pos(a).y.total_cmp(&s.pos(b).y))
+        .unwrap();
+    let others: Vec<u8> = all.iter().copied().filter(|&i| i != killed).collect();
+    let t_kill = s.sitl.sim_time();
+    s.stop_daemon(killed).await;
+    let hold = s.pos(killed);
+    until(LONG, "the two fly past the holding vehicle", || {
+        others.iter().all(|&i| s.pos(i).x > hold.x + 6.0)
+    })
+    .await;
+    assert!((s.pos(killed) - hold).norm() < 0.3, "still holding");
+    let (min_pair, t_min) = s.min_pair();
+    eprintln!(
+        "daemon {killed} killed at sim {t_kill:.1} s before the barrier moved, holds at {:?}; \
+         min pair {min_pair:.3} m at t {t_min:.1} s",
+        hold.as_slice()
+    );
+    assert!(
+        min_pair >= s.r_s(),
+        "min pair {min_pair} < r_s at t {t_min}"
+    );
+    s.shutdown().await;
+}
