@@ -873,3 +873,49 @@ async fn one_daemon_killed_before_the_barrier_moves() {
     );
     s.shutdown().await;
 }
+
+/// 4b. The same outage with PX4's COM_OF_LOSS_T raised to 10 s, longer than the outage: PX4 stays
+/// in OFFBOARD, the daemon reconnects and takes up control again: UAV 2 rejoins its goal.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn autopilot_link_outage_shorter_than_offboard_loss_resumes_control() {
+    let (t0, t1) = (14.0, 17.0);
+    let s = Stack::start(Opts {
+        outage: Some((2, t0, t1)),
+        com_of_loss_t: Some(10.0),
+        ..CLEAN
+    })
+    .await;
+    let all: [u8; 3] = [1, 2, 3];
+    s.formation_flying(&all).await;
+    s.reset_min();
+    assert!(s.sitl.sim_time() < t0, "in formation before the outage");
+    until(LONG, "the outage is over", || s.sitl.sim_time() > t1 + 0.5).await;
+    let addr = s.sitl.addr(2).unwrap();
+    // Worst goal error from the end of the outage until it is back in formation.
+    let mut worst = 0.0f64;
+    until(LONG, "uav 2 back on its goal", || {
+        worst = worst.max(s.goal_err(2).min(1e3));
+        s.goal_err(2) < 0.3
+    })
+    .await;
+    let t_back = s.sitl.sim_time();
+    let hb = wait_heartbeat(addr, 2, "OFFBOARD after the outage", |_| true).await;
+    assert_eq!(hb.custom_mode, PX4_OFFBOARD, "still OFFBOARD");
+    assert!(armed(&hb));
+    s.formation_flying(&all).await;
+    assert!(!log_lines(&["uav=2", "autopilot link lost"]).is_empty());
+    assert!(log_lines(&["uav=2", "not taking it back"]).is_empty());
+    let (min_pair, t_min) = s.min_pair();
+    eprintln!(
+        "short outage: uav 2 back on its goal at sim {t_back:.1} s (worst error after the outage \
+         {worst:.2} m), errors {:.3} {:.3} {:.3}; min pair {min_pair:.3} m at t {t_min:.1} s",
+        s.goal_err(1),
+        s.goal_err(2),
+        s.goal_err(3)
+    );
+    assert!(
+        min_pair >= s.r_s(),
+        "min pair {min_pair} < r_s at t {t_min}"
+    );
+    s.shutdown().await;
+}
