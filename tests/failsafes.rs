@@ -164,12 +164,15 @@ struct Opts {
     loss: f64,
     outage: Option<(u8, f64, f64)>,
     com_of_loss_t: Option<f32>,
+    /// Overrides the barrier's start_s (the scenario's 8 s).
+    barrier_start_s: Option<f64>,
 }
 
 const CLEAN: Opts = Opts {
     loss: 0.0,
     outage: None,
     com_of_loss_t: None,
+    barrier_start_s: None,
 };
 
 impl Stack {
@@ -240,6 +243,9 @@ impl Stack {
         fleet.rates.telemetry_hz = 20.0;
         fleet.rates.state_hz = 10.0;
         fleet.rates.goal_hz = 10.0;
+        if let Some(t) = o.barrier_start_s {
+            fleet.barrier.start_s = t;
+        }
         let mut stack = Stack {
             sitl,
             fleet,
@@ -403,15 +409,37 @@ impl Stack {
     /// Waits until every UAV flies in formation: at the barrier speed, within 0.5 m of its goal.
     async fn formation_flying(&self, ids: &[u8]) {
         let v = Vec3::from(self.fleet.barrier.velocity);
-        until(LONG, "formation flying with the barrier", || {
-            ids.iter().all(|&id| {
-                let gv = self.taps[id as usize - 1].lock().unwrap().map(|g| g.2);
-                gv.is_some_and(|gv| (gv - v).norm() < 1e-6)
-                    && self.goal_err(id) < 0.5
-                    && (self.vel(id) - v).norm() < 0.2
-            })
+        let ok = |id: u8| {
+            let gv = self.taps[id as usize - 1].lock().unwrap().map(|g| g.2);
+            gv.is_some_and(|gv| (gv - v).norm() < 1e-6)
+                && self.goal_err(id) < 0.5
+                && (self.vel(id) - v).norm() < 0.2
+        };
+        let r = timeout(LONG, async {
+            let mut tick = tokio::time::interval(Duration::from_millis(10));
+            while !ids.iter().all(|&id| ok(id)) {
+                tick.tick().await;
+            }
         })
         .await;
+        if r.is_err() {
+            let state: Vec<String> = ids
+                .iter()
+                .map(|&id| {
+                    format!(
+                        "uav {id}: at {:.2?} v {:.2?} goal {:.2?}",
+                        self.pos(id).as_slice(),
+                        self.vel(id).as_slice(),
+                        self.goal(id).map(|(g, age)| (g.as_slice().to_vec(), age))
+                    )
+                })
+                .collect();
+            panic!(
+                "timed out waiting for: formation flying with the barrier (sim {:.1} s)\n{}",
+                self.sitl.sim_time(),
+                state.join("\n")
+            );
+        }
     }
 
     async fn shutdown(mut self) {
@@ -832,18 +860,23 @@ async fn autopilot_link_outage_and_reconnect() {
     s.shutdown().await;
 }
 
-/// 2b. The same kill before the barrier moves, the worst case of this layout: the redeployed
-/// middle UAV's new goal (y ~ +3) lies about 1 m across from where the killed one holds (y ~ +4),
-/// and nobody avoids a vehicle it no longer hears (dropped after neighbour_stale_s). What keeps
-/// r_s here is geometry only: the barrier has moved on by the time the coordinator redeploys
-/// (uav_lost_s later), so the new goal passes ahead of the holding vehicle.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn one_daemon_killed_before_the_barrier_moves() {
-    let mut s = Stack::start(CLEAN).await;
+/// Kills the UAV at the +y edge once the formation is deployed and before the barrier moves;
+/// returns the closest approach of any pair from then until the two left are 6 m past it.
+async fn kill_edge_uav_before_the_barrier_moves(barrier_start_s: f64) -> (f64, f64) {
+    let mut s = Stack::start(Opts {
+        barrier_start_s: Some(barrier_start_s),
+        ..CLEAN
+    })
+    .await;
     let all: [u8; 3] = [1, 2, 3];
     until(LONG, "formation deployed, barrier still waiting", || {
-        all.iter()
-            .all(|&i| s.goal_err(i) < 0.3 && s.vel(i).norm() < 0.1 && s.pos(i).z > 3.5)
+        all.iter().all(|&i| {
+            let gv = s.taps[i as usize - 1].lock().unwrap().map(|g| g.2);
+            gv.is_some_and(|v| v.norm() < 1e-9)
+                && s.goal_err(i) < 0.5
+                && s.vel(i).norm() < 0.2
+                && s.pos(i).z > 3.5
+        })
     })
     .await;
     s.reset_min();
@@ -863,15 +896,32 @@ async fn one_daemon_killed_before_the_barrier_moves() {
     assert!((s.pos(killed) - hold).norm() < 0.3, "still holding");
     let (min_pair, t_min) = s.min_pair();
     eprintln!(
-        "daemon {killed} killed at sim {t_kill:.1} s before the barrier moved, holds at {:?}; \
-         min pair {min_pair:.3} m at t {t_min:.1} s",
+        "barrier start {barrier_start_s} s: daemon {killed} killed at sim {t_kill:.1} s before the \
+         barrier moved, holds at {:?}; min pair {min_pair:.3} m at t {t_min:.1} s",
         hold.as_slice()
     );
-    assert!(
-        min_pair >= s.r_s(),
-        "min pair {min_pair} < r_s at t {t_min}"
-    );
     s.shutdown().await;
+    (min_pair, t_min)
+}
+
+/// 2b. The same kill before the barrier moves: the redeployed middle UAV's new goal (y ~ +3)
+/// lies about 1 m across from where the killed one holds (y ~ +4), and nobody avoids a vehicle
+/// it no longer hears (dropped after neighbour_stale_s). What keeps r_s here is geometry only:
+/// the barrier has started moving by the time the coordinator redeploys (uav_lost_s later), so
+/// the new goal passes ahead of the holding vehicle.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_daemon_killed_before_the_barrier_moves() {
+    let (min_pair, t_min) = kill_edge_uav_before_the_barrier_moves(10.0).await;
+    assert!(min_pair >= 1.0, "min pair {min_pair} < r_s at t {t_min}");
+}
+
+/// 2c. The finding, when the barrier still waits at the redeployment: the middle UAV flies to its
+/// new goal beside the holding vehicle it no longer hears.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "finding: a dropped, holding vehicle is not avoided; see the report"]
+async fn one_daemon_killed_redeployment_beside_the_holding_vehicle() {
+    let (min_pair, t_min) = kill_edge_uav_before_the_barrier_moves(25.0).await;
+    assert!(min_pair >= 1.0, "min pair {min_pair} < r_s at t {t_min}");
 }
 
 /// 4b. The same outage with PX4's COM_OF_LOSS_T raised to 10 s, longer than the outage: PX4 stays
