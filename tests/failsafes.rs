@@ -298,6 +298,7 @@ impl Stack {
             goals_csv: None,
             seed: 1,
             on_bound: Some(tx),
+            tlog: None,
         };
         let h = tokio::spawn(aviary::coordinator::run::run(
             self.fleet.clone(),
