@@ -4,11 +4,12 @@
 //! killed and restarted, one daemon killed, 20 % loss on the swarm traffic, an autopilot link
 //! outage. Every wait is a condition with a generous timeout; no fixed sleeps.
 //!
-//! The r_s check covers each test's window: from the formation flying with the barrier to the
-//! end. Take-off and the initial deployment are left out on purpose, and reported only: which
-//! generator each UAV gets depends on the order their first States reach the coordinator, and
-//! when two neighbours swap sides while climbing (closing at ~3.8 m/s), the collision avoidance
-//! was seen to let them come to 0.49 m (a finding of this suite, not a failsafe under test).
+//! The r_s check covers each test's window (from the formation flying with the barrier to the
+//! end) and, at shutdown, the whole flight, take-off and initial deployment included. (Which
+//! generator each UAV gets depends on the order their first States reach the coordinator; when
+//! two neighbours swapped sides while climbing, closing at ~3.8 m/s, they came to 0.15-0.67 m
+//! while the daemons used their neighbours' last states as they were. Carrying each neighbour on
+//! with its velocity for the age of its state closed that gap; this check keeps it closed.)
 
 use aviary::clock::ScaledClock;
 use aviary::fleet::FleetConfig;
@@ -378,7 +379,7 @@ impl Stack {
     fn reset_min(&self) {
         *self.min_pair.lock().unwrap() = (f64::INFINITY, self.sitl.sim_time());
     }
-    /// The whole flight's minimum, for the report (not asserted: see the module doc).
+    /// The whole flight's minimum (asserted at shutdown: see the module doc).
     fn min_whole(&self) -> (f64, f64) {
         *self.min_whole.lock().unwrap()
     }
@@ -446,6 +447,10 @@ impl Stack {
     async fn shutdown(mut self) {
         let (w, t) = self.min_whole();
         eprintln!("whole flight (take-off and initial deployment included): min pair {w:.3} m at sim {t:.1} s");
+        assert!(
+            w >= self.r_s(),
+            "whole flight: min pair {w:.3} m < r_s at sim {t:.1} s"
+        );
         if self.coord.is_some() {
             self.stop_coordinator().await;
         }

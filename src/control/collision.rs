@@ -24,7 +24,8 @@ pub fn repulsion_magnitude(gain: f64, d_m: f64, r_s_m: f64, r_d_m: f64, max: f64
 
 /// Eq. 7 for one neighbour: `u_c_ij = -k_c1 p_c + k_c2 v_ij`, with `p_ij = p_j - p_i` and
 /// `v_ij = v_j - v_i` (gap 1), so `-k_c1 p_c` pushes UAV i away from j and `k_c2 v_ij` damps the
-/// closing speed. Zero outside the detection range.
+/// closing speed; zero outside the detection range, except for the braking term
+/// ([`braking_magnitude`]) which looks out to `2 r_d`.
 #[allow(clippy::too_many_arguments)]
 pub fn collision_term(
     k_c1: f64,
@@ -39,7 +40,7 @@ pub fn collision_term(
 ) -> Vec3 {
     let p_ij = other_pos_enu_m - own_pos_enu_m;
     let d = p_ij.norm();
-    if d >= r_d_m {
+    if d >= BRAKING_RANGE_FACTOR * r_d_m {
         return Vec3::zeros();
     }
     // Coincident vehicles: push along a fixed axis rather than divide by zero. Deterministic, and
@@ -52,10 +53,35 @@ pub fn collision_term(
     } else {
         -Vec3::x()
     };
-    let push = -dir * repulsion_magnitude(k_c1, d, r_s_m, r_d_m, max_mps2);
     let v_ij = other_vel_enu_mps - own_vel_enu_mps;
-    push + k_c2 * v_ij
+    let brake = -dir * braking_magnitude(d, -v_ij.dot(&dir), r_s_m, max_mps2);
+    if d >= r_d_m {
+        return brake;
+    }
+    let push = -dir * repulsion_magnitude(k_c1, d, r_s_m, r_d_m, max_mps2);
+    push + k_c2 * v_ij + brake
 }
+
+/// Beyond the paper: the deceleration that stops a closing speed `closing_mps` within the gap
+/// left before `r_s`, `closing^2 / (2 (d - r_s))`, capped at `max` (held there at and inside
+/// `r_s`). Eq. 7-8 only look at distance: two UAVs crossing at several m/s reach the steep part of
+/// the repulsion too late to stop (seen in SITL at take-off: 0.47 m at a 3.8 m/s closing speed).
+/// This term is zero for separating or slow pairs, monotone in closing speed and in distance, and
+/// acts out to `2 r_d` (see [`BRAKING_RANGE_FACTOR`]); each UAV brakes for the whole closing speed,
+/// so a pair stops with margin even when the other one does not brake at all.
+pub fn braking_magnitude(d_m: f64, closing_mps: f64, r_s_m: f64, max: f64) -> f64 {
+    if !(closing_mps > 0.0) || !d_m.is_finite() {
+        return 0.0;
+    }
+    let gap = d_m - r_s_m;
+    if gap <= 0.0 {
+        return max;
+    }
+    (closing_mps * closing_mps / (2.0 * gap)).min(max)
+}
+
+/// The braking term acts on neighbours within this many times `r_d`.
+pub const BRAKING_RANGE_FACTOR: f64 = 2.0;
 
 /// The safety shell around an obstacle: repulsion along the outward normal when the clearance is
 /// below `shell_m`, plus damping of the speed towards the surface. Omnidirectional, unlike the
@@ -125,8 +151,22 @@ mod tests {
             &(-Vec3::x()),
         );
         assert!(u.x < -1.0);
-        // Out of range: nothing.
-        let far = Vec3::new(2.5, 0.0, 0.0);
+        // Beyond r_d only the braking term is left: 1 m/s over the 1.5 m before r_s.
+        let out = Vec3::new(2.5, 0.0, 0.0);
+        let u = collision_term(
+            1.5,
+            1.0,
+            1.0,
+            2.0,
+            20.0,
+            &a,
+            &Vec3::zeros(),
+            &out,
+            &(-Vec3::x()),
+        );
+        assert!((u.x + 1.0 / 3.0).abs() < 1e-12, "{u}");
+        // Beyond 2 r_d: nothing.
+        let far = Vec3::new(4.5, 0.0, 0.0);
         assert_eq!(
             collision_term(
                 1.5,
@@ -139,6 +179,36 @@ mod tests {
                 &far,
                 &(-Vec3::x())
             ),
+            Vec3::zeros()
+        );
+    }
+
+    #[test]
+    fn braking_stops_a_fast_approach_before_r_s() {
+        // 3 m apart, closing at 4 m/s: 16 / (2 * 2) = 4 m/s^2 of braking even beyond r_d.
+        assert!((braking_magnitude(3.0, 4.0, 1.0, 20.0) - 4.0).abs() < 1e-12);
+        assert_eq!(braking_magnitude(3.0, -4.0, 1.0, 20.0), 0.0, "separating");
+        assert_eq!(braking_magnitude(1.0, 0.1, 1.0, 20.0), 20.0, "at r_s");
+        let a = Vec3::zeros();
+        let b = Vec3::new(3.0, 0.0, 0.0);
+        let u = collision_term(
+            1.5,
+            1.0,
+            1.0,
+            2.0,
+            20.0,
+            &a,
+            &Vec3::new(2.0, 0.0, 0.0),
+            &b,
+            &Vec3::new(-2.0, 0.0, 0.0),
+        );
+        assert!((u.x + 4.0).abs() < 1e-12, "{u}");
+        // Slow formation drift barely notices it.
+        assert!(braking_magnitude(1.8, 0.1, 1.0, 20.0) < 0.01);
+        // Beyond 2 r_d: nothing.
+        let far = Vec3::new(4.5, 0.0, 0.0);
+        assert_eq!(
+            collision_term(1.5, 1.0, 1.0, 2.0, 20.0, &a, &Vec3::x(), &far, &-Vec3::x()),
             Vec3::zeros()
         );
     }
