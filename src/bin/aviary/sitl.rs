@@ -95,9 +95,14 @@ impl Stack {
     }
 }
 
-fn free_udp_addr() -> anyhow::Result<SocketAddr> {
-    let s = UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port")?;
-    Ok(s.local_addr()?)
+/// `n` distinct free UDP ports on 127.0.0.1: all sockets stay bound until every port is chosen
+/// (a socket dropped at once could hand the same port out twice), then are released for the
+/// processes to bind.
+fn free_udp_addrs(n: usize) -> anyhow::Result<Vec<SocketAddr>> {
+    let socks: Vec<UdpSocket> = (0..n)
+        .map(|_| UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port"))
+        .collect::<Result<_, _>>()?;
+    socks.iter().map(|s| Ok(s.local_addr()?)).collect()
 }
 
 fn sibling(name: &str, env: &str) -> anyhow::Result<PathBuf> {
@@ -214,10 +219,12 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             .collect::<Result<_, _>>()?;
 
         // 2. The fleet file, kept for the user.
+        let mut free = free_udp_addrs(n + 1)?;
+        let coordinator = free.pop().expect("n + 1 ports");
         let addrs = SitlAddrs {
             autopilots,
-            coordinator: free_udp_addr()?,
-            daemons: (0..n).map(|_| free_udp_addr()).collect::<Result<_, _>>()?,
+            coordinator,
+            daemons: free,
         };
         let fleet = derive_fleet(&scn, &addrs, None);
         let fleet_path = out.join("fleet.toml");
