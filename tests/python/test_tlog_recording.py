@@ -16,7 +16,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-TIME_SCALE = 5.0
+TIME_SCALE = 2.5
 ACCEL_ONLY = 0x0C3F
 COMP_ONBOARD = 191
 
