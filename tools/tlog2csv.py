@@ -17,7 +17,11 @@ import os
 import sys
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+try:
+    from pymavlink import mavutil  # noqa: E402
+except ImportError:
+    sys.exit("tlog2csv: needs pymavlink: pip install pymavlink "
+             "(or use .venv/bin/python after bash scripts/test.sh)")
 
 COMP_ONBOARD = 191
 
