@@ -305,6 +305,12 @@ impl Autopilot {
         }
     }
 
+    /// A link cut asked for through `SIM_LINK_CUT_S` since the last call: its duration in
+    /// simulated seconds (the parameter reads 0 again). The vehicle core applies it to its link.
+    pub fn take_link_cut(&mut self) -> Option<f64> {
+        self.params.take_trigger(crate::params::SIM_LINK_CUT_S)
+    }
+
     /// Applies a parameter change to the behaviour.
     pub(crate) fn params_changed(&mut self) {
         self.tuning = self.params.tuning();

@@ -1,5 +1,7 @@
 //! Link faults on demand: random drops, added latency, outage windows and a vehicle that stops
-//! answering. Pure and seeded: the same seed gives the same faults; times are simulated seconds.
+//! answering (all from the command line), and a link cut requested at run time (the
+//! `SIM_LINK_CUT_S` parameter). Pure and seeded: the same seed gives the same faults; times are
+//! simulated seconds.
 
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -48,6 +50,8 @@ pub enum Verdict {
 pub struct Faults {
     cfg: FaultConfig,
     rng: StdRng,
+    /// A runtime cut (see [`Faults::cut`]): the link is down until this simulated time.
+    cut_until_s: Option<f64>,
 }
 
 impl Faults {
@@ -56,7 +60,20 @@ impl Faults {
         Self {
             cfg,
             rng: StdRng::seed_from_u64(seed),
+            cut_until_s: None,
         }
+    }
+
+    /// Cuts the link in both directions from `now` for `duration_s` simulated seconds, then
+    /// restores it (a runtime fault, like ArduPilot SITL's SIM_* parameters). A new cut replaces
+    /// the one in progress; a duration <= 0 (or NaN) restores the link at once.
+    pub fn cut(&mut self, now: f64, duration_s: f64) {
+        self.cut_until_s = (duration_s > 0.0).then_some(now + duration_s);
+    }
+
+    /// True while a runtime cut is in progress at `now`.
+    pub fn cut_active(&self, now: f64) -> bool {
+        self.cut_until_s.is_some_and(|t| now < t)
     }
 
     /// True if no fault is configured (lets the hot path skip queueing).
@@ -65,6 +82,7 @@ impl Faults {
             && self.cfg.latency_s <= 0.0
             && self.cfg.outages.is_empty()
             && self.cfg.silent_from_s.is_none()
+            && self.cut_until_s.is_none()
     }
 
     /// True if the vehicle has stopped answering at `now`.
@@ -74,7 +92,10 @@ impl Faults {
 
     /// The fate of a datagram crossing the link at `now`.
     pub fn judge(&mut self, now: f64) -> Verdict {
-        if self.silent(now) || self.cfg.outages.iter().any(|w| w.contains(now)) {
+        if self.silent(now)
+            || self.cut_active(now)
+            || self.cfg.outages.iter().any(|w| w.contains(now))
+        {
             return Verdict::Drop;
         }
         if self.cfg.drop_rate > 0.0 && self.rng.random::<f64>() < self.cfg.drop_rate {
@@ -133,5 +154,22 @@ mod tests {
         assert_eq!(f.judge(3.0), Verdict::DeliverAt(3.05));
         assert!(!f.silent(9.9));
         assert_eq!(f.judge(10.0), Verdict::Drop);
+    }
+
+    #[test]
+    fn runtime_cut_drops_for_its_duration_then_restores() {
+        let mut f = Faults::new(FaultConfig::default(), 1);
+        assert_eq!(f.judge(1.0), Verdict::DeliverAt(1.0));
+        f.cut(1.0, 2.5);
+        assert!(!f.is_clean());
+        assert!(f.cut_active(1.0) && f.cut_active(3.49) && !f.cut_active(3.5));
+        assert_eq!(f.judge(1.0), Verdict::Drop);
+        assert_eq!(f.judge(3.4), Verdict::Drop);
+        assert_eq!(f.judge(3.5), Verdict::DeliverAt(3.5));
+        // A zero duration restores at once.
+        f.cut(4.0, 10.0);
+        assert_eq!(f.judge(5.0), Verdict::Drop);
+        f.cut(5.0, 0.0);
+        assert_eq!(f.judge(5.0), Verdict::DeliverAt(5.0));
     }
 }

@@ -92,6 +92,7 @@ struct RunArgs {
     #[arg(long, default_value_t = 0.0)]
     latency_ms: f64,
     /// Fault: link outage window [ID@]START:END in simulated seconds (all vehicles without ID). Repeatable.
+    /// At run time a client cuts a vehicle's link instead with PARAM_SET SIM_LINK_CUT_S = seconds.
     #[arg(long, value_parser = parse_outage)]
     outage: Vec<(Option<u8>, Window)>,
     /// Fault: vehicle ID stops answering from simulated time T: ID@T. Repeatable.

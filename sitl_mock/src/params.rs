@@ -6,6 +6,13 @@
 //! PARAM_ENCODE_BYTEWISE); ArduPilot casts them (PARAM_ENCODE_C_CAST). On PARAM_SET of a PX4
 //! INT32 parameter the mock accepts both: a value whose bits are a small integer (a denormal
 //! float) is read byte-wise, anything else as a cast, so naive clients work too.
+//!
+//! Both tables also hold the mock's own fault controls, named like ArduPilot SITL's `SIM_*`
+//! parameters (a real autopilot has no such parameter and refuses the PARAM_SET):
+//! - `SIM_LINK_CUT_S` (float, s, 0..=3600, reads 0): set to `d > 0`, the vehicle's link is cut
+//!   for `d` simulated seconds from now — every datagram dropped, both ways, to and from every
+//!   client — then restored. The PARAM_VALUE answer to the PARAM_SET goes out just before the
+//!   cut starts; the parameter reads 0 again afterwards (a trigger, not a setting).
 
 use crate::modes::AutopilotKind;
 use mavlink::dialects::ardupilotmega::MavParamType;
@@ -77,6 +84,11 @@ pub struct Tuning {
     pub disarm_land_s: f64,
 }
 
+/// The runtime link-cut trigger (see the module documentation).
+pub const SIM_LINK_CUT_S: &str = "SIM_LINK_CUT_S";
+/// Longest link cut one PARAM_SET may ask for, s.
+pub const SIM_LINK_CUT_MAX_S: f64 = 3600.0;
+
 /// A vehicle's parameter table.
 #[derive(Debug, Clone)]
 pub struct Params {
@@ -114,6 +126,7 @@ impl Params {
                 p("MPC_Z_VEL_MAX_UP", 3.0, Real32, 0.5, 8.0),
                 p("MPC_Z_VEL_MAX_DN", 1.5, Real32, 0.5, 4.0),
                 p("MPC_LAND_SPEED", 0.7, Real32, 0.6, 4.0),
+                p(SIM_LINK_CUT_S, 0.0, Real32, 0.0, SIM_LINK_CUT_MAX_S),
             ],
             AutopilotKind::ArduPilot => vec![
                 p("ANGLE_MAX", 3000.0, Int32, 1000.0, 8000.0),
@@ -121,6 +134,7 @@ impl Params {
                 p("GUID_TIMEOUT", 3.0, Real32, 0.1, 5.0),
                 p("LAND_SPEED", 50.0, Int32, 30.0, 200.0),
                 p("PILOT_TKOFF_ALT", 0.0, Real32, 0.0, 1000.0),
+                p(SIM_LINK_CUT_S, 0.0, Real32, 0.0, SIM_LINK_CUT_MAX_S),
                 p("SYSID_THISMAV", sysid as f64, Int32, 1.0, 255.0),
                 p("WPNAV_ACCEL", 250.0, Real32, 50.0, 500.0),
                 p("WPNAV_SPEED", 1000.0, Real32, 20.0, 2000.0),
@@ -177,6 +191,13 @@ impl Params {
         }
         par.value = value;
         Ok(i)
+    }
+
+    /// A trigger parameter's value if it is set (> 0), resetting it to 0.
+    pub fn take_trigger(&mut self, name: &str) -> Option<f64> {
+        let i = self.index_of(name)?;
+        let par = &mut self.list[i];
+        (par.value > 0.0).then(|| std::mem::replace(&mut par.value, 0.0))
     }
 
     /// PARAM_VALUE's (param_value, param_type) for parameter `i`.
@@ -265,6 +286,21 @@ mod tests {
             ps.set_from_wire("NOPE", 1.0),
             Err(ParamError::Unknown(_))
         ));
+    }
+
+    #[test]
+    fn link_cut_trigger_in_both_tables() {
+        for kind in [AutopilotKind::Px4, AutopilotKind::ArduPilot] {
+            let mut ps = Params::new(kind, 1);
+            assert_eq!(ps.get(SIM_LINK_CUT_S), 0.0);
+            assert_eq!(ps.take_trigger(SIM_LINK_CUT_S), None);
+            let i = ps.set_from_wire(SIM_LINK_CUT_S, 3.0).unwrap();
+            assert_eq!(ps.wire_value(i), (3.0, MavParamType::MAV_PARAM_TYPE_REAL32));
+            assert_eq!(ps.take_trigger(SIM_LINK_CUT_S), Some(3.0));
+            assert_eq!(ps.get(SIM_LINK_CUT_S), 0.0);
+            assert!(ps.set_from_wire(SIM_LINK_CUT_S, -1.0).is_err());
+            assert!(ps.set_from_wire(SIM_LINK_CUT_S, 4000.0).is_err());
+        }
     }
 
     #[test]

@@ -202,6 +202,18 @@ impl VehicleCore {
                     }
                     if is_param {
                         self.dynp = self.ap.dyn_params();
+                        if let Some(d) = self.ap.take_link_cut() {
+                            // SIM_LINK_CUT_S: the PARAM_VALUE answer goes out first, then the
+                            // link is down both ways (every client) for `d` simulated seconds.
+                            self.flush_outs();
+                            self.faults.cut(now, d);
+                            tracing::info!(
+                                vehicle = self.id,
+                                at_s = now,
+                                duration_s = d,
+                                "link cut (SIM_LINK_CUT_S)"
+                            );
+                        }
                     }
                 }
                 Inbound::UnknownCommand(_, cmd) => {

@@ -148,3 +148,52 @@ fn outgoing_latency_delays_datagrams_in_simulated_time() {
         .iter()
         .any(|m| matches!(m, MavMessage::COMMAND_ACK(_))));
 }
+
+fn param_set(name: &str, value: f32) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system: 1,
+        target_component: 1,
+        param_id: name.into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
+#[test]
+fn sim_link_cut_s_answers_then_cuts_both_ways_then_restores() {
+    let stats = Arc::new(VehicleStats::default());
+    let mut core = VehicleCore::new(&FleetConfig::default(), 1, vec![], stats.clone());
+    core.advance_to(1.0);
+    core.clear_ready();
+    core.on_datagram(client(), &frame(&param_set("SIM_LINK_CUT_S", 2.0)));
+    // The answer still goes out, echoing the value set.
+    let msgs = decode_all(&core);
+    assert!(
+        msgs.iter().any(|m| matches!(m, MavMessage::PARAM_VALUE(p)
+            if p.param_id.to_str() == Ok("SIM_LINK_CUT_S") && p.param_value == 2.0)),
+        "{msgs:?}"
+    );
+    core.clear_ready();
+    // During the cut [1, 3): no telemetry out, and commands in are lost (never acted upon).
+    core.advance_to(1.5);
+    core.on_datagram(client(), &frame(&arm()));
+    core.advance_to(2.99);
+    assert!(core.ready().0.is_empty(), "nothing leaves during the cut");
+    assert!(!core.autopilot().armed(), "nothing arrives during the cut");
+    assert!(stats.snapshot().drop_fault > 10);
+    // Restored at 3 s: telemetry resumes, stamped from 3 s on, and the trigger reads 0.
+    core.advance_to(3.2);
+    let msgs = decode_all(&core);
+    let times: Vec<u32> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::LOCAL_POSITION_NED(p) => Some(p.time_boot_ms),
+            _ => None,
+        })
+        .collect();
+    assert!(!times.is_empty() && times[0] >= 3000, "{times:?}");
+    assert_eq!(core.autopilot().params().get("SIM_LINK_CUT_S"), 0.0);
+    core.clear_ready();
+    core.on_datagram(client(), &frame(&arm()));
+    assert!(core.autopilot().armed(), "commands work again");
+}
