@@ -41,6 +41,7 @@ pub fn derive_fleet(
         swarm: SwarmSection {
             coordinator_addr: addrs.coordinator,
             coordinator_system_id: 250,
+            operator_system_id: 255,
         },
         rates: Rates::default(),
         timeouts: Timeouts::default(),

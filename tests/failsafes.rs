@@ -6,12 +6,11 @@
 //!
 //! The r_s check covers each test's window (from the formation flying with the barrier to the
 //! end) and, at shutdown, the whole flight, take-off and initial deployment included. (Which
-//! generator each UAV gets depends on the order their first States reach the coordinator; when
-//! two neighbours swapped sides while climbing, closing at ~3.8 m/s, they came to 0.15-0.67 m
-//! while the daemons used their neighbours' last states as they were. Carrying each neighbour on
-//! with its velocity for the age of its state, and braking for the closing speed, closed that gap;
-//! this check keeps it closed — except under 20 % loss, where take-off still came to 0.94 m once
-//! in CI: that test reports the whole flight and asserts its window only.)
+//! generator each UAV got used to depend on the order their first States reached the
+//! coordinator: the first one's was deployed alone, to the barrier's centre. Neighbours then
+//! swapped sides while climbing, closing at ~3.8 m/s, and came to 0.15-0.67 m (0.94 m under 20 %
+//! loss). Now the coordinator sends no goal before the barrier starts and deploys every
+//! generator from its UAV's position then; the whole-flight minimum is the 3 m launch spacing.)
 
 use aviary::clock::ScaledClock;
 use aviary::fleet::FleetConfig;
@@ -446,20 +445,14 @@ impl Stack {
         }
     }
 
-    async fn shutdown(self) {
-        self.shutdown_checking_whole_flight(true).await
-    }
-
-    /// Stops everything; with `check`, asserts r_s over the whole flight, else only reports it.
-    async fn shutdown_checking_whole_flight(mut self, check: bool) {
+    /// Asserts r_s over the whole flight, then stops everything.
+    async fn shutdown(mut self) {
         let (w, t) = self.min_whole();
         eprintln!("whole flight (take-off and initial deployment included): min pair {w:.3} m at sim {t:.1} s");
-        if check {
-            assert!(
-                w >= self.r_s(),
-                "whole flight: min pair {w:.3} m < r_s at sim {t:.1} s"
-            );
-        }
+        assert!(
+            w >= self.r_s(),
+            "whole flight: min pair {w:.3} m < r_s at sim {t:.1} s"
+        );
         if self.coord.is_some() {
             self.stop_coordinator().await;
         }
@@ -654,9 +647,16 @@ async fn coordinator_killed_and_restarted() {
             .all(|(&i, p)| (s.pos(i) - p).norm() > 1.0)
     })
     .await;
-    // The new coordinator's barrier starts again from its t = 0 pose: the formation goes back to
-    // it, waits start_s, then flies with the barrier again.
+    // The daemons carry the mission clock in their states (frozen since they started holding):
+    // the new coordinator resumes the barrier there, so the formation carries on from where it
+    // holds instead of flying back to the start.
     let back = s.goal(1).unwrap().0.x;
+    assert!(
+        back > rest[0].x - 2.0,
+        "resumed where it holds: first new goal of uav 1 at x {back:.2}, held at {:.2}",
+        rest[0].x
+    );
+    assert!(!log_lines(&["mission under way: barrier resumed"]).is_empty());
     s.formation_flying(&all).await;
     let x_again: Vec<f64> = all.iter().map(|&i| s.pos(i).x).collect();
     // And they really move on with it.
@@ -683,9 +683,9 @@ async fn coordinator_killed_and_restarted() {
 }
 
 /// 2. One daemon is killed (its token cancelled): its shutdown leaves the vehicle in AUTO.LOITER,
-/// armed, holding. The others drop it after neighbour_stale_s and the coordinator after
-/// uav_lost_s, redeploying the two left; what keeps them off the holding vehicle is only the
-/// geometry of that redeployment (nobody hears it any more) — measured here on ground truth.
+/// armed, holding. The others stop hearing it: after neighbour_stale_s they keep it as a lost,
+/// static vehicle (avoided for lost_neighbour_keep_s), and the coordinator drops it after
+/// uav_lost_s, redeploying the two left — measured here on ground truth.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_daemon_killed() {
     let mut s = Stack::start(CLEAN).await;
@@ -733,6 +733,17 @@ async fn one_daemon_killed() {
         !log_lines(&["uav lost: left the formation", &format!("uav_id={killed}")]).is_empty(),
         "the coordinator dropped the killed UAV"
     );
+    for &i in &others {
+        assert!(
+            !log_lines(&[
+                &format!("uav={i}"),
+                "avoided as a static vehicle",
+                &format!("neighbour={killed}")
+            ])
+            .is_empty(),
+            "uav {i} keeps avoiding the silent vehicle"
+        );
+    }
     let goals_after: Vec<Vec3> = others.iter().map(|&i| s.goal(i).unwrap().0).collect();
     let width_before = (goals_before[0].y - goals_before[1].y).abs();
     let width_after = (goals_after[0].y - goals_after[1].y).abs();
@@ -792,10 +803,7 @@ async fn lossy_swarm_traffic() {
         min_pair >= s.r_s(),
         "min pair {min_pair} < r_s at t {t_min}"
     );
-    // Known gap (see the module doc): with 20-36 % of the states lost, take-off can still bring a
-    // pair under r_s (0.94 m seen in CI) — neighbours are extrapolated from states up to
-    // neighbour_stale_s old. Reported, not asserted, until the daemons handle it.
-    s.shutdown_checking_whole_flight(false).await;
+    s.shutdown().await;
 }
 
 /// 4. The autopilot link of UAV 2 goes down from sim 14 s to 17 s. The daemon notices (no message
@@ -829,13 +837,6 @@ async fn autopilot_link_outage_and_reconnect() {
         armed(&hb)
     );
     assert!(armed(&hb), "still armed and flying");
-    // The daemon is connected again: it publishes UAV 2's state (the others and the coordinator
-    // hear it) — the coordinator keeps sending it goals.
-    let goal_at = s.taps[1].lock().unwrap().unwrap().0;
-    until(LONG, "goals for UAV 2 after the outage", || {
-        s.taps[1].lock().unwrap().unwrap().0 > goal_at
-    })
-    .await;
     s.sim_wait(4.0).await;
     let hb = wait_heartbeat(addr, 2, "mode after the outage", |_| true).await;
     let p2 = s.pos(2);
@@ -865,11 +866,27 @@ async fn autopilot_link_outage_and_reconnect() {
         // Under control again: it follows its goals.
         until(LONG, "uav 2 follows its goal again", || s.goal_err(2) < 0.5).await;
     } else {
-        // The finding: PX4's failsafe took it; the daemon does not re-engage. It holds safely.
+        // PX4's failsafe took it; the daemon does not re-engage. It holds safely, its daemon
+        // says so (STANDBY) and keeps publishing its state for the others to avoid; the
+        // coordinator takes it out of the formation and sends it no more goals.
         assert_eq!(hb.custom_mode, PX4_LOITER, "PX4 offboard-loss hold");
         assert!(!released.is_empty(), "the daemon logs that it lost control");
         assert!(s.vel(2).norm() < 0.1 && p2.z > 3.0, "holding in the air");
+        until(
+            LONG,
+            "the coordinator takes uav 2 out of the formation",
+            || !log_lines(&["no longer under its daemon's control", "uav_id=2"]).is_empty(),
+        )
+        .await;
+        s.sim_wait(1.0).await;
+        let last_goal = s.taps[1].lock().unwrap().map(|g| g.0);
         s.formation_flying(&[1, 3]).await;
+        s.sim_wait(2.0).await;
+        assert_eq!(
+            s.taps[1].lock().unwrap().map(|g| g.0),
+            last_goal,
+            "no goals for a vehicle the daemon does not command"
+        );
     }
     assert!(
         min_pair >= s.r_s(),
@@ -902,6 +919,10 @@ async fn kill_edge_uav_before_the_barrier_moves(barrier_start_s: f64) -> (f64, f
     let others: Vec<u8> = all.iter().copied().filter(|&i| i != killed).collect();
     let t_kill = s.sitl.sim_time();
     s.stop_daemon(killed).await;
+    until(LONG, "the killed vehicle comes to rest", || {
+        s.vel(killed).norm() < 0.05
+    })
+    .await;
     let hold = s.pos(killed);
     until(LONG, "the two fly past the holding vehicle", || {
         others.iter().all(|&i| s.pos(i).x > hold.x + 6.0)
@@ -919,20 +940,19 @@ async fn kill_edge_uav_before_the_barrier_moves(barrier_start_s: f64) -> (f64, f
 }
 
 /// 2b. The same kill before the barrier moves: the redeployed middle UAV's new goal (y ~ +3)
-/// lies about 1 m across from where the killed one holds (y ~ +4), and nobody avoids a vehicle
-/// it no longer hears (dropped after neighbour_stale_s). What keeps r_s here is geometry only:
-/// the barrier has started moving by the time the coordinator redeploys (uav_lost_s later), so
-/// the new goal passes ahead of the holding vehicle.
+/// lies about 1 m across from where the killed one holds (y ~ +4); the barrier has started
+/// moving by the time the coordinator redeploys (uav_lost_s later), so the new goal passes
+/// ahead of the holding vehicle.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_daemon_killed_before_the_barrier_moves() {
     let (min_pair, t_min) = kill_edge_uav_before_the_barrier_moves(10.0).await;
     assert!(min_pair >= 1.0, "min pair {min_pair} < r_s at t {t_min}");
 }
 
-/// 2c. The finding, when the barrier still waits at the redeployment: the middle UAV flies to its
-/// new goal beside the holding vehicle it no longer hears.
+/// 2c. The same, with the barrier still waiting at the redeployment: the middle UAV's new goal
+/// lies beside the holding vehicle it no longer hears. Before lost neighbours were kept as static
+/// vehicles it flew there and passed the holding one at 0.98 m; now it stops short of r_s.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "finding: a dropped, holding vehicle is not avoided; see the report"]
 async fn one_daemon_killed_redeployment_beside_the_holding_vehicle() {
     let (min_pair, t_min) = kill_edge_uav_before_the_barrier_moves(25.0).await;
     assert!(min_pair >= 1.0, "min pair {min_pair} < r_s at t {t_min}");

@@ -130,9 +130,12 @@ async fn signed_traffic_flows_and_attacks_are_dropped_and_counted() {
                 return s;
             }
             // Pump the socket: a heartbeat from UAV 1 gives recv something valid to return.
-            u1.send(&SwarmMsg::Heartbeat { system_id: 1 })
-                .await
-                .unwrap();
+            u1.send(&SwarmMsg::Heartbeat {
+                system_id: 1,
+                active: true,
+            })
+            .await
+            .unwrap();
             let _ = recv_until(&mut coord, |_, m| matches!(m, SwarmMsg::Heartbeat { .. })).await;
         }
     })
@@ -144,6 +147,7 @@ async fn signed_traffic_flows_and_attacks_are_dropped_and_counted() {
     for (id, addr) in [(1u8, a1), (2u8, a2)] {
         let g = SwarmMsg::Goal {
             uav_id: id,
+            from_system_id: 250,
             time_boot_ms: 30,
             pos_enu_m: Vec3::new(id as f64, 0.0, 5.0),
             vel_enu_mps: Vec3::new(1.0, 0.0, 0.0),

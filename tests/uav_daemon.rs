@@ -121,6 +121,7 @@ async fn rig(kind: AutopilotKind, extra_uav: &str) -> Rig {
 fn goal(p: Vec3, v: Vec3) -> SwarmMsg {
     SwarmMsg::Goal {
         uav_id: 1,
+        from_system_id: 250,
         time_boot_ms: 0,
         pos_enu_m: p,
         vel_enu_mps: v,
@@ -144,7 +145,7 @@ fn stream_goals(
                 _ = tick.tick() => {
                     last = f(t0.elapsed().as_secs_f64() * SCALE);
                     // A goal for another UAV must be ignored.
-                    let _ = tx.send(SwarmMsg::Goal { uav_id: 7, time_boot_ms: 0, pos_enu_m: Vec3::new(-50.0, 0.0, 9.0), vel_enu_mps: Vec3::zeros() });
+                    let _ = tx.send(SwarmMsg::Goal { uav_id: 7, from_system_id: 250, time_boot_ms: 0, pos_enu_m: Vec3::new(-50.0, 0.0, 9.0), vel_enu_mps: Vec3::zeros() });
                     if tx.send(goal(last.0, last.1)).is_err() { return last; }
                 }
             }

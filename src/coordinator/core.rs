@@ -1,14 +1,23 @@
 //! The coordinator's logic, without clock or socket: UAV states come in with their arrival time
 //! (`on_state`), goals go out from `tick(now_s)`.
 //!
-//! - Membership: a configured UAV joins when its first state arrives (a new generator at its
-//!   position mapped into the barrier) and leaves when not heard for `timeouts.uav_lost_s` (its
-//!   generator goes). After a membership change the CVT is redeployed for the UAVs present:
-//!   Lloyd's counters restart and `formation.initial_iters / 4` extra iterations run.
-//! - The barrier clock `t_barrier` starts at 0 once every configured UAV has been heard, or
-//!   [`START_WAIT_S`] after the first one was, whichever is first; it then advances with `now_s`.
-//!   At that start the formation of the UAVs present is deployed with `formation.initial_iters`
-//!   iterations. Before it, the barrier stays at its t = 0 pose and goals are still sent.
+//! - Membership: a configured UAV joins when its state arrives while its daemon is in control
+//!   (a new generator at its position mapped into the barrier) and leaves when not heard for
+//!   `timeouts.uav_lost_s`, or when its daemon's heartbeat says it no longer commands the
+//!   vehicle (the pilot or an autopilot failsafe took it: MAV_STATE_STANDBY); its generator
+//!   goes. A UAV whose daemon never sent a heartbeat counts as in control. After a membership
+//!   change the CVT is redeployed for the UAVs present: Lloyd's counters restart and
+//!   `formation.initial_iters / 4` extra iterations run.
+//! - The barrier clock `t_barrier` starts at 0 once every configured UAV has joined, or
+//!   [`START_WAIT_S`] after the first one was heard, whichever is first; it then advances with
+//!   `now_s`. At that start every UAV's generator is put where the UAV is and the formation is
+//!   deployed with `formation.initial_iters` iterations, so each UAV gets the cell nearest to it
+//!   (no pair crosses over while climbing). Before it no goals are sent: the daemons hold at the
+//!   points they engaged at (their take-off points).
+//! - Resume: the daemons publish the mission clock (the barrier time of their last goal) in their
+//!   states. A coordinator that hears a mission already under way (a restart) starts its barrier
+//!   clock at once at the latest mission time reported, so the formation carries on from where
+//!   it is instead of flying back to the start.
 //! - Goals go to the UAVs present only.
 
 use crate::control::Goal;
@@ -30,6 +39,8 @@ pub struct UavTrack {
     pub vel_enu_mps: Vec3,
     /// Arrival time (coordinator seconds).
     pub last_s: f64,
+    /// The mission clock the daemon reported with it, s (0: none yet).
+    pub mission_s: f64,
 }
 
 /// The coordinator state machine.
@@ -42,6 +53,8 @@ pub struct Coordinator {
     /// `members[i]` is the UAV id of generator i.
     members: Vec<u8>,
     tracks: BTreeMap<u8, UavTrack>,
+    /// The last heartbeat's "in control" of each UAV that sent one.
+    active: BTreeMap<u8, bool>,
     first_heard_s: Option<f64>,
     /// `now_s` at which `t_barrier` = 0.
     barrier_start_s: Option<f64>,
@@ -66,6 +79,7 @@ impl Coordinator {
             planner: None,
             members: Vec::new(),
             tracks: BTreeMap::new(),
+            active: BTreeMap::new(),
             first_heard_s: None,
             barrier_start_s: None,
             changed: false,
@@ -73,9 +87,17 @@ impl Coordinator {
         }
     }
 
-    /// A UAV's fleet-frame state arrived at `now_s`. Returns false (and ignores it) for a UAV id
-    /// the fleet does not configure or a non-finite state.
-    pub fn on_state(&mut self, uav_id: u8, pos_enu_m: Vec3, vel_enu_mps: Vec3, now_s: f64) -> bool {
+    /// A UAV's fleet-frame state arrived at `now_s`, with the mission clock its daemon reported
+    /// (s, 0 for none). Returns false (and ignores it) for a UAV id the fleet does not configure
+    /// or a non-finite state.
+    pub fn on_state(
+        &mut self,
+        uav_id: u8,
+        pos_enu_m: Vec3,
+        vel_enu_mps: Vec3,
+        mission_s: f64,
+        now_s: f64,
+    ) -> bool {
         if self.cfg.uav(uav_id).is_none() || !is_finite(&pos_enu_m) || !is_finite(&vel_enu_mps) {
             return false;
         }
@@ -85,25 +107,48 @@ impl Coordinator {
                 pos_enu_m,
                 vel_enu_mps,
                 last_s: now_s,
+                mission_s: if mission_s.is_finite() {
+                    mission_s.max(0.0)
+                } else {
+                    0.0
+                },
             },
         );
         self.first_heard_s.get_or_insert(now_s);
-        if !self.members.contains(&uav_id) {
+        if !self.members.contains(&uav_id) && self.in_control(uav_id) {
             self.join(uav_id, pos_enu_m);
         }
         true
+    }
+
+    /// A UAV daemon's heartbeat: does it command its vehicle? Returns false for a UAV id the
+    /// fleet does not configure. A UAV that stops commanding leaves at the next tick; one that
+    /// takes control again joins with its next state.
+    pub fn on_heartbeat(&mut self, uav_id: u8, active: bool) -> bool {
+        if self.cfg.uav(uav_id).is_none() {
+            return false;
+        }
+        if self.active.insert(uav_id, active) != Some(active) {
+            tracing::info!(uav_id, active, "uav control status");
+        }
+        true
+    }
+
+    fn in_control(&self, uav_id: u8) -> bool {
+        self.active.get(&uav_id).copied().unwrap_or(true)
     }
 
     fn join(&mut self, uav_id: u8, pos_enu_m: Vec3) {
         match &mut self.planner {
             None => {
                 let f = &self.cfg.formation;
+                // No iterations yet: the formation is deployed when the barrier starts.
                 self.planner = Some(FormationPlanner::new(
                     Barrier::new(self.cfg.barrier),
                     &[pos_enu_m],
                     self.cfg.lloyd,
                     f.density,
-                    f.initial_iters,
+                    0,
                     f.iters_per_step,
                     self.seed,
                 ));
@@ -131,14 +176,24 @@ impl Coordinator {
                 .tracks
                 .get(&id)
                 .is_none_or(|t| now_s - t.last_s > lost_s);
-            if stale {
+            let released = !self.in_control(id);
+            if stale || released {
                 self.members.remove(i);
-                self.tracks.remove(&id);
+                if stale {
+                    self.tracks.remove(&id);
+                }
                 if let Some(p) = &mut self.planner {
                     p.remove_member(i);
                 }
                 self.changed = true;
-                tracing::warn!(uav_id = id, "uav lost: left the formation");
+                if stale {
+                    tracing::warn!(uav_id = id, "uav lost: left the formation");
+                } else {
+                    tracing::warn!(
+                        uav_id = id,
+                        "uav no longer under its daemon's control: left the formation"
+                    );
+                }
             } else {
                 i += 1;
             }
@@ -147,12 +202,45 @@ impl Coordinator {
             return Vec::new();
         };
         if self.barrier_start_s.is_none() {
-            let all = self.cfg.uav.iter().all(|u| self.tracks.contains_key(&u.id));
+            let all = self.cfg.uav.iter().all(|u| self.members.contains(&u.id));
             let waited = self
                 .first_heard_s
                 .is_some_and(|t0| now_s - t0 >= START_WAIT_S);
-            if all || waited {
+            // The latest mission time any member reports, run on to now.
+            let resume_s = self
+                .members
+                .iter()
+                .filter_map(|id| self.tracks.get(id))
+                .filter(|t| t.mission_s > 0.0)
+                .map(|t| t.mission_s + (now_s - t.last_s).max(0.0))
+                .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
+            if let Some(t_resume) = resume_s {
+                self.barrier_start_s = Some(now_s - t_resume);
+                // The barrier jumps to the mission time; each UAV's generator starts where the
+                // UAV is, so nobody crosses the formation to reach its cell.
+                planner.step(t_resume, &self.buildings);
+                let at: Vec<Vec3> = self
+                    .members
+                    .iter()
+                    .map(|id| self.tracks[id].pos_enu_m)
+                    .collect();
+                planner.remap(&at);
+                planner.redeploy(self.cfg.formation.initial_iters);
+                self.changed = false;
+                tracing::info!(
+                    uavs = self.members.len(),
+                    t_barrier = t_resume,
+                    "mission under way: barrier resumed where the daemons are"
+                );
+            } else if all || waited {
                 self.barrier_start_s = Some(now_s);
+                let at: Vec<Vec3> = self
+                    .members
+                    .iter()
+                    .map(|id| self.tracks[id].pos_enu_m)
+                    .collect();
+                planner.step(0.0, &self.buildings);
+                planner.remap(&at);
                 planner.redeploy(self.cfg.formation.initial_iters);
                 self.changed = false;
                 tracing::info!(
@@ -161,12 +249,14 @@ impl Coordinator {
                 );
             }
         }
+        let Some(t0) = self.barrier_start_s else {
+            return Vec::new();
+        };
         if self.changed {
             planner.redeploy(self.cfg.formation.initial_iters / 4);
             self.changed = false;
         }
-        let t_barrier = self.barrier_start_s.map_or(0.0, |t0| now_s - t0);
-        planner.step(t_barrier, &self.buildings);
+        planner.step(now_s - t0, &self.buildings);
         self.members
             .iter()
             .copied()

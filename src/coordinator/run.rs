@@ -1,7 +1,8 @@
 //! The coordinator process: the [`Coordinator`] core on a UDP swarm socket.
 //!
 //! One loop task owns the socket and the core and `select!`s between: cancellation, incoming
-//! swarm messages (States go to the core, timestamped with the scaled clock), the goal timer
+//! swarm messages (States and daemon Heartbeats go to the core, timestamped with the scaled
+//! clock), the goal timer
 //! (`rates.goal_hz` per scaled second: a goal to each UAV present, sent to that UAV's
 //! `swarm_addr` only) and the heartbeat timer (`rates.heartbeat_hz`, MAV_TYPE_GCS, to every
 //! UAV). A second task logs the swarm counters every 10 s. Both live in one `TaskTracker` and
@@ -198,10 +199,14 @@ async fn coordinator_loop(
         tokio::select! {
             _ = cancel.cancelled() => break Ok(goals_sent),
             r = swarm.recv_with_header() => match r {
-                Ok((h, SwarmMsg::State { uav_id, pos_enu_m, vel_enu_mps, .. })) => {
-                    if !core.on_state(uav_id, pos_enu_m, vel_enu_mps, clock.now_s()) {
+                Ok((h, SwarmMsg::State { uav_id, time_boot_ms, pos_enu_m, vel_enu_mps })) => {
+                    let mission_s = time_boot_ms as f64 / 1000.0;
+                    if !core.on_state(uav_id, pos_enu_m, vel_enu_mps, mission_s, clock.now_s()) {
                         tracing::debug!(sysid = h.system_id, "state from a UAV not in the fleet ignored");
                     }
+                }
+                Ok((h, SwarmMsg::Heartbeat { system_id, active })) if h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
+                    core.on_heartbeat(system_id, active);
                 }
                 Ok((h, m)) => tracing::trace!(sysid = h.system_id, ?m, "swarm message ignored"),
                 Err(source) => break Err(RunError::Swarm { addr, source }),
@@ -210,10 +215,12 @@ async fn coordinator_loop(
                 let now_s = clock.now_s();
                 let goals = core.tick(now_s);
                 let t_barrier = core.t_barrier();
-                let time_boot_ms = (now_s * 1000.0) as u32;
+                // The mission clock: the barrier time (0 before it starts).
+                let time_boot_ms = (t_barrier.unwrap_or(0.0).max(0.0) * 1000.0) as u32;
                 for (id, g) in goals {
                     let msg = SwarmMsg::Goal {
                         uav_id: id,
+                        from_system_id: cfg.swarm.coordinator_system_id,
                         time_boot_ms,
                         pos_enu_m: g.pos_enu_m,
                         vel_enu_mps: g.vel_enu_mps,
@@ -234,7 +241,7 @@ async fn coordinator_loop(
                 }
             }
             _ = hb_timer.tick() => {
-                let _ = swarm.send(&SwarmMsg::Heartbeat { system_id: cfg.swarm.coordinator_system_id }).await;
+                let _ = swarm.send(&SwarmMsg::Heartbeat { system_id: cfg.swarm.coordinator_system_id, active: true }).await;
             }
             _ = flush_timer.tick() => {
                 if let Some((path, w)) = &mut csv {

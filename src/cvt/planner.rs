@@ -121,6 +121,29 @@ impl FormationPlanner {
         i
     }
 
+    /// Puts every generator back at its UAV's position (fleet ENU, index i = generator i) mapped
+    /// into the barrier's current region, e.g. after the barrier jumped ahead (a resumed
+    /// mission), so each UAV keeps the cell nearest to it. Call [`FormationPlanner::redeploy`]
+    /// after it.
+    ///
+    /// # Panics
+    /// If `positions_enu_m.len() != len()`.
+    pub fn remap(&mut self, positions_enu_m: &[Vec3]) {
+        assert_eq!(
+            positions_enu_m.len(),
+            self.lloyd.len(),
+            "one position per generator"
+        );
+        let region = self.barrier.region_local();
+        let origin = self.barrier.origin_enu_m();
+        let gens = positions_enu_m
+            .iter()
+            .map(|p| region.clamp(&(p - origin)))
+            .collect();
+        self.lloyd.set_generators(gens);
+        self.jitter_duplicates();
+    }
+
     /// A UAV leaves: its generator `i` goes; later indices shift down by one.
     ///
     /// # Panics

@@ -77,10 +77,19 @@ pub struct SwarmSection {
     /// The coordinator's MAVLink system id. Default 250.
     #[serde(default = "default_coord_sysid")]
     pub coordinator_system_id: u8,
+    /// The system id of an operator (ground station, pymavlink script) whose goals override the
+    /// coordinator's for a UAV while they keep coming (fresher than `timeouts.goal_stale_s`).
+    /// Goals from any other system are dropped. Default 255 (the usual GCS id).
+    #[serde(default = "default_operator_sysid")]
+    pub operator_system_id: u8,
 }
 
 fn default_coord_sysid() -> u8 {
     250
+}
+
+fn default_operator_sysid() -> u8 {
+    255
 }
 
 /// `[rates]`.
@@ -122,8 +131,14 @@ pub struct Timeouts {
     pub goal_stale_s: f64,
     /// No goal for this long: hold in place (avoidance still on), s. Default 5.
     pub goal_hold_after_s: f64,
-    /// A neighbour not heard for this long is dropped, s. Default 1.
+    /// A neighbour not heard for this long is no longer extrapolated: it becomes a *lost*
+    /// neighbour, kept as a static one (where its last state puts it within this time), s.
+    /// Default 1.
     pub neighbour_stale_s: f64,
+    /// A lost neighbour is avoided for this long after it went silent (its vehicle is assumed
+    /// holding, as PX4's and ArduPilot's offboard-loss failsafes leave it), then forgotten; heard
+    /// again, it is a live neighbour at once, s. Default 120.
+    pub lost_neighbour_keep_s: f64,
     /// No message from the autopilot for this long: the link is lost, reconnect, s. Default 2.
     pub link_lost_s: f64,
     /// A UAV not heard for this long leaves the coordinator's formation, s. Default 3.
@@ -137,6 +152,7 @@ impl Default for Timeouts {
             goal_stale_s: 1.0,
             goal_hold_after_s: 5.0,
             neighbour_stale_s: 1.0,
+            lost_neighbour_keep_s: 120.0,
             link_lost_s: 2.0,
             uav_lost_s: 3.0,
         }
@@ -312,12 +328,18 @@ impl FleetConfig {
                 "must be in (0, 1000]",
             )?;
         }
+        need(
+            self.swarm.operator_system_id != self.swarm.coordinator_system_id,
+            "swarm.operator_system_id",
+            "must differ from swarm.coordinator_system_id",
+        )?;
         let t = &self.timeouts;
         for (v, k) in [
             (t.position_stale_s, "timeouts.position_stale_s"),
             (t.goal_stale_s, "timeouts.goal_stale_s"),
             (t.goal_hold_after_s, "timeouts.goal_hold_after_s"),
             (t.neighbour_stale_s, "timeouts.neighbour_stale_s"),
+            (t.lost_neighbour_keep_s, "timeouts.lost_neighbour_keep_s"),
             (t.link_lost_s, "timeouts.link_lost_s"),
             (t.uav_lost_s, "timeouts.uav_lost_s"),
         ] {
@@ -349,6 +371,11 @@ impl FleetConfig {
                 u.id != self.swarm.coordinator_system_id,
                 &format!("uav[{i}].id"),
                 "clashes with swarm.coordinator_system_id",
+            )?;
+            need(
+                u.id != self.swarm.operator_system_id,
+                &format!("uav[{i}].id"),
+                "clashes with swarm.operator_system_id",
             )?;
             need(
                 self.uav[..i].iter().all(|o| o.id != u.id),

@@ -83,7 +83,7 @@ impl SwarmTransport for MemSwarm {
             system_id: self.identity.system_id,
             component_id: self.identity.component_id,
         };
-        // As on the wire, a State's id and a Heartbeat's system id are the sender's.
+        // As on the wire, a State's id, a Goal's sender and a Heartbeat's system id are the sender's.
         let msg = match *msg {
             SwarmMsg::State {
                 time_boot_ms,
@@ -96,8 +96,22 @@ impl SwarmTransport for MemSwarm {
                 pos_enu_m,
                 vel_enu_mps,
             },
-            SwarmMsg::Heartbeat { .. } => SwarmMsg::Heartbeat {
+            SwarmMsg::Heartbeat { active, .. } => SwarmMsg::Heartbeat {
                 system_id: header.system_id,
+                active,
+            },
+            SwarmMsg::Goal {
+                uav_id,
+                time_boot_ms,
+                pos_enu_m,
+                vel_enu_mps,
+                ..
+            } => SwarmMsg::Goal {
+                uav_id,
+                from_system_id: header.system_id,
+                time_boot_ms,
+                pos_enu_m,
+                vel_enu_mps,
             },
             m => m,
         };
@@ -140,10 +154,18 @@ mod tests {
         }
         assert!(a.rx.try_recv().is_err(), "no echo to the sender");
         let (mut x, mut y) = channel_pair();
-        y.send(&SwarmMsg::Heartbeat { system_id: 0 }).await.unwrap();
+        y.send(&SwarmMsg::Heartbeat {
+            system_id: 0,
+            active: true,
+        })
+        .await
+        .unwrap();
         assert_eq!(
             x.recv().await.unwrap(),
-            SwarmMsg::Heartbeat { system_id: 250 }
+            SwarmMsg::Heartbeat {
+                system_id: 250,
+                active: true
+            }
         );
     }
 }

@@ -2,10 +2,10 @@
 //!
 //! | message | MAVLink | from | notes |
 //! | --- | --- | --- | --- |
-//! | `State` | LOCAL_POSITION_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED; `uav_id` = sender system id |
-//! | `Goal` | SET_POSITION_TARGET_LOCAL_NED | coordinator | target (uav id, 191), MAV_FRAME_LOCAL_NED = fleet NED, type_mask 0x0DC0 (position + velocity) |
+//! | `State` | LOCAL_POSITION_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED; `uav_id` = sender system id; `time_boot_ms` = the daemon's mission clock |
+//! | `Goal` | SET_POSITION_TARGET_LOCAL_NED | coordinator (or operator) | target (uav id, 191), MAV_FRAME_LOCAL_NED = fleet NED, type_mask 0x0DC0 (position + velocity); from the coordinator `time_boot_ms` = mission clock (ms since the barrier started) |
 //! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`) |
-//! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise |
+//! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control) or STANDBY |
 //!
 //! Floats travel as f32: positions keep ~1e-7 relative precision (under 1 mm within 10 km of the
 //! fleet origin). Every frame sent is MAVLink 2, signed (link id 0) when a key is set; with a key,
@@ -210,6 +210,7 @@ impl SwarmCodec {
                 time_boot_ms,
                 pos_enu_m,
                 vel_enu_mps,
+                ..
             } => {
                 let p = enu_to_ned(pos_enu_m);
                 let v = enu_to_ned(vel_enu_mps);
@@ -251,7 +252,7 @@ impl SwarmCodec {
                     frame: MavFrame::MAV_FRAME_LOCAL_NED,
                 })
             }
-            SwarmMsg::Heartbeat { .. } => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            SwarmMsg::Heartbeat { active, .. } => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype: if self.identity.component_id == COMP_ONBOARD_COMPUTER {
                     MavType::MAV_TYPE_ONBOARD_CONTROLLER
@@ -260,15 +261,19 @@ impl SwarmCodec {
                 },
                 autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
                 base_mode: MavModeFlag::empty(),
-                system_status: MavState::MAV_STATE_ACTIVE,
+                system_status: if active {
+                    MavState::MAV_STATE_ACTIVE
+                } else {
+                    MavState::MAV_STATE_STANDBY
+                },
                 mavlink_version: 3,
             }),
         }
     }
 
     /// One MAVLink 2 frame carrying `msg`, signed when a key is set. The sender is this codec's
-    /// identity (a `State`'s `uav_id` and a `Heartbeat`'s `system_id` are not sent separately:
-    /// the receiver takes them from the frame's system id).
+    /// identity (a `State`'s `uav_id`, a `Goal`'s `from_system_id` and a `Heartbeat`'s
+    /// `system_id` are not sent separately: the receiver takes them from the frame's system id).
     pub fn encode(&mut self, msg: &SwarmMsg) -> Vec<u8> {
         let mav = self.to_mavlink(msg);
         self.encode_mavlink(&mav)
@@ -451,6 +456,7 @@ pub fn from_mavlink(header: Header, mav: &MavMessage) -> Result<SwarmMsg, DropRe
             finite(&[d.x, d.y, d.z, d.vx, d.vy, d.vz])?;
             Ok(SwarmMsg::Goal {
                 uav_id: d.target_system,
+                from_system_id: header.system_id,
                 time_boot_ms: d.time_boot_ms,
                 pos_enu_m: vec_ned(d.x, d.y, d.z),
                 vel_enu_mps: vec_ned(d.vx, d.vy, d.vz),
@@ -471,8 +477,9 @@ pub fn from_mavlink(header: Header, mav: &MavMessage) -> Result<SwarmMsg, DropRe
                 radius_m: d.min_distance as f64,
             })
         }
-        MavMessage::HEARTBEAT(_) => Ok(SwarmMsg::Heartbeat {
+        MavMessage::HEARTBEAT(d) => Ok(SwarmMsg::Heartbeat {
             system_id: header.system_id,
+            active: d.system_status == MavState::MAV_STATE_ACTIVE,
         }),
         _ => Err(DropReason::Unsupported),
     }

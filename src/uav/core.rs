@@ -12,12 +12,20 @@
 //!   `goal.pos + goal.vel * age` (fresh up to `goal_stale_s`, [`GoalSource::Extrapolated`]
 //!   after); older, the UAV holds where it was when holding started (formation term towards that
 //!   point with zero velocity, avoidance still on) until a new goal arrives.
+//! - operator goals (from `swarm.operator_system_id`) override the coordinator's while they are
+//!   fresher than `goal_stale_s` ([`GoalSource::Override`]); goals from any other system are
+//!   not taken.
 //! - before any goal: hold at the point the link driver engaged with (PX4: takeoff altitude above
 //!   the arming point), or with no hold point, formation term off (avoidance only).
-//! - neighbours not heard for `neighbour_stale_s` are dropped; live obstacles (swarm Obstacle
-//!   messages, spheres, velocity estimated from successive reports) expire after
-//!   `goal_hold_after_s`. Scripted obstacles of the fleet file are timed from the daemon's start.
+//! - neighbours: see [`Neighbours`] (live ones extrapolated, silent ones kept as static vehicles
+//!   for `lost_neighbour_keep_s`); live obstacles (swarm Obstacle messages, spheres, velocity
+//!   estimated from successive reports) expire after `goal_hold_after_s`.
+//! - the mission clock: the coordinator's goals carry the barrier time; the core runs it on with
+//!   its own clock for up to `goal_hold_after_s` after the last goal (it stops while the
+//!   formation holds). Scripted obstacles of the fleet file move on this clock, as in the
+//!   scenario, and the daemon publishes it in its State so a restarted coordinator resumes.
 
+use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::{
     self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
 };
@@ -43,6 +51,10 @@ pub struct CoreConfig {
     pub dt_s: f64,
     pub buildings: Vec<Obstacle>,
     pub obstacles: Vec<Obstacle>,
+    /// Goals are taken from this system (the coordinator).
+    pub coordinator_system_id: u8,
+    /// And override ones from this one (an operator).
+    pub operator_system_id: u8,
 }
 
 impl CoreConfig {
@@ -56,6 +68,8 @@ impl CoreConfig {
             dt_s: 1.0 / fleet.rates.control_hz,
             buildings: buildings_from_specs(&fleet.buildings),
             obstacles: obstacles_from_specs(&fleet.obstacles),
+            coordinator_system_id: fleet.swarm.coordinator_system_id,
+            operator_system_id: fleet.swarm.operator_system_id,
         }
     }
 }
@@ -67,6 +81,8 @@ pub enum GoalSource {
     Fresh,
     /// An older goal, extrapolated with its velocity.
     Extrapolated,
+    /// An operator's goal (fresher than `goal_stale_s`), overriding the coordinator's.
+    Override,
     /// Holding at a point (goal lost, or the engage point before any goal).
     Hold,
     /// No goal: avoidance only.
@@ -104,8 +120,12 @@ struct LiveObstacle {
 pub struct UavCore {
     cfg: CoreConfig,
     own: Option<(UavState, f64)>,
-    neighbours: BTreeMap<u8, (UavState, f64)>,
+    neighbours: Neighbours,
     goal: Option<(Goal, f64)>,
+    override_goal: Option<(Goal, f64)>,
+    /// Mission (barrier) time of the last coordinator goal, and when it was heard.
+    mission: Option<(f64, f64)>,
+    events: Vec<NeighbourEvent>,
     hold: Option<Vec3>,
     memory: AvoidanceMemory,
     live: BTreeMap<u16, LiveObstacle>,
@@ -114,13 +134,19 @@ pub struct UavCore {
 impl UavCore {
     pub fn new(cfg: CoreConfig) -> Self {
         UavCore {
-            cfg,
             own: None,
-            neighbours: BTreeMap::new(),
+            neighbours: Neighbours::new(
+                cfg.timeouts.neighbour_stale_s,
+                cfg.timeouts.lost_neighbour_keep_s,
+            ),
             goal: None,
+            override_goal: None,
+            mission: None,
+            events: Vec::new(),
             hold: None,
             memory: AvoidanceMemory::default(),
             live: BTreeMap::new(),
+            cfg,
         }
     }
 
@@ -147,8 +173,9 @@ impl UavCore {
         }
     }
 
-    /// One swarm message received at `now_s`. Our own State and Goals for other UAVs are ignored.
-    pub fn on_swarm(&mut self, now_s: f64, msg: &SwarmMsg) {
+    /// One swarm message received at `now_s`; false when it is not taken (our own State, Goals
+    /// for other UAVs or from a system that may not send goals, non-finite values).
+    pub fn on_swarm(&mut self, now_s: f64, msg: &SwarmMsg) -> bool {
         match *msg {
             SwarmMsg::State {
                 uav_id,
@@ -156,35 +183,44 @@ impl UavCore {
                 vel_enu_mps,
                 ..
             } if uav_id != self.cfg.uav_id => {
-                if is_finite(&pos_enu_m) && is_finite(&vel_enu_mps) {
-                    self.neighbours.insert(
-                        uav_id,
-                        (
-                            UavState {
-                                pos_enu_m,
-                                vel_enu_mps,
-                            },
-                            now_s,
-                        ),
-                    );
+                let s = UavState {
+                    pos_enu_m,
+                    vel_enu_mps,
+                };
+                if !is_finite(&pos_enu_m) || !is_finite(&vel_enu_mps) {
+                    return false;
                 }
+                self.events
+                    .extend(self.neighbours.on_state(uav_id, now_s, s));
+                true
             }
             SwarmMsg::Goal {
                 uav_id,
+                from_system_id,
+                time_boot_ms,
                 pos_enu_m,
                 vel_enu_mps,
-                ..
             } if uav_id == self.cfg.uav_id => {
-                if is_finite(&pos_enu_m) && is_finite(&vel_enu_mps) {
-                    self.goal = Some((
-                        Goal {
-                            pos_enu_m,
-                            vel_enu_mps,
-                        },
-                        now_s,
-                    ));
-                    self.hold = None;
+                if !is_finite(&pos_enu_m) || !is_finite(&vel_enu_mps) {
+                    return false;
                 }
+                let g = Some((
+                    Goal {
+                        pos_enu_m,
+                        vel_enu_mps,
+                    },
+                    now_s,
+                ));
+                if from_system_id == self.cfg.coordinator_system_id {
+                    self.goal = g;
+                    self.mission = Some((time_boot_ms as f64 / 1000.0, now_s));
+                } else if from_system_id == self.cfg.operator_system_id {
+                    self.override_goal = g;
+                } else {
+                    return false;
+                }
+                self.hold = None;
+                true
             }
             SwarmMsg::Obstacle {
                 obstacle_id,
@@ -193,7 +229,7 @@ impl UavCore {
                 ..
             } => {
                 if !is_finite(&pos_enu_m) || !radius_m.is_finite() || radius_m <= 0.0 {
-                    return;
+                    return false;
                 }
                 let vel = match self.live.get(&obstacle_id) {
                     Some(prev) => {
@@ -219,14 +255,33 @@ impl UavCore {
                         heard_s: now_s,
                     },
                 );
+                true
             }
-            _ => {}
+            _ => false,
         }
     }
 
-    /// Neighbours currently known (after the last step's pruning).
+    /// The mission clock at `now_s`, s: the barrier time of the coordinator's last goal, run on
+    /// for at most `goal_hold_after_s` after it (0 before any goal).
+    pub fn mission_s(&self, now_s: f64) -> f64 {
+        self.mission.map_or(0.0, |(m, heard)| {
+            m + (now_s - heard).clamp(0.0, self.cfg.timeouts.goal_hold_after_s)
+        })
+    }
+
+    /// What changed among the neighbours since the last call (for the log).
+    pub fn take_events(&mut self) -> Vec<NeighbourEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Live neighbours (after the last step's pruning).
     pub fn neighbour_ids(&self) -> Vec<u8> {
-        self.neighbours.keys().copied().collect()
+        self.neighbours.live_ids()
+    }
+
+    /// Lost neighbours still avoided as static vehicles.
+    pub fn lost_neighbour_ids(&self) -> Vec<u8> {
+        self.neighbours.lost_ids()
     }
 
     /// Live obstacles currently known.
@@ -241,6 +296,18 @@ impl UavCore {
             pos_enu_m: p,
             vel_enu_mps: Vec3::zeros(),
         };
+        if let Some((g, heard)) = self.override_goal {
+            let age = now_s - heard;
+            if age <= t.goal_stale_s {
+                return (
+                    Some(Goal {
+                        pos_enu_m: g.pos_enu_m + g.vel_enu_mps * age.max(0.0),
+                        vel_enu_mps: g.vel_enu_mps,
+                    }),
+                    GoalSource::Override,
+                );
+            }
+        }
         match self.goal {
             Some((g, heard)) if now_s - heard <= t.goal_hold_after_s => {
                 let age = (now_s - heard).max(0.0);
@@ -271,8 +338,8 @@ impl UavCore {
     /// Decides the control tick at `now_s`.
     pub fn step(&mut self, now_s: f64) -> Decision {
         let t = self.cfg.timeouts;
-        self.neighbours
-            .retain(|_, (_, heard)| now_s - *heard <= t.neighbour_stale_s);
+        let events = self.neighbours.prune(now_s);
+        self.events.extend(events);
         self.live
             .retain(|_, o| now_s - o.heard_s <= t.goal_hold_after_s);
         let Some((own, heard)) = self.own else {
@@ -283,31 +350,22 @@ impl UavCore {
             return Decision::Hold(HoldReason::PositionStale { age_s: age });
         }
         let (goal, source) = self.goal_at(now_s, own.pos_enu_m);
-        // Neighbours are heard at `state_hz` over a lossy link: carry each one on with its velocity
-        // for the age of its last state, so the collision term sees where it is now, not where it
-        // was up to a state period (and a network delay) ago.
-        let neighbours: Vec<UavState> = self
-            .neighbours
-            .values()
-            .map(|(s, heard)| UavState {
-                pos_enu_m: s.pos_enu_m
-                    + s.vel_enu_mps * (now_s - heard).clamp(0.0, t.neighbour_stale_s),
-                vel_enu_mps: s.vel_enu_mps,
-            })
-            .collect();
-        let mut obstacles = self.cfg.obstacles.clone();
-        obstacles.extend(self.live.values().map(|o| o.obstacle));
+        let neighbours = self.neighbours.states_at(now_s, &own.pos_enu_m);
         let p = &self.cfg.control;
         let range = 2.0 * p.detection_range_m + p.shell_range_m;
-        let views = obstacle_views(
+        // Buildings and scripted obstacles on the mission clock (as in the scenario); live
+        // obstacles on our own clock (their reports are timed by it).
+        let mut views = obstacle_views(
             &own.pos_enu_m,
-            now_s,
+            self.mission_s(now_s),
             &self.cfg.buildings,
-            &obstacles,
+            &self.cfg.obstacles,
             range,
         );
+        let live: Vec<Obstacle> = self.live.values().map(|o| o.obstacle).collect();
+        views.extend(obstacle_views(&own.pos_enu_m, now_s, &[], &live, range));
         let barrier_vel = match source {
-            GoalSource::Fresh | GoalSource::Extrapolated => {
+            GoalSource::Fresh | GoalSource::Extrapolated | GoalSource::Override => {
                 goal.map_or(Vec3::zeros(), |g| g.vel_enu_mps)
             }
             _ => Vec3::zeros(),

@@ -3,6 +3,8 @@
 //! ([`run::run`]: autopilot link, swarm and control tasks, one shutdown path).
 
 pub mod core;
+pub mod neighbours;
 pub mod run;
 
 pub use self::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
+pub use self::neighbours::{NeighbourEvent, Neighbours};

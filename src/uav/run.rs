@@ -5,8 +5,10 @@
 //!   driver's startup sequence, the setpoint stream; no message for `timeouts.link_lost_s` ->
 //!   logged and reconnected. On cancellation it runs the shutdown sequence (hold or land, see
 //!   the driver) for up to 5 s of scaled time, then ends.
-//! - swarm task: the [`SwarmTransport`]: sends own State at `rates.state_hz` and a Heartbeat at
-//!   `rates.heartbeat_hz`; forwards received messages to the control task.
+//! - swarm task: the [`SwarmTransport`]: sends own State (with the mission clock) at
+//!   `rates.state_hz` and a Heartbeat at `rates.heartbeat_hz` — ACTIVE while the vehicle
+//!   follows our setpoints, STANDBY before and after (and at once when that changes);
+//!   forwards received messages to the control task.
 //! - control task: at `rates.control_hz`, [`UavCore::step`] -> an acceleration setpoint, or a
 //!   zero-velocity setpoint when the core holds.
 //!
@@ -14,6 +16,7 @@
 //! runs in a [`TaskTracker`]; [`run`] returns when all of them have ended.
 
 use super::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
+use super::neighbours::NeighbourEvent;
 use crate::clock::ScaledClock;
 use crate::control::UavState;
 use crate::fleet::FleetConfig;
@@ -100,6 +103,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
     let (swarm_tx, swarm_rx) = mpsc::channel(256);
     let (sp_tx, sp_rx) = mpsc::channel(8);
     let (state_tx, state_rx) = watch::channel(None);
+    let (active_tx, active_rx) = watch::channel(false);
     let tracker = TaskTracker::new();
     tracker.spawn(link_task(LinkTask {
         id,
@@ -120,6 +124,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         fleet.rates.state_hz,
         fleet.rates.heartbeat_hz,
         state_rx,
+        active_rx,
         swarm_tx,
         cancel.child_token(),
     ));
@@ -131,6 +136,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         swarm_rx,
         sp_tx,
         state_tx,
+        active_tx,
         cancel.child_token(),
     ));
     tracker.close();
@@ -348,7 +354,8 @@ async fn swarm_task<T: SwarmTransport>(
     clock: ScaledClock,
     state_hz: f64,
     heartbeat_hz: f64,
-    own: watch::Receiver<Option<UavState>>,
+    own: watch::Receiver<Option<(UavState, f64)>>,
+    mut active: watch::Receiver<bool>,
     to_control: mpsc::Sender<(f64, SwarmMsg)>,
     cancel: CancellationToken,
 ) {
@@ -375,14 +382,20 @@ async fn swarm_task<T: SwarmTransport>(
             }
             _ = state_tick.tick() => {
                 let s = *own.borrow();
-                s.map(|s| SwarmMsg::State {
+                s.map(|(s, mission_s)| SwarmMsg::State {
                     uav_id: id,
-                    time_boot_ms: (clock.now_s() * 1000.0) as u32,
+                    time_boot_ms: (mission_s.max(0.0) * 1000.0) as u32,
                     pos_enu_m: s.pos_enu_m,
                     vel_enu_mps: s.vel_enu_mps,
                 })
             }
-            _ = hb_tick.tick() => Some(SwarmMsg::Heartbeat { system_id: id }),
+            _ = hb_tick.tick() => Some(SwarmMsg::Heartbeat { system_id: id, active: *active.borrow() }),
+            // Tell the coordinator at once when we take or lose control.
+            Ok(()) = active.changed() => {
+                let a = *active.borrow_and_update();
+                info!(active = a, "control status");
+                Some(SwarmMsg::Heartbeat { system_id: id, active: a })
+            }
         };
         if let Some(msg) = out {
             if let Err(e) = transport.send(&msg).await {
@@ -410,12 +423,14 @@ async fn control_task(
     mut link: mpsc::Receiver<LinkEvent>,
     mut swarm: mpsc::Receiver<(f64, SwarmMsg)>,
     setpoints: mpsc::Sender<SetpointCmd>,
-    own: watch::Sender<Option<UavState>>,
+    own: watch::Sender<Option<(UavState, f64)>>,
+    active: watch::Sender<bool>,
     cancel: CancellationToken,
 ) {
     let mut tick = interval(&clock, 1.0 / control_hz);
     let mut loop_stats = LoopStats::new(clock.wall(1.0 / control_hz));
     let mut mode = None;
+    let mut ignored_goals = 0u64;
     loop {
         tokio::select! {
             biased;
@@ -428,14 +443,38 @@ async fn control_task(
                     pos_enu_m: fix.pos_enu_m,
                     vel_enu_mps: fix.vel_enu_mps,
                 }),
-                LinkEvent::Driver(DriverEvent::Engaged { hold_enu_m }) => core.set_hold(hold_enu_m),
-                LinkEvent::Driver(DriverEvent::Released { .. }) => {}
+                LinkEvent::Driver(DriverEvent::Engaged { hold_enu_m }) => {
+                    core.set_hold(hold_enu_m);
+                    active.send_replace(true);
+                }
+                LinkEvent::Driver(DriverEvent::Released { .. }) => {
+                    active.send_replace(false);
+                }
             },
-            Some((t_s, msg)) = swarm.recv() => core.on_swarm(t_s, &msg),
+            Some((t_s, msg)) = swarm.recv() => {
+                if !core.on_swarm(t_s, &msg) {
+                    if let SwarmMsg::Goal { uav_id, from_system_id, .. } = msg {
+                        if uav_id == core.uav_id() {
+                            ignored_goals += 1;
+                            if ignored_goals.is_power_of_two() {
+                                warn!(from_system_id, ignored_goals, "goal from a system that may not send goals dropped");
+                            }
+                        }
+                    }
+                }
+            }
             _ = tick.tick() => {
                 loop_stats.on_tick(tokio::time::Instant::now());
                 let now = clock.now_s();
                 let decision = core.step(now);
+                for e in core.take_events() {
+                    match e {
+                        NeighbourEvent::Lost { uav_id, last_enu_m } => warn!(neighbour = uav_id,
+                            last = ?last_enu_m.as_slice(), "neighbour silent: avoided as a static vehicle"),
+                        NeighbourEvent::Back { uav_id } => info!(neighbour = uav_id, "lost neighbour heard again"),
+                        NeighbourEvent::Forgotten { uav_id } => info!(neighbour = uav_id, "lost neighbour forgotten"),
+                    }
+                }
                 let (cmd, m) = match decision {
                     Decision::Accel { command, source, .. } => {
                         (SetpointCmd::Accel(command.accel_enu_mps2), Mode::Control(source))
@@ -449,6 +488,7 @@ async fn control_task(
                     match m {
                         Mode::Control(GoalSource::Fresh) => info!(goal = "fresh", "control"),
                         Mode::Control(GoalSource::Extrapolated) => warn!(goal = "extrapolated", "goal stale: extrapolating with its velocity"),
+                        Mode::Control(GoalSource::Override) => warn!(goal = "override", "following the operator's goal"),
                         Mode::Control(GoalSource::Hold) => info!(goal = "hold", "holding position (no goal)"),
                         Mode::Control(GoalSource::None) => info!(goal = "none", "no goal: avoidance only"),
                         Mode::Hold(reason) => warn!(reason, "failsafe: zero-velocity hold"),
@@ -456,7 +496,8 @@ async fn control_task(
                     mode = Some(m);
                 }
                 let fresh = matches!(m, Mode::Control(_));
-                own.send_replace(if fresh { core.own().map(|(s, _)| s) } else { None });
+                let mission_s = core.mission_s(now);
+                own.send_replace(if fresh { core.own().map(|(s, _)| (s, mission_s)) } else { None });
                 let _ = setpoints.try_send(cmd);
             }
         }

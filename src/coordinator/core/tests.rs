@@ -54,7 +54,7 @@ fn fly(c: &mut Coordinator, ids: &[u8], t0: f64, t1: f64) -> Vec<(u8, Goal)> {
     let mut t = t0;
     while t < t1 - 1e-9 {
         for &id in ids {
-            c.on_state(id, start(id), Vec3::zeros(), t);
+            c.on_state(id, start(id), Vec3::zeros(), 0.0, t);
         }
         goals = c.tick(t);
         t += 0.1;
@@ -80,20 +80,20 @@ fn min_pair(goals: &[(u8, Goal)]) -> f64 {
 fn no_goals_before_anyone_is_heard_and_unknown_ids_are_ignored() {
     let mut c = Coordinator::new(&fleet(""), 1);
     assert!(c.tick(0.0).is_empty());
-    assert!(!c.on_state(9, Vec3::zeros(), Vec3::zeros(), 0.0));
-    assert!(!c.on_state(1, Vec3::new(f64::NAN, 0.0, 0.0), Vec3::zeros(), 0.0));
+    assert!(!c.on_state(9, Vec3::zeros(), Vec3::zeros(), 0.0, 0.0));
+    assert!(!c.on_state(1, Vec3::new(f64::NAN, 0.0, 0.0), Vec3::zeros(), 0.0, 0.0));
     assert!(c.tick(0.1).is_empty());
 }
 
 #[test]
 fn uavs_join_and_the_barrier_starts_when_all_are_heard() {
     let mut c = Coordinator::new(&fleet(""), 1);
-    c.on_state(1, start(1), Vec3::zeros(), 0.0);
-    let g = c.tick(0.0);
-    assert_eq!(g.iter().map(|(id, _)| *id).collect::<Vec<_>>(), vec![1]);
+    c.on_state(1, start(1), Vec3::zeros(), 0.0, 0.0);
+    assert!(c.tick(0.0).is_empty(), "no goals before the barrier starts");
     assert_eq!(c.t_barrier(), None, "waits for the others");
-    c.on_state(2, start(2), Vec3::zeros(), 0.5);
-    c.on_state(3, start(3), Vec3::zeros(), 0.6);
+    assert_eq!(c.members(), &[1]);
+    c.on_state(2, start(2), Vec3::zeros(), 0.0, 0.5);
+    c.on_state(3, start(3), Vec3::zeros(), 0.0, 0.6);
     let g = c.tick(0.6);
     assert_eq!(
         g.iter().map(|(id, _)| *id).collect::<Vec<_>>(),
@@ -200,4 +200,107 @@ max = [40.0, -3.0, 20.0]
         spread(&g),
         spread(&g0)
     );
+}
+
+#[test]
+fn a_uav_whose_daemon_lost_control_leaves_and_rejoins_when_it_has_it_again() {
+    let mut c = Coordinator::new(&fleet(""), 5);
+    assert_eq!(fly(&mut c, &[1, 2, 3], 0.0, 1.0).len(), 3);
+    // UAV 2's autopilot failsafe took the vehicle: the daemon says STANDBY but keeps its state
+    // coming (the others avoid it) — it is no longer given a goal.
+    assert!(c.on_heartbeat(2, false));
+    let g = fly(&mut c, &[1, 2, 3], 1.0, 1.5);
+    assert_eq!(g.iter().map(|(id, _)| *id).collect::<Vec<_>>(), vec![1, 3]);
+    assert_eq!(c.members(), &[1, 3]);
+    assert!(c.track(2).is_some(), "still tracked");
+    assert!(min_pair(&g) > 4.0, "redeployed for two: {}", min_pair(&g));
+    assert!(!c.on_heartbeat(9, true), "not in the fleet");
+    assert!(c.on_heartbeat(2, true));
+    let g = fly(&mut c, &[1, 2, 3], 1.5, 2.0);
+    assert_eq!(g.len(), 3);
+}
+
+#[test]
+fn uavs_not_in_control_yet_do_not_start_the_barrier() {
+    let mut c = Coordinator::new(&fleet(""), 6);
+    for id in [1, 2, 3] {
+        c.on_heartbeat(id, false);
+    }
+    assert!(
+        fly(&mut c, &[1, 2, 3], 0.0, 1.0).is_empty(),
+        "no goals for vehicles not ours"
+    );
+    assert_eq!(c.t_barrier(), None);
+    for id in [1, 2, 3] {
+        c.on_heartbeat(id, true);
+    }
+    assert_eq!(fly(&mut c, &[1, 2, 3], 1.0, 1.5).len(), 3);
+    assert!(c.t_barrier().is_some());
+}
+
+#[test]
+fn a_restarted_coordinator_resumes_the_mission_where_the_daemons_are() {
+    // The first coordinator flew 30 s of barrier time (1 m/s): the UAVs are about 30 m on.
+    let mut first = Coordinator::new(&fleet(""), 7);
+    let mut t = 0.0;
+    let mut goals = Vec::new();
+    while t < 30.0 {
+        for (id, g) in &goals {
+            let g: &Goal = g;
+            first.on_state(*id, g.pos_enu_m, g.vel_enu_mps, 0.0, t);
+        }
+        if goals.is_empty() {
+            for id in [1, 2, 3] {
+                first.on_state(id, start(id), Vec3::zeros(), 0.0, t);
+            }
+        }
+        goals = first.tick(t);
+        t += 0.1;
+    }
+    let mission_s = first.t_barrier().unwrap();
+    let at: Vec<(u8, Vec3)> = goals.iter().map(|(id, g)| (*id, g.pos_enu_m)).collect();
+    // A new coordinator (its own clock from 0) hears them with the mission clock they carry.
+    let mut second = Coordinator::new(&fleet(""), 8);
+    for &(id, p) in &at {
+        second.on_state(id, p, Vec3::new(1.0, 0.0, 0.0), mission_s, 0.0);
+    }
+    let resumed = second.tick(0.05);
+    let t_b = second.t_barrier().expect("started at once");
+    assert!(
+        (t_b - (mission_s + 0.05)).abs() < 1e-9,
+        "resumed at {t_b}, mission {mission_s}"
+    );
+    for ((id, g), (_, p)) in resumed.iter().zip(&at) {
+        assert!(
+            (g.pos_enu_m - p).norm() < 1.5,
+            "uav {id}: goal {} near where it is {p}",
+            g.pos_enu_m
+        );
+    }
+    // Without the mission clock the barrier starts over at x = 0, far behind them.
+    let mut fresh = Coordinator::new(&fleet(""), 8);
+    for &(id, p) in &at {
+        fresh.on_state(id, p, Vec3::zeros(), 0.0, 0.0);
+    }
+    let g = fresh.tick(0.05);
+    assert!(g.iter().all(|(_, g)| g.pos_enu_m.x < 5.0), "{g:?}");
+}
+
+#[test]
+fn each_uav_gets_the_cell_nearest_to_it_whatever_order_they_join_in() {
+    for order in [[1u8, 2, 3], [2, 3, 1], [3, 1, 2], [3, 2, 1]] {
+        let mut c = Coordinator::new(&fleet(""), 11);
+        for (k, &id) in order.iter().enumerate() {
+            c.on_state(id, start(id), Vec3::zeros(), 0.0, 0.1 * k as f64);
+            c.tick(0.1 * k as f64);
+        }
+        let g = c.tick(0.3);
+        assert_eq!(g.len(), 3, "{order:?}");
+        // Starts at y = -1.5, 0, 1.5: the goals keep that order across the barrier.
+        let ys: Vec<f64> = g.iter().map(|(_, g)| g.pos_enu_m.y).collect();
+        assert!(
+            ys[0] < ys[1] && ys[1] < ys[2],
+            "join order {order:?}: goal y {ys:?}"
+        );
+    }
 }

@@ -16,6 +16,7 @@ fn state() -> SwarmMsg {
 fn goal() -> SwarmMsg {
     SwarmMsg::Goal {
         uav_id: 3,
+        from_system_id: 250,
         time_boot_ms: 99,
         pos_enu_m: Vec3::new(123.456, 78.9, 5.0),
         vel_enu_mps: Vec3::new(1.0, 0.0, 0.0),
@@ -57,12 +58,14 @@ fn close(a: &SwarmMsg, b: &SwarmMsg) {
         | (
             SwarmMsg::Goal {
                 uav_id: i1,
+                from_system_id: _,
                 time_boot_ms: t1,
                 pos_enu_m: p1,
                 vel_enu_mps: v1,
             },
             SwarmMsg::Goal {
                 uav_id: i2,
+                from_system_id: _,
                 time_boot_ms: t2,
                 pos_enu_m: p2,
                 vel_enu_mps: v2,
@@ -99,7 +102,18 @@ fn every_variant_round_trips_unsigned_and_signed() {
     for key in [None, Some(KEY)] {
         let mut uav = SwarmCodec::new(Identity::uav(3), key);
         let mut coord = SwarmCodec::new(Identity::coordinator(250), key);
-        for m in [state(), obstacle(), SwarmMsg::Heartbeat { system_id: 3 }] {
+        for m in [
+            state(),
+            obstacle(),
+            SwarmMsg::Heartbeat {
+                system_id: 3,
+                active: true,
+            },
+            SwarmMsg::Heartbeat {
+                system_id: 3,
+                active: false,
+            },
+        ] {
             let (h, back) = one(&mut coord, &uav.encode(&m)).expect("accepted");
             assert_eq!(
                 h,
@@ -119,12 +133,40 @@ fn every_variant_round_trips_unsigned_and_signed() {
             }
         );
         close(&goal(), &back);
+        assert!(matches!(
+            back,
+            SwarmMsg::Goal {
+                from_system_id: 250,
+                ..
+            }
+        ));
+        // The sender is the frame's, whatever the message says.
+        let (_, back) = one(&mut coord, &uav.encode(&goal())).expect("accepted");
+        assert!(
+            matches!(
+                back,
+                SwarmMsg::Goal {
+                    from_system_id: 3,
+                    ..
+                }
+            ),
+            "{back:?}"
+        );
         let (_, hb) = one(
             &mut uav,
-            &coord.encode(&SwarmMsg::Heartbeat { system_id: 0 }),
+            &coord.encode(&SwarmMsg::Heartbeat {
+                system_id: 0,
+                active: true,
+            }),
         )
         .unwrap();
-        assert_eq!(hb, SwarmMsg::Heartbeat { system_id: 250 });
+        assert_eq!(
+            hb,
+            SwarmMsg::Heartbeat {
+                system_id: 250,
+                active: true
+            }
+        );
     }
 }
 
@@ -180,11 +222,17 @@ fn wire_is_ned_with_the_documented_fields() {
     assert_eq!(o.frame, MavFrame::MAV_FRAME_LOCAL_NED);
     assert_eq!((o.x, o.y, o.z), (0.3, 60.0, -5.0));
 
-    let MavMessage::HEARTBEAT(h) = uav.to_mavlink(&SwarmMsg::Heartbeat { system_id: 3 }) else {
+    let MavMessage::HEARTBEAT(h) = uav.to_mavlink(&SwarmMsg::Heartbeat {
+        system_id: 3,
+        active: true,
+    }) else {
         panic!()
     };
     assert_eq!(h.mavtype, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
-    let MavMessage::HEARTBEAT(h) = coord.to_mavlink(&SwarmMsg::Heartbeat { system_id: 250 }) else {
+    let MavMessage::HEARTBEAT(h) = coord.to_mavlink(&SwarmMsg::Heartbeat {
+        system_id: 250,
+        active: true,
+    }) else {
         panic!()
     };
     assert_eq!(h.mavtype, MavType::MAV_TYPE_GCS);
@@ -235,7 +283,10 @@ fn several_frames_per_datagram_and_junk_between() {
     let mut buf = tx.encode(&state());
     buf.extend_from_slice(&[1, 2, 3]);
     buf.extend(tx.encode(&obstacle()));
-    buf.extend(tx.encode(&SwarmMsg::Heartbeat { system_id: 4 }));
+    buf.extend(tx.encode(&SwarmMsg::Heartbeat {
+        system_id: 4,
+        active: true,
+    }));
     let v = rx.decode(&buf);
     assert_eq!(v.len(), 4, "{v:?}");
     assert!(v[0].is_ok() && v[2].is_ok() && v[3].is_ok());

@@ -12,12 +12,15 @@ fn core() -> UavCore {
             goal_stale_s: 1.0,
             goal_hold_after_s: 5.0,
             neighbour_stale_s: 1.0,
+            lost_neighbour_keep_s: 30.0,
             link_lost_s: 2.0,
             uav_lost_s: 3.0,
         },
         dt_s: 0.02,
         buildings: Vec::new(),
         obstacles: Vec::new(),
+        coordinator_system_id: 250,
+        operator_system_id: 255,
     })
 }
 
@@ -31,6 +34,7 @@ fn state(p: [f64; 3], v: [f64; 3]) -> UavState {
 fn goal(uav_id: u8, p: [f64; 3], v: [f64; 3]) -> SwarmMsg {
     SwarmMsg::Goal {
         uav_id,
+        from_system_id: 250,
         time_boot_ms: 0,
         pos_enu_m: Vec3::from(p),
         vel_enu_mps: Vec3::from(v),
@@ -123,7 +127,7 @@ fn engage_hold_point_before_any_goal() {
 }
 
 #[test]
-fn stale_neighbours_are_dropped_and_own_state_is_not_a_neighbour() {
+fn silent_neighbours_stay_avoided_as_static_vehicles_then_are_forgotten() {
     let mut c = core();
     c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
     let n = |id, x: f64| SwarmMsg::State {
@@ -132,19 +136,173 @@ fn stale_neighbours_are_dropped_and_own_state_is_not_a_neighbour() {
         pos_enu_m: Vec3::new(x, 0.0, 5.0),
         vel_enu_mps: Vec3::zeros(),
     };
-    c.on_swarm(0.0, &n(2, 0.5)); // our own id: ignored
-    c.on_swarm(0.0, &n(3, 0.6));
+    assert!(!c.on_swarm(0.0, &n(2, 0.5)), "our own id: ignored");
+    assert!(c.on_swarm(0.0, &n(3, 0.6)));
     c.on_swarm(0.5, &n(4, -0.6));
     let (a, _, _) = accel(c.step(0.5));
     assert_eq!(c.neighbour_ids(), vec![3, 4]);
     assert!(a.norm() < 1e-9, "symmetric neighbours cancel: {a}");
+    // 3 silent for more than neighbour_stale_s: lost, but still avoided where it was.
     c.on_own_state(1.2, state([0.0, 0.0, 5.0], [0.0; 3]));
     let (a, _, _) = accel(c.step(1.2));
-    assert_eq!(c.neighbour_ids(), vec![4]);
+    assert_eq!(
+        (c.neighbour_ids(), c.lost_neighbour_ids()),
+        (vec![4], vec![3])
+    );
+    assert!(
+        a.norm() < 1e-9,
+        "the lost one still balances the live one: {a}"
+    );
+    assert!(matches!(
+        c.take_events()[..],
+        [NeighbourEvent::Lost { uav_id: 3, .. }]
+    ));
+    // lost_neighbour_keep_s (30 s) after it was last heard, 3 is forgotten; 4 (heard 0.5 s
+    // later) is still avoided, static.
+    c.on_own_state(30.2, state([0.0, 0.0, 5.0], [0.0; 3]));
+    let (a, _, _) = accel(c.step(30.2));
+    assert_eq!(c.lost_neighbour_ids(), vec![4]);
     assert!(a.x > 0.0, "pushed away from 4 at -x: {a}");
-    c.on_own_state(1.6, state([0.0, 0.0, 5.0], [0.0; 3]));
-    c.step(1.6);
-    assert!(c.neighbour_ids().is_empty());
+    c.on_own_state(30.6, state([0.0, 0.0, 5.0], [0.0; 3]));
+    let (a, _, _) = accel(c.step(30.6));
+    assert!(c.neighbour_ids().is_empty() && c.lost_neighbour_ids().is_empty());
+    assert!(a.norm() < 1e-9, "{a}");
+}
+
+/// Flies UAV 2 (a double integrator under the core's commands, 20 ms ticks, 10 s) towards a goal
+/// 3 m to +y, through UAV 3, which holds 1.5 m to +y and is silent from t = 0. Returns the
+/// closest approach.
+fn fly_at_a_silent_vehicle(keep_s: f64) -> f64 {
+    let mut cfg = core().cfg;
+    cfg.timeouts.lost_neighbour_keep_s = keep_s;
+    let mut c = UavCore::new(cfg);
+    let other = Vec3::new(0.0, 1.5, 5.0);
+    c.on_swarm(
+        0.0,
+        &SwarmMsg::State {
+            uav_id: 3,
+            time_boot_ms: 0,
+            pos_enu_m: other,
+            vel_enu_mps: Vec3::zeros(),
+        },
+    );
+    let (mut p, mut v) = (Vec3::new(0.0, 0.0, 5.0), Vec3::zeros());
+    let mut closest = f64::INFINITY;
+    for k in 0..500 {
+        let t = 2.0 + 0.02 * k as f64;
+        c.on_own_state(t, state(p.into(), v.into()));
+        c.on_swarm(t, &goal(2, [0.0, 3.0, 5.0], [0.0; 3]));
+        let (a, _, _) = accel(c.step(t));
+        v += a * 0.02;
+        p += v * 0.02;
+        closest = closest.min((p - other).norm());
+    }
+    closest
+}
+
+#[test]
+fn a_vehicle_that_goes_silent_beside_us_is_not_flown_into() {
+    let r_s = ControlParams::default().safety_range_m;
+    let kept = fly_at_a_silent_vehicle(30.0);
+    assert!(
+        kept >= r_s,
+        "kept as a static vehicle: closest {kept} < r_s"
+    );
+    // The same with the silent vehicle forgotten at once flies right through it.
+    let forgotten = fly_at_a_silent_vehicle(0.5);
+    assert!(forgotten < 0.2, "forgotten: closest {forgotten}");
+}
+
+#[test]
+fn operator_goals_override_the_coordinators_while_they_keep_coming() {
+    let mut c = core();
+    c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+    c.on_swarm(0.0, &goal(2, [10.0, 0.0, 5.0], [0.0; 3]));
+    let from = |sysid, p: [f64; 3]| SwarmMsg::Goal {
+        uav_id: 2,
+        from_system_id: sysid,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::from(p),
+        vel_enu_mps: Vec3::zeros(),
+    };
+    assert!(
+        !c.on_swarm(0.0, &from(7, [0.0, -50.0, 5.0])),
+        "not from the coordinator or the operator"
+    );
+    let (_, g, src) = accel(c.step(0.0));
+    assert_eq!((g.unwrap().pos_enu_m.x, src), (10.0, GoalSource::Fresh));
+    assert!(c.on_swarm(0.1, &from(255, [-10.0, 0.0, 5.0])));
+    c.on_swarm(0.2, &goal(2, [10.0, 0.0, 5.0], [0.0; 3]));
+    let (a, g, src) = accel(c.step(0.2));
+    assert_eq!((g.unwrap().pos_enu_m.x, src), (-10.0, GoalSource::Override));
+    assert!(a.x < 0.0, "towards the operator's goal: {a}");
+    // The operator stops: after goal_stale_s the coordinator's goal is back.
+    c.on_own_state(1.2, state([0.0, 0.0, 5.0], [0.0; 3]));
+    c.on_swarm(1.2, &goal(2, [10.0, 0.0, 5.0], [0.0; 3]));
+    let (_, g, src) = accel(c.step(1.2));
+    assert_eq!((g.unwrap().pos_enu_m.x, src), (10.0, GoalSource::Fresh));
+}
+
+#[test]
+fn the_mission_clock_follows_the_coordinator_and_stops_when_the_goals_do() {
+    let mut c = core();
+    assert_eq!(c.mission_s(3.0), 0.0, "no mission before any goal");
+    let g = |ms| SwarmMsg::Goal {
+        uav_id: 2,
+        from_system_id: 250,
+        time_boot_ms: ms,
+        pos_enu_m: Vec3::new(0.0, 0.0, 5.0),
+        vel_enu_mps: Vec3::zeros(),
+    };
+    c.on_swarm(100.0, &g(42_000));
+    assert!((c.mission_s(101.5) - 43.5).abs() < 1e-9);
+    // goal_hold_after_s (5 s) after the last goal the formation holds: so does the clock.
+    assert!((c.mission_s(200.0) - 47.0).abs() < 1e-9);
+    // Operator goals do not set it.
+    c.on_swarm(
+        201.0,
+        &SwarmMsg::Goal {
+            uav_id: 2,
+            from_system_id: 255,
+            time_boot_ms: 1,
+            pos_enu_m: Vec3::zeros(),
+            vel_enu_mps: Vec3::zeros(),
+        },
+    );
+    assert!((c.mission_s(201.0) - 47.0).abs() < 1e-9);
+}
+
+#[test]
+fn scripted_obstacles_move_on_the_mission_clock() {
+    // A sphere that starts at x = 100 and moves -10 m/s from mission time 0: at mission 9.9 s
+    // it is 1 m ahead of us (x = 1), whatever our own clock says.
+    let mut cfg = core().cfg;
+    cfg.obstacles = vec![Obstacle {
+        id: 1,
+        shape: Shape::Sphere { radius_m: 0.3 },
+        center0_enu_m: Vec3::new(100.0, 0.0, 5.0),
+        vel_enu_mps: Vec3::new(-10.0, 0.0, 0.0),
+        start_s: 0.0,
+    }];
+    let mut c = UavCore::new(cfg);
+    c.on_own_state(500.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+    let (a, _, _) = accel(c.step(500.0));
+    assert!(
+        a.norm() < 1e-9,
+        "mission time 0: the obstacle is 100 m away: {a}"
+    );
+    c.on_swarm(
+        500.0,
+        &SwarmMsg::Goal {
+            uav_id: 2,
+            from_system_id: 250,
+            time_boot_ms: 9_900,
+            pos_enu_m: Vec3::new(0.0, 0.0, 5.0),
+            vel_enu_mps: Vec3::zeros(),
+        },
+    );
+    let (a, _, _) = accel(c.step(500.0));
+    assert!(a.x < -0.5, "the obstacle is 1 m ahead now: {a}");
 }
 
 #[test]
