@@ -85,18 +85,22 @@ pub fn last_goals(goals: &Trajectory) -> Option<(f64, Vec<Vec3>, Vec<Vec3>)> {
 }
 
 /// Summary of a SITL flight: the simulator's checks on the mock's ground truth, with the final
-/// formation error measured against the coordinator's last goals.
+/// formation error measured against the coordinator's last goals; and the scenario on the mock's
+/// clock (for the plots).
 ///
 /// The coordinator and the mock keep separate clocks, so the goals are first moved along their
 /// velocity by the one common time offset that best explains the final positions (least squares
 /// along the barrier's motion); what remains — each UAV's own error across and along the track —
-/// is the formation RMS.
+/// is the formation RMS. The same offset tells when, on the mock's clock, the mission clock (the
+/// barrier time the daemons move the scenario's obstacles on) read 0; the obstacles are checked
+/// where the daemons saw them, i.e. with their motion shifted by that time.
 pub fn summarize_sitl(
     scn: &Scenario,
     truth: &mut Trajectory,
     goals: Option<&Trajectory>,
-) -> Summary {
-    if let (Some((_, gpos, gvel)), Some(last)) =
+) -> (Summary, Scenario) {
+    let mut on_mock_clock = scn.clone();
+    if let (Some((t_goal, gpos, gvel)), Some(last)) =
         (goals.and_then(last_goals), truth.samples.last_mut())
     {
         if gpos.len() == last.pos_enu_m.len() {
@@ -113,9 +117,15 @@ pub fn summarize_sitl(
                 0.0
             };
             last.goal_enu_m = Some(gpos.iter().zip(&gvel).map(|(g, v)| g + v * dt).collect());
+            let mission_start_s = last.t_s - (t_goal + dt);
+            if mission_start_s.is_finite() {
+                for o in &mut on_mock_clock.obstacles {
+                    o.start_s += mission_start_s;
+                }
+            }
         }
     }
-    summarize(scn, truth)
+    (summarize(&on_mock_clock, truth), on_mock_clock)
 }
 
 #[cfg(test)]
@@ -182,12 +192,50 @@ mod tests {
                 goal_enu_m: None,
             }],
         };
-        let s = summarize_sitl(&scn, &mut truth, Some(&goals));
+        let (s, _) = summarize_sitl(&scn, &mut truth, Some(&goals));
         let expected = (0.2f64 * 0.2 / 2.0).sqrt();
         assert!(
             (s.final_formation_rms_m - expected).abs() < 1e-9,
             "{}",
             s.final_formation_rms_m
         );
+    }
+
+    #[test]
+    fn scripted_obstacles_are_checked_on_the_mission_clock() {
+        // An obstacle that moves 1 m/s in +y from mission time 10 s. The mission clock started
+        // 39.6 s into the mock's clock (truth t 140 = goal time 100 + 0.4 s of offset + 39.6).
+        let mut scn = scenario();
+        scn.obstacles = vec![crate::world::Obstacle {
+            id: 1,
+            shape: crate::world::Shape::Sphere { radius_m: 0.5 },
+            center0_enu_m: Vec3::new(200.0, 0.0, 5.0),
+            vel_enu_mps: Vec3::new(0.0, 1.0, 0.0),
+            start_s: 10.0,
+        }];
+        let v = Vec3::new(1.0, 0.0, 0.0);
+        let goals = Trajectory {
+            n_uavs: 1,
+            samples: vec![Sample {
+                t_s: 100.0,
+                pos_enu_m: vec![Vec3::new(100.0, 0.0, 5.0)],
+                vel_enu_mps: vec![v],
+                goal_enu_m: None,
+            }],
+        };
+        let mut truth = Trajectory {
+            n_uavs: 1,
+            samples: vec![Sample {
+                t_s: 140.0,
+                pos_enu_m: vec![Vec3::new(100.4, 0.0, 5.0)],
+                vel_enu_mps: vec![v],
+                goal_enu_m: None,
+            }],
+        };
+        let (_, mock) = summarize_sitl(&scn, &mut truth, Some(&goals));
+        let o = &mock.obstacles[0];
+        assert!((o.start_s - 49.6).abs() < 1e-9, "{}", o.start_s);
+        // At mock time 59.6 (mission 20) it has moved 10 m.
+        assert!((o.center_at(59.6).y - 10.0).abs() < 1e-9);
     }
 }

@@ -310,10 +310,11 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let goals = std::fs::read_to_string(&goals_path)
         .ok()
         .and_then(|t| Trajectory::read_csv(t.as_bytes()).ok());
-    let mut summary = summarize_sitl(&scn, &mut traj, goals.as_ref());
+    // The scenario's obstacles move on the mission clock: checked and drawn on the mock's.
+    let (mut summary, scn_mock) = summarize_sitl(&scn, &mut traj, goals.as_ref());
     summary.seed = seed;
     summary.wall_time_s = started.elapsed().as_secs_f64();
-    let files = write_flight(out, &scn, &traj, &summary, !args.no_plots)?;
+    let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;
     Ok(crate::sim::report(
         &format!("{} sitl ({}, x{k})", scn.name(), args.autopilot),
         &summary,
