@@ -53,6 +53,10 @@ impl Stack {
         cmd.stderr(Stdio::from(file))
             .stdin(Stdio::null())
             .kill_on_drop(true);
+        // The log files say what happened (mode changes, failsafes, counters), not only warnings.
+        if std::env::var_os("RUST_LOG").is_none() {
+            cmd.env("RUST_LOG", "info");
+        }
         // If aviary itself dies, the kernel tells the child too: nothing is left behind.
         unsafe {
             cmd.pre_exec(|| {
@@ -72,17 +76,27 @@ impl Stack {
             .find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), s)))
     }
 
-    /// SIGTERM to everyone (daemons first: they leave their vehicles holding), then wait, then
-    /// SIGKILL whatever is still there.
+    /// SIGTERM to the daemons and the coordinator first, and wait: the daemons leave their
+    /// vehicles holding, which needs the mock to answer. Then the mock. Whatever does not stop
+    /// within 10 s of its SIGTERM is killed.
     async fn stop(&mut self) {
-        for (_, c) in self.children.iter().rev() {
+        let mock_first = self.children.first().is_some_and(|(n, _)| n == "sitl_mock");
+        let split = usize::from(mock_first);
+        let (mock, rest) = self.children.split_at_mut(split);
+        Self::stop_group(rest).await;
+        Self::stop_group(mock).await;
+        self.children.clear();
+    }
+
+    async fn stop_group(group: &mut [(String, Child)]) {
+        for (_, c) in group.iter().rev() {
             if let Some(pid) = c.id() {
                 unsafe {
                     libc::kill(pid as i32, libc::SIGTERM);
                 }
             }
         }
-        for (name, c) in self.children.iter_mut().rev() {
+        for (name, c) in group.iter_mut().rev() {
             match tokio::time::timeout(Duration::from_secs(10), c.wait()).await {
                 Ok(Ok(status)) => tracing::info!(%name, ?status, "stopped"),
                 _ => {
@@ -91,7 +105,6 @@ impl Stack {
                 }
             }
         }
-        self.children.clear();
     }
 }
 
