@@ -40,6 +40,11 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 }
 
 pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
+    // A batch tool: `aviary sim ... | head` ends quietly, like other Unix tools, instead of
+    // panicking in println. (Only here: the daemons must survive a peer closing a TCP link.)
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let scn = Scenario::load(&args.scenario)?;
     let seed = args.seed.unwrap_or(scn.file.seed);
     let started = Instant::now();
