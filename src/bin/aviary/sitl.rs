@@ -53,6 +53,10 @@ impl Stack {
         cmd.stderr(Stdio::from(file))
             .stdin(Stdio::null())
             .kill_on_drop(true);
+        // The log files say what happened (mode changes, failsafes, counters), not only warnings.
+        if std::env::var_os("RUST_LOG").is_none() {
+            cmd.env("RUST_LOG", "info");
+        }
         // If aviary itself dies, the kernel tells the child too: nothing is left behind.
         unsafe {
             cmd.pre_exec(|| {
@@ -72,17 +76,27 @@ impl Stack {
             .find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), s)))
     }
 
-    /// SIGTERM to everyone (daemons first: they leave their vehicles holding), then wait, then
-    /// SIGKILL whatever is still there.
+    /// SIGTERM to the daemons and the coordinator first, and wait: the daemons leave their
+    /// vehicles holding, which needs the mock to answer. Then the mock. Whatever does not stop
+    /// within 10 s of its SIGTERM is killed.
     async fn stop(&mut self) {
-        for (_, c) in self.children.iter().rev() {
+        let mock_first = self.children.first().is_some_and(|(n, _)| n == "sitl_mock");
+        let split = usize::from(mock_first);
+        let (mock, rest) = self.children.split_at_mut(split);
+        Self::stop_group(rest).await;
+        Self::stop_group(mock).await;
+        self.children.clear();
+    }
+
+    async fn stop_group(group: &mut [(String, Child)]) {
+        for (_, c) in group.iter().rev() {
             if let Some(pid) = c.id() {
                 unsafe {
                     libc::kill(pid as i32, libc::SIGTERM);
                 }
             }
         }
-        for (name, c) in self.children.iter_mut().rev() {
+        for (name, c) in group.iter_mut().rev() {
             match tokio::time::timeout(Duration::from_secs(10), c.wait()).await {
                 Ok(Ok(status)) => tracing::info!(%name, ?status, "stopped"),
                 _ => {
@@ -91,7 +105,6 @@ impl Stack {
                 }
             }
         }
-        self.children.clear();
     }
 }
 
@@ -310,10 +323,11 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let goals = std::fs::read_to_string(&goals_path)
         .ok()
         .and_then(|t| Trajectory::read_csv(t.as_bytes()).ok());
-    let mut summary = summarize_sitl(&scn, &mut traj, goals.as_ref());
+    // The scenario's obstacles move on the mission clock: checked and drawn on the mock's.
+    let (mut summary, scn_mock) = summarize_sitl(&scn, &mut traj, goals.as_ref());
     summary.seed = seed;
     summary.wall_time_s = started.elapsed().as_secs_f64();
-    let files = write_flight(out, &scn, &traj, &summary, !args.no_plots)?;
+    let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;
     Ok(crate::sim::report(
         &format!("{} sitl ({}, x{k})", scn.name(), args.autopilot),
         &summary,
