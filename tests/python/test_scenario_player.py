@@ -450,7 +450,7 @@ duration_s = 2.0
 # ---------------------------------------------------------------------------------------------
 # A dynamic obstacle played head-on into a formation flying through `aviary sitl`
 
-SITL_SCALE = 2.5
+SITL_SCALE = 2.0
 
 
 @pytest.fixture(scope="module")
@@ -582,3 +582,44 @@ def test_every_uav_kept_clear_of_the_played_obstacle_and_the_one_in_its_path_dev
     assert abs(o[0] - f["p"][0]) < ob.radius + 2.0, (o, f)
     ys = [y for rows in traj.values() for t, _, y, _ in rows if abs(t - f["t"]) < 0.051]
     assert min(ys) < o[1] < max(ys), (o, ys)
+
+
+def test_the_operator_goal_override_takes_the_uav_out_of_the_row_and_back(head_on):
+    out = head_on[0]
+    rows = read_log(out / "player.csv")
+    t0 = float(rows[0]["sim_t"])
+    goals = [r for r in rows if r["event"] == "goal"]
+    assert {r["uav"] for r in goals} == {"2"} and 60 <= len(goals) <= 81, len(goals)
+    assert any(r["event"] == "goal_end" for r in rows)
+    at, until = 38.0, 46.0  # head_on.toml
+    t_at, t_until = t0 + at, t0 + until
+
+    def goal(t):
+        return (33.5 + (t - t_at), 0.0, 9.0)
+
+    traj = trajectory(out / "trajectory.csv")
+    uav2 = traj[2]
+    # Before: in the row at the formation's height, well away from the override's point.
+    before = [p for t, *p in uav2 if t_at - 3.0 <= t <= t_at]
+    assert all(abs(z - 5.0) < 0.3 for _, _, z in before), before[-1]
+    assert min(math.dist(p, goal(t)) for t, *p in uav2 if t_at - 3.0 <= t <= t_at) > 3.0
+    # During: 4.5 m across and 4 m up, it closes in (the formation law's slow mode, ~1.4 s) and
+    # then follows the override goal as it moves on at 1 m/s.
+    def err(t1, t2):
+        return [math.dist(p, goal(t)) for t, *p in uav2 if t1 <= t <= t2]
+    settle, tight = err(t_at + 5.0, t_until), err(t_until - 2.0, t_until)
+    assert len(settle) > 25 and max(settle) < 0.4 and max(tight) < 0.2, (max(settle), max(tight))
+    # The daemon follows it while fresher than goal_stale_s (1 s), carried on with its velocity...
+    assert max(err(t_until + 0.3, t_until + 0.7)) < 0.2
+    # ... then the coordinator's goals win again.
+    assert min(err(t_until + 3.0, t_until + 3.5)) > 1.0
+    print(f"uav 2 under the operator's override: within {max(settle):.3f} m of the override goal from "
+          f"5 s on, {max(tight):.3f} m in the last 2 s")
+    # The others stayed in the row, at the formation's height.
+    for uid in (1, 3, 4):
+        zs = [z for t, _, _, z in traj[uid] if t_at <= t <= t_until]
+        assert all(abs(z - 5.0) < 0.3 for z in zs), (uid, min(zs), max(zs))
+    # After goal_stale_s (1 s) without an override the coordinator's goals win again: back in the
+    # row by the end (summary.json's final formation RMS, checked above, says how well).
+    end = uav2[-1]
+    assert abs(end[3] - 5.0) < 0.3 and end[0] > t_until + 8.0, end
