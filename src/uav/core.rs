@@ -18,13 +18,14 @@
 //! - before any goal: hold at the point the link driver engaged with (PX4: takeoff altitude above
 //!   the arming point), or with no hold point, formation term off (avoidance only).
 //! - neighbours: see [`Neighbours`] (live ones extrapolated, silent ones kept as static vehicles
-//!   for `lost_neighbour_keep_s`); live obstacles (swarm Obstacle messages, spheres, velocity
-//!   estimated from successive reports) expire after `goal_hold_after_s`.
+//!   for `lost_neighbour_keep_s`); live obstacles (see [`LiveObstacles`]) expire after
+//!   `goal_hold_after_s`.
 //! - the mission clock: the coordinator's goals carry the barrier time; the core runs it on with
 //!   its own clock for up to `goal_hold_after_s` after the last goal (it stops while the
 //!   formation holds). Scripted obstacles of the fleet file move on this clock, as in the
 //!   scenario, and the daemon publishes it in its State so a restarted coordinator resumes.
 
+use super::live_obstacles::LiveObstacles;
 use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::{
     self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
@@ -34,11 +35,9 @@ use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
 use crate::swarm::SwarmMsg;
 use crate::world::scenario::{buildings_from_specs, obstacles_from_specs};
-use crate::world::{obstacle_views, Obstacle, Shape};
-use std::collections::BTreeMap;
+use crate::world::{obstacle_views, Obstacle};
 
-/// Ids of live obstacles start here (fleet-file obstacles are 1..).
-pub const LIVE_OBSTACLE_ID_BASE: u32 = 100_000;
+pub use super::live_obstacles::LIVE_OBSTACLE_ID_BASE;
 
 /// The constants of the core.
 #[derive(Debug, Clone)]
@@ -109,12 +108,6 @@ pub enum Decision {
     Hold(HoldReason),
 }
 
-#[derive(Debug, Clone, Copy)]
-struct LiveObstacle {
-    obstacle: Obstacle,
-    heard_s: f64,
-}
-
 /// The daemon's pure core.
 #[derive(Debug, Clone)]
 pub struct UavCore {
@@ -128,7 +121,7 @@ pub struct UavCore {
     events: Vec<NeighbourEvent>,
     hold: Option<Vec3>,
     memory: AvoidanceMemory,
-    live: BTreeMap<u16, LiveObstacle>,
+    live: LiveObstacles,
 }
 
 impl UavCore {
@@ -145,7 +138,7 @@ impl UavCore {
             events: Vec::new(),
             hold: None,
             memory: AvoidanceMemory::default(),
-            live: BTreeMap::new(),
+            live: LiveObstacles::default(),
             cfg,
         }
     }
@@ -227,36 +220,7 @@ impl UavCore {
                 pos_enu_m,
                 radius_m,
                 ..
-            } => {
-                if !is_finite(&pos_enu_m) || !radius_m.is_finite() || radius_m <= 0.0 {
-                    return false;
-                }
-                let vel = match self.live.get(&obstacle_id) {
-                    Some(prev) => {
-                        let dt = now_s - prev.heard_s;
-                        if dt > 0.05 && dt < 2.0 {
-                            (pos_enu_m - prev.obstacle.center0_enu_m) / dt
-                        } else {
-                            prev.obstacle.vel_enu_mps
-                        }
-                    }
-                    None => Vec3::zeros(),
-                };
-                self.live.insert(
-                    obstacle_id,
-                    LiveObstacle {
-                        obstacle: Obstacle {
-                            id: LIVE_OBSTACLE_ID_BASE + obstacle_id as u32,
-                            shape: Shape::Sphere { radius_m },
-                            center0_enu_m: pos_enu_m,
-                            vel_enu_mps: if is_finite(&vel) { vel } else { Vec3::zeros() },
-                            start_s: now_s,
-                        },
-                        heard_s: now_s,
-                    },
-                );
-                true
-            }
+            } => self.live.on_report(obstacle_id, now_s, pos_enu_m, radius_m),
             _ => false,
         }
     }
@@ -340,8 +304,7 @@ impl UavCore {
         let t = self.cfg.timeouts;
         let events = self.neighbours.prune(now_s);
         self.events.extend(events);
-        self.live
-            .retain(|_, o| now_s - o.heard_s <= t.goal_hold_after_s);
+        self.live.prune(now_s, t.goal_hold_after_s);
         let Some((own, heard)) = self.own else {
             return Decision::Hold(HoldReason::NoPosition);
         };
@@ -362,7 +325,7 @@ impl UavCore {
             &self.cfg.obstacles,
             range,
         );
-        let live: Vec<Obstacle> = self.live.values().map(|o| o.obstacle).collect();
+        let live = self.live.obstacles();
         views.extend(obstacle_views(&own.pos_enu_m, now_s, &[], &live, range));
         let barrier_vel = match source {
             GoalSource::Fresh | GoalSource::Extrapolated | GoalSource::Override => {

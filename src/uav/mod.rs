@@ -3,6 +3,7 @@
 //! ([`run::run`]: autopilot link, swarm and control tasks, one shutdown path).
 
 pub mod core;
+pub mod live_obstacles;
 pub mod neighbours;
 pub mod run;
 

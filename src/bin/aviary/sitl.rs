@@ -319,6 +319,10 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         std::fs::read_to_string(&truth).with_context(|| format!("reading {}", truth.display()))?;
     let mut traj = Trajectory::read_csv(text.as_bytes())
         .with_context(|| format!("parsing {}", truth.display()))?;
+    // The flight is the scenario's duration plus the take-off allowance; what the mock recorded
+    // while the stack shut down (vehicles braking into their hold) is not part of it.
+    let flown_s = scn.file.duration_s + args.startup_s;
+    traj.samples.retain(|s| s.t_s <= flown_s + 1e-9);
     let goals_path = out.join("goals.csv");
     let goals = std::fs::read_to_string(&goals_path)
         .ok()

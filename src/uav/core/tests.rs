@@ -1,6 +1,7 @@
 //! UavCore failsafes with explicit times.
 
 use super::*;
+use crate::world::Shape;
 
 fn core() -> UavCore {
     UavCore::new(CoreConfig {
