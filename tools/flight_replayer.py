@@ -43,13 +43,17 @@ height after it was engaged (the first autopilot HEARTBEAT armed in OFFBOARD (PX
 (ArduPilot)) to --end-margin-s before the recording's last acceleration setpoint (the shutdown);
 the take-off itself is reported apart and not judged. Each replayed setpoint there is compared
 with the recorded ones of the tick before, the same tick and the tick after (within 1.5 control
-periods on the daemon clock; both daemons tick on the same grid from their start), and the
-smallest difference counts: the norm of the acceleration difference, m/s^2 (per axis, NED, in the
-report too, with the difference to the nearest recorded setpoint for reference). A one-tick
-shift is what a telemetry sample arriving on the other side of a tick, or a tick running late,
-does to an otherwise identical computation; what remains is a real difference. The replay passes
-when the p95 and the max of the difference are within --tolerance, at least --min-coverage of
-the recorded setpoints have a replayed one within a control period, and the setpoint kinds
+periods on the daemon clock; both daemons tick on the same grid from their start; after a stall
+of either daemon, with those since its previous tick), and the smallest difference counts: the
+norm of the acceleration difference, m/s^2 (per axis, NED, in the report too, with the
+difference to the nearest recorded setpoint for reference). A one-tick shift is what a telemetry
+sample arriving on the other side of a tick, or a tick running late, does to an otherwise
+identical computation; what remains is a real difference. Setpoints the new daemon computed while
+one of its inputs reached it more than half a period later than it reached the recorded daemon
+(the replayer or the daemon was not scheduled: seen in the new daemon's own tlog) are left out
+and counted. The replay passes when the p95 and the max of the difference are within
+--tolerance, at least --min-coverage of the recorded setpoints have a replayed one within a
+control period, at most a quarter of the setpoints were left out, and the setpoint kinds
 (acceleration vs zero-velocity hold) agree.
 
 The report (--out) also holds the take-off comparison, the distance flown, the commands and how
@@ -388,29 +392,64 @@ def setpoint_diff(r, p):
     return math.sqrt(sum(x * x for x in d)), d
 
 
-def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage):
+def input_spans(setpoints, period_s, max_gap_s):
+    """Sorted setpoints with the span of daemon time each one's inputs may come from: from the
+    previous setpoint (a tick that runs late, e.g. a daemon that was not scheduled for a while,
+    computes on whatever it has taken in by then) to its own time; at most max_gap_s long."""
+    out = sorted(setpoints, key=lambda s: s.tau_s)
+    prev = [s.tau_s - period_s for s in out[:1]] + [s.tau_s for s in out[:-1]]
+    return out, [max(a, s.tau_s - max_gap_s) for a, s in zip(prev, out)]
+
+
+def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage, max_gap_s=0.5,
+            late_inputs=(), max_excluded=0.25):
     """Compares the replayed setpoints in window = (start, end) (daemon clock, s) with the recorded
-    ones. Each replayed setpoint is paired with the recorded ones within 1.5 control periods of it
-    in daemon time (the tick before, the same tick, the tick after); its difference is the
-    smallest over those (`diff_norm_mps2`, the pass metric:
-    what a shift of one control tick cannot explain) and, for reference, the difference to the
-    nearest one in time (`nearest_diff_norm_mps2`)."""
+    ones. Each setpoint stands for the span from the previous one to itself (one control period,
+    longer after a stall); a replayed setpoint is paired with the recorded ones whose spans overlap
+    its own, widened by half a period either side for time-stamp jitter -- on the tick grid the
+    tick before, the same tick and the tick after (within 1.5 control periods) -- and its
+    difference is the smallest over those (`diff_norm_mps2`, the pass metric: what neither a
+    one-tick shift nor a late tick explains); for reference, also the difference to the nearest
+    one in time (`nearest_diff_norm_mps2`).
+
+    late_inputs: (recorded, replayed) daemon times of the input frames the replayed daemon took
+    in. A replayed setpoint computed while one of them was more than half a period late is left
+    out (counted in `late_input_excluded`); more than max_excluded of them fails the replay as too
+    poorly timed to judge."""
     start, end = window
-    # The recorded tick before, the same tick and the one after (stamps jitter by a few ms).
-    reach = 1.5 * period_s
+    slack = 0.5 * period_s
+    # When some input was more than half a period late: the union of [recorded, replayed) times.
+    late = []
+    for a, b in sorted((a, b) for a, b in late_inputs if b - a > slack):
+        if late and a <= late[-1][1]:
+            late[-1][1] = max(late[-1][1], b)
+        else:
+            late.append([a, b])
+    late_t = [a for a, _ in late]
     ref = sorted((s for s in recorded if start <= s.tau_s <= end), key=lambda s: s.tau_s)
-    rep = sorted((s for s in replayed if start <= s.tau_s <= end), key=lambda s: s.tau_s)
-    # Candidates reach just past the window's edges.
-    cand = sorted((s for s in recorded if start - reach <= s.tau_s <= end + reach), key=lambda s: s.tau_s)
+    cand, cand_from = input_spans(recorded, period_s, max_gap_s)
     cand_t = [s.tau_s for s in cand]
+    rep_all, rep_from = input_spans(replayed, period_s, max_gap_s)
+    rep = [(s, a) for s, a in zip(rep_all, rep_from) if start <= s.tau_s <= end]
     ref_t = [s.tau_s for s in ref]
-    rep_t = [s.tau_s for s in rep]
+    rep_t = [s.tau_s for s, _ in rep]
     tick, nearest, axes, dts = [], [], ([], [], []), []
     kind_mismatch, unmatched = 0, 0
+    stalls = sum(1 for s, a in rep if s.tau_s - a > 1.5 * period_s)
     worst = None
-    for p in rep:
-        lo = bisect.bisect_left(cand_t, p.tau_s - reach)
-        hi = bisect.bisect_right(cand_t, p.tau_s + reach)
+    excluded = 0
+    for p, p_from in rep:
+        # An input still on its way when the replayed daemon computed this one: it computed on a
+        # mix of old and current inputs that the recording never had (the goal and neighbours
+        # are carried on with their velocity, the own position is not). Not judged.
+        i = bisect.bisect_right(late_t, p.tau_s) - 1
+        if i >= 0 and p.tau_s < late[i][1]:
+            excluded += 1
+            continue
+        # Recorded spans [cand_from, tau] overlapping [p_from - slack, p.tau + slack]; both ends
+        # are sorted, so the overlap is one slice.
+        lo = bisect.bisect_left(cand_t, p_from - slack)
+        hi = bisect.bisect_right(cand_from, p.tau_s + slack)
         cands = [r for r in cand[lo:hi] if r.mask == p.mask]
         if not cands:
             if hi > lo:
@@ -436,6 +475,9 @@ def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage
     if coverage < min_coverage:
         failures.append(f"only {covered} of {len(ref)} recorded setpoints have a replayed one within "
                         f"a control period ({coverage:.1%} < {min_coverage:.0%})")
+    if excluded > max_excluded * max(len(rep), 1):
+        failures.append(f"{excluded} of {len(rep)} replayed setpoints were computed while an input "
+                        "was late: the replay's timing was too poor to judge")
     if kind_mismatch > 0.01 * max(len(rep), 1):
         failures.append(f"{kind_mismatch} replayed setpoints of another kind than the recorded ones "
                         "(acceleration vs zero-velocity hold)")
@@ -456,6 +498,8 @@ def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage
         "coverage": coverage,
         "unmatched_replayed": unmatched,
         "kind_mismatch": kind_mismatch,
+        "replay_stalls": stalls,
+        "late_input_excluded": excluded,
         "identical_fraction": sum(1 for x in nearest if x <= 1e-3) / len(nearest) if nearest else 0.0,
         "diff_norm_mps2": s,
         "diff_abs_mps2": {ax: stats(v) for ax, v in zip(("north", "east", "down"), axes)},
@@ -740,9 +784,10 @@ def frame_key(f):
     return (f.src, bytes(raw[5:6]), bytes(raw[6:6 + raw[1]]).rstrip(b"\0"))
 
 
-def input_delays(rec, replay_tlog):
-    """How much later (daemon clock, s) the replayed daemon took in each input frame than the
-    recorded one did, by link: both daemons' tlogs stamp a frame when the daemon handles it."""
+def input_arrivals(rec, replay_tlog):
+    """Every input frame the replayed daemon took in: (link, recorded daemon time, replayed daemon
+    time), from both daemons' tlogs (each stamps a frame when the daemon handles it). None when
+    the replay's tlog cannot be read."""
     try:
         rep = Recording(replay_tlog, rec.uav)
     except BadInput:
@@ -751,22 +796,26 @@ def input_delays(rec, replay_tlog):
     for f in rep.frames:
         if f.src != (rec.uav, COMP_ONBOARD):
             got.setdefault(frame_key(f), []).append(f.tau_s)
-    out = {"autopilot": [], "swarm": []}
+    out = []
     for f in rec.autopilot + rec.swarm:
         taus = got.get(frame_key(f))
         if taus:
-            out["autopilot" if f.src[0] == rec.uav else "swarm"].append(taus.pop(0) - f.tau_s)
-    return {link: stats(v) for link, v in out.items()}
+            out.append(("autopilot" if f.src[0] == rec.uav else "swarm", f.tau_s, taus.pop(0)))
+    return out
 
 
 def build_report(rec, res, args, takeoff, window):
     k = res.time_scale
     period = 1.0 / args.control_hz
-    cmp = compare(rec.setpoints, res.setpoints, window, period, args.tol_p95, args.tol_max, args.min_coverage)
+    arrivals = input_arrivals(rec, res.tlog)
+    late = [(a, b) for _, a, b in arrivals or []]
+    cmp = compare(rec.setpoints, res.setpoints, window, period, args.tol_p95, args.tol_max,
+                  args.min_coverage, late_inputs=late)
     if res.died:
         cmp["failures"].insert(0, res.died)
         cmp["passed"] = False
-    climb = compare(rec.setpoints, res.setpoints, takeoff, period, math.inf, math.inf, 0.0)
+    climb = compare(rec.setpoints, res.setpoints, takeoff, period, math.inf, math.inf, 0.0,
+                    late_inputs=late)
     replay_clock = None
     if len(res.setpoint_wall) >= 10:
         k_fit, w0, rms = clock_fit(res.setpoint_wall)
@@ -806,7 +855,8 @@ def build_report(rec, res, args, takeoff, window):
             "frames_sent": res.frames_sent,
             "send_late_s": stats(late),
             "daemon_clock": replay_clock,
-            "input_delay_s": input_delays(rec, res.tlog),
+            "input_delay_s": None if arrivals is None else
+            {link: stats([b - a for l, a, b in arrivals if l == link]) for link in ("autopilot", "swarm")},
         },
         "undecodable_frames": {"recording": rec.undecodable, "replay": res.undecodable},
         "daemon_exit_code": res.exit_code,
