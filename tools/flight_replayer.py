@@ -17,7 +17,8 @@ The frames are split by sender:
   coordinator's goals and heartbeats, obstacles).
 
 The replayer writes a replay fleet file (a copy of the fleet file with UAV N's `link` set to
-`udpout:` a UDP socket of the replayer, its `swarm_addr` a free port, and the coordinator's and
+`udpout:` a UDP socket of the replayer, its `swarm_addr` port 0 (the daemon's first swarm frame
+tells the replayer where it is), and the coordinator's and
 every other UAV's `swarm_addr` sockets of the replayer; nothing else changes), starts
 `aviary uav --config REPLAY.toml --id N --time-scale K`, and plays the flight controller, the other
 daemons and the coordinator:
@@ -322,14 +323,6 @@ def toml_dump(d, prefix=""):
     return "\n".join(lines).strip("\n") + ("\n" if not prefix else "")
 
 
-def free_udp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def udp_socket():
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -589,11 +582,13 @@ def run_replay(rec, fleet, args, work):
     ap = udp_socket()
     coord = udp_socket()
     peers = {u["id"]: udp_socket() for u in fleet["uav"] if u["id"] != rec.uav}
-    daemon_swarm = ("127.0.0.1", free_udp_port())
+    # The daemon binds port 0 for its swarm socket (no race for a free port with other
+    # processes); its first swarm frame (a heartbeat at start-up) tells where it is.
+    daemon_swarm = None
     coord_id = fleet["swarm"].get("coordinator_system_id", 250)
     replay_path = work / "replay-fleet.toml"
     replay_path.write_text(toml_dump(replay_fleet(
-        fleet, rec.uav, ap.getsockname()[1], daemon_swarm[1],
+        fleet, rec.uav, ap.getsockname()[1], 0,
         {i: s.getsockname()[1] for i, s in peers.items()}, coord.getsockname()[1])))
 
     def swarm_socket_of(src):
@@ -624,7 +619,7 @@ def run_replay(rec, fleet, args, work):
     stop_sent = False
 
     def handle(sock, data, addr, now):
-        nonlocal daemon_ap_addr, order
+        nonlocal daemon_ap_addr, daemon_swarm, order
         p = parsers.setdefault(sock.fileno(), new_codec())
         try:
             msgs = p.parse_buffer(bytearray(data)) or []
@@ -658,9 +653,11 @@ def run_replay(rec, fleet, args, work):
                     for delay, f in recorded or []:
                         order += 1
                         heapq.heappush(pending, (now + delay / k, order, ap, ap_signer, f))
-            elif t == "LOCAL_POSITION_NED" and sock is coord:
-                # The daemon sends each state to every peer: keep the coordinator's copy.
-                res.states.append((m.time_boot_ms / 1000.0, m))
+            else:
+                daemon_swarm = daemon_swarm or addr
+                if t == "LOCAL_POSITION_NED" and sock is coord:
+                    # The daemon sends each state to every peer: keep the coordinator's copy.
+                    res.states.append((m.time_boot_ms / 1000.0, m))
 
     # No collector pauses while frames are due every few ms (the recording is already in memory).
     gc.collect()
@@ -669,11 +666,11 @@ def run_replay(rec, fleet, args, work):
     try:
         while True:
             now = time.monotonic()
-            if daemon_ap_addr is None and now > start_deadline:
-                raise BadInput(f"the daemon sent nothing on its autopilot link within "
+            if (daemon_ap_addr is None or daemon_swarm is None) and now > start_deadline:
+                raise BadInput(f"the daemon sent nothing on its autopilot or swarm link within "
                                f"{args.start_timeout_s} s (see {work / f'uav-{rec.uav}.log'})")
-            # Send what is due.
-            if daemon_ap_addr is not None:
+            # Send what is due, once both of the daemon's sockets are known.
+            if daemon_ap_addr is not None and daemon_swarm is not None:
                 while idx < len(schedule):
                     due = res.anchor_wall + schedule[idx][0] / k
                     if due > now:
@@ -691,7 +688,7 @@ def run_replay(rec, fleet, args, work):
                     _, _, sock, enc, f = heapq.heappop(pending)
                     sock.sendto(enc.encode(f), daemon_ap_addr)
                     res.frames_sent += 1
-            if idx >= len(schedule) and not pending and daemon_ap_addr is not None and not stop_sent:
+            if idx >= len(schedule) and not pending and daemon_swarm is not None and not stop_sent:
                 proc.send_signal(signal.SIGTERM)
                 stop_sent = True
                 end_wall = now + args.stop_timeout_s
@@ -708,7 +705,7 @@ def run_replay(rec, fleet, args, work):
                 break
             # Wait for input or the next due frame.
             nxt = [0.05]
-            if daemon_ap_addr is not None and idx < len(schedule):
+            if daemon_ap_addr is not None and daemon_swarm is not None and idx < len(schedule):
                 nxt.append(res.anchor_wall + schedule[idx][0] / k - now)
             if pending:
                 nxt.append(pending[0][0] - now)
