@@ -742,13 +742,17 @@ def run_replay(rec, fleet, args, work):
 
 
 def unique_states(rec):
-    """The recorded daemon's own states (logged once per swarm peer): one per time stamp, as
-    (daemon clock s, LOCAL_POSITION_NED in fleet NED)."""
+    """The recorded daemon's own states (logged once per swarm peer): one per send, as
+    (daemon clock s when sent, LOCAL_POSITION_NED in fleet NED). A state's own time_boot_ms is
+    the mission clock (0 before the barrier starts, frozen while holding), not the daemon's, so
+    the send is timed by the recording."""
     seen, out = set(), []
     for f in rec.states:
-        if f.msg.time_boot_ms not in seen:
-            seen.add(f.msg.time_boot_ms)
-            out.append((f.msg.time_boot_ms / 1000.0, f.msg))
+        m = f.msg
+        key = (m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        if key not in seen:
+            seen.add(key)
+            out.append((f.tau_s, m))
     return out
 
 
