@@ -548,7 +548,8 @@ class Signer:
 class ReplayResult:
     setpoints: list = field(default_factory=list)        # Setpoint (daemon clock)
     setpoint_wall: list = field(default_factory=list)    # (wall s, daemon clock s)
-    states: list = field(default_factory=list)           # (daemon clock s, msg)
+    states: list = field(default_factory=list)           # (daemon clock s, msg), after the run
+    state_wall: list = field(default_factory=list)       # (wall s, msg) as received
     commands: list = field(default_factory=list)         # dicts
     lateness_s: list = field(default_factory=list)       # send lateness, wall s
     frames_sent: int = 0
@@ -656,8 +657,9 @@ def run_replay(rec, fleet, args, work):
             else:
                 daemon_swarm = daemon_swarm or addr
                 if t == "LOCAL_POSITION_NED" and sock is coord:
-                    # The daemon sends each state to every peer: keep the coordinator's copy.
-                    res.states.append((m.time_boot_ms / 1000.0, m))
+                    # The daemon sends each state to every peer: keep the coordinator's copy. Its
+                    # time_boot_ms is the mission clock: timed by arrival instead.
+                    res.state_wall.append((now, m))
 
     # No collector pauses while frames are due every few ms (the recording is already in memory).
     gc.collect()
@@ -737,6 +739,7 @@ def run_replay(rec, fleet, args, work):
         for s in socks:
             s.close()
     res.time_scale = k
+    res.states = [((w - res.anchor_wall) * k, m) for w, m in res.state_wall]
     res.tlog = work / f"uav-{rec.uav}.tlog"
     return res
 
