@@ -181,6 +181,8 @@ pub enum DriverEvent {
 pub struct Fix {
     pub pos_enu_m: Vec3,
     pub vel_enu_mps: Vec3,
+    /// When the autopilot measured it, on its own clock (`time_boot_ms`), s.
+    pub autopilot_time_s: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -308,7 +310,7 @@ impl Driver {
                     g.alt as f64 * 1e-3,
                 );
                 let vel = ned_to_enu(Vec3::new(g.vx as f64, g.vy as f64, g.vz as f64) * 0.01);
-                self.set_fix(now_s, pos, vel)
+                self.set_fix(now_s, pos, vel, g.time_boot_ms)
             }
             MavMessage::LOCAL_POSITION_NED(l) => {
                 self.heard_s = Some(now_s);
@@ -318,7 +320,7 @@ impl Driver {
                 let pos = self.cfg.local_origin_enu_m
                     + ned_to_enu(Vec3::new(l.x as f64, l.y as f64, l.z as f64));
                 let vel = ned_to_enu(Vec3::new(l.vx as f64, l.vy as f64, l.vz as f64));
-                self.set_fix(now_s, pos, vel)
+                self.set_fix(now_s, pos, vel, l.time_boot_ms)
             }
             _ => {
                 self.heard_s = Some(now_s);
@@ -327,13 +329,14 @@ impl Driver {
         }
     }
 
-    fn set_fix(&mut self, now_s: f64, pos: Vec3, vel: Vec3) -> Option<Fix> {
+    fn set_fix(&mut self, now_s: f64, pos: Vec3, vel: Vec3, time_boot_ms: u32) -> Option<Fix> {
         if !is_finite(&pos) || !is_finite(&vel) {
             return None;
         }
         let fix = Fix {
             pos_enu_m: pos,
             vel_enu_mps: vel,
+            autopilot_time_s: time_boot_ms as f64 / 1000.0,
         };
         self.fix = Some(fix);
         self.advance(now_s);

@@ -147,7 +147,8 @@ impl UavCore {
         self.cfg.uav_id
     }
 
-    /// Own fleet-frame state measured at `now_s`.
+    /// Own fleet-frame state measured at `now_s` (its measurement time on our clock: the
+    /// tick carries it on to the tick's time with its velocity).
     pub fn on_own_state(&mut self, now_s: f64, state: UavState) {
         if is_finite(&state.pos_enu_m) && is_finite(&state.vel_enu_mps) {
             self.own = Some((state, now_s));
@@ -312,6 +313,12 @@ impl UavCore {
         if age > t.position_stale_s {
             return Decision::Hold(HoldReason::PositionStale { age_s: age });
         }
+        // Our own fix, carried on to now like the neighbours' states: the command depends on the
+        // telemetry, not on where in its period the tick falls.
+        let own = UavState {
+            pos_enu_m: own.pos_enu_m + own.vel_enu_mps * age.clamp(0.0, t.position_stale_s),
+            vel_enu_mps: own.vel_enu_mps,
+        };
         let (goal, source) = self.goal_at(now_s, own.pos_enu_m);
         let neighbours = self.neighbours.states_at(now_s, &own.pos_enu_m);
         let p = &self.cfg.control;

@@ -2,6 +2,7 @@
 //! failsafes, one call of the control law per tick) and the tokio runtime around it
 //! ([`run::run`]: autopilot link, swarm and control tasks, one shutdown path).
 
+pub mod autopilot_clock;
 pub mod core;
 pub mod live_obstacles;
 pub mod neighbours;

@@ -9,12 +9,14 @@
 //!   `rates.state_hz` and a Heartbeat at `rates.heartbeat_hz` — ACTIVE while the vehicle
 //!   follows our setpoints, STANDBY before and after (and at once when that changes);
 //!   forwards received messages to the control task.
-//! - control task: at `rates.control_hz`, [`UavCore::step`] -> an acceleration setpoint, or a
-//!   zero-velocity setpoint when the core holds.
+//! - control task: own fixes stamped with their measurement time (the autopilot's
+//!   `time_boot_ms` through [`AutopilotClock`]); at `rates.control_hz`, [`UavCore::step`] -> an
+//!   acceleration setpoint, or a zero-velocity setpoint when the core holds.
 //!
 //! One shutdown path: the caller's root [`CancellationToken`]; each task gets a child token and
 //! runs in a [`TaskTracker`]; [`run`] returns when all of them have ended.
 
+use super::autopilot_clock::AutopilotClock;
 use super::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
 use super::neighbours::NeighbourEvent;
 use crate::clock::ScaledClock;
@@ -431,6 +433,7 @@ async fn control_task(
     let mut loop_stats = LoopStats::new(clock.wall(1.0 / control_hz));
     let mut mode = None;
     let mut ignored_goals = 0u64;
+    let mut autopilot_clock = AutopilotClock::default();
     loop {
         tokio::select! {
             biased;
@@ -439,10 +442,13 @@ async fn control_task(
                 return;
             }
             Some(ev) = link.recv() => match ev {
-                LinkEvent::Fix { t_s, fix } => core.on_own_state(t_s, UavState {
-                    pos_enu_m: fix.pos_enu_m,
-                    vel_enu_mps: fix.vel_enu_mps,
-                }),
+                LinkEvent::Fix { t_s, fix } => {
+                    let measured_s = autopilot_clock.measured_at(t_s, fix.autopilot_time_s);
+                    core.on_own_state(measured_s, UavState {
+                        pos_enu_m: fix.pos_enu_m,
+                        vel_enu_mps: fix.vel_enu_mps,
+                    })
+                }
                 LinkEvent::Driver(DriverEvent::Engaged { hold_enu_m }) => {
                     core.set_hold(hold_enu_m);
                     active.send_replace(true);

@@ -291,12 +291,13 @@ fn several_frames_per_datagram_and_junk_between() {
     assert_eq!(v.len(), 4, "{v:?}");
     assert!(v[0].is_ok() && v[2].is_ok() && v[3].is_ok());
     assert_eq!(v[1], Err(DropReason::Malformed));
-    // A truncated frame is malformed.
+    // A truncated frame is malformed. (The decoder then resyncs on any 0xFD left in the rest,
+    // e.g. in the signature's wall-clock timestamp, so there may be more than one verdict: none
+    // may be a message.)
     let f = tx.encode(&state());
-    assert_eq!(
-        rx.decode(&f[..f.len() - 3]),
-        vec![Err(DropReason::Malformed)]
-    );
+    let r = rx.decode(&f[..f.len() - 3]);
+    assert_eq!(r.first(), Some(&Err(DropReason::Malformed)), "{r:?}");
+    assert!(r.iter().all(|d| d.is_err()), "{r:?}");
 }
 
 #[test]

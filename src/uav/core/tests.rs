@@ -344,3 +344,20 @@ fn neighbours_are_carried_on_with_their_velocity() {
     assert!(a.x < -1.0, "repelled by where the neighbour is now: {a}");
     // Without the carry-on it would have sat at 3 m, beyond r_d: no push at all.
 }
+
+#[test]
+fn the_own_fix_is_carried_on_to_the_tick_so_the_phase_does_not_matter() {
+    // The same flight seen through a fix 15 ms before the tick, or one taken at the tick: the
+    // same command (the flight replayer's determinism), and different from ignoring the age.
+    let run = |fix_t: f64, x: f64| {
+        let mut c = core();
+        c.on_swarm(0.0, &goal(2, [0.1, 0.0, 5.0], [2.0, 0.0, 0.0]));
+        c.on_own_state(fix_t, state([x, 0.0, 5.0], [2.0, 0.0, 0.0]));
+        accel(c.step(0.015)).0
+    };
+    let early = run(0.0, 0.0);
+    let at_tick = run(0.015, 0.03);
+    assert!((early - at_tick).norm() < 1e-9, "{early} vs {at_tick}");
+    let stale_as_current = run(0.015, 0.0);
+    assert!((early - stale_as_current).norm() > 1e-3);
+}
