@@ -19,6 +19,14 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 START_TIMEOUT_S = 15.0
 
 
+def aviary_bin() -> Path:
+    """$AVIARY_BIN, default target/debug/aviary under the repository root."""
+    p = Path(os.environ.get("AVIARY_BIN", REPO_ROOT / "target" / "debug" / "aviary"))
+    if not p.is_file():
+        pytest.fail(f"aviary binary not found at {p}: run `cargo build --workspace` or set AVIARY_BIN")
+    return p
+
+
 def sitl_mock_bin() -> Path:
     p = Path(os.environ.get("SITL_MOCK_BIN", REPO_ROOT / "target" / "debug" / "sitl_mock"))
     if not p.is_file():

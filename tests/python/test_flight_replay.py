@@ -15,7 +15,6 @@ $SITL_MOCK_BIN.
 import importlib.util
 import json
 import math
-import os
 import re
 import shutil
 import subprocess
@@ -24,6 +23,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
+
+from conftest import aviary_bin
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 REPLAYER = REPO_ROOT / "tools" / "flight_replayer.py"
@@ -43,13 +44,6 @@ def load_replayer():
 
 
 fr = load_replayer()
-
-
-def aviary_bin() -> Path:
-    p = Path(os.environ.get("AVIARY_BIN", REPO_ROOT / "target" / "debug" / "aviary"))
-    if not p.is_file():
-        pytest.fail(f"aviary binary not found at {p}: run `cargo build --workspace` or set AVIARY_BIN")
-    return p
 
 
 @pytest.fixture(scope="module")

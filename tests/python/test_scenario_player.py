@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import deadline
+from conftest import aviary_bin, deadline
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -32,13 +32,6 @@ SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 KEY_HEX = "42" * 32
 PX4_AUTO_LAND = (4 << 16) | (6 << 24)
 COPTER_LAND = 9
-
-
-def aviary_bin() -> Path:
-    p = Path(os.environ.get("AVIARY_BIN", REPO_ROOT / "target" / "debug" / "aviary"))
-    if not p.is_file():
-        pytest.fail(f"aviary binary not found at {p}: run `cargo build --workspace` or set AVIARY_BIN")
-    return p
 
 
 def play(*args, timeout=120):

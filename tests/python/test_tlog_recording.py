@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from conftest import aviary_bin
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
@@ -19,13 +21,6 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 TIME_SCALE = 2.5
 ACCEL_ONLY = 0x0C3F
 COMP_ONBOARD = 191
-
-
-def aviary_bin() -> Path:
-    p = Path(os.environ.get("AVIARY_BIN", REPO_ROOT / "target" / "debug" / "aviary"))
-    if not p.is_file():
-        pytest.fail(f"aviary binary not found at {p}: run `cargo build --workspace` or set AVIARY_BIN")
-    return p
 
 
 @pytest.fixture(scope="module")
