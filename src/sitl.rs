@@ -100,6 +100,7 @@ pub fn summarize_sitl(
     goals: Option<&Trajectory>,
 ) -> (Summary, Scenario) {
     let mut on_mock_clock = scn.clone();
+    let mut mission_start = 0.0;
     if let (Some((t_goal, gpos, gvel)), Some(last)) =
         (goals.and_then(last_goals), truth.samples.last_mut())
     {
@@ -119,13 +120,16 @@ pub fn summarize_sitl(
             last.goal_enu_m = Some(gpos.iter().zip(&gvel).map(|(g, v)| g + v * dt).collect());
             let mission_start_s = last.t_s - (t_goal + dt);
             if mission_start_s.is_finite() {
+                mission_start = mission_start_s;
                 for o in &mut on_mock_clock.obstacles {
                     o.start_s += mission_start_s;
                 }
             }
         }
     }
-    (summarize(&on_mock_clock, truth), on_mock_clock)
+    let mut summary = summarize(&on_mock_clock, truth);
+    summary.mission_start_s = mission_start;
+    (summary, on_mock_clock)
 }
 
 #[cfg(test)]
@@ -232,7 +236,8 @@ mod tests {
                 goal_enu_m: None,
             }],
         };
-        let (_, mock) = summarize_sitl(&scn, &mut truth, Some(&goals));
+        let (summary, mock) = summarize_sitl(&scn, &mut truth, Some(&goals));
+        assert!((summary.mission_start_s - 39.6).abs() < 1e-9);
         let o = &mock.obstacles[0];
         assert!((o.start_s - 49.6).abs() < 1e-9, "{}", o.start_s);
         // At mock time 59.6 (mission 20) it has moved 10 m.

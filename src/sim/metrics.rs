@@ -45,6 +45,11 @@ pub struct Summary {
     pub failures: Vec<String>,
     /// Wall-clock time of the run, s (filled in by the caller; 0 when unknown).
     pub wall_time_s: f64,
+    /// Time on the trajectory's clock at which the scenario's own clock (the barrier's, which
+    /// moves the scripted obstacles) read 0, s: 0 in `aviary sim`; in `aviary sitl` the mock's
+    /// time at which the coordinator started the barrier.
+    #[serde(default)]
+    pub mission_start_s: f64,
 }
 
 /// Computes the summary of a flight of `scn`.
@@ -162,6 +167,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         passed: failures.is_empty(),
         failures,
         wall_time_s: 0.0,
+        mission_start_s: 0.0,
     }
 }
 

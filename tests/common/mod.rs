@@ -38,8 +38,10 @@ pub fn check_csv(scn: &Scenario, traj: &Trajectory, summary: &Summary) {
             for q in &s.pos_enu_m[i + 1..] {
                 min_pair = min_pair.min((p - q).norm());
             }
+            // Scripted obstacles move on the scenario's clock (the barrier's, which starts
+            // later than the mock's in SITL).
             for o in &scn.obstacles {
-                min_obs = min_obs.min(o.clearance(p, s.t_s));
+                min_obs = min_obs.min(o.clearance(p, s.t_s - summary.mission_start_s));
             }
             for b in &scn.buildings {
                 min_bld = min_bld.min(b.clearance(p, s.t_s));
