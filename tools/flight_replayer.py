@@ -52,10 +52,13 @@ sample arriving on the other side of a tick, or a tick running late, does to an 
 identical computation; what remains is a real difference. Setpoints the new daemon computed while
 one of its inputs reached it more than half a period later than it reached the recorded daemon
 (the replayer or the daemon was not scheduled: seen in the new daemon's own tlog) are left out
-and counted. The replay passes when the p95 and the max of the difference are within
+and counted. So are those within 4 ticks of a switch of the law in either run (a tick-to-tick
+jump of 4 m/s^2 or more: the pigeon term steps at the detection range, and which side of it a
+tick falls on is decided by sub-millimetre differences; a 100 ms flip in one run may be absent
+from the other). The replay passes when the p95 and the max of the difference are within
 --tolerance, at least --min-coverage of the recorded setpoints have a replayed one within a
-control period, at most a quarter of the setpoints were left out, and the setpoint kinds
-(acceleration vs zero-velocity hold) agree.
+control period, at most a quarter of the setpoints were left out for late inputs and at most a
+fifth for switches, and the setpoint kinds (acceleration vs zero-velocity hold) agree.
 
 The report (--out) also holds the take-off comparison, the distance flown, the commands and how
 they were answered, the replay's timing (send lateness, the new daemon's clock fit, and how much

@@ -195,9 +195,8 @@ def test_comparison_fails_on_offsets_gaps_and_other_kinds():
     assert not r["passed"] and any("p95" in f for f in r["failures"]), r["failures"]
     assert math.isclose(r["diff_abs_mps2"]["north"]["p50"], 0.3, rel_tol=1e-5)
     spike = list(rec)
-    spike[250] = sp(rec[250].tau_s, (0.0, 0.0, 3.0))
-    spike[249] = sp(rec[249].tau_s, (0.0, 0.0, 3.0))
-    spike[251] = sp(rec[251].tau_s, (0.0, 0.0, 3.0))
+    for i in (249, 250, 251):  # 2 m/s^2 off for three ticks: a difference, not a switch
+        spike[i] = sp(rec[i].tau_s, (0.0, rec[i].acc_ned[1] + 2.0, 0.0))
     r = fr.compare(rec, spike, (1.0, 9.0), 0.02, 0.1, 1.0, 0.95)
     assert not r["passed"] and any("max" in f for f in r["failures"]), r["failures"]
     half = rec[::2] + rec[1:250:2]
@@ -212,17 +211,32 @@ def test_comparison_fails_on_offsets_gaps_and_other_kinds():
 def test_a_late_tick_after_a_stall_is_compared_with_what_it_could_have_seen():
     # A step in the recorded acceleration (a switch, e.g. an obstacle coming into range) while
     # the replayed daemon stalled for 5 ticks: its late tick still computes on the old inputs.
-    rec = [sp(0.002 + 0.02 * i, (0.0, 4.0 if i >= 250 else -1.0, 0.0)) for i in range(500)]
+    rec = [sp(0.002 + 0.02 * i, (0.0, 2.0 if i >= 250 else -1.0, 0.0)) for i in range(500)]
     stalled = [s for i, s in enumerate(rec) if not 247 <= i <= 251]
     stalled.append(sp(rec[251].tau_s + 0.001, (0.0, -1.0, 0.0)))  # late, pre-step value
     r = fr.compare(rec, stalled, (1.0, 9.0), 0.02, 0.1, 1.0, 0.95)
     assert r["passed"] and r["replay_stalls"] == 1, r
-    assert r["nearest_diff_norm_mps2"]["max"] == pytest.approx(5.0)
-    # The same value without the stall before it is a real difference.
+    assert r["nearest_diff_norm_mps2"]["max"] == pytest.approx(3.0)
+    # The same value without the stall before it, well after the step, is a real difference.
     wrong = list(rec)
-    wrong[253] = sp(rec[253].tau_s, (0.0, -1.0, 0.0))
+    wrong[265] = sp(rec[265].tau_s, (0.0, -1.0, 0.0))
     r = fr.compare(rec, wrong, (1.0, 9.0), 0.02, 0.1, 1.0, 0.95)
-    assert not r["passed"] and r["diff_norm_mps2"]["max"] == pytest.approx(5.0), r
+    assert not r["passed"] and r["diff_norm_mps2"]["max"] == pytest.approx(3.0), r
+
+
+def test_ticks_at_a_switch_of_the_law_are_left_out_but_counted():
+    # The recording flips by 10 m/s^2 for 6 ticks (a field-of-view or detection-range edge);
+    # the replay does not: which side of a switch a tick falls on is not reproducible.
+    rec = [sp(0.002 + 0.02 * i, (0.0, 5.0, 0.0)) for i in range(1000)]
+    blink = [sp(s.tau_s, (0.0, -5.0, 0.0)) if 300 <= i < 306 else s for i, s in enumerate(rec)]
+    r = fr.compare(blink, rec, (1.0, 19.0), 0.02, 0.1, 1.0, 0.95)
+    assert r["passed"], r["failures"]
+    assert r["switches"] == {"recorded": 2, "replayed": 0}
+    assert 6 <= r["switch_excluded"] <= 16, r["switch_excluded"]
+    # Switching all the time is not an excuse: too many unjudged ticks fail.
+    chatter = [sp(s.tau_s, (0.0, -5.0, 0.0)) if i % 20 < 3 else s for i, s in enumerate(rec)]
+    r = fr.compare(rec, chatter, (1.0, 19.0), 0.02, 0.1, 1.0, 0.95)
+    assert not r["passed"] and any("switch" in f for f in r["failures"]), r["failures"]
 
 
 def test_setpoints_computed_on_late_inputs_are_left_out_and_counted():

@@ -51,6 +51,37 @@ def input_spans(setpoints, period_s, max_gap_s):
     return out, [max(a, s.tau_s - max_gap_s) for a, s in zip(prev, out)]
 
 
+# A tick-to-tick change of the acceleration this large is a switch of the law (the pigeon term's
+# step at the detection range r_d, a field-of-view edge, the mixer handing the budget over): what
+# side of it a tick falls on is decided by sub-millimetre differences of the inputs, and a 100 ms
+# flip in one run may be absent from the other. Ticks this close to a switch of either run are
+# not judged; more than MAX_SWITCH_EXCLUDED of them fails the replay.
+SWITCH_JUMP_MPS2 = 4.0
+SWITCH_TICKS = 4
+MAX_SWITCH_EXCLUDED = 0.20
+
+
+def switch_spans(seq, period_s):
+    """Merged (from, to) daemon-clock spans within SWITCH_TICKS ticks of a switch of `seq`
+    (sorted acceleration setpoints), and the number of switches."""
+    spans, n = [], 0
+    half = (SWITCH_TICKS + 0.5) * period_s
+    for a, b in zip(seq, seq[1:]):
+        if a.mask == b.mask == ACCEL_ONLY and math.dist(a.acc_ned, b.acc_ned) >= SWITCH_JUMP_MPS2:
+            n += 1
+            lo, hi = b.tau_s - half, b.tau_s + half
+            if spans and lo <= spans[-1][1]:
+                spans[-1][1] = max(spans[-1][1], hi)
+            else:
+                spans.append([lo, hi])
+    return spans, n
+
+
+def in_spans(spans, t):
+    i = bisect.bisect_right([a for a, _ in spans], t) - 1
+    return i >= 0 and t <= spans[i][1]
+
+
 def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage, max_gap_s=0.5,
             late_inputs=(), max_excluded=0.25):
     """Compares the replayed setpoints in window = (start, end) (daemon clock, s) with the recorded
@@ -65,7 +96,8 @@ def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage
     late_inputs: (recorded, replayed) daemon times of the input frames the replayed daemon took
     in. A replayed setpoint computed while one of them was more than half a period late is left
     out (counted in `late_input_excluded`); more than max_excluded of them fails the replay as too
-    poorly timed to judge."""
+    poorly timed to judge. Replayed setpoints within SWITCH_TICKS ticks of a switch of the law in
+    either run are left out too (`switch_excluded`); more than MAX_SWITCH_EXCLUDED fails."""
     start, end = window
     slack = 0.5 * period_s
     # When some input was more than half a period late: the union of [recorded, replayed) times.
@@ -88,7 +120,13 @@ def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage
     stalls = sum(1 for s, a in rep if s.tau_s - a > 1.5 * period_s)
     worst = None
     excluded = 0
+    rec_spans, rec_switches = switch_spans(cand, period_s)
+    rep_spans, rep_switches = switch_spans(rep_all, period_s)
+    switch_excluded = 0
     for p, p_from in rep:
+        if in_spans(rec_spans, p.tau_s) or in_spans(rep_spans, p.tau_s):
+            switch_excluded += 1
+            continue
         # An input still on its way when the replayed daemon computed this one: it computed on a
         # mix of old and current inputs that the recording never had (the goal and neighbours
         # are carried on with their velocity, the own position is not). Not judged.
@@ -128,6 +166,11 @@ def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage
     if excluded > max_excluded * max(len(rep), 1):
         failures.append(f"{excluded} of {len(rep)} replayed setpoints were computed while an input "
                         "was late: the replay's timing was too poor to judge")
+    if switch_excluded > MAX_SWITCH_EXCLUDED * max(len(rep), 1):
+        failures.append(f"{switch_excluded} of {len(rep)} replayed setpoints lie within {SWITCH_TICKS} "
+                        f"ticks of a switch of the law (a jump of >= {SWITCH_JUMP_MPS2} m/s^2; "
+                        f"{rec_switches} recorded, {rep_switches} replayed): more than "
+                        f"{MAX_SWITCH_EXCLUDED:.0%}, too many to leave unjudged")
     if kind_mismatch > 0.01 * max(len(rep), 1):
         failures.append(f"{kind_mismatch} replayed setpoints of another kind than the recorded ones "
                         "(acceleration vs zero-velocity hold)")
@@ -150,6 +193,8 @@ def compare(recorded, replayed, window, period_s, tol_p95, tol_max, min_coverage
         "kind_mismatch": kind_mismatch,
         "replay_stalls": stalls,
         "late_input_excluded": excluded,
+        "switch_excluded": switch_excluded,
+        "switches": {"recorded": rec_switches, "replayed": rep_switches},
         "identical_fraction": sum(1 for x in nearest if x <= 1e-3) / len(nearest) if nearest else 0.0,
         "diff_norm_mps2": s,
         "diff_abs_mps2": {ax: stats(v) for ax, v in zip(("north", "east", "down"), axes)},
