@@ -314,7 +314,10 @@ async fn parameters_streams_and_several_clients() {
 async fn faults_silence_outage_and_drops() {
     let fleet = Fleet::start(FleetConfig {
         vehicles: 3,
-        silent: vec![(2, 1.0)],
+        // Silent from 4 s: the mock heartbeats at 1 Hz of simulated time, only to clients it has
+        // heard, so the heartbeats at 1, 2 and 3 s reach this test's client even on a loaded
+        // machine (silence at 1 s raced the first heartbeat it could get).
+        silent: vec![(2, 4.0)],
         vehicle_outages: vec![(
             3,
             Window {
@@ -330,12 +333,13 @@ async fn faults_silence_outage_and_drops() {
     })
     .await
     .unwrap();
-    // Vehicle 2 answers before t = 1 s, never after (watched for 4 s of simulated time).
+    // Vehicle 2 answers before t = 4 s, never after (watched for 4 s of simulated time after
+    // its last heartbeat).
     let mut c2 = Client::new(fleet.addr(2).unwrap()).await;
     c2.heartbeat().await;
     c2.heartbeat_of(2).await;
     c2.wait_for(Duration::from_millis(800), |_, m| match m {
-        MavMessage::LOCAL_POSITION_NED(p) => (p.time_boot_ms >= 1500).then_some(()),
+        MavMessage::LOCAL_POSITION_NED(p) => (p.time_boot_ms >= 4500).then_some(()),
         _ => None,
     })
     .await
