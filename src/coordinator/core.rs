@@ -214,39 +214,33 @@ impl Coordinator {
                 .filter(|t| t.mission_s > 0.0)
                 .map(|t| t.mission_s + (now_s - t.last_s).max(0.0))
                 .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
-            if let Some(t_resume) = resume_s {
-                self.barrier_start_s = Some(now_s - t_resume);
-                // The barrier jumps to the mission time; each UAV's generator starts where the
-                // UAV is, so nobody crosses the formation to reach its cell.
-                planner.step(t_resume, &self.buildings);
+            if resume_s.is_some() || all || waited {
+                // A mission under way resumes at its time, a new one starts at 0. Either way the
+                // barrier goes to that time and each UAV's generator starts where the UAV is, so
+                // nobody crosses the formation to reach its cell.
+                let t_start = resume_s.unwrap_or(0.0);
+                self.barrier_start_s = Some(now_s - t_start);
                 let at: Vec<Vec3> = self
                     .members
                     .iter()
                     .map(|id| self.tracks[id].pos_enu_m)
                     .collect();
+                planner.step(t_start, &self.buildings);
                 planner.remap(&at);
                 planner.redeploy(self.cfg.formation.initial_iters);
                 self.changed = false;
-                tracing::info!(
-                    uavs = self.members.len(),
-                    t_barrier = t_resume,
-                    "mission under way: barrier resumed where the daemons are"
-                );
-            } else if all || waited {
-                self.barrier_start_s = Some(now_s);
-                let at: Vec<Vec3> = self
-                    .members
-                    .iter()
-                    .map(|id| self.tracks[id].pos_enu_m)
-                    .collect();
-                planner.step(0.0, &self.buildings);
-                planner.remap(&at);
-                planner.redeploy(self.cfg.formation.initial_iters);
-                self.changed = false;
-                tracing::info!(
-                    uavs = self.members.len(),
-                    "barrier started: formation deployed"
-                );
+                if resume_s.is_some() {
+                    tracing::info!(
+                        uavs = self.members.len(),
+                        t_barrier = t_start,
+                        "mission under way: barrier resumed where the daemons are"
+                    );
+                } else {
+                    tracing::info!(
+                        uavs = self.members.len(),
+                        "barrier started: formation deployed"
+                    );
+                }
             }
         }
         let Some(t0) = self.barrier_start_s else {
