@@ -429,3 +429,97 @@ async fn goal_loss_extrapolates_then_holds() {
     let sitl = stop(rig).await;
     sitl.shutdown().await;
 }
+
+/// The local port of the UDP socket connected to `peer` (what `ss -u` shows an attacker on
+/// the same machine), from /proc/net/udp.
+fn local_port_connected_to(peer: SocketAddr) -> Option<u16> {
+    let SocketAddr::V4(p) = peer else { return None };
+    let want = format!(
+        "{:08X}:{:04X}",
+        u32::from_le_bytes(p.ip().octets()),
+        p.port()
+    );
+    let table = std::fs::read_to_string("/proc/net/udp").ok()?;
+    table.lines().skip(1).find_map(|l| {
+        let cols: Vec<&str> = l.split_whitespace().collect();
+        (cols.get(2) == Some(&want.as_str()))
+            .then(|| u16::from_str_radix(cols[1].rsplit(':').next()?, 16).ok())
+            .flatten()
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn forged_autopilot_frames_from_another_address_do_not_steer_the_vehicle() {
+    let rig = rig(AutopilotKind::Px4, "").await;
+    let mock = rig.sitl.addr(1).unwrap();
+    let probe = Probe::new(mock).await;
+    probe
+        .wait_heartbeat(LONG, "OFFBOARD and armed", |hb| {
+            hb.custom_mode == PX4_OFFBOARD && armed(hb)
+        })
+        .await;
+    let target = Vec3::new(2.0, 1.0, 4.0);
+    let stop_goals = CancellationToken::new();
+    let g = stream_goals(&rig, stop_goals.clone(), move |_| (target, Vec3::zeros()));
+    until(LONG, "vehicle at the goal", || {
+        (pos(&rig.sitl) - target).norm() < 0.3 && speed(&rig.sitl) < 0.2
+    })
+    .await;
+    // The daemon's autopilot socket, as an attacker on this machine finds it.
+    let port = local_port_connected_to(mock).expect("the daemon's link socket is connected to the mock");
+    let daemon_link: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    // Forged as the vehicle's own autopilot (system 1, component 1): a position on the
+    // ground at the fleet origin with v = 0 at 200 Hz (the climb attack), and a disarmed
+    // MANUAL heartbeat at 10 Hz (the release attack), for 2 s of wall time (10 s simulated).
+    let attacker = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let hdr = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let t0 = Instant::now();
+    let mut worst = 0.0f64;
+    let mut k = 0u32;
+    let mut tick = tokio::time::interval(Duration::from_millis(5));
+    while t0.elapsed() < Duration::from_secs(2) {
+        tick.tick().await;
+        k += 1;
+        let mut buf = Vec::new();
+        let gpi = MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: (rig.sitl.sim_time() * 1000.0) as u32,
+            lat: 473_977_420,
+            lon: 85_455_940,
+            alt: 488_000,
+            relative_alt: 0,
+            ..Default::default()
+        });
+        mavlink::write_v2_msg_signed(&mut buf, hdr, &gpi, None).unwrap();
+        if k % 20 == 0 {
+            let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 1 << 16,
+                mavtype: MavType::MAV_TYPE_QUADROTOR,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                system_status: MavState::MAV_STATE_STANDBY,
+                mavlink_version: 3,
+            });
+            mavlink::write_v2_msg_signed(&mut buf, hdr, &hb, None).unwrap();
+        }
+        attacker.send_to(&buf, daemon_link).await.unwrap();
+        worst = worst.max((pos(&rig.sitl) - target).norm());
+    }
+    eprintln!("forged frames: {k} datagrams; worst distance from the goal {worst:.3} m");
+    assert!(k > 200, "the attack ran ({k} datagrams)");
+    assert!(worst < 0.5, "the vehicle was steered: {worst:.3} m off its goal");
+    // Still under the daemon's control: OFFBOARD, armed, holding its goal.
+    probe
+        .wait_heartbeat(Duration::from_secs(5), "still OFFBOARD and armed", |hb| {
+            hb.custom_mode == PX4_OFFBOARD && armed(hb)
+        })
+        .await;
+    assert!((pos(&rig.sitl) - target).norm() < 0.5);
+    stop_goals.cancel();
+    g.await.unwrap();
+    let sitl = stop(rig).await;
+    sitl.shutdown().await;
+}

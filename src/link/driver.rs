@@ -25,6 +25,8 @@
 
 use crate::fleet::config::{PositionSource, ShutdownAction, StartupMode};
 use crate::geom::{is_finite, ned_to_enu, Vec3};
+use crate::link::drops::LinkDrops;
+use crate::link::fix_check::{FixBounds, FixCheck, FixVerdict, Sample};
 use crate::link::geo::{geodetic_to_enu, GeoOrigin};
 use mavlink::dialects::ardupilotmega::*;
 use mavlink::MavHeader;
@@ -112,6 +114,9 @@ pub struct DriverConfig {
     pub command_timeout_s: f64,
     /// PX4: setpoint stream before asking for OFFBOARD, s. Default 1.2.
     pub prestream_s: f64,
+    /// Own telemetry is checked against these (see [`crate::link::fix_check`]); from the
+    /// fleet's `[limits]`. None: every finite fix is taken (the sequencing tests).
+    pub fix_bounds: Option<FixBounds>,
 }
 
 impl DriverConfig {
@@ -134,6 +139,7 @@ impl DriverConfig {
             local_origin_enu_m: Vec3::from(u.local_origin_enu_m),
             command_timeout_s: 1.0,
             prestream_s: 1.2,
+            fix_bounds: Some(FixBounds::from_limits(&fleet.limits)),
         })
     }
 }
@@ -199,7 +205,12 @@ pub struct Driver {
     cfg: DriverConfig,
     phase: Phase,
     autopilot: Option<Autopilot>,
+    /// The component of the first autopilot HEARTBEAT of our system id: the one autopilot
+    /// this driver listens to from then on.
     autopilot_component: u8,
+    locked: bool,
+    fix_check: Option<FixCheck>,
+    drops: LinkDrops,
     armed: bool,
     custom_mode: u32,
     heard_s: Option<f64>,
@@ -220,6 +231,9 @@ impl Driver {
             phase: Phase::WaitHeartbeat,
             autopilot: None,
             autopilot_component: 1,
+            locked: false,
+            fix_check: cfg.fix_bounds.map(FixCheck::new),
+            drops: LinkDrops::default(),
             armed: false,
             custom_mode: 0,
             heard_s: None,
@@ -254,6 +268,14 @@ impl Driver {
     pub fn fix(&self) -> Option<Fix> {
         self.fix
     }
+    /// What was dropped so far, by reason.
+    pub fn drops(&self) -> LinkDrops {
+        self.drops
+    }
+    /// The autopilot's component id, once locked onto its first HEARTBEAT.
+    pub fn autopilot_component(&self) -> Option<u8> {
+        self.locked.then_some(self.autopilot_component)
+    }
     /// Events since the last call.
     pub fn take_events(&mut self) -> Vec<DriverEvent> {
         std::mem::take(&mut self.events)
@@ -271,15 +293,37 @@ impl Driver {
     }
 
     /// Feeds one message received at `now_s`; returns a fix when it carried our position.
+    ///
+    /// Only our vehicle's autopilot is heard: the first HEARTBEAT of a PX4 or ArduPilot
+    /// autopilot with our system id locks its component; frames of other systems, of other
+    /// components, and anything before that HEARTBEAT are dropped and counted.
     pub fn on_message(&mut self, now_s: f64, h: &MavHeader, msg: &MavMessage) -> Option<Fix> {
         if h.system_id != self.cfg.vehicle_id as u32 {
+            self.drops.other_system += 1;
+            return None;
+        }
+        if !self.locked {
+            let kind = match msg {
+                MavMessage::HEARTBEAT(hb) => Autopilot::from_heartbeat(hb.autopilot),
+                _ => None,
+            };
+            if kind.is_none() {
+                self.drops.before_heartbeat += 1;
+                return None;
+            }
+            self.locked = true;
+            self.autopilot_component = h.component_id;
+        } else if h.component_id != self.autopilot_component {
+            self.drops.other_component += 1;
             return None;
         }
         match msg {
             MavMessage::HEARTBEAT(hb) => {
-                let kind = Autopilot::from_heartbeat(hb.autopilot)?;
+                let Some(kind) = Autopilot::from_heartbeat(hb.autopilot) else {
+                    self.drops.other_component += 1;
+                    return None;
+                };
                 self.heard_s = Some(now_s);
-                self.autopilot_component = h.component_id;
                 self.autopilot = Some(kind);
                 self.armed = hb
                     .base_mode
@@ -331,6 +375,7 @@ impl Driver {
 
     fn set_fix(&mut self, now_s: f64, pos: Vec3, vel: Vec3, time_boot_ms: u32) -> Option<Fix> {
         if !is_finite(&pos) || !is_finite(&vel) {
+            self.drops.fix_speed += 1;
             return None;
         }
         let fix = Fix {
@@ -338,6 +383,28 @@ impl Driver {
             vel_enu_mps: vel,
             autopilot_time_s: time_boot_ms as f64 / 1000.0,
         };
+        if let Some(check) = self.fix_check.as_mut() {
+            match check.check(Sample {
+                t_s: fix.autopilot_time_s,
+                pos_enu_m: pos,
+                vel_enu_mps: vel,
+            }) {
+                FixVerdict::Accepted => {}
+                FixVerdict::Reanchored => self.drops.reanchored += 1,
+                FixVerdict::ImplausibleSpeed => {
+                    self.drops.fix_speed += 1;
+                    return None;
+                }
+                FixVerdict::Jump => {
+                    self.drops.fix_jump += 1;
+                    return None;
+                }
+                FixVerdict::OutOfOrder => {
+                    self.drops.fix_out_of_order += 1;
+                    return None;
+                }
+            }
+        }
         self.fix = Some(fix);
         self.advance(now_s);
         Some(fix)

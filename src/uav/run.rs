@@ -24,6 +24,7 @@ use crate::control::UavState;
 use crate::fleet::FleetConfig;
 use crate::geom::Vec3;
 use crate::link::driver::{Driver, DriverConfig, DriverEvent, Fix};
+use crate::link::drops::LinkDrops;
 use crate::link::{self, AutopilotConnection, LinkAddress, LinkError};
 use crate::swarm::{SwarmMsg, SwarmTransport, TransportError};
 use mavlink::dialects::ardupilotmega::MavMessage;
@@ -57,6 +58,9 @@ enum SetpointCmd {
     Accel(Vec3),
     ZeroVelocity,
 }
+
+/// Seconds (daemon clock) between two info-level summaries of the autopilot link's drops.
+pub const DROPS_SUMMARY_S: f64 = 10.0;
 
 /// Scaled seconds the shutdown sequence may take before the daemon gives up and exits.
 pub const SHUTDOWN_TIMEOUT_S: f64 = 5.0;
@@ -118,6 +122,9 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         setpoints: sp_rx,
         cancel: cancel.child_token(),
         tlog,
+        drops_logged: LinkDrops::default(),
+        drops_summary: LinkDrops::default(),
+        drops_summary_s: 0.0,
     }));
     tracker.spawn(swarm_task(
         id,
@@ -165,6 +172,10 @@ struct LinkTask {
     cancel: CancellationToken,
     /// Records the autopilot link's frames, when asked.
     tlog: Option<crate::tlog::TlogSink>,
+    /// The drop counts last logged, and when the last summary went out.
+    drops_logged: LinkDrops,
+    drops_summary: LinkDrops,
+    drops_summary_s: f64,
 }
 
 type Frames = mpsc::Receiver<(MavHeader, MavMessage)>;
@@ -214,6 +225,23 @@ impl LinkTask {
         if let Some(fix) = self.driver.on_message(now, &h, &m) {
             let _ = self.events.send(LinkEvent::Fix { t_s: now, fix }).await;
         }
+        let drops = self.driver.drops();
+        if drops != self.drops_logged {
+            for (reason, count) in drops.newly_notable(&self.drops_logged) {
+                if reason == "reanchored" {
+                    warn!(count, "own telemetry jumped and a new consistent stream was adopted");
+                } else {
+                    warn!(
+                        reason,
+                        count,
+                        system_id = h.system_id,
+                        component_id = h.component_id,
+                        "autopilot-link frame dropped"
+                    );
+                }
+            }
+            self.drops_logged = drops;
+        }
         let after = (
             self.driver.phase(),
             self.driver.custom_mode(),
@@ -229,6 +257,19 @@ impl LinkTask {
             );
         }
         self.forward_events().await;
+    }
+
+    /// Every [`DROPS_SUMMARY_S`], the drop counts at info level when they changed.
+    fn log_drops_summary(&mut self, now_s: f64) {
+        if now_s - self.drops_summary_s < DROPS_SUMMARY_S {
+            return;
+        }
+        self.drops_summary_s = now_s;
+        let d = self.driver.drops();
+        if d != self.drops_summary {
+            info!(dropped = %d, "autopilot link drops");
+            self.drops_summary = d;
+        }
     }
 
     /// The shutdown sequence on an open connection.
@@ -286,10 +327,16 @@ async fn link_task(mut t: LinkTask) {
     loop {
         let conn = tokio::select! {
             _ = t.cancel.cancelled() => return,
-            c = link::connect(&t.link, t.signing) => c,
+            c = link::connect(&t.link, t.id, t.signing) => c,
         };
         let conn = match conn {
-            Ok(c) => Arc::new(c),
+            Ok((c, peer)) => {
+                match peer {
+                    Some(p) => info!(autopilot_addr = %p, "autopilot link open, locked onto the autopilot's address"),
+                    None => info!("autopilot link open"),
+                }
+                Arc::new(c)
+            }
             Err(e) => {
                 attempt += 1;
                 warn!(error = %e, attempt, "cannot open the autopilot link; retrying");
@@ -299,7 +346,6 @@ async fn link_task(mut t: LinkTask) {
                 }
             }
         };
-        info!("autopilot link open");
         let (mut frames, reader) = spawn_reader(conn.clone());
         let opened_s = t.clock.now_s();
         let mut tick = interval(&t.clock, 0.05);
@@ -325,6 +371,7 @@ async fn link_task(mut t: LinkTask) {
                         t.send(&conn, &m).await;
                     }
                     t.forward_events().await;
+                    t.log_drops_summary(now);
                     let heard = t.driver.heard_s().map_or(opened_s, |h| h.max(opened_s));
                     if now - heard > t.link_lost_s {
                         break true;

@@ -21,6 +21,7 @@ fn cfg(startup: StartupMode, shutdown: ShutdownAction) -> DriverConfig {
         local_origin_enu_m: Vec3::new(10.0, 20.0, 0.0),
         command_timeout_s: 1.0,
         prestream_s: 1.2,
+        fix_bounds: None,
     }
 }
 
@@ -349,6 +350,10 @@ fn global_position_maps_through_the_fleet_origin_and_setpoints_are_ned() {
         vz: -20,      // down
         ..Default::default()
     });
+    // Nothing before the autopilot's first heartbeat.
+    assert!(d.on_message(0.0, &hdr(), &g).is_none());
+    assert_eq!(d.drops().before_heartbeat, 1);
+    d.on_message(0.0, &hdr(), &hb(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false));
     let f = d.on_message(0.0, &hdr(), &g).unwrap();
     assert!((f.pos_enu_m.y - 11.12).abs() < 0.02, "{}", f.pos_enu_m);
     assert!(f.pos_enu_m.x.abs() < 1e-9);
@@ -393,4 +398,75 @@ fn shutdown_of_a_disarmed_vehicle_is_immediate() {
     );
     d.begin_shutdown(0.1);
     assert!(d.shutdown_done());
+}
+
+fn local_at(t_ms: u32, x_n: f32, vx_n: f32) -> MavMessage {
+    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        time_boot_ms: t_ms,
+        x: x_n,
+        z: -5.0,
+        vx: vx_n,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn locks_onto_the_first_autopilot_component_and_drops_the_rest() {
+    let mut d = Driver::new(cfg(StartupMode::Auto, ShutdownAction::Hold));
+    let px4 = MavAutopilot::MAV_AUTOPILOT_PX4;
+    // A camera of our vehicle (no autopilot) does not lock.
+    let cam = MavHeader {
+        component_id: 100,
+        ..hdr()
+    };
+    d.on_message(0.0, &cam, &hb(MavAutopilot::MAV_AUTOPILOT_INVALID, 0, false));
+    assert_eq!(d.autopilot_component(), None);
+    d.on_message(0.0, &hdr(), &hb(px4, 0, false));
+    assert_eq!(d.autopilot_component(), Some(1));
+    // Once engaged, a forged heartbeat from another component or system changes nothing.
+    let px4_offboard = px4_custom_mode(PX4_MAIN_OFFBOARD, 0);
+    d.on_message(0.1, &hdr(), &hb(px4, px4_offboard, true));
+    let forger = MavHeader {
+        component_id: 2,
+        ..hdr()
+    };
+    d.on_message(0.2, &forger, &hb(px4, 0, false));
+    assert!(d.armed());
+    assert_eq!(d.custom_mode(), px4_offboard);
+    let other = MavHeader {
+        system_id: 42,
+        ..hdr()
+    };
+    d.on_message(0.3, &other, &hb(px4, 0, false));
+    assert!(d.on_message(0.3, &forger, &local_at(300, 0.0, 0.0)).is_none());
+    assert_eq!(d.drops().other_component, 2);
+    assert_eq!(d.drops().other_system, 1);
+    assert!(d.armed());
+    assert_eq!(d.custom_mode(), px4_offboard);
+}
+
+#[test]
+fn own_telemetry_that_jumps_is_refused_with_the_fleet_bounds() {
+    let mut c = cfg(StartupMode::Auto, ShutdownAction::Hold);
+    c.fix_bounds = Some(crate::link::fix_check::FixBounds::from_limits(
+        &crate::control::Limits::default(),
+    ));
+    let mut d = Driver::new(c);
+    d.on_message(0.0, &hdr(), &hb(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false));
+    // Flying north at 1 m/s, 50 Hz.
+    for k in 0..50u32 {
+        let t = k as f32 * 0.02;
+        assert!(d
+            .on_message(t as f64, &hdr(), &local_at(k * 20, t, 1.0))
+            .is_some());
+    }
+    // A forged fix 30 m away, at rest: refused; a forged 40 m/s: refused.
+    assert!(d.on_message(1.0, &hdr(), &local_at(1001, 30.0, 0.0)).is_none());
+    assert!(d.on_message(1.0, &hdr(), &local_at(1002, 1.0, 40.0)).is_none());
+    assert_eq!(d.drops().fix_jump, 1);
+    assert_eq!(d.drops().fix_speed, 1);
+    // The real stream goes on, and the driver's fix is the real one.
+    let f = d.on_message(1.0, &hdr(), &local_at(1000, 1.0, 1.0)).unwrap();
+    assert!((f.pos_enu_m.y - (20.0 + 1.0)).abs() < 1e-6, "{}", f.pos_enu_m);
+    assert_eq!(d.fix().unwrap(), f);
 }
