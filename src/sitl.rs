@@ -12,6 +12,22 @@ use std::net::SocketAddr;
 /// Home of the fleet (sitl_mock's default, PX4 SITL's Zurich home): lat, lon (deg), alt (m AMSL).
 pub const DEFAULT_HOME: (f64, f64, f64) = (47.397742, 8.545594, 488.0);
 
+/// Link faults injected through the whole stack, as recorded in summary.json.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Faults {
+    /// Added one-way latency on every autopilot link, each direction, ms of simulated time.
+    pub autopilot_latency_ms: f64,
+    /// Probability of losing each autopilot-link datagram, each direction (0..1).
+    pub autopilot_drop: f64,
+}
+
+impl Faults {
+    /// True when nothing is injected.
+    pub fn is_none(&self) -> bool {
+        self.autopilot_latency_ms == 0.0 && self.autopilot_drop == 0.0
+    }
+}
+
 /// The addresses one run uses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SitlAddrs {

@@ -25,6 +25,7 @@
 
 use crate::fleet::config::{PositionSource, ShutdownAction, StartupMode};
 use crate::geom::{is_finite, ned_to_enu, Vec3};
+use crate::link::delay::LinkDelay;
 use crate::link::drops::LinkDrops;
 use crate::link::fix_check::{FixBounds, FixCheck, FixVerdict, Sample};
 use crate::link::geo::{geodetic_to_enu, GeoOrigin};
@@ -38,6 +39,9 @@ pub const MSG_GLOBAL_POSITION_INT: u32 = 33;
 /// SET_POSITION_TARGET_LOCAL_NED type mask: acceleration only (ignore position, velocity, yaw,
 /// yaw rate; not force).
 pub const TYPE_MASK_ACCEL_ONLY: u16 = 0x0C3F;
+/// Seconds between two TIMESYNC requests once the delay is known (2 Hz while fewer than 4
+/// samples are held, so a delay is known within about 2 s of the first heartbeat).
+pub const TIMESYNC_PERIOD_S: f64 = 1.0;
 /// Type mask: velocity only.
 pub const TYPE_MASK_VELOCITY_ONLY: u16 = 0x0DC7;
 
@@ -211,6 +215,10 @@ pub struct Driver {
     locked: bool,
     fix_check: Option<FixCheck>,
     drops: LinkDrops,
+    delay: LinkDelay,
+    last_timesync_s: f64,
+    /// Answers owed to the autopilot (its own TIMESYNC requests), sent by the next poll.
+    replies: Vec<MavMessage>,
     armed: bool,
     custom_mode: u32,
     heard_s: Option<f64>,
@@ -234,6 +242,9 @@ impl Driver {
             locked: false,
             fix_check: cfg.fix_bounds.map(FixCheck::new),
             drops: LinkDrops::default(),
+            delay: LinkDelay::default(),
+            last_timesync_s: f64::NEG_INFINITY,
+            replies: Vec::new(),
             armed: false,
             custom_mode: 0,
             heard_s: None,
@@ -267,6 +278,10 @@ impl Driver {
     /// The last position fix.
     pub fn fix(&self) -> Option<Fix> {
         self.fix
+    }
+    /// The link's delay, from TIMESYNC.
+    pub fn delay(&self) -> &LinkDelay {
+        &self.delay
     }
     /// What was dropped so far, by reason.
     pub fn drops(&self) -> LinkDrops {
@@ -330,6 +345,19 @@ impl Driver {
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
                 self.custom_mode = hb.custom_mode;
                 self.on_vehicle_state(now_s);
+                None
+            }
+            MavMessage::TIMESYNC(ts) => {
+                self.heard_s = Some(now_s);
+                if ts.tc1 == 0 {
+                    // The autopilot syncs to us (PX4 does with its companions): answer.
+                    self.replies.push(MavMessage::TIMESYNC(TIMESYNC_DATA {
+                        tc1: LinkDelay::request_ts1(now_s).max(1),
+                        ts1: ts.ts1,
+                    }));
+                } else {
+                    self.delay.on_answer(now_s, ts.tc1, ts.ts1);
+                }
                 None
             }
             MavMessage::COMMAND_ACK(ack) => {
@@ -665,6 +693,19 @@ impl Driver {
                 base_mode: MavModeFlag::empty(),
                 system_status: MavState::MAV_STATE_ACTIVE,
                 mavlink_version: 3,
+            }));
+        }
+        out.append(&mut self.replies);
+        let period = if self.delay.samples() < 4 {
+            0.5
+        } else {
+            TIMESYNC_PERIOD_S
+        };
+        if self.locked && now_s - self.last_timesync_s >= period {
+            self.last_timesync_s = now_s;
+            out.push(MavMessage::TIMESYNC(TIMESYNC_DATA {
+                tc1: 0,
+                ts1: LinkDelay::request_ts1(now_s),
             }));
         }
         let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;

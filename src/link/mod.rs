@@ -3,6 +3,7 @@
 //! signing), the WGS-84 -> fleet ENU mapping, and the pure autopilot state machine
 //! ([`driver::Driver`]) that runs the startup and shutdown sequences.
 
+pub mod delay;
 pub mod driver;
 pub mod drops;
 pub mod fix_check;

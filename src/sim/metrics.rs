@@ -50,6 +50,9 @@ pub struct Summary {
     /// time at which the coordinator started the barrier.
     #[serde(default)]
     pub mission_start_s: f64,
+    /// The link faults `aviary sitl` injected (absent in `aviary sim` and fault-free runs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub faults: Option<crate::sitl::Faults>,
 }
 
 /// Computes the summary of a flight of `scn`.
@@ -168,6 +171,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         failures,
         wall_time_s: 0.0,
         mission_start_s: 0.0,
+        faults: None,
     }
 }
 

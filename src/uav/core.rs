@@ -108,6 +108,11 @@ pub enum Decision {
     Hold(HoldReason),
 }
 
+/// The longest lead (act time minus the fix's time beyond `position_stale_s`) the core
+/// extrapolates over, s: the delay the daemon acts across at most (see `MAX_LINK_RTT_S` in
+/// the runtime).
+pub const MAX_LEAD_S: f64 = 0.5;
+
 /// The daemon's pure core.
 #[derive(Debug, Clone)]
 pub struct UavCore {
@@ -302,6 +307,14 @@ impl UavCore {
 
     /// Decides the control tick at `now_s`.
     pub fn step(&mut self, now_s: f64) -> Decision {
+        self.step_at(now_s, now_s, None)
+    }
+
+    /// Decides the control tick at `now_s` for a setpoint that acts at the vehicle at `act_s`
+    /// (`now_s` + the autopilot link's uplink delay): neighbours, goal and obstacles are
+    /// carried on to `act_s`, and so is our own fix, or `own_at_act` is used when given (the
+    /// daemon's prediction, [`super::predict`]). Staleness is judged at `now_s`.
+    pub fn step_at(&mut self, now_s: f64, act_s: f64, own_at_act: Option<UavState>) -> Decision {
         let t = self.cfg.timeouts;
         let events = self.neighbours.prune(now_s);
         self.events.extend(events);
@@ -315,10 +328,15 @@ impl UavCore {
         }
         // Our own fix, carried on to now like the neighbours' states: the command depends on the
         // telemetry, not on where in its period the tick falls.
-        let own = UavState {
-            pos_enu_m: own.pos_enu_m + own.vel_enu_mps * age.clamp(0.0, t.position_stale_s),
-            vel_enu_mps: own.vel_enu_mps,
-        };
+        let act_s = act_s.max(now_s);
+        let lead = (act_s - heard).clamp(0.0, t.position_stale_s + MAX_LEAD_S);
+        let own = own_at_act
+            .filter(|s| is_finite(&s.pos_enu_m) && is_finite(&s.vel_enu_mps))
+            .unwrap_or(UavState {
+                pos_enu_m: own.pos_enu_m + own.vel_enu_mps * lead,
+                vel_enu_mps: own.vel_enu_mps,
+            });
+        let now_s = act_s;
         let (goal, source) = self.goal_at(now_s, own.pos_enu_m);
         let neighbours = self.neighbours.states_at(now_s, &own.pos_enu_m);
         let p = &self.cfg.control;

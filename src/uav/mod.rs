@@ -6,6 +6,7 @@ pub mod autopilot_clock;
 pub mod core;
 pub mod live_obstacles;
 pub mod neighbours;
+pub mod predict;
 pub mod run;
 
 pub use self::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};

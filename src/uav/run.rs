@@ -19,6 +19,7 @@
 use super::autopilot_clock::AutopilotClock;
 use super::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
 use super::neighbours::NeighbourEvent;
+use super::predict::Predictor;
 use crate::clock::ScaledClock;
 use crate::control::UavState;
 use crate::fleet::FleetConfig;
@@ -48,7 +49,13 @@ pub enum RunError {
 /// What the link task tells the control task.
 #[derive(Debug, Clone, Copy)]
 enum LinkEvent {
-    Fix { t_s: f64, fix: Fix },
+    /// A fix arrived at `t_s`; `timesync` = (autopilot minus our clock, round trip), s, once
+    /// TIMESYNC has measured them.
+    Fix {
+        t_s: f64,
+        fix: Fix,
+        timesync: Option<(f64, f64)>,
+    },
     Driver(DriverEvent),
 }
 
@@ -61,6 +68,12 @@ enum SetpointCmd {
 
 /// Seconds (daemon clock) between two info-level summaries of the autopilot link's drops.
 pub const DROPS_SUMMARY_S: f64 = 10.0;
+
+/// The largest autopilot-link round trip the daemon flies across, s (300 ms each way): its
+/// setpoints act on the state predicted for when they arrive ([`crate::uav::predict`]);
+/// beyond this the prediction is not trusted and the vehicle holds (zero-velocity setpoints:
+/// the autopilot brakes and holds on its own estimate, with no link delay in the loop).
+pub const MAX_LINK_RTT_S: f64 = 0.6;
 
 /// Scaled seconds the shutdown sequence may take before the daemon gives up and exits.
 pub const SHUTDOWN_TIMEOUT_S: f64 = 5.0;
@@ -223,7 +236,16 @@ impl LinkTask {
             self.driver.armed(),
         );
         if let Some(fix) = self.driver.on_message(now, &h, &m) {
-            let _ = self.events.send(LinkEvent::Fix { t_s: now, fix }).await;
+            let d = self.driver.delay();
+            let timesync = d.offset_s().zip(d.rtt_s());
+            let _ = self
+                .events
+                .send(LinkEvent::Fix {
+                    t_s: now,
+                    fix,
+                    timesync,
+                })
+                .await;
         }
         let drops = self.driver.drops();
         if drops != self.drops_logged {
@@ -481,6 +503,9 @@ async fn control_task(
     let mut mode = None;
     let mut ignored_goals = 0u64;
     let mut autopilot_clock = AutopilotClock::default();
+    let mut predictor = Predictor::default();
+    // The autopilot link's round trip (TIMESYNC), s; half of it is the uplink delay.
+    let mut rtt_s: Option<f64> = None;
     loop {
         tokio::select! {
             biased;
@@ -489,8 +514,18 @@ async fn control_task(
                 return;
             }
             Some(ev) = link.recv() => match ev {
-                LinkEvent::Fix { t_s, fix } => {
-                    let measured_s = autopilot_clock.measured_at(t_s, fix.autopilot_time_s);
+                LinkEvent::Fix { t_s, fix, timesync } => {
+                    let measured_s = match timesync {
+                        // Measured, so a constant delay is seen (never after the arrival).
+                        Some((offset_s, rtt)) => {
+                            if rtt_s.is_none_or(|r| (r - rtt).abs() > 0.02) {
+                                info!(rtt_ms = format_args!("{:.0}", rtt * 1e3), "autopilot link delay (TIMESYNC)");
+                            }
+                            rtt_s = Some(rtt);
+                            (fix.autopilot_time_s - offset_s).min(t_s)
+                        }
+                        None => autopilot_clock.measured_at(t_s, fix.autopilot_time_s),
+                    };
                     core.on_own_state(measured_s, UavState {
                         pos_enu_m: fix.pos_enu_m,
                         vel_enu_mps: fix.vel_enu_mps,
@@ -519,7 +554,15 @@ async fn control_task(
             _ = tick.tick() => {
                 loop_stats.on_tick(tokio::time::Instant::now());
                 let now = clock.now_s();
-                let decision = core.step(now);
+                let uplink_s = 0.5 * rtt_s.unwrap_or(0.0);
+                let act_s = now + uplink_s;
+                let own_at = |t: f64| core.own().map(|(s, m)| predictor.state_at(m, s, t, uplink_s));
+                let own_at_act = own_at(act_s);
+                let own_now = own_at(now);
+                let too_slow = rtt_s.is_some_and(|r| r > MAX_LINK_RTT_S);
+                let decision = core.step_at(now, act_s, own_at_act);
+                // Beyond the delay it flies across, the daemon holds; its fix is still fresh.
+                let delay_hold = too_slow && matches!(decision, Decision::Accel { .. });
                 for e in core.take_events() {
                     match e {
                         NeighbourEvent::Lost { uav_id, last_enu_m } => warn!(neighbour = uav_id,
@@ -529,6 +572,7 @@ async fn control_task(
                     }
                 }
                 let (cmd, m) = match decision {
+                    Decision::Accel { .. } if delay_hold => (SetpointCmd::ZeroVelocity, Mode::Hold("autopilot link delay beyond what the daemon flies across")),
                     Decision::Accel { command, source, .. } => {
                         (SetpointCmd::Accel(command.accel_enu_mps2), Mode::Control(source))
                     }
@@ -537,6 +581,10 @@ async fn control_task(
                         HoldReason::PositionStale { .. } => "position stale",
                     })),
                 };
+                predictor.on_sent(now, match cmd {
+                    SetpointCmd::Accel(a) => Some(a),
+                    SetpointCmd::ZeroVelocity => None,
+                });
                 if mode != Some(m) {
                     match m {
                         Mode::Control(GoalSource::Fresh) => info!(goal = "fresh", "control"),
@@ -548,9 +596,11 @@ async fn control_task(
                     }
                     mode = Some(m);
                 }
-                let fresh = matches!(m, Mode::Control(_));
+                // Published: our state as predicted for now (not the fix as it arrived, one
+                // downlink delay old), while the fix is fresh.
+                let fresh = matches!(m, Mode::Control(_)) || delay_hold;
                 let mission_s = core.mission_s(now);
-                own.send_replace(if fresh { core.own().map(|(s, _)| (s, mission_s)) } else { None });
+                own.send_replace(if fresh { own_now.map(|s| (s, mission_s)) } else { None });
                 let _ = setpoints.try_send(cmd);
             }
         }

@@ -39,6 +39,28 @@ pub struct SitlArgs {
     /// Skip the plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Fault: added one-way latency on every autopilot link, each direction, ms of simulated
+    /// time (sitl_mock's --latency-ms).
+    #[arg(long, default_value_t = 0.0, value_parser = latency_ms)]
+    pub autopilot_latency_ms: f64,
+    /// Fault: probability of losing each autopilot-link datagram, each direction, 0..1
+    /// (sitl_mock's --drop-rate).
+    #[arg(long, default_value_t = 0.0, value_parser = probability)]
+    pub autopilot_drop: f64,
+}
+
+fn latency_ms(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..=10_000.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?}: expected milliseconds in 0..=10000")),
+    }
+}
+
+fn probability(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?}: expected a probability in 0..=1")),
+    }
 }
 
 /// Children, stopped in reverse order of start; dropped children are killed (kill_on_drop).
@@ -196,6 +218,8 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         ])
         .args(["--time-scale", &k.to_string(), "--seed", &seed.to_string()])
         .args(["--truth-period", &scn.file.dt_s.to_string()])
+        .args(["--latency-ms", &args.autopilot_latency_ms.to_string()])
+        .args(["--drop-rate", &args.autopilot_drop.to_string()])
         .stdout(Stdio::piped());
         stack.spawn("sitl_mock", cmd, &logs.join("sitl_mock.log"))?;
         let stdout = stack.children[0]
@@ -331,6 +355,11 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let (mut summary, scn_mock) = summarize_sitl(&scn, &mut traj, goals.as_ref());
     summary.seed = seed;
     summary.wall_time_s = started.elapsed().as_secs_f64();
+    let faults = aviary::sitl::Faults {
+        autopilot_latency_ms: args.autopilot_latency_ms,
+        autopilot_drop: args.autopilot_drop,
+    };
+    summary.faults = (!faults.is_none()).then_some(faults);
     let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;
     Ok(crate::sim::report(
         &format!("{} sitl ({}, x{k})", scn.name(), args.autopilot),

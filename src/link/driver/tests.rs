@@ -470,3 +470,34 @@ fn own_telemetry_that_jumps_is_refused_with_the_fleet_bounds() {
     assert!((f.pos_enu_m.y - (20.0 + 1.0)).abs() < 1e-6, "{}", f.pos_enu_m);
     assert_eq!(d.fix().unwrap(), f);
 }
+
+#[test]
+fn timesync_measures_the_round_trip_and_answers_the_autopilots_requests() {
+    let mut d = Driver::new(cfg(StartupMode::Auto, ShutdownAction::Hold));
+    let ts = |out: &[MavMessage]| {
+        out.iter().find_map(|m| match m {
+            MavMessage::TIMESYNC(t) => Some((t.tc1, t.ts1)),
+            _ => None,
+        })
+    };
+    // Nothing before the autopilot is locked.
+    assert!(ts(&d.poll(0.0)).is_none());
+    d.on_message(0.0, &hdr(), &hb(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false));
+    let req = ts(&d.poll(1.0)).expect("a TIMESYNC request");
+    assert_eq!(req, (0, 1_000_000_000));
+    // The autopilot (clock 100 s ahead) answers 0.4 s later: 200 ms each way.
+    let answer = MavMessage::TIMESYNC(TIMESYNC_DATA {
+        tc1: 101_200_000_000,
+        ts1: req.1,
+    });
+    d.on_message(1.4, &hdr(), &answer);
+    assert!((d.delay().rtt_s().unwrap() - 0.4).abs() < 1e-9);
+    assert!((d.delay().offset_s().unwrap() - 100.0).abs() < 1e-9);
+    // 2 Hz until 4 samples are held.
+    assert!(ts(&d.poll(1.2)).is_none());
+    assert!(ts(&d.poll(1.5)).is_some());
+    // The autopilot's own request is answered with our time.
+    d.on_message(2.0, &hdr(), &MavMessage::TIMESYNC(TIMESYNC_DATA { tc1: 0, ts1: 77 }));
+    let reply = ts(&d.poll(2.0)).expect("an answer");
+    assert_eq!(reply, (2_000_000_000, 77));
+}
