@@ -100,6 +100,54 @@ pub fn last_goals(goals: &Trajectory) -> Option<(f64, Vec<Vec3>, Vec<Vec3>)> {
         .map(|s| (s.t_s, s.pos_enu_m.clone(), s.vel_enu_mps.clone()))
 }
 
+/// The coordinator's final goals from its goals CSV (`t,id,x,y,z,vx,vy,vz`), as one sample:
+/// each UAV's latest goal, carried along its velocity to the last time in the file; a UAV with
+/// no goal within [`FINAL_GOAL_MAX_AGE_S`] of it (it left the formation) or none at all (it
+/// never joined) gets NaN. Rows that do not parse are skipped. None for a file without goals.
+pub fn final_goals(csv: &str, n_uavs: usize) -> Option<Trajectory> {
+    let mut last: Vec<Option<(f64, Vec3, Vec3)>> = vec![None; n_uavs];
+    let mut t_end = f64::NEG_INFINITY;
+    for line in csv.lines().skip(1) {
+        let f: Vec<f64> = line.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+        if f.len() != 8 || f.iter().any(|x| !x.is_finite()) || f[1] < 1.0 {
+            continue;
+        }
+        let id = f[1] as usize;
+        if id > n_uavs || f[1].fract() != 0.0 {
+            continue;
+        }
+        let row = (f[0], Vec3::new(f[2], f[3], f[4]), Vec3::new(f[5], f[6], f[7]));
+        if last[id - 1].is_none_or(|(t, _, _)| row.0 >= t) {
+            last[id - 1] = Some(row);
+        }
+        t_end = t_end.max(f[0]);
+    }
+    if !t_end.is_finite() {
+        return None;
+    }
+    let nan = Vec3::repeat(f64::NAN);
+    let (pos, vel) = last
+        .iter()
+        .map(|g| match g {
+            Some((t, p, v)) if t_end - t <= FINAL_GOAL_MAX_AGE_S => (p + v * (t_end - t), *v),
+            _ => (nan, nan),
+        })
+        .unzip();
+    Some(Trajectory {
+        n_uavs,
+        samples: vec![crate::sim::Sample {
+            t_s: t_end,
+            pos_enu_m: pos,
+            vel_enu_mps: vel,
+            goal_enu_m: None,
+        }],
+    })
+}
+
+/// A UAV whose last goal is older than this at the end of the goals file is out of the final
+/// formation, s.
+pub const FINAL_GOAL_MAX_AGE_S: f64 = 1.0;
+
 /// Summary of a SITL flight: the simulator's checks on the mock's ground truth, with the final
 /// formation error measured against the coordinator's last goals; and the scenario on the mock's
 /// clock (for the plots).
@@ -121,12 +169,19 @@ pub fn summarize_sitl(
         (goals.and_then(last_goals), truth.samples.last_mut())
     {
         if gpos.len() == last.pos_enu_m.len() {
-            let v2: f64 = gvel.iter().map(|v| v.norm_squared()).sum();
+            // UAVs without a final goal (NaN) do not enter the clock offset.
+            let has = |g: &Vec3| g.iter().all(|x| x.is_finite());
+            let v2: f64 = gvel
+                .iter()
+                .filter(|v| has(v))
+                .map(|v| v.norm_squared())
+                .sum();
             let dt = if v2 > 1e-9 {
                 last.pos_enu_m
                     .iter()
                     .zip(&gpos)
                     .zip(&gvel)
+                    .filter(|((_, g), v)| has(g) && has(v))
                     .map(|((p, g), v)| (p - g).dot(v))
                     .sum::<f64>()
                     / v2
@@ -181,6 +236,24 @@ mod tests {
         assert_eq!(back.uav(3).unwrap().link, "udpout:127.0.0.1:14582");
         assert_eq!(back.barrier, scn.file.barrier);
         assert_eq!(back.buildings, scn.file.buildings);
+    }
+
+    #[test]
+    fn final_goals_take_each_uavs_latest_and_leave_out_who_has_none() {
+        // UAV 2 joined after the first row; UAV 3 was lost early; UAV 4 never had a goal.
+        let csv = "t,id,x,y,z,vx,vy,vz\n\
+                   0.0,1,0,0,5,1,0,0\n0.0,3,0,2,5,1,0,0\n\
+                   1.0,1,1,0,5,1,0,0\n1.0,2,1,-2,5,1,0,0\n\
+                   9.0,1,9,0,5,1,0,0\n9.9,2,9.9,-2,5,1,0,0\nbad,row\n10.0,1,10,0,5,1,0,0\n";
+        let g = final_goals(csv, 4).unwrap();
+        let s = &g.samples[0];
+        assert_eq!(s.t_s, 10.0);
+        assert_eq!(s.pos_enu_m[0], Vec3::new(10.0, 0.0, 5.0));
+        // Carried on along its velocity from 9.9 s to 10 s.
+        assert!((s.pos_enu_m[1] - Vec3::new(10.0, -2.0, 5.0)).norm() < 1e-9);
+        assert!(s.pos_enu_m[2].x.is_nan());
+        assert!(s.pos_enu_m[3].x.is_nan());
+        assert!(final_goals("t,id,x,y,z,vx,vy,vz\n", 4).is_none());
     }
 
     #[test]

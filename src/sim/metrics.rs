@@ -53,6 +53,10 @@ pub struct Summary {
     /// The link faults `aviary sitl` injected (absent in `aviary sim` and fault-free runs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub faults: Option<crate::sitl::Faults>,
+    /// UAVs left out of the final formation RMS because they had no final goal (joined after
+    /// the last goals, or left the formation), ids.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub formation_excluded_ids: Vec<usize>,
 }
 
 /// Computes the summary of a flight of `scn`.
@@ -105,16 +109,23 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         }
     }
     let last = traj.samples.last();
+    // Over the UAVs that have a final goal: one that joined late or left the formation has
+    // none (NaN) and is named in `formation_excluded_ids`, not averaged in as NaN.
+    let mut excluded = Vec::new();
     let rms = last
         .and_then(|s| s.goal_enu_m.as_ref().map(|g| (s, g)))
-        .map(|(s, g)| {
-            let sum: f64 = s
-                .pos_enu_m
-                .iter()
-                .zip(g)
-                .map(|(p, c)| (p - c).norm_squared())
-                .sum();
-            (sum / s.pos_enu_m.len().max(1) as f64).sqrt()
+        .and_then(|(s, g)| {
+            let mut sum = 0.0;
+            let mut n = 0usize;
+            for (i, (p, c)) in s.pos_enu_m.iter().zip(g).enumerate() {
+                if c.iter().all(|x| x.is_finite()) {
+                    sum += (p - c).norm_squared();
+                    n += 1;
+                } else {
+                    excluded.push(i + 1);
+                }
+            }
+            (n > 0).then(|| (sum / n as f64).sqrt())
         })
         .unwrap_or(f64::NAN);
     let far_x = scn
@@ -141,7 +152,9 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
             "a UAV touched a building (clearance {min_bld:.3} m)"
         ));
     }
-    if !(rms <= f.checks.formation_rms_max_m) {
+    if rms.is_nan() {
+        failures.push("final formation RMS not computed: no final goals".into());
+    } else if !(rms <= f.checks.formation_rms_max_m) {
         failures.push(format!(
             "final formation RMS {rms:.3} m > {} m",
             f.checks.formation_rms_max_m
@@ -172,6 +185,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         wall_time_s: 0.0,
         mission_start_s: 0.0,
         faults: None,
+        formation_excluded_ids: excluded,
     }
 }
 

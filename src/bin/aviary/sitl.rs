@@ -350,7 +350,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let goals_path = out.join("goals.csv");
     let goals = std::fs::read_to_string(&goals_path)
         .ok()
-        .and_then(|t| Trajectory::read_csv(t.as_bytes()).ok());
+        .and_then(|t| aviary::sitl::final_goals(&t, n));
     // The scenario's obstacles move on the mission clock: checked and drawn on the mock's.
     let (mut summary, scn_mock) = summarize_sitl(&scn, &mut traj, goals.as_ref());
     summary.seed = seed;

@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""Fly scenarios through `aviary sitl` with autopilot-link faults and print one table row per
+flight (markdown): the fault matrix of the README.
+
+    cargo build --release --workspace
+    python3 scripts/fault_matrix.py                      # cases 2 and 3, 0/50/100/200 ms x 0/30 %
+    python3 scripts/fault_matrix.py --cases config/case2.toml --latency-ms 200 --drop 0.3
+
+Each flight writes into OUT/<case>-lat<ms>-drop<p>/ (summary.json, trajectory.csv, logs/); the
+table is printed and also written to OUT/matrix.md. Exit code 1 when any row failed its checks.
+Standard library only.
+"""
+import argparse
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+
+def vehicle_limits(traj_csv: Path, after_s: float):
+    """Largest horizontal and vertical speed in the ground truth after `after_s`."""
+    vh = vz = 0.0
+    with open(traj_csv) as f:
+        header = f.readline().strip().split(",")
+        col = {k: i for i, k in enumerate(header)}
+        for line in f:
+            c = line.split(",")
+            if float(c[col["t"]]) < after_s:
+                continue
+            vh = max(vh, math.hypot(float(c[col["vx"]]), float(c[col["vy"]])))
+            vz = max(vz, abs(float(c[col["vz"]])))
+    return vh, vz
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", nargs="+", default=["config/case2.toml", "config/case3.toml"])
+    ap.add_argument("--latency-ms", nargs="+", type=float, default=[0, 50, 100, 200])
+    ap.add_argument("--drop", nargs="+", type=float, default=[0.0, 0.3])
+    ap.add_argument("--time-scale", type=float, default=5.0)
+    ap.add_argument("--out", default="out/fault_matrix")
+    ap.add_argument("--aviary", default=os.environ.get("AVIARY_BIN", "target/release/aviary"))
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [
+        "| case | autopilot latency | loss | min pair | obstacle clearance | building clearance "
+        "| final RMS | max speed hor / vert | result |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    failed = 0
+    for case, lat, drop in itertools.product(a.cases, a.latency_ms, a.drop):
+        name = f"{Path(case).stem}-lat{lat:g}-drop{drop:g}"
+        d = out / name
+        cmd = [a.aviary, "sitl", case, "--out", str(d), "--time-scale", str(a.time_scale),
+               "--autopilot-latency-ms", str(lat), "--autopilot-drop", str(drop), "--no-plots"]
+        print("$", " ".join(cmd), file=sys.stderr, flush=True)
+        r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        print(r.stdout.strip().splitlines()[0] if r.stdout.strip() else "(no output)", file=sys.stderr)
+        try:
+            s = json.loads((d / "summary.json").read_text())
+        except (OSError, ValueError):
+            rows.append(f"| {Path(case).stem} | {lat:g} ms | {drop:.0%} | - | - | - | - | - | no summary (exit {r.returncode}) |")
+            failed += 1
+            continue
+        vh, vz = vehicle_limits(d / "trajectory.csv", s.get("mission_start_s", 0.0))
+        fmt = lambda v: "-" if v is None else f"{v:.3f} m"
+        ok = bool(s["passed"])
+        failed += not ok
+        rows.append(
+            f"| {Path(case).stem} | {lat:g} ms | {drop:.0%} | {fmt(s['min_pair_distance_m'])} "
+            f"| {fmt(s['min_obstacle_clearance_m'])} | {fmt(s['min_building_clearance_m'])} "
+            f"| {fmt(s['final_formation_rms_m'])} | {vh:.2f} / {vz:.2f} m/s "
+            f"| {'passed' if ok else 'FAILED: ' + '; '.join(s.get('failures', []))} |"
+        )
+    table = "\n".join(rows)
+    print(table)
+    (out / "matrix.md").write_text(table + "\n")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
