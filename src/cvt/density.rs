@@ -31,11 +31,13 @@ pub enum Density {
     /// `rho(p) = exp(-1/2 * sum_a ((p_a - center_a) / sigma_a)^2)`. The centre may lie outside the
     /// region (the samples are then concentrated on the region's side nearest to it). A zero sigma on
     /// an axis is a point mass there (samples take the centre's coordinate, clamped to the region);
-    /// [`Density::validate`] rejects negative or non-finite values.
+    /// [`Density::validate`] rejects negative or non-finite values, and [`Density::validate_on`]
+    /// (what scenario and fleet files get) also a sigma tiny against the region's extent.
     Gaussian {
-        /// Centre of the bump (m, region frame).
+        /// Centre of the bump (m, region frame), each coordinate within +-[`MAX_CENTER_M`].
         center_m: Vec3,
-        /// Standard deviation per axis (m), each `>= 0`.
+        /// Standard deviation per axis (m), each in `[0, MAX_SIGMA_M]`; in a file, on every axis
+        /// where the region has an extent, at least that extent times [`MIN_SIGMA_RATIO`].
         sigma_m: Vec3,
     },
 }
@@ -72,32 +74,72 @@ impl From<Density> for DensityRepr {
     }
 }
 
+/// Largest |coordinate| of a Gaussian centre, m (the scenario position bound, +-100 km).
+pub const MAX_CENTER_M: f64 = 1e5;
+/// Largest Gaussian sigma, m: wider than any region, where the density is uniform in practice.
+pub const MAX_SIGMA_M: f64 = 1e5;
+/// Smallest sigma on an axis where the region has an extent, relative to that extent. Below
+/// it the bump is a point mass for Lloyd (every generator on one spot) and the truncated normal
+/// works with standardised bounds of 1e300 and more, where rejection sampling never accepts.
+pub const MIN_SIGMA_RATIO: f64 = 1e-3;
+/// Rejections after which a truncated normal draw gives up and takes the interval's point
+/// nearest to the mean (the mode of the truncated density). The proposals accept with
+/// probability above ~0.3, so a valid density never gets there; a degenerate one cannot spin.
+pub const MAX_REJECTIONS: usize = 10_000;
+
 /// A density parameter that is out of range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DensityError {
-    /// The Gaussian centre has a non-finite coordinate.
-    #[error("density.center_m must be finite, got {0:?}")]
+    /// The Gaussian centre has a coordinate that is not finite or beyond +-[`MAX_CENTER_M`].
+    #[error("must be finite and within +-100000 m on every axis, got {0:?}")]
     Center([f64; 3]),
-    /// A Gaussian standard deviation is negative or not finite.
-    #[error("density.sigma_m must be finite and >= 0 on every axis, got {0:?}")]
+    /// A Gaussian standard deviation is negative, not finite or above [`MAX_SIGMA_M`].
+    #[error("must be in [0, 100000] m on every axis, got {0:?}")]
     Sigma([f64; 3]),
+    /// A Gaussian standard deviation is tiny against the region's extent on that axis.
+    #[error("axis {axis}: sigma {sigma_m} m must be at least {min_m} m (1/1000 of the region's extent there)")]
+    SigmaTiny {
+        axis: usize,
+        sigma_m: f64,
+        min_m: f64,
+    },
 }
 
 impl Density {
-    /// Checks the parameters: a Gaussian needs a finite centre and finite, non-negative sigmas.
+    /// Checks the parameters: a Gaussian needs a centre within +-[`MAX_CENTER_M`] and sigmas in
+    /// `[0, MAX_SIGMA_M]`.
     pub fn validate(&self) -> Result<(), DensityError> {
         match self {
             Density::Uniform => Ok(()),
             Density::Gaussian { center_m, sigma_m } => {
-                if !crate::geom::is_finite(center_m) {
+                if !center_m.iter().all(|c| c.abs() <= MAX_CENTER_M) {
                     return Err(DensityError::Center([center_m.x, center_m.y, center_m.z]));
                 }
-                if !sigma_m.iter().all(|s| s.is_finite() && *s >= 0.0) {
+                if !sigma_m.iter().all(|s| *s >= 0.0 && *s <= MAX_SIGMA_M) {
                     return Err(DensityError::Sigma([sigma_m.x, sigma_m.y, sigma_m.z]));
                 }
                 Ok(())
             }
         }
+    }
+
+    /// [`Density::validate`], and on a region of this extent (m per axis, 0 = flat axis) every
+    /// sigma where the extent is > 0 at least `extent * MIN_SIGMA_RATIO` (so no point mass).
+    pub fn validate_on(&self, extent_m: Vec3) -> Result<(), DensityError> {
+        self.validate()?;
+        if let Density::Gaussian { sigma_m, .. } = self {
+            for a in 0..3 {
+                let min_m = extent_m[a] * MIN_SIGMA_RATIO;
+                if extent_m[a] > 0.0 && sigma_m[a] < min_m {
+                    return Err(DensityError::SigmaTiny {
+                        axis: a,
+                        sigma_m: sigma_m[a],
+                        min_m,
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Unnormalised density at `p` (region frame, m): 1 for [`Density::Uniform`], the Gaussian bump
@@ -167,9 +209,18 @@ impl Density {
                 },
                 Density::Gaussian { center_m, sigma_m } => {
                     let (c, s) = (center_m[a], sigma_m[a]);
-                    if !(c.is_finite() && s.is_finite() && s > 0.0) {
+                    let fixed = |c: f64| {
                         let c = if c.is_nan() { 0.5 * (lo + hi) } else { c };
-                        return Axis::Fixed(c.max(lo).min(hi));
+                        Axis::Fixed(c.max(lo).min(hi))
+                    };
+                    if !(c.is_finite() && s.is_finite() && s > 0.0) {
+                        return fixed(c);
+                    }
+                    // Standardised bounds out of f64 range (centre 1e300, sigma 1e-300): all
+                    // the mass is at the bound nearest to the centre, in any arithmetic.
+                    let (a, b) = ((lo - c) / s, (hi - c) / s);
+                    if !(a.is_finite() && b.is_finite()) {
+                        return fixed(c);
                     }
                     Axis::Normal(TruncNormal::new(c, s, lo, hi))
                 }
@@ -261,40 +312,41 @@ impl TruncNormal {
         }
     }
 
+    /// One draw. Each rejection loop is bounded by [`MAX_REJECTIONS`]; past it (which needs
+    /// bounds no validated density produces) the draw is the point of `[lo, hi]` nearest to the
+    /// mean.
     fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
+        self.try_sample(rng)
+            .unwrap_or_else(|| self.mean.max(self.lo).min(self.hi))
+    }
+
+    fn try_sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<f64> {
         let z = match self.method {
-            Method::Normal => loop {
-                let z = std_normal(rng);
-                if z >= self.a && z <= self.b {
-                    break z;
-                }
-            },
-            Method::Uniform { m2 } => loop {
+            Method::Normal => (0..MAX_REJECTIONS)
+                .map(|_| std_normal(rng))
+                .find(|z| *z >= self.a && *z <= self.b)?,
+            Method::Uniform { m2 } => (0..MAX_REJECTIONS).find_map(|_| {
                 let z = self.a + (self.b - self.a) * rng.random::<f64>();
                 let u: f64 = rng.random();
-                if u <= (0.5 * (m2 - z * z)).exp() {
-                    break z;
-                }
-            },
+                (u <= (0.5 * (m2 - z * z)).exp()).then_some(z)
+            })?,
             Method::Exp { lambda, mirror } => {
                 let (ta, tb) = if mirror {
                     (-self.b, -self.a)
                 } else {
                     (self.a, self.b)
                 };
-                let z = loop {
+                let z = (0..MAX_REJECTIONS).find_map(|_| {
                     // 1 - U is in (0, 1], so the log is finite.
                     let e = -(1.0 - rng.random::<f64>()).ln() / lambda;
                     let z = ta + e;
                     if z > tb {
-                        continue;
+                        return None;
                     }
                     let u: f64 = rng.random();
                     let d = z - lambda;
-                    if u <= (-0.5 * d * d).exp() {
-                        break z;
-                    }
-                };
+                    (u <= (-0.5 * d * d).exp()).then_some(z)
+                })?;
                 if mirror {
                     -z
                 } else {
@@ -302,7 +354,7 @@ impl TruncNormal {
                 }
             }
         };
-        (self.mean + self.sd * z).max(self.lo).min(self.hi)
+        Some((self.mean + self.sd * z).max(self.lo).min(self.hi))
     }
 }
 
@@ -338,150 +390,4 @@ mod vec3_array {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn region3() -> BoxRegion {
-        BoxRegion::new(Vec3::new(-2.0, 0.0, 1.0), Vec3::new(6.0, 4.0, 3.0))
-    }
-
-    fn mean_and_var(s: &[Vec3]) -> (Vec3, Vec3) {
-        let n = s.len() as f64;
-        let m = s.iter().fold(Vec3::zeros(), |a, p| a + p) / n;
-        let v = s
-            .iter()
-            .fold(Vec3::zeros(), |a, p| a + (p - m).component_mul(&(p - m)))
-            / n;
-        (m, v)
-    }
-
-    #[test]
-    fn gaussian_samples_stay_inside_and_mean_is_near_centre() {
-        let region = region3();
-        let c = Vec3::new(2.0, 2.0, 2.0);
-        let d = Density::Gaussian {
-            center_m: c,
-            sigma_m: Vec3::new(0.5, 0.3, 0.2),
-        };
-        let mut rng = StdRng::seed_from_u64(1);
-        let mut s = Vec::new();
-        d.sample(&region, 50_000, &mut rng, &mut s);
-        assert_eq!(s.len(), 50_000);
-        assert!(s.iter().all(|p| region.contains(p)));
-        let (m, v) = mean_and_var(&s);
-        assert!((m - c).norm() < 0.01, "mean {m:?}");
-        assert!(
-            (v.x.sqrt() - 0.5).abs() < 0.01 && (v.z.sqrt() - 0.2).abs() < 0.01,
-            "var {v:?}"
-        );
-    }
-
-    #[test]
-    fn truncated_gaussian_tails_and_far_centres() {
-        // Centre far outside the region: samples pile up at the near face, no hang, all inside.
-        let region = BoxRegion::new(Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 0.0));
-        let d = Density::Gaussian {
-            center_m: Vec3::new(-50.0, 0.5, 9.0),
-            sigma_m: Vec3::new(1.0, 1e-3, 1.0),
-        };
-        let mut rng = StdRng::seed_from_u64(2);
-        let mut s = Vec::new();
-        d.sample(&region, 20_000, &mut rng, &mut s);
-        assert!(s.iter().all(|p| region.contains(p) && p.z == 0.0));
-        let (m, v) = mean_and_var(&s);
-        // Normal(-50, 1) truncated to [0, 1] is ~ 0 + Exp(50): mean ~ 1/50.
-        assert!((m.x - 0.02).abs() < 0.002, "mean {m:?}");
-        assert!((m.y - 0.5).abs() < 1e-4 && v.y.sqrt() < 1.1e-3);
-
-        // One-sided tail with the interval in the upper tail, long and short.
-        for (lo, hi) in [(3.0, 10.0), (3.0, 3.1), (0.5, 0.6)] {
-            let t = TruncNormal::new(0.0, 1.0, lo, hi);
-            let xs: Vec<f64> = (0..20_000).map(|_| t.sample(&mut rng)).collect();
-            assert!(xs.iter().all(|x| *x >= lo && *x <= hi));
-            // Compare with a fine numerical integration of the truncated mean.
-            let n = 20_000;
-            let (mut num, mut den) = (0.0, 0.0);
-            for k in 0..n {
-                let x = lo + (hi - lo) * (k as f64 + 0.5) / n as f64;
-                let w = (-0.5 * x * x).exp();
-                num += x * w;
-                den += w;
-            }
-            let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-            assert!(
-                (mean - num / den).abs() < 0.02 * (hi - lo).max(0.1),
-                "[{lo},{hi}] mean {mean}"
-            );
-        }
-    }
-
-    #[test]
-    fn uniform_is_uniform_and_planar_axes_are_exact() {
-        let region = BoxRegion::new(Vec3::new(0.0, -1.0, 7.5), Vec3::new(2.0, 1.0, 7.5));
-        let mut rng = StdRng::seed_from_u64(3);
-        let mut s = Vec::new();
-        Density::Uniform.sample(&region, 40_000, &mut rng, &mut s);
-        assert!(s.iter().all(|p| region.contains(p) && p.z == 7.5));
-        let (m, v) = mean_and_var(&s);
-        assert!((m - Vec3::new(1.0, 0.0, 7.5)).norm() < 0.02);
-        assert!((v.x - 4.0 / 12.0).abs() < 0.01 && v.z == 0.0);
-    }
-
-    #[test]
-    fn parallel_sampling_is_deterministic_and_inside() {
-        let region = region3();
-        let d = Density::Gaussian {
-            center_m: Vec3::new(0.0, 1.0, 2.0),
-            sigma_m: Vec3::new(2.0, 2.0, 2.0),
-        };
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        d.sample(&region, 100_000, &mut StdRng::seed_from_u64(9), &mut a);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        pool.install(|| d.sample(&region, 100_000, &mut StdRng::seed_from_u64(9), &mut b));
-        assert_eq!(a, b);
-        assert!(a.iter().all(|p| region.contains(p)));
-    }
-
-    #[test]
-    fn value_and_serde() {
-        let d = Density::Gaussian {
-            center_m: Vec3::new(1.0, 0.0, 0.0),
-            sigma_m: Vec3::new(1.0, 1.0, 0.0),
-        };
-        assert_eq!(d.value(&Vec3::new(1.0, 0.0, 5.0)), 1.0);
-        assert!((d.value(&Vec3::new(2.0, 0.0, 0.0)) - (-0.5f64).exp()).abs() < 1e-15);
-        assert_eq!(Density::Uniform.value(&Vec3::new(1e9, 0.0, 0.0)), 1.0);
-
-        let g: Density = toml::from_str(
-            "kind = \"gaussian\"\ncenter_m = [1.0, 2.0, 3.0]\nsigma_m = [0.5, 0.5, 0.0]\n",
-        )
-        .unwrap();
-        assert_eq!(
-            g,
-            Density::Gaussian {
-                center_m: Vec3::new(1.0, 2.0, 3.0),
-                sigma_m: Vec3::new(0.5, 0.5, 0.0)
-            }
-        );
-        let u: Density = toml::from_str("kind = \"uniform\"").unwrap();
-        assert_eq!(u, Density::Uniform);
-        assert!(toml::from_str::<Density>("kind = \"uniform\"\nextra = 1").is_err());
-        assert!(toml::from_str::<Density>(
-            "kind = \"gaussian\"\ncenter_m = [0.0, 0.0, 0.0]\nsigma_m = [1.0, 1.0, 1.0]\nsigma = 2"
-        )
-        .is_err());
-        assert!(toml::from_str::<Density>("kind = \"cauchy\"").is_err());
-        let back: Density = serde_json::from_str(&serde_json::to_string(&g).unwrap()).unwrap();
-        assert_eq!(back, g);
-
-        assert!(g.validate().is_ok());
-        let bad = Density::Gaussian {
-            center_m: Vec3::zeros(),
-            sigma_m: Vec3::new(-1.0, 1.0, 1.0),
-        };
-        assert!(matches!(bad.validate(), Err(DensityError::Sigma(_))));
-    }
-}
+mod tests;

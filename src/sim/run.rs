@@ -19,35 +19,90 @@ pub struct SimResult {
     pub summary: Summary,
 }
 
+/// Misses in a row after which the launch pad grows by [`PAD_GROWTH`].
+const MISSES_BEFORE_GROWTH: usize = 10_000;
+/// How much the pad's side grows when it seems full.
+const PAD_GROWTH: f64 = 1.2;
+/// Growths after which the search gives up: 1.2^100 ~ 8e7 times the first side, far more than
+/// any N at any spacing needs (the default side already fits N at a random packing density of
+/// ~0.35, below the 0.55 where random sequential placement jams).
+const MAX_PAD_GROWTHS: usize = 100;
+
+/// Why no start positions could be drawn.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LaunchError {
+    /// The pad centre, side or spacing is not a usable number (a scenario that passed
+    /// validation never has this).
+    #[error("swarm: launch pad centre {center:?}, side {side_m} m or spacing {spacing_m} m is not finite and positive")]
+    NotFinite {
+        center: [f64; 3],
+        side_m: f64,
+        spacing_m: f64,
+    },
+    /// The pad grew [`MAX_PAD_GROWTHS`] times and still had no room.
+    #[error("swarm: no room for {n} UAVs {spacing_m} m apart on a launch pad grown to {side_m} m")]
+    NoRoom {
+        n: usize,
+        spacing_m: f64,
+        side_m: f64,
+    },
+}
+
 /// Draws N start positions on the launch pad, no two closer than the spacing (gap 10: the paper's
-/// 1 m square would put them inside r_s). Rejection sampling; the pad grows if it is too small.
-pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Vec<Vec3> {
+/// 1 m square would put them inside r_s). Rejection sampling; the pad grows if it is too small, a
+/// bounded number of times: a search that cannot find room is an error, never a spin (a spacing
+/// of 1e308 made every distance NaN and the loop endless).
+pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Result<Vec<Vec3>, LaunchError> {
     let s = &scn.file.swarm;
     let n = s.n_uavs;
     let c = Vec3::from(s.launch_center);
+    let spacing = s.launch_spacing_m;
     let mut side = s
         .launch_side_m
-        .unwrap_or_else(|| s.launch_spacing_m * ((n as f64).sqrt() + 1.0) * 1.5);
+        .unwrap_or_else(|| spacing * ((n as f64).sqrt() + 1.0) * 1.5);
+    let usable = |side: f64| {
+        crate::geom::is_finite(&c)
+            && side.is_finite()
+            && side > 0.0
+            && spacing.is_finite()
+            && spacing > 0.0
+    };
+    if !usable(side) {
+        return Err(LaunchError::NotFinite {
+            center: s.launch_center,
+            side_m: side,
+            spacing_m: spacing,
+        });
+    }
     let mut out: Vec<Vec3> = Vec::with_capacity(n);
-    let mut tries = 0usize;
+    let mut misses = 0usize;
+    let mut growths = 0usize;
     while out.len() < n {
         let p = c + Vec3::new(
             (rng.random::<f64>() - 0.5) * side,
             (rng.random::<f64>() - 0.5) * side,
             0.0,
         );
-        if out.iter().all(|q| (q - p).norm() >= s.launch_spacing_m) {
+        if out.iter().all(|q| (q - p).norm() >= spacing) {
             out.push(p);
-            tries = 0;
+            misses = 0;
         } else {
-            tries += 1;
-            if tries > 10_000 {
-                side *= 1.2;
-                tries = 0;
+            misses += 1;
+            if misses > MISSES_BEFORE_GROWTH {
+                growths += 1;
+                side *= PAD_GROWTH;
+                misses = 0;
+                if growths > MAX_PAD_GROWTHS || !usable(side) {
+                    return Err(LaunchError::NoRoom {
+                        n,
+                        spacing_m: spacing,
+                        side_m: side,
+                    });
+                }
             }
         }
     }
-    out
+    Ok(out)
 }
 
 fn gaussian(rng: &mut StdRng) -> f64 {
@@ -57,7 +112,8 @@ fn gaussian(rng: &mut StdRng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
-/// Flies the scenario with this seed. `progress` is called with the fraction done after every
+/// Flies the scenario with this seed. The scenario must have passed validation (as every
+/// [`Scenario::parse`] does): its launch pad then always has room. `progress` is called with the fraction done after every
 /// sample. Deterministic: the same scenario and seed give the same flight.
 pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> SimResult {
     let f = &scn.file;
@@ -67,7 +123,8 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let h = dt / sub as f64;
     let steps = (f.duration_s / dt).round() as usize;
     let mut rng = StdRng::seed_from_u64(seed);
-    let start = start_positions(scn, &mut rng);
+    // A validated scenario always has room (spacing and pad side in range, the pad grows).
+    let start = start_positions(scn, &mut rng).expect("a validated scenario has a launch pad");
     let mut noise_rng = StdRng::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15);
 
     let mut planner = FormationPlanner::new(

@@ -167,7 +167,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let started = std::time::Instant::now();
 
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let start = aviary::sim::run::start_positions(&scn, &mut rng);
+    let start = aviary::sim::run::start_positions(&scn, &mut rng)?;
     let spawn = out.join("spawn.csv");
     std::fs::write(&spawn, spawn_file(&start))
         .with_context(|| format!("writing {}", spawn.display()))?;
