@@ -167,3 +167,119 @@ fn missing_file_and_bad_arguments() {
     let out = aviary(&["sim", "config/case1.toml", "--runs", "0"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Runs aviary, killing it (and failing) if it has not exited within `secs`: the inputs here
+/// used to hang `aviary sim` forever.
+fn aviary_bounded(args: &[&str], secs: u64) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_aviary"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("aviary runs");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("aviary {args:?} still running after {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn expect_bad_bounded(args_before: &[&str], name: &str, text: &str, key: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write(dir.path(), name, text);
+    let out_dir = dir.path().join("o");
+    let mut args: Vec<&str> = args_before.to_vec();
+    args.push(&file);
+    if args_before == ["sim"] {
+        args.extend(["--out", out_dir.to_str().unwrap()]);
+    }
+    let out = aviary_bounded(&args, 60);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "exit 2 for {key}: {stderr}");
+    assert!(
+        stderr.contains(name) && stderr.contains(key),
+        "names {name} and {key}: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn scenarios_that_hung_or_flew_are_refused() {
+    // NaN distances in the start-position search: spun forever.
+    expect_bad_bounded(
+        &["sim"],
+        "spacing.toml",
+        &GOOD.replace("n_uavs = 3", "n_uavs = 3\nlaunch_spacing_m = 1e308"),
+        "swarm.launch_spacing_m",
+    );
+    // Truncated normal with standardised bounds of 1e600: spun forever.
+    expect_bad_bounded(
+        &["sim"],
+        "gauss.toml",
+        &format!("{GOOD}\n[formation]\ndensity = {{ kind = \"gaussian\", center_m = [1e300, 0.0, 0.0], sigma_m = [1e-300, 1.0, 0.0] }}\n"),
+        "formation.density.center_m",
+    );
+    // Flown, then failed (exit 1).
+    expect_bad_bounded(
+        &["sim"],
+        "huge.toml",
+        &GOOD.replace("radius = 1.0", "radius = 1e300"),
+        "obstacles[0].radius",
+    );
+}
+
+const FLEET: &str = r#"
+[fleet]
+origin_lat_deg = 47.0
+origin_lon_deg = 8.0
+origin_alt_m = 400.0
+[swarm]
+coordinator_addr = "127.0.0.1:15000"
+[barrier]
+center = [0.0, 0.0, 5.0]
+size = [6.0, 12.0, 0.0]
+[[uav]]
+id = 1
+link = "udpout:127.0.0.1:14540"
+swarm_addr = "127.0.0.1:15101"
+"#;
+
+#[test]
+fn fleet_files_that_killed_a_task_or_failed_later_are_refused() {
+    for cmd in [
+        &["coordinator", "--config"][..],
+        &["uav", "--id", "1", "--config"][..],
+    ] {
+        // Duration::from_secs_f64(1 / 1e-300) panicked in a task (exit 1, or a dead task).
+        expect_bad_bounded(
+            cmd,
+            "rate.toml",
+            &format!("{FLEET}\n[rates]\ngoal_hz = 1e-300\nheartbeat_hz = 1e-300\n"),
+            "rates.goal_hz",
+        );
+        // Accepted by the old check, refused by the daemon's link parser (exit 1).
+        expect_bad_bounded(
+            cmd,
+            "link.toml",
+            &FLEET.replace("udpout:127.0.0.1:14540", "tcpin:0.0.0.0:5760"),
+            "uav[0].link",
+        );
+        // Byte slicing in the key parser panicked (exit 101).
+        expect_bad_bounded(
+            cmd,
+            "key.toml",
+            &FLEET.replace(
+                "origin_alt_m = 400.0",
+                &format!(
+                    "origin_alt_m = 400.0\nsigning_key_hex = \"a{}a\"",
+                    "\u{e9}".repeat(31)
+                ),
+            ),
+            "fleet.signing_key_hex",
+        );
+    }
+}

@@ -11,7 +11,7 @@ origin_lat_deg = 47.0
 origin_lon_deg = 8.0
 origin_alt_m = 400.0
 [swarm]
-coordinator_addr = "127.0.0.1:0"
+coordinator_addr = "127.0.0.1:PORT"
 [barrier]
 center = [0.0, 0.0, 5.0]
 size = [6.0, 12.0, 0.0]
@@ -20,6 +20,17 @@ id = 1
 link = "udpout:127.0.0.1:14540"
 swarm_addr = "127.0.0.1:9"
 "#;
+
+/// FLEET on a port that was free a moment ago (the coordinator binds it; a file cannot say
+/// port 0, no daemon could send there).
+fn fleet_text() -> String {
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    FLEET.replace("PORT", &port.to_string())
+}
 
 fn aviary() -> Command {
     Command::new(env!("CARGO_BIN_EXE_aviary"))
@@ -43,7 +54,7 @@ fn a_bad_fleet_file_exits_2_naming_file_and_key() {
     let p = dir.path().join("fleet.toml");
     std::fs::write(
         &p,
-        FLEET.replace("origin_lat_deg = 47.0", "origin_lat_deg = 123.0"),
+        fleet_text().replace("origin_lat_deg = 47.0", "origin_lat_deg = 123.0"),
     )
     .unwrap();
     let out = aviary()
@@ -79,7 +90,7 @@ fn a_bad_fleet_file_exits_2_naming_file_and_key() {
 fn sigterm_stops_it_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("fleet.toml");
-    std::fs::write(&p, FLEET).unwrap();
+    std::fs::write(&p, fleet_text()).unwrap();
     let csv = dir.path().join("goals.csv");
     let mut child = aviary()
         .args(["coordinator", "--config", p.to_str().unwrap()])

@@ -26,7 +26,7 @@ origin_alt_m = 400.0
 signing_key_hex = "{KEY_HEX}"
 
 [swarm]
-coordinator_addr = "127.0.0.1:0"
+coordinator_addr = "127.0.0.1:15000"
 
 [timeouts]
 uav_lost_s = 1.0
@@ -48,7 +48,11 @@ initial_iters = 100
             14540 + *id as u16
         );
     }
-    FleetConfig::parse(&text, Path::new("test-fleet.toml")).expect("valid fleet")
+    let mut cfg = FleetConfig::parse(&text, Path::new("test-fleet.toml")).expect("valid fleet");
+    // Port 0 is no destination, so no file may say it; here the coordinator alone binds an
+    // ephemeral port and the test learns it through `on_bound` (no race for a free port).
+    cfg.swarm.coordinator_addr = "127.0.0.1:0".parse().unwrap();
+    cfg
 }
 
 /// A stand-in UAV: sends its State every 50 ms until `stop` and forwards every Goal it receives.

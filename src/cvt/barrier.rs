@@ -15,27 +15,29 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BarrierSpec {
-    /// Centre at t = 0, fleet ENU metres. Required.
+    /// Centre at t = 0, fleet ENU metres, each within +-100 km. Required.
     pub center: [f64; 3],
-    /// Nominal size (length along x, width along y, height along z), metres; height 0 makes the
-    /// barrier planar. Required.
+    /// Nominal size (length along x, width along y, height along z), metres; length and width in
+    /// [0.1, 10000], height 0 (planar) or in [0.1, 10000]. Required.
     pub size: [f64; 3],
-    /// Velocity, fleet ENU m/s. Default [1, 0, 0] (the paper's 1 m/s in x).
+    /// Velocity, fleet ENU m/s: along x only, in [-50, 50] (beyond any multicopter). Default
+    /// [1, 0, 0] (the paper's 1 m/s in x).
     #[serde(default = "default_velocity")]
     pub velocity: [f64; 3],
-    /// The barrier starts moving at this time, s. Default 0.
+    /// The barrier starts moving at this time, s, [0, 86400]. Default 0.
     #[serde(default)]
     pub start_s: f64,
-    /// Clearance kept from building walls when narrowing, m. Default 1.5.
+    /// Clearance kept from building walls when narrowing, m, [0, 100]. Default 1.5.
     #[serde(default = "default_margin")]
     pub margin_m: f64,
-    /// How far ahead of the barrier's front buildings start narrowing it, m. Default 15.
+    /// How far ahead of the barrier's front buildings start narrowing it, m, [0, 1000]. Default 15.
     #[serde(default = "default_lookahead")]
     pub lookahead_m: f64,
-    /// Largest speed of a barrier edge while narrowing or recovering, m/s. Default 1.
+    /// Largest speed of a barrier edge while narrowing or recovering, m/s, (0, 100]. Default 1.
     #[serde(default = "default_resize_rate")]
     pub resize_rate_mps: f64,
-    /// Largest factor by which the barrier lengthens to keep its area when it narrows. Default 3.
+    /// Largest factor by which the barrier lengthens to keep its area when it narrows, [1, 100].
+    /// Default 3.
     #[serde(default = "default_max_stretch")]
     pub max_stretch: f64,
 }

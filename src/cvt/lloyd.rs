@@ -33,6 +33,9 @@ pub const ASSIGN_CHUNK: usize = 8_192;
 /// Largest accepted [`LloydParams::samples_per_iter`] (a guard against a typo allocating gigabytes).
 pub const MAX_SAMPLES_PER_ITER: usize = 50_000_000;
 
+/// Largest accepted [`LloydParams::max_iters`] and [`LloydParams::patience`].
+pub const MAX_ITERS: usize = 100_000;
+
 /// An axis-aligned box region in some local frame (m). An axis with `min == max` is degenerate: the
 /// region is planar (2D) and samples/generators keep that coordinate fixed. This is how 2D and 3D are
 /// one code path.
@@ -172,12 +175,13 @@ pub struct LloydParams {
     /// beta1 in [0, 1): the weight of a generator's old position at j = 0 (the early-iteration part of
     /// the weights). Default 0.0.
     pub beta1: f64,
-    /// Maximum iterations of a [`Lloyd::run`], `>= 1`. Default 300.
+    /// Maximum iterations of a [`Lloyd::run`], `1..=100000`. Default 300. (At the default q a
+    /// run of 1e5 iterations already takes minutes.)
     pub max_iters: usize,
-    /// Convergence tolerance (m), finite and `>= 0`: a run stops when the largest generator move of an
+    /// Convergence tolerance (m), in `[0, 1000]`: a run stops when the largest generator move of an
     /// iteration stays below `tol_m` for `patience` consecutive iterations. Default 1e-3 m.
     pub tol_m: f64,
-    /// Consecutive calm iterations required to stop, `>= 1`. Default 5.
+    /// Consecutive calm iterations required to stop, `1..=100000`. Default 5.
     pub patience: usize,
 }
 
@@ -244,14 +248,14 @@ impl LloydParams {
                 "must be in [0, 1) so that beta2 = 1 - beta1 > 0",
             );
         }
-        if self.max_iters == 0 {
-            return err("max_iters", 0.0, "must be >= 1");
+        if self.max_iters == 0 || self.max_iters > MAX_ITERS {
+            return err("max_iters", self.max_iters as f64, "must be in 1..=100000");
         }
-        if !(self.tol_m.is_finite() && self.tol_m >= 0.0) {
-            return err("tol_m", self.tol_m, "must be finite and >= 0 (m)");
+        if !(self.tol_m >= 0.0 && self.tol_m <= 1000.0) {
+            return err("tol_m", self.tol_m, "must be in [0, 1000] (m)");
         }
-        if self.patience == 0 {
-            return err("patience", 0.0, "must be >= 1");
+        if self.patience == 0 || self.patience > MAX_ITERS {
+            return err("patience", self.patience as f64, "must be in 1..=100000");
         }
         Ok(())
     }
@@ -980,6 +984,14 @@ mod tests {
         assert_eq!(field(LloydParams { max_iters: 0, ..p }), "max_iters");
         assert_eq!(field(LloydParams { tol_m: -1.0, ..p }), "tol_m");
         assert_eq!(field(LloydParams { patience: 0, ..p }), "patience");
+        assert_eq!(field(LloydParams { tol_m: 1e300, ..p }), "tol_m");
+        assert_eq!(
+            field(LloydParams {
+                max_iters: 100_001,
+                ..p
+            }),
+            "max_iters"
+        );
         let msg = LloydParams { beta1: 1.5, ..p }
             .validate()
             .unwrap_err()

@@ -53,13 +53,15 @@ pub struct FleetConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FleetSection {
-    /// Geodetic origin of the fleet ENU frame: latitude, degrees. Required.
+    /// Geodetic origin of the fleet ENU frame: latitude, degrees, [-90, 90]. Required.
     pub origin_lat_deg: f64,
-    /// Longitude, degrees. Required.
+    /// Longitude, degrees, [-180, 180]. Required.
     pub origin_lon_deg: f64,
-    /// Altitude (AMSL), metres. Required.
+    /// Altitude (AMSL), metres, [-500, 10000]: from below the Dead Sea shore to above any
+    /// ground a multicopter takes off from. Required.
     pub origin_alt_m: f64,
-    /// MAVLink 2 signing key for every link, 64 hex digits (32 bytes). Default: no signing.
+    /// MAVLink 2 signing key for every link: exactly 64 hex digits `[0-9a-fA-F]` (32 bytes),
+    /// nothing else (no sign, spaces or `0x`). Default: no signing.
     #[serde(default)]
     pub signing_key_hex: Option<String>,
     /// Sign and require signatures on the autopilot links too. Default false (swarm links only).
@@ -72,14 +74,18 @@ pub struct FleetSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SwarmSection {
-    /// The coordinator's UDP listen address, e.g. "127.0.0.1:15000". Required.
+    /// The coordinator's UDP listen address, e.g. "127.0.0.1:15000". Every daemon sends its
+    /// state there, so it must be a destination: a unicast address (not 0.0.0.0, [::],
+    /// broadcast or multicast) and a port in 1..=65535. Required.
     pub coordinator_addr: SocketAddr,
-    /// The coordinator's MAVLink system id. Default 250.
+    /// The coordinator's MAVLink system id, 1..=254 (0 is the broadcast id, 255 the usual
+    /// GCS), distinct from the operator's and every UAV's. Default 250.
     #[serde(default = "default_coord_sysid")]
     pub coordinator_system_id: u8,
     /// The system id of an operator (ground station, pymavlink script) whose goals override the
     /// coordinator's for a UAV while they keep coming (fresher than `timeouts.goal_stale_s`).
-    /// Goals from any other system are dropped. Default 255 (the usual GCS id).
+    /// Goals from any other system are dropped. 1..=255, distinct from the coordinator's and
+    /// every UAV's (0 is the broadcast id). Default 255 (the usual GCS id).
     #[serde(default = "default_operator_sysid")]
     pub operator_system_id: u8,
 }
@@ -92,19 +98,29 @@ fn default_operator_sysid() -> u8 {
     255
 }
 
-/// `[rates]`.
+/// `[rates]`. Each rate has a physical range: above it the link or the loop cannot keep up,
+/// below it the message or loop is too rare to be of use (and a period of 1/rate must be a
+/// representable duration, the attack that killed a task with `1e-300`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Rates {
-    /// The daemon's control loop, Hz. Default 50.
+    /// The daemon's control loop, Hz, [10, 1000]. Default 50. Below 10 Hz PX4 and ArduPilot
+    /// drop out of offboard/guided (setpoints older than ~0.5 s) and the control law's 0.1 s
+    /// step is the largest the Table 2 gains stay stable at; above 1 kHz no autopilot link
+    /// carries the setpoints.
     pub control_hz: f64,
-    /// State messages each daemon sends to the swarm, Hz. Default 10.
+    /// State messages each daemon sends to the swarm, Hz, [1, 100]. Default 10. Neighbours
+    /// extrapolate between states: below 1 Hz that is metres at 5 m/s; above 100 Hz an
+    /// N-vehicle swarm floods the radio (N^2 messages).
     pub state_hz: f64,
-    /// Goal messages the coordinator sends each UAV, Hz. Default 10.
+    /// Goal messages the coordinator sends each UAV, Hz, [1, 100]. Default 10 (same bounds
+    /// as `state_hz`).
     pub goal_hz: f64,
-    /// Position telemetry the daemon asks of its autopilot, Hz. Default 50.
+    /// Position telemetry the daemon asks of its autopilot, Hz, [1, 1000]. Default 50. Below
+    /// 1 Hz the own position is always stale; MAVLink message intervals stop at 1 kHz.
     pub telemetry_hz: f64,
-    /// Heartbeats, Hz. Default 1.
+    /// Heartbeats, Hz, [0.2, 10]. Default 1 (MAVLink's nominal rate). Below 0.2 Hz a GCS or
+    /// autopilot declares the link lost (~5 s without heartbeat); above 10 Hz is only traffic.
     pub heartbeat_hz: f64,
 }
 
@@ -120,28 +136,41 @@ impl Default for Rates {
     }
 }
 
-/// `[timeouts]`.
+/// `[timeouts]`. Every timeout has an upper bound: a failsafe with a huge timeout never fires
+/// (`position_stale_s = 1e300` switched the stale-position hold off), and a lower one: it must
+/// exceed the period of the messages it waits for, or it fires between two of them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Timeouts {
-    /// Own position older than this: stop commanding and hold, s. Default 0.5.
+    /// Own position older than this: stop commanding and hold, s. Default 0.5. Range: above
+    /// one telemetry period (`1 / telemetry_hz`), at most 5 s: the position is extrapolated
+    /// with the last velocity for its age, and at the 5 m/s speed limit 5 s is 25 m flown
+    /// blind, more than any formation spacing.
     pub position_stale_s: f64,
     /// No goal for this long: keep the last goal moving with the barrier until
-    /// `goal_hold_after_s`, s. Default 1.
+    /// `goal_hold_after_s`, s. Default 1. Range: above one goal period (`1 / goal_hz`), at
+    /// most 30 s (the extrapolated goal drifts from the coordinator's plan).
     pub goal_stale_s: f64,
-    /// No goal for this long: hold in place (avoidance still on), s. Default 5.
+    /// No goal for this long: hold in place (avoidance still on), s. Default 5. Range:
+    /// [`goal_stale_s`, 60]: beyond a minute a UAV would follow a goal nobody plans any more
+    /// (60 m at the paper's 1 m/s barrier).
     pub goal_hold_after_s: f64,
     /// A neighbour not heard for this long is no longer extrapolated: it becomes a *lost*
     /// neighbour, kept as a static one (where its last state puts it within this time), s.
-    /// Default 1.
+    /// Default 1. Range: above one state period (`1 / state_hz`), at most 10 s (50 m of
+    /// extrapolation at 5 m/s).
     pub neighbour_stale_s: f64,
     /// A lost neighbour is avoided for this long after it went silent (its vehicle is assumed
     /// holding, as PX4's and ArduPilot's offboard-loss failsafes leave it), then forgotten; heard
-    /// again, it is a live neighbour at once, s. Default 120.
+    /// again, it is a live neighbour at once, s. Default 120. Range: [`neighbour_stale_s`,
+    /// 3600]: an hour is longer than a multicopter battery lasts.
     pub lost_neighbour_keep_s: f64,
     /// No message from the autopilot for this long: the link is lost, reconnect, s. Default 2.
+    /// Range: above one telemetry period, at most 60 s (a minute of silence is a lost link).
     pub link_lost_s: f64,
-    /// A UAV not heard for this long leaves the coordinator's formation, s. Default 3.
+    /// A UAV not heard for this long leaves the coordinator's formation, s. Default 3. Range:
+    /// above one state period, at most 60 s (the formation keeps a hole for a silent UAV
+    /// meanwhile).
     pub uav_lost_s: f64,
 }
 
@@ -193,17 +222,24 @@ pub enum ShutdownAction {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UavConfig {
-    /// Fleet id = MAVLink system id of the vehicle and of its companion, 1..=254. Required.
+    /// Fleet id = MAVLink system id of the vehicle and of its companion, 1..=254, unique and
+    /// distinct from the coordinator's and operator's ids. Required.
     pub id: u8,
     /// Autopilot connection string: `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT`,
-    /// `serial:/dev/ttyACM0:921600`. Required.
+    /// `serial:/dev/ttyACM0:921600`, as [`crate::link::LinkAddress::parse`] takes it (port
+    /// 1..=65535, an outgoing link's host unicast, a standard baud rate). Unique among the
+    /// UAVs (two daemons cannot own one autopilot link). Required.
     pub link: String,
-    /// This daemon's UDP listen address for swarm traffic. Required.
+    /// This daemon's UDP listen address for swarm traffic; the coordinator and the other
+    /// daemons send to it, so it is unique (and differs from `coordinator_addr`) and not an
+    /// unspecified, broadcast or multicast address. Port 0 binds an ephemeral port (tests that
+    /// learn it from the first frame). Required.
     pub swarm_addr: SocketAddr,
     /// Position source. Default `global`.
     #[serde(default = "default_source")]
     pub position_source: PositionSource,
-    /// Fleet-ENU position of this vehicle's EKF origin (for `local`), m. Default [0, 0, 0].
+    /// Fleet-ENU position of this vehicle's EKF origin (for `local`), m, each within +-100 km
+    /// (the fleet's flat-earth ENU frame). Default [0, 0, 0].
     #[serde(default)]
     pub local_origin_enu_m: [f64; 3],
     /// Startup. Default `auto`.
@@ -212,7 +248,8 @@ pub struct UavConfig {
     /// On shutdown. Default `hold`.
     #[serde(default = "default_shutdown")]
     pub shutdown: ShutdownAction,
-    /// Take-off altitude above the vehicle's home, m. Default: the barrier's centre height.
+    /// Take-off altitude above the vehicle's home, m, (0, 1000]. Default: the barrier's centre
+    /// height.
     #[serde(default)]
     pub takeoff_alt_m: Option<f64>,
 }
@@ -264,7 +301,7 @@ impl FleetConfig {
         };
         let cfg: FleetConfig = crate::world::scenario::deserialize_toml(text)
             .map_err(|(key, msg)| invalid(key, msg))?;
-        cfg.validate().map_err(|(k, m)| invalid(k, m))?;
+        validate::validate(&cfg).map_err(|(k, m)| invalid(k, m))?;
         Ok(cfg)
     }
 
@@ -282,178 +319,10 @@ impl FleetConfig {
     pub fn signing_key(&self) -> Option<[u8; 32]> {
         self.fleet.signing_key_hex.as_deref().and_then(parse_key)
     }
-
-    fn validate(&self) -> Result<(), (String, String)> {
-        let need = |ok: bool, key: &str, msg: &str| {
-            if ok {
-                Ok(())
-            } else {
-                Err((key.to_string(), msg.to_string()))
-            }
-        };
-        let f = &self.fleet;
-        need(
-            f.origin_lat_deg.is_finite() && f.origin_lat_deg.abs() <= 90.0,
-            "fleet.origin_lat_deg",
-            "must be in [-90, 90]",
-        )?;
-        need(
-            f.origin_lon_deg.is_finite() && f.origin_lon_deg.abs() <= 180.0,
-            "fleet.origin_lon_deg",
-            "must be in [-180, 180]",
-        )?;
-        need(
-            f.origin_alt_m.is_finite(),
-            "fleet.origin_alt_m",
-            "must be finite",
-        )?;
-        if let Some(k) = &f.signing_key_hex {
-            need(
-                parse_key(k).is_some(),
-                "fleet.signing_key_hex",
-                "must be 64 hex digits",
-            )?;
-        }
-        let r = &self.rates;
-        for (v, k) in [
-            (r.control_hz, "rates.control_hz"),
-            (r.state_hz, "rates.state_hz"),
-            (r.goal_hz, "rates.goal_hz"),
-            (r.telemetry_hz, "rates.telemetry_hz"),
-            (r.heartbeat_hz, "rates.heartbeat_hz"),
-        ] {
-            need(
-                v.is_finite() && v > 0.0 && v <= 1000.0,
-                k,
-                "must be in (0, 1000]",
-            )?;
-        }
-        need(
-            self.swarm.operator_system_id != self.swarm.coordinator_system_id,
-            "swarm.operator_system_id",
-            "must differ from swarm.coordinator_system_id",
-        )?;
-        let t = &self.timeouts;
-        for (v, k) in [
-            (t.position_stale_s, "timeouts.position_stale_s"),
-            (t.goal_stale_s, "timeouts.goal_stale_s"),
-            (t.goal_hold_after_s, "timeouts.goal_hold_after_s"),
-            (t.neighbour_stale_s, "timeouts.neighbour_stale_s"),
-            (t.lost_neighbour_keep_s, "timeouts.lost_neighbour_keep_s"),
-            (t.link_lost_s, "timeouts.link_lost_s"),
-            (t.uav_lost_s, "timeouts.uav_lost_s"),
-        ] {
-            need(v.is_finite() && v > 0.0, k, "must be > 0")?;
-        }
-        need(
-            t.goal_hold_after_s >= t.goal_stale_s,
-            "timeouts.goal_hold_after_s",
-            "must be >= goal_stale_s",
-        )?;
-        self.control
-            .validate()
-            .map_err(|e| (format!("control.{}", e.key), e.reason))?;
-        self.limits
-            .validate()
-            .map_err(|e| (format!("limits.{}", e.key), e.reason))?;
-        need(
-            !self.uav.is_empty(),
-            "uav",
-            "at least one [[uav]] is required",
-        )?;
-        for (i, u) in self.uav.iter().enumerate() {
-            need(
-                u.id >= 1 && u.id <= 254,
-                &format!("uav[{i}].id"),
-                "must be in 1..=254 (MAVLink system ids)",
-            )?;
-            need(
-                u.id != self.swarm.coordinator_system_id,
-                &format!("uav[{i}].id"),
-                "clashes with swarm.coordinator_system_id",
-            )?;
-            need(
-                u.id != self.swarm.operator_system_id,
-                &format!("uav[{i}].id"),
-                "clashes with swarm.operator_system_id",
-            )?;
-            need(
-                self.uav[..i].iter().all(|o| o.id != u.id),
-                &format!("uav[{i}].id"),
-                "duplicate id",
-            )?;
-            need(
-                crate::fleet::config::link_ok(&u.link),
-                &format!("uav[{i}].link"),
-                "must be udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT or serial:DEVICE:BAUD",
-            )?;
-            need(
-                u.local_origin_enu_m.iter().all(|c| c.is_finite()),
-                &format!("uav[{i}].local_origin_enu_m"),
-                "must be finite",
-            )?;
-            if let Some(a) = u.takeoff_alt_m {
-                need(
-                    a.is_finite() && a > 0.0,
-                    &format!("uav[{i}].takeoff_alt_m"),
-                    "must be > 0",
-                )?;
-            }
-        }
-        // The world and barrier follow the scenario rules.
-        let scenario = crate::world::scenario::ScenarioFile {
-            duration_s: 1.0,
-            dt_s: 0.1,
-            seed: 1,
-            swarm: crate::world::scenario::SwarmSpec {
-                n_uavs: self.uav.len(),
-                launch_center: [0.0; 3],
-                launch_side_m: None,
-                launch_spacing_m: 1.5,
-                substeps: 1,
-            },
-            barrier: self.barrier,
-            control: self.control,
-            limits: self.limits,
-            lloyd: self.lloyd,
-            formation: self.formation,
-            noise: Default::default(),
-            checks: Default::default(),
-            buildings: self.buildings.clone(),
-            obstacles: self.obstacles.clone(),
-        };
-        crate::world::scenario::validate(&scenario)
-    }
 }
 
-/// True for connection strings of the forms the daemon accepts.
-pub fn link_ok(s: &str) -> bool {
-    let mut it = s.splitn(2, ':');
-    let (Some(kind), Some(rest)) = (it.next(), it.next()) else {
-        return false;
-    };
-    match kind {
-        "udpin" | "udpout" | "tcpout" | "tcpin" => rest
-            .rsplit_once(':')
-            .is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok()),
-        "serial" => rest
-            .rsplit_once(':')
-            .is_some_and(|(dev, baud)| !dev.is_empty() && baud.parse::<u32>().is_ok()),
-        _ => false,
-    }
-}
-
-fn parse_key(hex: &str) -> Option<[u8; 32]> {
-    let hex = hex.trim();
-    if hex.len() != 64 {
-        return None;
-    }
-    let mut key = [0u8; 32];
-    for (i, b) in key.iter_mut().enumerate() {
-        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).ok()?;
-    }
-    Some(key)
-}
+mod validate;
+pub(crate) use validate::parse_key;
 
 #[cfg(test)]
 mod tests;

@@ -9,13 +9,15 @@ use crate::world::{Obstacle, Shape};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// A scenario file as written. Unknown keys anywhere are errors.
+/// A scenario file as written. Unknown keys anywhere are errors; every number has a physical
+/// range (in its doc, checked by [`validate`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioFile {
-    /// Flight duration, s. Required.
+    /// Flight duration, s, (0, 86400] (a day), at most 1e7 steps of `dt_s`. Required.
     pub duration_s: f64,
-    /// Sample period of the trajectory and of the coordinator, s. Required.
+    /// Sample period of the trajectory and of the coordinator, s, [0.001, 1]: the coordinator
+    /// plans at 1 to 1000 Hz. Required.
     pub dt_s: f64,
     /// Seed of the random start positions, the Lloyd sampling and the noise. Default 1.
     #[serde(default = "default_seed")]
@@ -58,20 +60,24 @@ fn default_seed() -> u64 {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SwarmSpec {
-    /// Number of UAVs (ids 1..=N). Required.
+    /// Number of UAVs (ids 1..=N), 1..=10000. Required.
     pub n_uavs: usize,
-    /// Centre of the launch pad, fleet ENU metres. Default [0, 0, 0].
+    /// Centre of the launch pad, fleet ENU metres, each within +-100 km (every position in a
+    /// scenario: the flat-earth ENU frame holds for some tens of km). Default [0, 0, 0].
     #[serde(default)]
     pub launch_center: [f64; 3],
-    /// Side of the square launch pad the start positions are drawn in, m. Default: large enough
-    /// for N vehicles at the spacing.
+    /// Side of the square launch pad the start positions are drawn in, m, [`launch_spacing_m`,
+    /// 10000] (the pad grows when N do not fit). Default: large enough for N vehicles at the
+    /// spacing.
     #[serde(default)]
     pub launch_side_m: Option<f64>,
-    /// Smallest distance between two start positions, m. Default 1.5 (above r_s = 1, gap 10).
+    /// Smallest distance between two start positions, m, [0.1, 100] (closer than 0.1 m two
+    /// airframes overlap). Default 1.5 (above r_s = 1, gap 10).
     #[serde(default = "default_spacing")]
     pub launch_spacing_m: f64,
-    /// Control steps per sample (`dt_s / substeps` is the control period). Default 5 (50 Hz at
-    /// dt = 0.1 s, the daemon's rate).
+    /// Control steps per sample (`dt_s / substeps` is the control period), 1..=1000, with a
+    /// control period in [0.001, 0.1] s (the daemon's `rates.control_hz` range, 10..=1000 Hz).
+    /// Default 5 (50 Hz at dt = 0.1 s, the daemon's rate).
     #[serde(default = "default_substeps")]
     pub substeps: usize,
 }
@@ -87,11 +93,13 @@ fn default_substeps() -> usize {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FormationSpec {
-    /// Lloyd iterations before the flight starts (initial deployment). Default 200.
+    /// Lloyd iterations before the flight starts (initial deployment), 0..=100000. Default 200.
     pub initial_iters: usize,
-    /// Lloyd iterations per coordinator step (every `dt_s`). Default 1.
+    /// Lloyd iterations per coordinator step (every `dt_s`), 0..=100. Default 1.
     pub iters_per_step: usize,
-    /// Density rho over the barrier. Default uniform.
+    /// Density rho over the barrier. Default uniform. A Gaussian's centre is within +-100 km,
+    /// its sigma in [0, 100 km] and, on every axis where the barrier has an extent, at least
+    /// 1/1000 of that extent (no point masses).
     pub density: Density,
 }
 
@@ -109,11 +117,11 @@ impl Default for FormationSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct NoiseSpec {
-    /// Standard deviation of the position each UAV measures (its own and its neighbours'), m.
-    /// Default 0.
+    /// Standard deviation of the position each UAV measures (its own and its neighbours'), m,
+    /// [0, 10] (worse than an uncorrected GPS). Default 0.
     pub position_sigma_m: f64,
-    /// Time constant of a first-order lag between the commanded and the actual acceleration, s.
-    /// Default 0 (none).
+    /// Time constant of a first-order lag between the commanded and the actual acceleration, s,
+    /// [0, 5]. Default 0 (none).
     pub actuator_tau_s: f64,
 }
 
@@ -121,7 +129,7 @@ pub struct NoiseSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ChecksSpec {
-    /// Largest RMS distance of the UAVs to their CVT goals at the end, m. Default 0.25.
+    /// Largest RMS distance of the UAVs to their CVT goals at the end, m, (0, 1000]. Default 0.25.
     pub formation_rms_max_m: f64,
     /// The swarm must end past every building (through the gap). Default true.
     pub require_past_buildings: bool,
@@ -140,7 +148,9 @@ impl Default for ChecksSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BuildingSpec {
+    /// Lower corner, m, each within +-100 km.
     pub min: [f64; 3],
+    /// Upper corner, m, each within +-100 km and above `min` on every axis.
     pub max: [f64; 3],
 }
 
@@ -157,17 +167,19 @@ pub enum ShapeKind {
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
     pub shape: ShapeKind,
-    /// Centre at t = 0 (cylinders: the middle of the axis), fleet ENU metres.
+    /// Centre at t = 0 (cylinders: the middle of the axis), fleet ENU metres, each within
+    /// +-100 km.
     pub center: [f64; 3],
-    /// Radius, m (> 0).
+    /// Radius, m, (0, 1000].
     pub radius: f64,
-    /// Cylinders only: height, m (> 0), spanning center.z +- height/2.
+    /// Cylinders only: height, m, (0, 10000], spanning center.z +- height/2.
     #[serde(default)]
     pub height: Option<f64>,
-    /// Velocity once moving, m/s. Default static.
+    /// Velocity once moving, m/s, each component in [-100, 100]. Default static.
     #[serde(default)]
     pub velocity: Option<[f64; 3]>,
-    /// Start of the motion, s: center(t) = center + velocity * max(0, t - start_s). Default 0.
+    /// Start of the motion, s, [0, 86400]: center(t) = center + velocity * max(0, t - start_s).
+    /// Default 0.
     #[serde(default)]
     pub start_s: Option<f64>,
 }
@@ -320,179 +332,8 @@ fn line_of(text: &str, byte: usize) -> usize {
     text[..byte.min(text.len())].matches('\n').count() + 1
 }
 
-type Check = Result<(), (String, String)>;
-
-fn need(ok: bool, key: impl Into<String>, msg: &str) -> Check {
-    if ok {
-        Ok(())
-    } else {
-        Err((key.into(), msg.to_string()))
-    }
-}
-
-fn finite3(v: &[f64; 3], key: &str) -> Check {
-    need(
-        v.iter().all(|c| c.is_finite()),
-        key,
-        "must be three finite numbers",
-    )
-}
-
-/// Checks every value once; the error is (key, reason).
-pub(crate) fn validate(f: &ScenarioFile) -> Check {
-    need(f.dt_s.is_finite() && f.dt_s > 0.0, "dt_s", "must be > 0")?;
-    need(
-        f.duration_s.is_finite() && f.duration_s > 0.0,
-        "duration_s",
-        "must be > 0",
-    )?;
-    need(
-        f.duration_s / f.dt_s <= 1e7,
-        "dt_s",
-        "too many steps (duration_s / dt_s > 1e7)",
-    )?;
-    let s = &f.swarm;
-    need(
-        s.n_uavs >= 1 && s.n_uavs <= 10_000,
-        "swarm.n_uavs",
-        "must be in 1..=10000",
-    )?;
-    finite3(&s.launch_center, "swarm.launch_center")?;
-    need(
-        s.launch_spacing_m.is_finite() && s.launch_spacing_m > 0.0,
-        "swarm.launch_spacing_m",
-        "must be > 0",
-    )?;
-    if let Some(side) = s.launch_side_m {
-        need(
-            side.is_finite() && side > 0.0,
-            "swarm.launch_side_m",
-            "must be > 0",
-        )?;
-    }
-    need(
-        s.substeps >= 1 && s.substeps <= 1000,
-        "swarm.substeps",
-        "must be in 1..=1000",
-    )?;
-    let b = &f.barrier;
-    finite3(&b.center, "barrier.center")?;
-    finite3(&b.velocity, "barrier.velocity")?;
-    need(
-        b.size[0] > 0.0
-            && b.size[1] > 0.0
-            && b.size[2] >= 0.0
-            && b.size.iter().all(|c| c.is_finite()),
-        "barrier.size",
-        "length and width must be > 0, height >= 0",
-    )?;
-    need(
-        b.velocity[1] == 0.0 && b.velocity[2] == 0.0,
-        "barrier.velocity",
-        "the barrier travels along x: y and z must be 0",
-    )?;
-    need(
-        b.start_s.is_finite() && b.start_s >= 0.0,
-        "barrier.start_s",
-        "must be >= 0",
-    )?;
-    need(
-        b.margin_m.is_finite() && b.margin_m >= 0.0,
-        "barrier.margin_m",
-        "must be >= 0",
-    )?;
-    need(
-        b.lookahead_m.is_finite() && b.lookahead_m >= 0.0,
-        "barrier.lookahead_m",
-        "must be >= 0",
-    )?;
-    need(
-        b.resize_rate_mps.is_finite() && b.resize_rate_mps > 0.0,
-        "barrier.resize_rate_mps",
-        "must be > 0",
-    )?;
-    need(
-        b.max_stretch.is_finite() && b.max_stretch >= 1.0,
-        "barrier.max_stretch",
-        "must be >= 1",
-    )?;
-    f.control
-        .validate()
-        .map_err(|e| (format!("control.{}", e.key), e.reason))?;
-    f.limits
-        .validate()
-        .map_err(|e| (format!("limits.{}", e.key), e.reason))?;
-    f.lloyd
-        .validate()
-        .map_err(|e| ("lloyd".to_string(), e.to_string()))?;
-    f.formation
-        .density
-        .validate()
-        .map_err(|e| ("formation.density".to_string(), e.to_string()))?;
-    need(
-        f.formation.iters_per_step <= 100,
-        "formation.iters_per_step",
-        "must be <= 100",
-    )?;
-    need(
-        f.formation.initial_iters <= 100_000,
-        "formation.initial_iters",
-        "must be <= 100000",
-    )?;
-    let n = &f.noise;
-    need(
-        n.position_sigma_m.is_finite() && n.position_sigma_m >= 0.0,
-        "noise.position_sigma_m",
-        "must be >= 0",
-    )?;
-    need(
-        n.actuator_tau_s.is_finite() && n.actuator_tau_s >= 0.0,
-        "noise.actuator_tau_s",
-        "must be >= 0",
-    )?;
-    need(
-        f.checks.formation_rms_max_m.is_finite() && f.checks.formation_rms_max_m > 0.0,
-        "checks.formation_rms_max_m",
-        "must be > 0",
-    )?;
-    for (i, bd) in f.buildings.iter().enumerate() {
-        finite3(&bd.min, &format!("buildings[{i}].min"))?;
-        finite3(&bd.max, &format!("buildings[{i}].max"))?;
-        need(
-            (0..3).all(|k| bd.max[k] > bd.min[k]),
-            format!("buildings[{i}].max"),
-            "must exceed min on every axis",
-        )?;
-    }
-    for (i, o) in f.obstacles.iter().enumerate() {
-        let k = |name: &str| format!("obstacles[{i}].{name}");
-        finite3(&o.center, &k("center"))?;
-        need(
-            o.radius.is_finite() && o.radius > 0.0,
-            k("radius"),
-            "must be > 0",
-        )?;
-        match (o.shape, o.height) {
-            (ShapeKind::Cylinder, None) => {
-                return Err((k("height"), "cylinders need a height".into()))
-            }
-            (ShapeKind::Cylinder, Some(h)) => {
-                need(h.is_finite() && h > 0.0, k("height"), "must be > 0")?
-            }
-            (ShapeKind::Sphere, Some(_)) => {
-                return Err((k("height"), "only cylinders have a height".into()))
-            }
-            (ShapeKind::Sphere, None) => {}
-        }
-        if let Some(v) = &o.velocity {
-            finite3(v, &k("velocity"))?;
-        }
-        if let Some(t) = o.start_s {
-            need(t.is_finite() && t >= 0.0, k("start_s"), "must be >= 0")?;
-        }
-    }
-    Ok(())
-}
+pub mod validate;
+pub(crate) use validate::validate;
 
 #[cfg(test)]
 mod tests;

@@ -92,14 +92,16 @@ fn bad_values_name_the_key() {
 }
 
 #[test]
-fn link_strings() {
+fn link_strings_are_decided_by_the_daemons_parser() {
+    let with_link = |l: &str| GOOD.replace("udpin:0.0.0.0:14541", l);
     for ok in [
         "udpin:0.0.0.0:14540",
         "udpout:127.0.0.1:14550",
         "tcpout:10.0.0.1:5760",
+        "tcpout:fc2.local:5760",
         "serial:/dev/ttyACM0:921600",
     ] {
-        assert!(link_ok(ok), "{ok}");
+        FleetConfig::parse(&with_link(ok), Path::new("fleet.toml")).expect(ok);
     }
     for bad in [
         "udp:1.2.3.4:5",
@@ -108,7 +110,7 @@ fn link_strings() {
         "udpout::14550",
         "",
     ] {
-        assert!(!link_ok(bad), "{bad}");
+        assert_eq!(key(&err(&with_link(bad))), "uav[1].link", "{bad}");
     }
 }
 
@@ -119,3 +121,5 @@ fn the_example_fleet_file_loads() {
     assert_eq!(c.uav.len(), 3);
     assert_eq!(c.uav(2).unwrap().startup, StartupMode::WaitForPilot);
 }
+
+mod attacks;

@@ -115,3 +115,5 @@ fn syntax_error_and_missing_file() {
     let e = Scenario::load(Path::new("/nonexistent/x.toml")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/x.toml"));
 }
+
+mod attacks;

@@ -1,0 +1,237 @@
+//! Validation of a parsed fleet file: every number in its physical range (see each field's `///`
+//! doc), the cross-relations between rates and timeouts, ids and addresses that a fleet can
+//! actually fly with, and the world by the scenario rules. The error is (key, reason).
+
+use super::FleetConfig;
+use crate::link::LinkAddress;
+use crate::world::scenario::validate::{in_range, in_range_open, need, validate_world, Check};
+use std::net::SocketAddr;
+
+/// Largest distance of a local EKF origin from the fleet origin, m (the scenario position bound:
+/// the flat-earth ENU frame is only good for some tens of km).
+const MAX_OFFSET_M: f64 = 1e5;
+
+/// The 32-byte key of exactly 64 hex digits `[0-9a-fA-F]`; anything else is `None`. Works on
+/// bytes: a string slice at an odd byte offset of multi-byte UTF-8 would panic, and
+/// `from_str_radix` would take a leading `+`.
+pub(crate) fn parse_key(hex: &str) -> Option<[u8; 32]> {
+    let b = hex.as_bytes();
+    if b.len() != 64 {
+        return None;
+    }
+    let digit = |c: u8| (c as char).to_digit(16).map(|d| d as u8);
+    let mut key = [0u8; 32];
+    for (i, k) in key.iter_mut().enumerate() {
+        *k = digit(b[2 * i])? << 4 | digit(b[2 * i + 1])?;
+    }
+    Some(key)
+}
+
+/// An address others send to: not unspecified, broadcast or multicast.
+fn unicast(a: &SocketAddr) -> bool {
+    crate::link::is_unicast(&a.ip())
+}
+
+pub(super) fn validate(c: &FleetConfig) -> Check {
+    let f = &c.fleet;
+    in_range(f.origin_lat_deg, -90.0, 90.0, "fleet.origin_lat_deg", "deg")?;
+    in_range(
+        f.origin_lon_deg,
+        -180.0,
+        180.0,
+        "fleet.origin_lon_deg",
+        "deg",
+    )?;
+    in_range(f.origin_alt_m, -500.0, 10_000.0, "fleet.origin_alt_m", "m")?;
+    if let Some(k) = &f.signing_key_hex {
+        need(
+            parse_key(k).is_some(),
+            "fleet.signing_key_hex",
+            "must be exactly 64 hex digits [0-9a-fA-F]",
+        )?;
+    }
+    let r = &c.rates;
+    in_range(r.control_hz, 10.0, 1000.0, "rates.control_hz", "Hz")?;
+    in_range(r.state_hz, 1.0, 100.0, "rates.state_hz", "Hz")?;
+    in_range(r.goal_hz, 1.0, 100.0, "rates.goal_hz", "Hz")?;
+    in_range(r.telemetry_hz, 1.0, 1000.0, "rates.telemetry_hz", "Hz")?;
+    in_range(r.heartbeat_hz, 0.2, 10.0, "rates.heartbeat_hz", "Hz")?;
+    validate_timeouts(c)?;
+    validate_swarm(c)?;
+    need(!c.uav.is_empty(), "uav", "at least one [[uav]] is required")?;
+    let mut links: Vec<LinkAddress> = Vec::with_capacity(c.uav.len());
+    for (i, u) in c.uav.iter().enumerate() {
+        let k = |name: &str| format!("uav[{i}].{name}");
+        need(
+            (1..=254).contains(&u.id),
+            k("id"),
+            "must be in 1..=254 (MAVLink system ids)",
+        )?;
+        need(
+            u.id != c.swarm.coordinator_system_id,
+            k("id"),
+            "clashes with swarm.coordinator_system_id",
+        )?;
+        need(
+            u.id != c.swarm.operator_system_id,
+            k("id"),
+            "clashes with swarm.operator_system_id",
+        )?;
+        need(
+            c.uav[..i].iter().all(|o| o.id != u.id),
+            k("id"),
+            "duplicate id",
+        )?;
+        // The daemon's own parser decides: a link that loads is one the daemon connects with.
+        let link = LinkAddress::parse(&u.link).map_err(|e| (k("link"), e.to_string()))?;
+        need(
+            !links.contains(&link),
+            k("link"),
+            "another UAV has the same link (one autopilot link per daemon)",
+        )?;
+        links.push(link);
+        need(
+            unicast(&u.swarm_addr),
+            k("swarm_addr"),
+            "must be a unicast address (not 0.0.0.0, [::], broadcast or multicast): the coordinator and the other daemons send to it",
+        )?;
+        need(
+            u.swarm_addr != c.swarm.coordinator_addr,
+            k("swarm_addr"),
+            "is swarm.coordinator_addr",
+        )?;
+        need(
+            c.uav[..i].iter().all(|o| o.swarm_addr != u.swarm_addr),
+            k("swarm_addr"),
+            "another UAV has the same swarm_addr",
+        )?;
+        for (a, v) in u.local_origin_enu_m.iter().enumerate() {
+            in_range(
+                *v,
+                -MAX_OFFSET_M,
+                MAX_OFFSET_M,
+                &format!("uav[{i}].local_origin_enu_m[{a}]"),
+                "m",
+            )?;
+        }
+        if let Some(a) = u.takeoff_alt_m {
+            in_range_open(a, 0.0, 1000.0, &k("takeoff_alt_m"), "m")?;
+        }
+    }
+    // The world and barrier follow the scenario rules.
+    validate_world(
+        &c.barrier,
+        &c.control,
+        &c.limits,
+        &c.lloyd,
+        &c.formation,
+        &c.buildings,
+        &c.obstacles,
+    )
+}
+
+/// Each timeout in its range, and above the period of the messages it waits for.
+fn validate_timeouts(c: &FleetConfig) -> Check {
+    let (r, t) = (&c.rates, &c.timeouts);
+    // (value, key, upper bound s, the period it must exceed s, what that period is)
+    for (v, key, hi, period, of) in [
+        (
+            t.position_stale_s,
+            "timeouts.position_stale_s",
+            5.0,
+            1.0 / r.telemetry_hz,
+            "1 / rates.telemetry_hz",
+        ),
+        (
+            t.goal_stale_s,
+            "timeouts.goal_stale_s",
+            30.0,
+            1.0 / r.goal_hz,
+            "1 / rates.goal_hz",
+        ),
+        (
+            t.goal_hold_after_s,
+            "timeouts.goal_hold_after_s",
+            60.0,
+            0.0,
+            "",
+        ),
+        (
+            t.neighbour_stale_s,
+            "timeouts.neighbour_stale_s",
+            10.0,
+            1.0 / r.state_hz,
+            "1 / rates.state_hz",
+        ),
+        (
+            t.lost_neighbour_keep_s,
+            "timeouts.lost_neighbour_keep_s",
+            3600.0,
+            0.0,
+            "",
+        ),
+        (
+            t.link_lost_s,
+            "timeouts.link_lost_s",
+            60.0,
+            1.0 / r.telemetry_hz,
+            "1 / rates.telemetry_hz",
+        ),
+        (
+            t.uav_lost_s,
+            "timeouts.uav_lost_s",
+            60.0,
+            1.0 / r.state_hz,
+            "1 / rates.state_hz",
+        ),
+    ] {
+        in_range_open(v, 0.0, hi, key, "s")?;
+        if period > 0.0 {
+            need(
+                v > period,
+                key,
+                &format!("must exceed one message period ({of} = {period} s), or it fires between two messages"),
+            )?;
+        }
+    }
+    need(
+        t.goal_hold_after_s >= t.goal_stale_s,
+        "timeouts.goal_hold_after_s",
+        "must be >= timeouts.goal_stale_s",
+    )?;
+    need(
+        t.lost_neighbour_keep_s >= t.neighbour_stale_s,
+        "timeouts.lost_neighbour_keep_s",
+        "must be >= timeouts.neighbour_stale_s",
+    )
+}
+
+/// System ids and the coordinator's address.
+fn validate_swarm(c: &FleetConfig) -> Check {
+    let s = &c.swarm;
+    need(
+        (1..=254).contains(&s.coordinator_system_id),
+        "swarm.coordinator_system_id",
+        "must be in 1..=254 (0 is MAVLink's broadcast id)",
+    )?;
+    need(
+        s.operator_system_id >= 1,
+        "swarm.operator_system_id",
+        "must be in 1..=255 (0 is MAVLink's broadcast id)",
+    )?;
+    need(
+        s.operator_system_id != s.coordinator_system_id,
+        "swarm.operator_system_id",
+        "must differ from swarm.coordinator_system_id",
+    )?;
+    need(
+        s.coordinator_addr.port() != 0,
+        "swarm.coordinator_addr",
+        "port must be in 1..=65535: every daemon sends its state there",
+    )?;
+    need(
+        unicast(&s.coordinator_addr),
+        "swarm.coordinator_addr",
+        "must be a unicast address (not 0.0.0.0, [::], broadcast or multicast): every daemon sends its state there",
+    )
+}

@@ -1,0 +1,265 @@
+//! Validation of a parsed scenario (and of the world part of a fleet file): every number in a
+//! physical range, documented on its field. A value out of range is refused at load (exit 2),
+//! never flown: `1e300` or a zero sigma used to fly and then fail (exit 1) or hang.
+
+use super::{BuildingSpec, FormationSpec, ObstacleSpec, ScenarioFile, ShapeKind};
+use crate::control::{ControlParams, Limits};
+use crate::cvt::barrier::BarrierSpec;
+use crate::cvt::density::DensityError;
+use crate::cvt::LloydParams;
+use crate::geom::Vec3;
+
+/// Largest |coordinate| of any position (barrier, buildings, obstacles, launch pad), m: the
+/// fleet ENU frame is a flat-earth tangent plane, good to some tens of km.
+pub const MAX_POSITION_M: f64 = 1e5;
+/// Largest size of a barrier, building or obstacle extent, m.
+pub const MAX_SIZE_M: f64 = 1e4;
+/// Smallest non-zero barrier edge, m: narrower than a vehicle holds no formation.
+pub const MIN_BARRIER_EDGE_M: f64 = 0.1;
+/// Largest barrier speed, m/s: beyond every multicopter's speed.
+pub const MAX_BARRIER_SPEED_MPS: f64 = 50.0;
+/// Largest obstacle speed component, m/s (a fast car or bird is well below).
+pub const MAX_OBSTACLE_SPEED_MPS: f64 = 100.0;
+/// Largest time in a scenario (duration, start times), s: one day.
+pub const MAX_TIME_S: f64 = 86_400.0;
+/// Control period range `dt_s / substeps`, s: the daemon's `rates.control_hz` 10..=1000.
+pub const CONTROL_PERIOD_S: (f64, f64) = (1e-3, 0.1);
+
+/// The result of one check: `Err((key, reason))`.
+pub(crate) type Check = Result<(), (String, String)>;
+
+pub(crate) fn need(ok: bool, key: impl Into<String>, msg: &str) -> Check {
+    if ok {
+        Ok(())
+    } else {
+        Err((key.into(), msg.to_string()))
+    }
+}
+
+/// `v` in the closed interval [lo, hi] (NaN is not).
+pub(crate) fn in_range(v: f64, lo: f64, hi: f64, key: &str, unit: &str) -> Check {
+    need(
+        v >= lo && v <= hi,
+        key,
+        &format!("must be in [{lo}, {hi}] {unit}, got {v}"),
+    )
+}
+
+/// `v` in (lo, hi] (NaN is not).
+pub(crate) fn in_range_open(v: f64, lo: f64, hi: f64, key: &str, unit: &str) -> Check {
+    need(
+        v > lo && v <= hi,
+        key,
+        &format!("must be in ({lo}, {hi}] {unit}, got {v}"),
+    )
+}
+
+/// Three coordinates, each within +-`MAX_POSITION_M`.
+fn position3(v: &[f64; 3], key: &str) -> Check {
+    for (a, c) in v.iter().enumerate() {
+        in_range(
+            *c,
+            -MAX_POSITION_M,
+            MAX_POSITION_M,
+            &format!("{key}[{a}]"),
+            "m",
+        )?;
+    }
+    Ok(())
+}
+
+/// Checks every value of a scenario once.
+pub(crate) fn validate(f: &ScenarioFile) -> Check {
+    in_range(f.dt_s, 1e-3, 1.0, "dt_s", "s")?;
+    in_range_open(f.duration_s, 0.0, MAX_TIME_S, "duration_s", "s")?;
+    need(
+        f.duration_s / f.dt_s <= 1e7,
+        "dt_s",
+        "too many steps (duration_s / dt_s > 1e7)",
+    )?;
+    let s = &f.swarm;
+    need(
+        s.n_uavs >= 1 && s.n_uavs <= 10_000,
+        "swarm.n_uavs",
+        "must be in 1..=10000",
+    )?;
+    position3(&s.launch_center, "swarm.launch_center")?;
+    in_range(
+        s.launch_spacing_m,
+        0.1,
+        100.0,
+        "swarm.launch_spacing_m",
+        "m",
+    )?;
+    if let Some(side) = s.launch_side_m {
+        // A pad narrower than the spacing holds one UAV; from at least the spacing the pad
+        // growth of the start-position search reaches room for 10000 UAVs well within its bound.
+        need(
+            side >= s.launch_spacing_m && side <= MAX_SIZE_M,
+            "swarm.launch_side_m",
+            &format!("must be in [swarm.launch_spacing_m, {MAX_SIZE_M}] m, got {side}"),
+        )?;
+    }
+    need(
+        s.substeps >= 1 && s.substeps <= 1000,
+        "swarm.substeps",
+        "must be in 1..=1000",
+    )?;
+    let h = f.dt_s / s.substeps as f64;
+    need(
+        h >= CONTROL_PERIOD_S.0 && h <= CONTROL_PERIOD_S.1,
+        "swarm.substeps",
+        "the control period dt_s / substeps must be in [0.001, 0.1] s (10 to 1000 Hz, as rates.control_hz)",
+    )?;
+    validate_world(
+        &f.barrier,
+        &f.control,
+        &f.limits,
+        &f.lloyd,
+        &f.formation,
+        &f.buildings,
+        &f.obstacles,
+    )?;
+    let n = &f.noise;
+    in_range(n.position_sigma_m, 0.0, 10.0, "noise.position_sigma_m", "m")?;
+    in_range(n.actuator_tau_s, 0.0, 5.0, "noise.actuator_tau_s", "s")?;
+    in_range_open(
+        f.checks.formation_rms_max_m,
+        0.0,
+        1000.0,
+        "checks.formation_rms_max_m",
+        "m",
+    )
+}
+
+/// The part scenario and fleet files share: barrier, gains, limits, Lloyd, formation, buildings
+/// and obstacles.
+pub(crate) fn validate_world(
+    b: &BarrierSpec,
+    control: &ControlParams,
+    limits: &Limits,
+    lloyd: &LloydParams,
+    formation: &FormationSpec,
+    buildings: &[BuildingSpec],
+    obstacles: &[ObstacleSpec],
+) -> Check {
+    validate_barrier(b)?;
+    control
+        .validate()
+        .map_err(|e| (format!("control.{}", e.key), e.reason))?;
+    limits
+        .validate()
+        .map_err(|e| (format!("limits.{}", e.key), e.reason))?;
+    lloyd.validate().map_err(|e| {
+        let key = match &e {
+            crate::cvt::LloydError::Param { field, .. } => format!("lloyd.{field}"),
+            crate::cvt::LloydError::Region { .. } => "lloyd".to_string(),
+        };
+        (key, e.to_string())
+    })?;
+    formation
+        .density
+        .validate_on(Vec3::from(b.size))
+        .map_err(|e| {
+            let key = match e {
+                DensityError::Center(_) => "formation.density.center_m",
+                DensityError::Sigma(_) | DensityError::SigmaTiny { .. } => {
+                    "formation.density.sigma_m"
+                }
+            };
+            (key.to_string(), e.to_string())
+        })?;
+    need(
+        formation.iters_per_step <= 100,
+        "formation.iters_per_step",
+        "must be <= 100",
+    )?;
+    need(
+        formation.initial_iters <= 100_000,
+        "formation.initial_iters",
+        "must be <= 100000",
+    )?;
+    for (i, bd) in buildings.iter().enumerate() {
+        position3(&bd.min, &format!("buildings[{i}].min"))?;
+        position3(&bd.max, &format!("buildings[{i}].max"))?;
+        need(
+            (0..3).all(|k| bd.max[k] > bd.min[k]),
+            format!("buildings[{i}].max"),
+            "must exceed min on every axis",
+        )?;
+    }
+    for (i, o) in obstacles.iter().enumerate() {
+        validate_obstacle(i, o)?;
+    }
+    Ok(())
+}
+
+fn validate_barrier(b: &BarrierSpec) -> Check {
+    position3(&b.center, "barrier.center")?;
+    for a in 0..2 {
+        in_range(
+            b.size[a],
+            MIN_BARRIER_EDGE_M,
+            MAX_SIZE_M,
+            &format!("barrier.size[{a}]"),
+            "m (length and width)",
+        )?;
+    }
+    need(
+        b.size[2] == 0.0 || (b.size[2] >= MIN_BARRIER_EDGE_M && b.size[2] <= MAX_SIZE_M),
+        "barrier.size[2]",
+        "the height must be 0 (planar) or in [0.1, 10000] m",
+    )?;
+    in_range(
+        b.velocity[0],
+        -MAX_BARRIER_SPEED_MPS,
+        MAX_BARRIER_SPEED_MPS,
+        "barrier.velocity[0]",
+        "m/s",
+    )?;
+    need(
+        b.velocity[1] == 0.0 && b.velocity[2] == 0.0,
+        "barrier.velocity",
+        "the barrier travels along x: y and z must be 0",
+    )?;
+    in_range(b.start_s, 0.0, MAX_TIME_S, "barrier.start_s", "s")?;
+    in_range(b.margin_m, 0.0, 100.0, "barrier.margin_m", "m")?;
+    in_range(b.lookahead_m, 0.0, 1000.0, "barrier.lookahead_m", "m")?;
+    in_range_open(
+        b.resize_rate_mps,
+        0.0,
+        100.0,
+        "barrier.resize_rate_mps",
+        "m/s",
+    )?;
+    in_range(b.max_stretch, 1.0, 100.0, "barrier.max_stretch", "")
+}
+
+fn validate_obstacle(i: usize, o: &ObstacleSpec) -> Check {
+    let k = |name: &str| format!("obstacles[{i}].{name}");
+    position3(&o.center, &k("center"))?;
+    in_range_open(o.radius, 0.0, 1000.0, &k("radius"), "m")?;
+    match (o.shape, o.height) {
+        (ShapeKind::Cylinder, None) => return Err((k("height"), "cylinders need a height".into())),
+        (ShapeKind::Cylinder, Some(h)) => in_range_open(h, 0.0, MAX_SIZE_M, &k("height"), "m")?,
+        (ShapeKind::Sphere, Some(_)) => {
+            return Err((k("height"), "only cylinders have a height".into()))
+        }
+        (ShapeKind::Sphere, None) => {}
+    }
+    if let Some(v) = &o.velocity {
+        for (a, c) in v.iter().enumerate() {
+            in_range(
+                *c,
+                -MAX_OBSTACLE_SPEED_MPS,
+                MAX_OBSTACLE_SPEED_MPS,
+                &format!("obstacles[{i}].velocity[{a}]"),
+                "m/s",
+            )?;
+        }
+    }
+    if let Some(t) = o.start_s {
+        in_range(t, 0.0, MAX_TIME_S, &k("start_s"), "s")?;
+    }
+    Ok(())
+}
