@@ -117,3 +117,4 @@ fn syntax_error_and_missing_file() {
 }
 
 mod attacks;
+mod mutate;
