@@ -39,9 +39,9 @@ pub fn derive_fleet(
             sign_autopilot_links: false,
         },
         swarm: SwarmSection {
-            coordinator_addr: addrs.coordinator,
             coordinator_system_id: 250,
             operator_system_id: 255,
+            ..SwarmSection::new(addrs.coordinator)
         },
         rates: Rates::default(),
         timeouts: Timeouts::default(),

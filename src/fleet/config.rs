@@ -82,6 +82,39 @@ pub struct SwarmSection {
     /// Goals from any other system are dropped. Default 255 (the usual GCS id).
     #[serde(default = "default_operator_sysid")]
     pub operator_system_id: u8,
+    /// The mission volume: swarm data placing anything (a neighbour, a goal, an obstacle)
+    /// farther than this from the fleet origin is dropped, m. Default 10000 (the wire's f32
+    /// keeps under 1 mm there).
+    #[serde(default = "default_mission_radius")]
+    pub mission_radius_m: f64,
+    /// Largest radius of a live obstacle (OBSTACLE_DISTANCE_3D) a daemon takes; larger reports
+    /// are dropped, m. Default 10.
+    #[serde(default = "default_obstacle_radius_max")]
+    pub obstacle_radius_max_m: f64,
+    /// A coordinator goal is taken only inside the barrier's largest box at the goal's mission
+    /// time (its length stretched by `barrier.max_stretch`) grown by this on every side, m.
+    /// Default 2.
+    #[serde(default = "default_goal_margin")]
+    pub goal_margin_m: f64,
+    /// An operator goal is taken only within this of that box at the daemon's mission clock, m.
+    /// Default 15 (an operator lifts a UAV out of the formation by 5-10 m).
+    #[serde(default = "default_operator_goal_margin")]
+    pub operator_goal_margin_m: f64,
+}
+
+impl SwarmSection {
+    /// The section with every default and this coordinator address.
+    pub fn new(coordinator_addr: SocketAddr) -> Self {
+        SwarmSection {
+            coordinator_addr,
+            coordinator_system_id: default_coord_sysid(),
+            operator_system_id: default_operator_sysid(),
+            mission_radius_m: default_mission_radius(),
+            obstacle_radius_max_m: default_obstacle_radius_max(),
+            goal_margin_m: default_goal_margin(),
+            operator_goal_margin_m: default_operator_goal_margin(),
+        }
+    }
 }
 
 fn default_coord_sysid() -> u8 {
@@ -90,6 +123,22 @@ fn default_coord_sysid() -> u8 {
 
 fn default_operator_sysid() -> u8 {
     255
+}
+
+fn default_mission_radius() -> f64 {
+    10_000.0
+}
+
+fn default_obstacle_radius_max() -> f64 {
+    10.0
+}
+
+fn default_goal_margin() -> f64 {
+    2.0
+}
+
+fn default_operator_goal_margin() -> f64 {
+    15.0
 }
 
 /// `[rates]`.
@@ -333,6 +382,19 @@ impl FleetConfig {
             "swarm.operator_system_id",
             "must differ from swarm.coordinator_system_id",
         )?;
+        let sw = &self.swarm;
+        for (v, k) in [
+            (sw.mission_radius_m, "swarm.mission_radius_m"),
+            (sw.obstacle_radius_max_m, "swarm.obstacle_radius_max_m"),
+        ] {
+            need(v.is_finite() && v > 0.0, k, "must be > 0")?;
+        }
+        for (v, k) in [
+            (sw.goal_margin_m, "swarm.goal_margin_m"),
+            (sw.operator_goal_margin_m, "swarm.operator_goal_margin_m"),
+        ] {
+            need(v.is_finite() && v >= 0.0, k, "must be >= 0")?;
+        }
         let t = &self.timeouts;
         for (v, k) in [
             (t.position_stale_s, "timeouts.position_stale_s"),
