@@ -15,6 +15,13 @@
 //! - operator goals (from `swarm.operator_system_id`) override the coordinator's while they are
 //!   fresher than `goal_stale_s` ([`GoalSource::Override`]); goals from any other system are
 //!   not taken.
+//! - swarm data is taken only from the fleet's members and roles and only when physically
+//!   plausible ([`Admission`]: speeds, the mission volume, obstacle radii, the barrier's region
+//!   for goals); everything else is dropped and counted by reason ([`UavCore::drops`]), and a
+//!   drop never changes what the core holds.
+//! - goal jumps: the formation term follows the goal through a [`GoalRamp`] (bounded speed
+//!   after a 1 m burst), so a goal that jumps (a spoofed one inside the region, a redeployment,
+//!   an operator's override) is flown at a speed the collision law can stop, not stepped to.
 //! - before any goal: hold at the point the link driver engaged with (PX4: takeoff altitude above
 //!   the arming point), or with no hold point, formation term off (avoidance only).
 //! - neighbours: see [`Neighbours`] (live ones extrapolated, silent ones kept as static vehicles
@@ -25,6 +32,7 @@
 //!   formation holds). Scripted obstacles of the fleet file move on this clock, as in the
 //!   scenario, and the daemon publishes it in its State so a restarted coordinator resumes.
 
+use super::admission::{Admission, Drops, GoalRamp, GoalRole, Refusal};
 use super::live_obstacles::LiveObstacles;
 use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::{
@@ -50,10 +58,9 @@ pub struct CoreConfig {
     pub dt_s: f64,
     pub buildings: Vec<Obstacle>,
     pub obstacles: Vec<Obstacle>,
-    /// Goals are taken from this system (the coordinator).
-    pub coordinator_system_id: u8,
-    /// And override ones from this one (an operator).
-    pub operator_system_id: u8,
+    /// Which swarm data is taken: the fleet's members and roles (goals from the coordinator's
+    /// system id, override ones from the operator's) and the physical bounds.
+    pub admission: Admission,
 }
 
 impl CoreConfig {
@@ -67,8 +74,18 @@ impl CoreConfig {
             dt_s: 1.0 / fleet.rates.control_hz,
             buildings: buildings_from_specs(&fleet.buildings),
             obstacles: obstacles_from_specs(&fleet.obstacles),
-            coordinator_system_id: fleet.swarm.coordinator_system_id,
-            operator_system_id: fleet.swarm.operator_system_id,
+            admission: Admission::new(
+                uav_id,
+                fleet.uav.iter().map(|u| u.id).collect(),
+                fleet.swarm.coordinator_system_id,
+                fleet.swarm.operator_system_id,
+                &fleet.limits,
+                fleet.barrier,
+                fleet.swarm.mission_radius_m,
+                fleet.swarm.obstacle_radius_max_m,
+                fleet.swarm.goal_margin_m,
+                fleet.swarm.operator_goal_margin_m,
+            ),
         }
     }
 }
@@ -122,6 +139,8 @@ pub struct UavCore {
     hold: Option<Vec3>,
     memory: AvoidanceMemory,
     live: LiveObstacles,
+    ramp: GoalRamp,
+    drops: Drops,
 }
 
 impl UavCore {
@@ -139,6 +158,8 @@ impl UavCore {
             hold: None,
             memory: AvoidanceMemory::default(),
             live: LiveObstacles::default(),
+            ramp: GoalRamp::default(),
+            drops: Drops::default(),
             cfg,
         }
     }
@@ -167,26 +188,52 @@ impl UavCore {
         }
     }
 
-    /// One swarm message received at `now_s`; false when it is not taken (our own State, Goals
-    /// for other UAVs or from a system that may not send goals, non-finite values).
+    /// One swarm message received at `now_s`; false when it is not taken (see
+    /// [`UavCore::admit`]; the sender of an obstacle report is not checked).
     pub fn on_swarm(&mut self, now_s: f64, msg: &SwarmMsg) -> bool {
+        self.admit(now_s, None, msg).is_ok()
+    }
+
+    /// One swarm message received at `now_s` from system `from` (the frame's sender, when the
+    /// transport tells it; a State, Goal or Heartbeat names its sender itself, an Obstacle does
+    /// not). Taken, or refused for the reason given, which is counted in [`UavCore::drops`];
+    /// a refused message changes nothing else.
+    pub fn admit(&mut self, now_s: f64, from: Option<u8>, msg: &SwarmMsg) -> Result<(), Refusal> {
+        let r = self.take(now_s, from, msg);
+        if let Err(reason) = r {
+            self.drops.count(reason);
+        }
+        r
+    }
+
+    /// Swarm messages dropped so far, by reason.
+    pub fn drops(&self) -> &Drops {
+        &self.drops
+    }
+
+    fn take(&mut self, now_s: f64, from: Option<u8>, msg: &SwarmMsg) -> Result<(), Refusal> {
+        if let (Some(f), Some(named)) = (from, Admission::sender_of(msg)) {
+            if f != named {
+                return Err(Refusal::WrongRole);
+            }
+        }
         match *msg {
             SwarmMsg::State {
                 uav_id,
                 pos_enu_m,
                 vel_enu_mps,
                 ..
-            } if uav_id != self.cfg.uav_id => {
+            } => {
+                self.cfg
+                    .admission
+                    .state(uav_id, &pos_enu_m, &vel_enu_mps)?;
                 let s = UavState {
                     pos_enu_m,
                     vel_enu_mps,
                 };
-                if !is_finite(&pos_enu_m) || !is_finite(&vel_enu_mps) {
-                    return false;
-                }
                 self.events
                     .extend(self.neighbours.on_state(uav_id, now_s, s));
-                true
+                Ok(())
             }
             SwarmMsg::Goal {
                 uav_id,
@@ -194,10 +241,16 @@ impl UavCore {
                 time_boot_ms,
                 pos_enu_m,
                 vel_enu_mps,
-            } if uav_id == self.cfg.uav_id => {
-                if !is_finite(&pos_enu_m) || !is_finite(&vel_enu_mps) {
-                    return false;
-                }
+            } => {
+                let goal_mission_s = time_boot_ms as f64 / 1000.0;
+                let role = self.cfg.admission.goal(
+                    uav_id,
+                    from_system_id,
+                    goal_mission_s,
+                    self.mission_s(now_s),
+                    &pos_enu_m,
+                    &vel_enu_mps,
+                )?;
                 let g = Some((
                     Goal {
                         pos_enu_m,
@@ -205,25 +258,38 @@ impl UavCore {
                     },
                     now_s,
                 ));
-                if from_system_id == self.cfg.coordinator_system_id {
-                    self.goal = g;
-                    self.mission = Some((time_boot_ms as f64 / 1000.0, now_s));
-                } else if from_system_id == self.cfg.operator_system_id {
-                    self.override_goal = g;
-                } else {
-                    return false;
+                match role {
+                    GoalRole::Coordinator => {
+                        self.goal = g;
+                        self.mission = Some((goal_mission_s, now_s));
+                    }
+                    GoalRole::Operator => self.override_goal = g,
                 }
                 self.hold = None;
-                true
+                Ok(())
             }
             SwarmMsg::Obstacle {
                 obstacle_id,
                 pos_enu_m,
                 radius_m,
                 ..
-            } => self.live.on_report(obstacle_id, now_s, pos_enu_m, radius_m),
-            _ => false,
+            } => {
+                let own = self.own_pos_at(now_s);
+                self.cfg
+                    .admission
+                    .obstacle(from, &pos_enu_m, radius_m, own.as_ref())?;
+                self.live.on_report(obstacle_id, now_s, pos_enu_m, radius_m)
+            }
+            SwarmMsg::Heartbeat { system_id, .. } => self.cfg.admission.heartbeat(system_id),
         }
+    }
+
+    /// Our own position carried on to `now_s` (as the tick does), if we have one.
+    fn own_pos_at(&self, now_s: f64) -> Option<Vec3> {
+        self.own.map(|(s, heard)| {
+            s.pos_enu_m
+                + s.vel_enu_mps * (now_s - heard).clamp(0.0, self.cfg.timeouts.position_stale_s)
+        })
     }
 
     /// The mission clock at `now_s`, s: the barrier time of the coordinator's last goal, run on
@@ -319,7 +385,22 @@ impl UavCore {
             pos_enu_m: own.pos_enu_m + own.vel_enu_mps * age.clamp(0.0, t.position_stale_s),
             vel_enu_mps: own.vel_enu_mps,
         };
-        let (goal, source) = self.goal_at(now_s, own.pos_enu_m);
+        let (target, source) = self.goal_at(now_s, own.pos_enu_m);
+        // Goals from the swarm are followed through the ramp (from where the UAV held, or is,
+        // when it starts); hold points are where the UAV is or engaged, taken as they are.
+        let goal = match (source, target) {
+            (GoalSource::Fresh | GoalSource::Extrapolated | GoalSource::Override, Some(g)) => {
+                Some(self.ramp.follow(now_s, g, own.pos_enu_m))
+            }
+            (GoalSource::Hold, Some(g)) => {
+                self.ramp.set(now_s, g.pos_enu_m);
+                Some(g)
+            }
+            _ => {
+                self.ramp.clear();
+                target
+            }
+        };
         let neighbours = self.neighbours.states_at(now_s, &own.pos_enu_m);
         let p = &self.cfg.control;
         let range = 2.0 * p.detection_range_m + p.shell_range_m;
@@ -334,9 +415,10 @@ impl UavCore {
         );
         let live = self.live.obstacles();
         views.extend(obstacle_views(&own.pos_enu_m, now_s, &[], &live, range));
+        // The flight direction when hovering: the goal's own velocity, not the ramp's.
         let barrier_vel = match source {
             GoalSource::Fresh | GoalSource::Extrapolated | GoalSource::Override => {
-                goal.map_or(Vec3::zeros(), |g| g.vel_enu_mps)
+                target.map_or(Vec3::zeros(), |g| g.vel_enu_mps)
             }
             _ => Vec3::zeros(),
         };

@@ -2,11 +2,13 @@
 //! failsafes, one call of the control law per tick) and the tokio runtime around it
 //! ([`run::run`]: autopilot link, swarm and control tasks, one shutdown path).
 
+pub mod admission;
 pub mod autopilot_clock;
 pub mod core;
 pub mod live_obstacles;
 pub mod neighbours;
 pub mod run;
 
+pub use self::admission::{Admission, Drops, Refusal};
 pub use self::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
 pub use self::neighbours::{NeighbourEvent, Neighbours};

@@ -20,9 +20,35 @@ fn core() -> UavCore {
         dt_s: 0.02,
         buildings: Vec::new(),
         obstacles: Vec::new(),
-        coordinator_system_id: 250,
-        operator_system_id: 255,
+        admission: admission(),
     })
+}
+
+/// UAV 2 of a fleet of 1..=4, coordinator 250, operator 255, a planar 6 m x 12 m barrier at
+/// 5 m moving at 1 m/s in x from mission time 1e6 s (so, in these tests, the goals' region is
+/// the box x in [-11, 11], y in [-8, 8], z in [3, 7]), the default bounds.
+fn admission() -> Admission {
+    Admission::new(
+        2,
+        vec![1, 2, 3, 4],
+        250,
+        255,
+        &Limits::default(),
+        crate::cvt::barrier::BarrierSpec {
+            center: [0.0, 0.0, 5.0],
+            size: [6.0, 12.0, 0.0],
+            velocity: [1.0, 0.0, 0.0],
+            start_s: 1e6,
+            margin_m: 1.5,
+            lookahead_m: 15.0,
+            resize_rate_mps: 1.0,
+            max_stretch: 3.0,
+        },
+        10_000.0,
+        10.0,
+        2.0,
+        15.0,
+    )
 }
 
 fn state(p: [f64; 3], v: [f64; 3]) -> UavState {
@@ -109,11 +135,14 @@ fn goal_loss_extrapolates_then_holds_where_it_was() {
     c.on_own_state(6.0, state([6.0, 0.0, 5.0], [0.2, 0.0, 0.0]));
     let (_, g, _) = accel(c.step(6.0));
     assert_eq!(g.unwrap().pos_enu_m, Vec3::new(5.6, 0.0, 5.0));
-    // A new goal ends the hold.
+    // A new goal ends the hold. It lies 3.4 m from the hold point: the UAV follows it from
+    // there through the ramp (1 m at once, then 2 m/s, that velocity fed forward).
     c.on_swarm(6.1, &goal(2, [9.0, 0.0, 5.0], [0.0; 3]));
     let (_, g, src) = accel(c.step(6.1));
     assert_eq!(src, GoalSource::Fresh);
-    assert_eq!(g.unwrap().pos_enu_m, Vec3::new(9.0, 0.0, 5.0));
+    let g = g.unwrap();
+    assert!((g.pos_enu_m - Vec3::new(6.6, 0.0, 5.0)).norm() < 1e-12, "{g:?}");
+    assert_eq!(g.vel_enu_mps, Vec3::new(2.0, 0.0, 0.0));
 }
 
 #[test]
@@ -230,18 +259,24 @@ fn operator_goals_override_the_coordinators_while_they_keep_coming() {
         !c.on_swarm(0.0, &from(7, [0.0, -50.0, 5.0])),
         "not from the coordinator or the operator"
     );
+    // The goals are 10 m away: followed through the ramp (1 m at once, then 2 m/s).
     let (_, g, src) = accel(c.step(0.0));
-    assert_eq!((g.unwrap().pos_enu_m.x, src), (10.0, GoalSource::Fresh));
+    assert_eq!((g.unwrap().pos_enu_m.x, src), (1.0, GoalSource::Fresh));
     assert!(c.on_swarm(0.1, &from(255, [-10.0, 0.0, 5.0])));
     c.on_swarm(0.2, &goal(2, [10.0, 0.0, 5.0], [0.0; 3]));
     let (a, g, src) = accel(c.step(0.2));
-    assert_eq!((g.unwrap().pos_enu_m.x, src), (-10.0, GoalSource::Override));
+    let g = g.unwrap();
+    assert_eq!(src, GoalSource::Override);
+    assert!((g.pos_enu_m.x - 0.6).abs() < 1e-12, "0.2 s at 2 m/s back: {g:?}");
+    assert_eq!(g.vel_enu_mps, Vec3::new(-2.0, 0.0, 0.0));
     assert!(a.x < 0.0, "towards the operator's goal: {a}");
-    // The operator stops: after goal_stale_s the coordinator's goal is back.
+    // The operator stops: after goal_stale_s the coordinator's goal is back (and the point
+    // turns towards it: 1 s refilled the 1 m allowance).
     c.on_own_state(1.2, state([0.0, 0.0, 5.0], [0.0; 3]));
     c.on_swarm(1.2, &goal(2, [10.0, 0.0, 5.0], [0.0; 3]));
     let (_, g, src) = accel(c.step(1.2));
-    assert_eq!((g.unwrap().pos_enu_m.x, src), (10.0, GoalSource::Fresh));
+    assert_eq!(src, GoalSource::Fresh);
+    assert!((g.unwrap().pos_enu_m.x - 1.6).abs() < 1e-12, "{g:?}");
 }
 
 #[test]
@@ -351,7 +386,7 @@ fn the_own_fix_is_carried_on_to_the_tick_so_the_phase_does_not_matter() {
     // same command (the flight replayer's determinism), and different from ignoring the age.
     let run = |fix_t: f64, x: f64| {
         let mut c = core();
-        c.on_swarm(0.0, &goal(2, [0.1, 0.0, 5.0], [2.0, 0.0, 0.0]));
+        c.on_swarm(0.0, &goal(2, [0.1, 0.0, 5.0], [1.5, 0.0, 0.0]));
         c.on_own_state(fix_t, state([x, 0.0, 5.0], [2.0, 0.0, 0.0]));
         accel(c.step(0.015)).0
     };

@@ -1,0 +1,461 @@
+//! Which swarm data the daemon's core takes: the sender must have the role the message needs,
+//! and every field must be physically plausible for this fleet. Pure: no clock, no state but the
+//! fleet's constants (the caller passes the mission time and its own position). What is refused
+//! is dropped by the core and counted by [`Refusal`] in [`Drops`]; a refusal never changes what
+//! the core holds (a bad State from a real member leaves that member's neighbour entry as it was).
+//!
+//! Roles (system ids from the fleet file):
+//! - `State`: from a configured UAV other than ourselves.
+//! - `Goal`: addressed to us, from `swarm.coordinator_system_id` or `swarm.operator_system_id`.
+//! - `Obstacle`: from the operator, the coordinator or any configured UAV (when the sender is
+//!   known: [`SwarmMsg::Obstacle`] does not carry it yet, see [`Admission::obstacle`]).
+//! - `Heartbeat`: from a configured UAV other than ourselves, or the coordinator.
+//!
+//! Bounds:
+//! - Speeds (neighbour states, goal velocities): within the fleet's `[limits]`, horizontal and
+//!   up/down separately, times [`SPEED_FACTOR`] plus [`SPEED_MARGIN_MPS`] (defaults: 8.5 m/s
+//!   horizontal, 5.5 m/s up, 3.25 m/s down): a vehicle overshoots its limits a little (wind,
+//!   the autopilot's own tracking), not by a factor.
+//! - Positions (states, goals, obstacle centres): finite and within `swarm.mission_radius_m`
+//!   (10 km) of the fleet origin; the wire's f32 keeps under 1 mm there.
+//! - Obstacle radius: positive and at most `swarm.obstacle_radius_max_m` (10 m); and a report
+//!   whose sphere contains our own position is refused: an obstacle that appears around a UAV
+//!   gives the avoidance law nothing to act on (there is no outside direction to fly to, and the
+//!   safety shell would push at full strength in whatever direction the centre happens to lie),
+//!   so it can only be an error or an attack.
+//! - Coordinator goals: inside the barrier's largest box at the goal's own mission time
+//!   (`time_boot_ms`): its centre at that time, its length stretched by `barrier.max_stretch`,
+//!   its nominal width and height, grown by `swarm.goal_margin_m` (2 m) on every side. The
+//!   coordinator's generators are clamped into the barrier's region, so its goals are always
+//!   inside; the margin only covers rounding. Their velocity is the barrier's (or zero before it
+//!   moves) within [`GOAL_VEL_MARGIN_MPS`].
+//! - Operator goals: within `swarm.operator_goal_margin_m` (15 m) of that box at our own mission
+//!   clock (an operator lifts a UAV out of the row by 5-10 m, `tests/python/scenarios/head_on.toml`);
+//!   velocity within the speed bounds.
+//!
+//! And goal *jumps* are bounded by [`GoalRamp`]: the point the UAV follows moves with the goal's
+//! velocity plus at most [`GOAL_RAMP_SPEED_MPS`] towards it, with a burst allowance of
+//! [`GOAL_JUMP_M`].
+
+use crate::control::{Goal, Limits};
+use crate::cvt::barrier::BarrierSpec;
+use crate::geom::{is_finite, Vec3};
+use crate::swarm::SwarmMsg;
+
+/// Plausible speeds are the vehicle limits times this factor...
+pub const SPEED_FACTOR: f64 = 1.5;
+/// ... plus this, m/s.
+pub const SPEED_MARGIN_MPS: f64 = 1.0;
+/// A coordinator goal's velocity is the barrier's, or zero before the barrier moves, within this,
+/// m/s (the coordinator sends it exactly; the margin covers f32 and the start instant).
+pub const GOAL_VEL_MARGIN_MPS: f64 = 1.0;
+/// The followed goal may jump this far at once (then the allowance refills at
+/// [`GOAL_RAMP_SPEED_MPS`]), m. The coordinator's goals move with the barrier's velocity plus
+/// the CVT's own motion, a few cm per goal period in steady flight; a redeployment, a new
+/// mission or an operator's override moves them metres at once.
+pub const GOAL_JUMP_M: f64 = 1.0;
+/// Beyond that, the followed goal moves towards the new one at most this fast relative to the
+/// goal's own velocity, m/s: the closing speed the collision law is tuned to stop within the
+/// room it leaves before `r_s` (`control.k_c1`'s docs: 2 m/s). A goal that swaps two UAVs across
+/// a third brings them at it no faster than that, whatever the goal did.
+pub const GOAL_RAMP_SPEED_MPS: f64 = 2.0;
+
+/// Why a swarm message was not taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Refusal {
+    /// The sender is neither a configured UAV nor the coordinator or the operator.
+    NotMember,
+    /// A system of the fleet sending what its role may not (a UAV's goal, the operator's State,
+    /// our own id on a State or Heartbeat...).
+    WrongRole,
+    /// A goal addressed to another UAV.
+    NotForUs,
+    /// NaN or infinity in a field.
+    NonFinite,
+    /// A speed beyond the plausible bounds (neighbour, goal or obstacle).
+    SpeedImplausible,
+    /// A position beyond `swarm.mission_radius_m` of the fleet origin.
+    PositionOutOfVolume,
+    /// An obstacle radius that is zero or negative.
+    ObstacleTooSmall,
+    /// An obstacle radius above `swarm.obstacle_radius_max_m`.
+    ObstacleTooLarge,
+    /// An obstacle whose sphere contains our own position.
+    ObstacleEnclosesUs,
+    /// A goal outside the barrier's region plus the margin of its sender's role.
+    GoalOutsideRegion,
+    /// A message kind the core does not use (none today).
+    Unused,
+}
+
+impl Refusal {
+    /// Every reason, in [`Refusal::index`] order.
+    pub const ALL: [Refusal; 11] = [
+        Refusal::NotMember,
+        Refusal::WrongRole,
+        Refusal::NotForUs,
+        Refusal::NonFinite,
+        Refusal::SpeedImplausible,
+        Refusal::PositionOutOfVolume,
+        Refusal::ObstacleTooSmall,
+        Refusal::ObstacleTooLarge,
+        Refusal::ObstacleEnclosesUs,
+        Refusal::GoalOutsideRegion,
+        Refusal::Unused,
+    ];
+
+    /// Dense index 0..11.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// snake_case name for logs and exports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Refusal::NotMember => "not_member",
+            Refusal::WrongRole => "wrong_role",
+            Refusal::NotForUs => "not_for_us",
+            Refusal::NonFinite => "non_finite",
+            Refusal::SpeedImplausible => "speed_implausible",
+            Refusal::PositionOutOfVolume => "position_out_of_volume",
+            Refusal::ObstacleTooSmall => "obstacle_too_small",
+            Refusal::ObstacleTooLarge => "obstacle_too_large",
+            Refusal::ObstacleEnclosesUs => "obstacle_encloses_us",
+            Refusal::GoalOutsideRegion => "goal_outside_region",
+            Refusal::Unused => "unused",
+        }
+    }
+}
+
+/// Dropped swarm messages, one counter per [`Refusal`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Drops {
+    counts: [u64; Refusal::ALL.len()],
+}
+
+impl Drops {
+    /// Counts one drop.
+    pub fn count(&mut self, r: Refusal) {
+        self.counts[r.index()] += 1;
+    }
+
+    /// Drops for this reason.
+    pub fn get(&self, r: Refusal) -> u64 {
+        self.counts[r.index()]
+    }
+
+    /// All drops.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().sum()
+    }
+
+    /// (reason, count) for every reason, zeros included.
+    pub fn iter(&self) -> impl Iterator<Item = (Refusal, u64)> + '_ {
+        Refusal::ALL.iter().map(|&r| (r, self.get(r)))
+    }
+}
+
+/// Who sent a goal the core takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GoalRole {
+    Coordinator,
+    Operator,
+}
+
+/// The fleet's constants the rules need.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Admission {
+    /// Our own id.
+    pub uav_id: u8,
+    /// Every configured UAV id (ours included).
+    pub members: Vec<u8>,
+    pub coordinator_system_id: u8,
+    pub operator_system_id: u8,
+    /// Largest plausible horizontal speed, m/s.
+    pub speed_hor_mps: f64,
+    /// Largest plausible climb rate, m/s.
+    pub speed_up_mps: f64,
+    /// Largest plausible descent rate, m/s (positive).
+    pub speed_down_mps: f64,
+    /// Positions beyond this distance of the fleet origin are refused, m.
+    pub mission_radius_m: f64,
+    /// Largest obstacle radius taken, m.
+    pub obstacle_radius_max_m: f64,
+    /// The barrier the coordinator's goals lie in.
+    pub barrier: BarrierSpec,
+    /// Coordinator goals: the barrier's largest box grown by this, m.
+    pub goal_margin_m: f64,
+    /// Operator goals: the same box grown by this, m.
+    pub operator_goal_margin_m: f64,
+}
+
+impl Admission {
+    /// The rules for a fleet whose vehicles have `limits` (speed bounds derived with
+    /// [`SPEED_FACTOR`] and [`SPEED_MARGIN_MPS`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        uav_id: u8,
+        members: Vec<u8>,
+        coordinator_system_id: u8,
+        operator_system_id: u8,
+        limits: &Limits,
+        barrier: BarrierSpec,
+        mission_radius_m: f64,
+        obstacle_radius_max_m: f64,
+        goal_margin_m: f64,
+        operator_goal_margin_m: f64,
+    ) -> Self {
+        let plausible = |v: f64| SPEED_FACTOR * v + SPEED_MARGIN_MPS;
+        Admission {
+            uav_id,
+            members,
+            coordinator_system_id,
+            operator_system_id,
+            speed_hor_mps: plausible(limits.speed_hor_max_mps),
+            speed_up_mps: plausible(limits.speed_up_max_mps),
+            speed_down_mps: plausible(limits.speed_down_max_mps),
+            mission_radius_m,
+            obstacle_radius_max_m,
+            barrier,
+            goal_margin_m,
+            operator_goal_margin_m,
+        }
+    }
+
+    fn is_member(&self, id: u8) -> bool {
+        self.members.contains(&id)
+    }
+
+    /// A fleet system that is not a member: the coordinator or the operator.
+    fn is_role(&self, id: u8) -> bool {
+        id == self.coordinator_system_id || id == self.operator_system_id
+    }
+
+    fn foreign(&self, id: u8) -> Refusal {
+        if self.is_member(id) || self.is_role(id) {
+            Refusal::WrongRole
+        } else {
+            Refusal::NotMember
+        }
+    }
+
+    fn position(&self, p: &Vec3) -> Result<(), Refusal> {
+        if !is_finite(p) {
+            Err(Refusal::NonFinite)
+        } else if p.norm() > self.mission_radius_m {
+            Err(Refusal::PositionOutOfVolume)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Speeds within the bounds: horizontal norm, climb and descent separately.
+    pub fn speed(&self, v: &Vec3) -> Result<(), Refusal> {
+        if !is_finite(v) {
+            return Err(Refusal::NonFinite);
+        }
+        let h = (v.x * v.x + v.y * v.y).sqrt();
+        if h > self.speed_hor_mps || v.z > self.speed_up_mps || -v.z > self.speed_down_mps {
+            Err(Refusal::SpeedImplausible)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// A neighbour's State (its `uav_id` is its sender).
+    pub fn state(&self, uav_id: u8, pos: &Vec3, vel: &Vec3) -> Result<(), Refusal> {
+        if uav_id == self.uav_id || !self.is_member(uav_id) {
+            return Err(self.foreign(uav_id));
+        }
+        if !is_finite(pos) || !is_finite(vel) {
+            return Err(Refusal::NonFinite);
+        }
+        self.position(pos)?;
+        self.speed(vel)
+    }
+
+    /// A heartbeat.
+    pub fn heartbeat(&self, system_id: u8) -> Result<(), Refusal> {
+        let ok = system_id == self.coordinator_system_id
+            || (system_id != self.uav_id && self.is_member(system_id));
+        if ok {
+            Ok(())
+        } else {
+            Err(self.foreign(system_id))
+        }
+    }
+
+    /// An obstacle report, from `from` when the transport knows the sender, with our own
+    /// position now when we have one. (The swarm messages do not carry an obstacle's sender:
+    /// until they do, the runtime passes `None` and the role is not checked; the physical
+    /// bounds are.)
+    pub fn obstacle(
+        &self,
+        from: Option<u8>,
+        pos: &Vec3,
+        radius_m: f64,
+        own_pos: Option<&Vec3>,
+    ) -> Result<(), Refusal> {
+        if let Some(id) = from {
+            if !self.is_member(id) && !self.is_role(id) {
+                return Err(Refusal::NotMember);
+            }
+        }
+        if !is_finite(pos) || !radius_m.is_finite() {
+            return Err(Refusal::NonFinite);
+        }
+        self.position(pos)?;
+        if radius_m <= 0.0 {
+            return Err(Refusal::ObstacleTooSmall);
+        }
+        if radius_m > self.obstacle_radius_max_m {
+            return Err(Refusal::ObstacleTooLarge);
+        }
+        if own_pos.is_some_and(|o| (o - pos).norm() <= radius_m) {
+            return Err(Refusal::ObstacleEnclosesUs);
+        }
+        Ok(())
+    }
+
+    /// The barrier's largest box at mission time `t_s` grown by `margin_m`: (min, max), fleet
+    /// ENU. Its centre is where the barrier's is then (it moves along x from `start_s`), its
+    /// half length the nominal one times `max_stretch` (the most narrowing can lengthen it), its
+    /// width and height the nominal ones (narrowing only shrinks them).
+    pub fn barrier_box(&self, t_s: f64, margin_m: f64) -> (Vec3, Vec3) {
+        let b = &self.barrier;
+        let moving = if t_s.is_finite() {
+            (t_s - b.start_s).max(0.0)
+        } else {
+            0.0
+        };
+        let c = Vec3::from(b.center) + Vec3::from(b.velocity) * moving;
+        let half = Vec3::new(
+            b.size[0] / 2.0 * b.max_stretch.max(1.0),
+            b.size[1] / 2.0,
+            b.size[2] / 2.0,
+        ) + Vec3::repeat(margin_m);
+        (c - half, c + half)
+    }
+
+    /// A goal for `uav_id` from `from` carrying mission time `goal_mission_s`, with our own
+    /// mission clock `our_mission_s` (for operator goals, whose `time_boot_ms` is not one).
+    pub fn goal(
+        &self,
+        uav_id: u8,
+        from: u8,
+        goal_mission_s: f64,
+        our_mission_s: f64,
+        pos: &Vec3,
+        vel: &Vec3,
+    ) -> Result<GoalRole, Refusal> {
+        if uav_id != self.uav_id {
+            return Err(Refusal::NotForUs);
+        }
+        let role = if from == self.coordinator_system_id {
+            GoalRole::Coordinator
+        } else if from == self.operator_system_id {
+            GoalRole::Operator
+        } else {
+            return Err(self.foreign(from));
+        };
+        if !is_finite(pos) || !is_finite(vel) {
+            return Err(Refusal::NonFinite);
+        }
+        self.position(pos)?;
+        self.speed(vel)?;
+        let (t, margin) = match role {
+            GoalRole::Coordinator => {
+                let vb = Vec3::from(self.barrier.velocity);
+                if vel.norm().min((vel - vb).norm()) > GOAL_VEL_MARGIN_MPS {
+                    return Err(Refusal::SpeedImplausible);
+                }
+                (goal_mission_s, self.goal_margin_m)
+            }
+            GoalRole::Operator => (our_mission_s, self.operator_goal_margin_m),
+        };
+        let (lo, hi) = self.barrier_box(t, margin);
+        if (0..3).all(|k| pos[k] >= lo[k] && pos[k] <= hi[k]) {
+            Ok(role)
+        } else {
+            Err(Refusal::GoalOutsideRegion)
+        }
+    }
+
+    /// The sender a message names itself (None for obstacles, which do not carry it).
+    pub fn sender_of(msg: &SwarmMsg) -> Option<u8> {
+        match *msg {
+            SwarmMsg::State { uav_id, .. } => Some(uav_id),
+            SwarmMsg::Goal { from_system_id, .. } => Some(from_system_id),
+            SwarmMsg::Heartbeat { system_id, .. } => Some(system_id),
+            SwarmMsg::Obstacle { .. } => None,
+        }
+    }
+}
+
+/// The point the formation term follows: the goal, except that it moves at most
+/// [`GOAL_RAMP_SPEED_MPS`] (after a burst of [`GOAL_JUMP_M`]) relative to the goal's own
+/// velocity. A goal stream that moves as the barrier and the CVT do is followed exactly; a jump
+/// (a spoofed goal inside the region, a redeployment, an operator's override and its end) is
+/// followed through a ramp whose velocity is fed forward, so the UAV flies it at that speed
+/// instead of stepping. Times are the caller's.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GoalRamp {
+    /// The followed point and its time.
+    point: Option<(Vec3, f64)>,
+    /// Jump allowance left, m (refills at the ramp speed up to [`GOAL_JUMP_M`]).
+    budget_m: f64,
+}
+
+impl GoalRamp {
+    /// Starts (or restarts) the ramp at `p` at `now_s`, with a full allowance.
+    pub fn set(&mut self, now_s: f64, p: Vec3) {
+        self.point = Some((p, now_s));
+        self.budget_m = GOAL_JUMP_M;
+    }
+
+    /// No followed point: the next goal starts from where the caller says.
+    pub fn clear(&mut self) {
+        self.point = None;
+    }
+
+    /// The followed point, if any.
+    pub fn point(&self) -> Option<Vec3> {
+        self.point.map(|(p, _)| p)
+    }
+
+    /// The goal to follow at `now_s` for `target`; without a followed point yet the ramp starts
+    /// at `start` (where the UAV holds or is).
+    pub fn follow(&mut self, now_s: f64, target: Goal, start: Vec3) -> Goal {
+        if !is_finite(&target.pos_enu_m) || !is_finite(&target.vel_enu_mps) {
+            return target;
+        }
+        if self.point.is_none_or(|(p, t)| !is_finite(&p) || !t.is_finite()) {
+            self.set(now_s, start);
+        }
+        let (p, t) = self.point.expect("set above");
+        // A tick period in practice. The point rides on with the goal's velocity, as the goal
+        // itself is carried on between goal messages.
+        let dt = (now_s - t).max(0.0);
+        let carried = p + target.vel_enu_mps * dt;
+        self.budget_m = (self.budget_m + GOAL_RAMP_SPEED_MPS * dt).min(GOAL_JUMP_M);
+        let e = target.pos_enu_m - carried;
+        let d = e.norm();
+        let out = if d <= self.budget_m {
+            self.budget_m -= d;
+            target
+        } else {
+            let dir = e / d;
+            let step = self.budget_m;
+            self.budget_m = 0.0;
+            Goal {
+                pos_enu_m: carried + dir * step,
+                vel_enu_mps: target.vel_enu_mps + dir * GOAL_RAMP_SPEED_MPS,
+            }
+        };
+        self.point = Some((out.pos_enu_m, now_s));
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,351 @@
+//! Each rule accepted at its edge and refused just past it.
+
+use super::*;
+
+/// UAV 2 of a fleet of 1, 2, 3; coordinator 250, operator 255; default limits (bounds 8.5 m/s
+/// horizontal, 5.5 up, 3.25 down); a planar 6 m x 12 m barrier at 5 m moving +x at 1 m/s from
+/// 5 s, stretching up to 3x; radius 10 km, obstacles up to 10 m, goal margins 2 m and 15 m.
+fn rules() -> Admission {
+    Admission::new(
+        2,
+        vec![1, 2, 3],
+        250,
+        255,
+        &Limits::default(),
+        BarrierSpec {
+            center: [0.0, 0.0, 5.0],
+            size: [6.0, 12.0, 0.0],
+            velocity: [1.0, 0.0, 0.0],
+            start_s: 5.0,
+            margin_m: 1.5,
+            lookahead_m: 15.0,
+            resize_rate_mps: 1.0,
+            max_stretch: 3.0,
+        },
+        10_000.0,
+        10.0,
+        2.0,
+        15.0,
+    )
+}
+
+fn v(x: f64, y: f64, z: f64) -> Vec3 {
+    Vec3::new(x, y, z)
+}
+
+const P: Vec3 = Vec3::new(0.0, 0.0, 5.0);
+
+#[test]
+fn reasons_have_dense_indices_and_names() {
+    for (i, r) in Refusal::ALL.iter().enumerate() {
+        assert_eq!(r.index(), i);
+        assert!(!r.as_str().is_empty());
+    }
+    let mut d = Drops::default();
+    d.count(Refusal::NotMember);
+    d.count(Refusal::NotMember);
+    d.count(Refusal::GoalOutsideRegion);
+    assert_eq!(
+        (d.get(Refusal::NotMember), d.get(Refusal::WrongRole), d.total()),
+        (2, 0, 3)
+    );
+    assert_eq!(d.iter().count(), Refusal::ALL.len());
+}
+
+#[test]
+fn states_only_from_other_members() {
+    let a = rules();
+    let z = Vec3::zeros();
+    assert_eq!(a.state(1, &P, &z), Ok(()));
+    assert_eq!(a.state(3, &P, &z), Ok(()));
+    assert_eq!(a.state(2, &P, &z), Err(Refusal::WrongRole), "our own id");
+    for id in [250, 255] {
+        assert_eq!(a.state(id, &P, &z), Err(Refusal::WrongRole), "{id}");
+    }
+    for id in [0, 4, 42, 249, 254] {
+        assert_eq!(a.state(id, &P, &z), Err(Refusal::NotMember), "{id}");
+    }
+    assert_eq!(
+        a.state(1, &v(f64::NAN, 0.0, 5.0), &z),
+        Err(Refusal::NonFinite)
+    );
+    assert_eq!(
+        a.state(1, &P, &v(0.0, f64::INFINITY, 0.0)),
+        Err(Refusal::NonFinite)
+    );
+}
+
+#[test]
+fn neighbour_speeds_within_the_limits_times_1_5_plus_1() {
+    let a = rules();
+    assert_eq!(
+        (a.speed_hor_mps, a.speed_up_mps, a.speed_down_mps),
+        (8.5, 5.5, 3.25)
+    );
+    let ok = |vel: Vec3| a.state(1, &P, &vel);
+    assert_eq!(ok(v(8.5, 0.0, 0.0)), Ok(()));
+    assert_eq!(ok(v(6.0, 6.0, 0.0)), Ok(()), "8.49 m/s diagonally");
+    assert_eq!(ok(v(8.51, 0.0, 0.0)), Err(Refusal::SpeedImplausible));
+    assert_eq!(ok(v(6.02, 6.02, 0.0)), Err(Refusal::SpeedImplausible));
+    // Vertical apart from horizontal: 8.5 across and 5.5 up at once is plausible.
+    assert_eq!(ok(v(8.5, 0.0, 5.5)), Ok(()));
+    assert_eq!(ok(v(0.0, 0.0, 5.51)), Err(Refusal::SpeedImplausible));
+    assert_eq!(ok(v(0.0, 0.0, -3.25)), Ok(()));
+    assert_eq!(ok(v(0.0, 0.0, -3.26)), Err(Refusal::SpeedImplausible));
+    assert_eq!(ok(v(1000.0, 0.0, 0.0)), Err(Refusal::SpeedImplausible));
+}
+
+#[test]
+fn positions_within_the_mission_radius() {
+    let a = rules();
+    let z = Vec3::zeros();
+    assert_eq!(a.state(1, &v(10_000.0, 0.0, 0.0), &z), Ok(()));
+    assert_eq!(a.state(1, &v(6_000.0, 0.0, 8_000.0), &z), Ok(()));
+    assert_eq!(
+        a.state(1, &v(10_000.01, 0.0, 0.0), &z),
+        Err(Refusal::PositionOutOfVolume)
+    );
+    assert_eq!(
+        a.state(1, &v(0.0, -1e30, 0.0), &z),
+        Err(Refusal::PositionOutOfVolume)
+    );
+    assert_eq!(
+        a.obstacle(None, &v(0.0, 0.0, -10_000.5), 1.0, None),
+        Err(Refusal::PositionOutOfVolume)
+    );
+}
+
+#[test]
+fn heartbeats_only_from_other_members_and_the_coordinator() {
+    let a = rules();
+    assert_eq!(a.heartbeat(1), Ok(()));
+    assert_eq!(a.heartbeat(250), Ok(()));
+    assert_eq!(a.heartbeat(2), Err(Refusal::WrongRole));
+    assert_eq!(a.heartbeat(255), Err(Refusal::WrongRole));
+    assert_eq!(a.heartbeat(42), Err(Refusal::NotMember));
+    assert_eq!(a.heartbeat(0), Err(Refusal::NotMember));
+}
+
+#[test]
+fn obstacles_from_the_fleet_with_a_bounded_radius_not_around_us() {
+    let a = rules();
+    let at = v(10.0, 0.0, 5.0);
+    for from in [None, Some(1), Some(2), Some(250), Some(255)] {
+        assert_eq!(a.obstacle(from, &at, 1.0, None), Ok(()), "{from:?}");
+    }
+    for from in [0, 4, 42, 254] {
+        assert_eq!(
+            a.obstacle(Some(from), &at, 1.0, None),
+            Err(Refusal::NotMember)
+        );
+    }
+    assert_eq!(a.obstacle(None, &at, 10.0, None), Ok(()));
+    assert_eq!(
+        a.obstacle(None, &at, 10.01, None),
+        Err(Refusal::ObstacleTooLarge)
+    );
+    assert_eq!(
+        a.obstacle(None, &at, 1e30, None),
+        Err(Refusal::ObstacleTooLarge)
+    );
+    assert_eq!(
+        a.obstacle(None, &at, 0.0, None),
+        Err(Refusal::ObstacleTooSmall)
+    );
+    assert_eq!(
+        a.obstacle(None, &at, f64::NAN, None),
+        Err(Refusal::NonFinite)
+    );
+    // Our position 2 m from the centre: a 2 m sphere encloses us (its surface touches), a
+    // 1.99 m one does not.
+    let own = v(12.0, 0.0, 5.0);
+    assert_eq!(
+        a.obstacle(None, &at, 2.0, Some(&own)),
+        Err(Refusal::ObstacleEnclosesUs)
+    );
+    assert_eq!(a.obstacle(None, &at, 1.99, Some(&own)), Ok(()));
+    assert_eq!(
+        a.obstacle(None, &own, 5.0, Some(&own)),
+        Err(Refusal::ObstacleEnclosesUs),
+        "centred on us"
+    );
+}
+
+#[test]
+fn goals_only_for_us_from_the_coordinator_or_the_operator() {
+    let a = rules();
+    let z = Vec3::zeros();
+    assert_eq!(
+        a.goal(2, 250, 0.0, 0.0, &P, &z),
+        Ok(GoalRole::Coordinator)
+    );
+    assert_eq!(a.goal(2, 255, 0.0, 0.0, &P, &z), Ok(GoalRole::Operator));
+    assert_eq!(a.goal(3, 250, 0.0, 0.0, &P, &z), Err(Refusal::NotForUs));
+    assert_eq!(a.goal(2, 1, 0.0, 0.0, &P, &z), Err(Refusal::WrongRole));
+    assert_eq!(a.goal(2, 2, 0.0, 0.0, &P, &z), Err(Refusal::WrongRole));
+    assert_eq!(a.goal(2, 42, 0.0, 0.0, &P, &z), Err(Refusal::NotMember));
+    assert_eq!(
+        a.goal(2, 250, 0.0, 0.0, &v(1e30, 0.0, 5.0), &z),
+        Err(Refusal::PositionOutOfVolume)
+    );
+    assert_eq!(
+        a.goal(2, 250, 0.0, 0.0, &P, &v(f64::NAN, 0.0, 0.0)),
+        Err(Refusal::NonFinite)
+    );
+}
+
+#[test]
+fn coordinator_goals_inside_the_stretched_barrier_at_their_mission_time() {
+    let a = rules();
+    let vb = v(1.0, 0.0, 0.0);
+    let at = |t: f64, p: Vec3| a.goal(2, 250, t, 0.0, &p, &vb);
+    // Mission time 15 s: centre x = 10; half length 3 x 3 + 2 = 11, half width 6 + 2, height
+    // 0 + 2 about z = 5.
+    assert_eq!(a.barrier_box(15.0, 2.0), (v(-1.0, -8.0, 3.0), v(21.0, 8.0, 7.0)));
+    for p in [
+        v(21.0, 0.0, 5.0),
+        v(-1.0, 0.0, 5.0),
+        v(10.0, 8.0, 5.0),
+        v(10.0, -8.0, 7.0),
+        v(10.0, 0.0, 3.0),
+    ] {
+        assert_eq!(at(15.0, p), Ok(GoalRole::Coordinator), "{p}");
+    }
+    for p in [
+        v(21.01, 0.0, 5.0),
+        v(-1.01, 0.0, 5.0),
+        v(10.0, 8.01, 5.0),
+        v(10.0, 0.0, 7.01),
+        v(10.0, 0.0, 2.99),
+    ] {
+        assert_eq!(at(15.0, p), Err(Refusal::GoalOutsideRegion), "{p}");
+    }
+    // The same point is in at one mission time and out at another: the barrier moved on.
+    assert_eq!(at(15.0, v(-0.5, 0.0, 5.0)), Ok(GoalRole::Coordinator));
+    assert_eq!(
+        at(20.0, v(-0.5, 0.0, 5.0)),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    // Before start_s the barrier waits at its centre.
+    assert_eq!(a.barrier_box(2.0, 0.0), a.barrier_box(5.0, 0.0));
+    assert_eq!(at(2.0, v(-11.0, 0.0, 5.0)), Ok(GoalRole::Coordinator));
+    // The goal's velocity is the barrier's (or zero before it moves), within 1 m/s.
+    let with = |vel: Vec3| a.goal(2, 250, 15.0, 0.0, &v(10.0, 0.0, 5.0), &vel);
+    assert_eq!(with(Vec3::zeros()), Ok(GoalRole::Coordinator));
+    assert_eq!(with(v(2.0, 0.0, 0.0)), Ok(GoalRole::Coordinator));
+    assert_eq!(with(v(0.0, 0.0, -1.0)), Ok(GoalRole::Coordinator));
+    assert_eq!(with(v(2.01, 0.0, 0.0)), Err(Refusal::SpeedImplausible));
+    assert_eq!(with(v(-1.01, 0.0, 0.0)), Err(Refusal::SpeedImplausible));
+}
+
+#[test]
+fn operator_goals_within_15_m_of_the_barrier_at_our_mission_clock() {
+    let a = rules();
+    let op = |ours: f64, p: Vec3, vel: Vec3| a.goal(2, 255, 0.0, ours, &p, &vel);
+    let z = Vec3::zeros();
+    // Our clock 15 s: the box x in [-14, 34], y in [-21, 21], z in [-10, 20] (the goal's own
+    // time_boot_ms does not matter).
+    assert_eq!(op(15.0, v(34.0, 0.0, 20.0), z), Ok(GoalRole::Operator));
+    assert_eq!(op(15.0, v(-14.0, -21.0, -10.0), z), Ok(GoalRole::Operator));
+    assert_eq!(
+        op(15.0, v(34.01, 0.0, 5.0), z),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    assert_eq!(
+        op(15.0, v(10.0, 0.0, 20.01), z),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    // 150 m off the formation (the attack): refused.
+    assert_eq!(
+        op(15.0, v(10.0, 150.0, 5.0), z),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    // head_on.toml's lift: 4 m over the row, moving on with it.
+    assert_eq!(
+        op(15.0, v(10.0, 0.0, 9.0), v(1.0, 0.0, 0.0)),
+        Ok(GoalRole::Operator)
+    );
+    // Any plausible velocity, not only the barrier's.
+    assert_eq!(op(15.0, P, v(0.0, 8.5, 0.0)), Ok(GoalRole::Operator));
+    assert_eq!(
+        op(15.0, P, v(0.0, 8.51, 0.0)),
+        Err(Refusal::SpeedImplausible)
+    );
+}
+
+fn g(p: Vec3, vel: Vec3) -> Goal {
+    Goal {
+        pos_enu_m: p,
+        vel_enu_mps: vel,
+    }
+}
+
+#[test]
+fn the_ramp_follows_a_goal_moving_with_the_barrier_and_the_cvt_exactly() {
+    // Goals at 10 Hz moving at 1 m/s with the barrier plus a 0.5 m/s CVT drift across; ticks at
+    // 50 Hz carrying the last goal on with its velocity.
+    let mut r = GoalRamp::default();
+    let vb = v(1.0, 0.0, 0.0);
+    let mut last = g(P, vb);
+    for k in 0..500 {
+        let t = k as f64 * 0.02;
+        if k % 5 == 0 {
+            last = g(P + vb * t + v(0.0, 0.5 * t, 0.0), vb);
+        }
+        let age = t - (k / 5 * 5) as f64 * 0.02;
+        let target = g(last.pos_enu_m + vb * age, vb);
+        let out = r.follow(t, target, P);
+        assert!(
+            (out.pos_enu_m - target.pos_enu_m).norm() < 1e-9 && out.vel_enu_mps == vb,
+            "t {t}: {out:?} vs {target:?}"
+        );
+    }
+}
+
+#[test]
+fn a_jump_up_to_1_m_is_followed_at_once_a_larger_one_through_a_2_m_s_ramp() {
+    let z = Vec3::zeros();
+    let mut r = GoalRamp::default();
+    r.set(0.0, P);
+    let out = r.follow(0.0, g(P + v(1.0, 0.0, 0.0), z), P);
+    assert_eq!(out.pos_enu_m, P + v(1.0, 0.0, 0.0), "1 m: at once");
+    let mut r = GoalRamp::default();
+    r.set(0.0, P);
+    let far = P + v(0.0, 10.0, 0.0);
+    let out = r.follow(0.0, g(far, z), P);
+    assert!((out.pos_enu_m - (P + v(0.0, 1.0, 0.0))).norm() < 1e-12);
+    assert_eq!(out.vel_enu_mps, v(0.0, 2.0, 0.0), "the ramp's velocity is fed forward");
+    // Then 2 m/s: 9 m more take 4.5 s.
+    let mut prev = out.pos_enu_m;
+    for k in 1..=224 {
+        let out = r.follow(k as f64 * 0.02, g(far, z), P);
+        assert!((out.pos_enu_m - prev).norm() <= 2.0 * 0.02 + 1e-9);
+        prev = out.pos_enu_m;
+    }
+    assert!(
+        ((prev - far).norm() - 0.04).abs() < 1e-9,
+        "4 cm short at 4.48 s: {prev}"
+    );
+    let out = r.follow(4.52, g(far, z), P);
+    assert_eq!(out, g(far, z), "there: the goal itself, no ramp velocity");
+    // A fresh ramp starts where the caller says.
+    let mut r = GoalRamp::default();
+    let out = r.follow(0.0, g(far, z), v(0.0, 9.5, 5.0));
+    assert_eq!(out.pos_enu_m, far);
+}
+
+#[test]
+fn many_small_jumps_add_up_to_no_more_than_the_ramp() {
+    // 0.9 m jumps at 100 Hz (each under the 1 m allowance): the followed point still moves at
+    // most 1 m + 2 m/s * t.
+    let mut r = GoalRamp::default();
+    r.set(0.0, P);
+    let z = Vec3::zeros();
+    for k in 1..=300 {
+        let t = k as f64 * 0.01;
+        let target = g(P + v(0.9 * k as f64, 0.0, 0.0), z);
+        let out = r.follow(t, target, P);
+        let moved = (out.pos_enu_m - P).norm();
+        assert!(moved <= 1.0 + 2.0 * t + 1e-9, "t {t}: {moved}");
+    }
+}
