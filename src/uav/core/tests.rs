@@ -396,3 +396,386 @@ fn the_own_fix_is_carried_on_to_the_tick_so_the_phase_does_not_matter() {
     let stale_as_current = run(0.015, 0.0);
     assert!((early - stale_as_current).norm() > 1e-3);
 }
+
+// --- Swarm admission: the attacks found on the wire have no effect on the setpoint. ---
+
+fn nb(id: u8, p: [f64; 3], v: [f64; 3]) -> SwarmMsg {
+    SwarmMsg::State {
+        uav_id: id,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::from(p),
+        vel_enu_mps: Vec3::from(v),
+    }
+}
+
+fn goal_from(from: u8, p: [f64; 3]) -> SwarmMsg {
+    SwarmMsg::Goal {
+        uav_id: 2,
+        from_system_id: from,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::from(p),
+        vel_enu_mps: Vec3::zeros(),
+    }
+}
+
+fn obstacle(id: u16, p: [f64; 3], r: f64) -> SwarmMsg {
+    SwarmMsg::Obstacle {
+        obstacle_id: id,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::from(p),
+        radius_m: r,
+    }
+}
+
+/// A clean core and an attacked one, both at (0, 0, 5) holding a goal there with neighbour 3
+/// at 1.5 m (heard at 0 s, lost after 1 s, kept static); `attack` goes to the second one at
+/// 0.1 s. Returns both decision sequences (ticks every 20 ms for 8 s) and the attacked core.
+fn with_and_without(attack: &[SwarmMsg]) -> (Vec<Decision>, Vec<Decision>, UavCore) {
+    let mut clean = core();
+    let mut attacked = core();
+    for c in [&mut clean, &mut attacked] {
+        c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+        assert!(c.on_swarm(0.0, &nb(3, [1.5, 0.0, 5.0], [0.0; 3])));
+        assert!(c.on_swarm(0.0, &goal(2, [0.0, 0.0, 5.0], [0.0; 3])));
+    }
+    for m in attack {
+        assert!(!attacked.on_swarm(0.1, m), "taken: {m:?}");
+    }
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for k in 0..400 {
+        let t = 0.1 + 0.02 * k as f64;
+        for c in [&mut clean, &mut attacked] {
+            c.on_own_state(t, state([0.0, 0.0, 5.0], [0.0; 3]));
+            c.on_swarm(t, &goal(2, [0.0, 0.0, 5.0], [0.0; 3]));
+        }
+        a.push(clean.step(t));
+        b.push(attacked.step(t));
+    }
+    assert_eq!(attacked.drops().total(), attack.len() as u64);
+    (a, b, attacked)
+}
+
+#[test]
+fn phantom_neighbours_and_implausible_states_do_not_move_the_setpoint() {
+    let fast = [1000.0, 0.0, 0.0];
+    let (a, b, c) = with_and_without(&[
+        // Ids outside the fleet, the coordinator's, the operator's and our own.
+        nb(0, [0.5, 0.0, 5.0], fast),
+        nb(42, [0.5, 0.0, 5.0], fast),
+        nb(250, [0.5, 0.0, 5.0], fast),
+        nb(255, [0.5, 0.0, 5.0], fast),
+        nb(2, [0.5, 0.0, 5.0], fast),
+        // A real member at 1000 m/s, or climbing too fast, or placed beyond the volume: its
+        // entry stays as it was (not reset, not moved).
+        nb(3, [0.5, 0.0, 5.0], fast),
+        nb(3, [0.5, 0.0, 5.0], [0.0, 0.0, 5.51]),
+        nb(3, [20_000.0, 0.0, 5.0], [0.0; 3]),
+        nb(3, [f64::NAN, 0.0, 5.0], [0.0; 3]),
+        // A member the fleet does not have, even at a plausible speed.
+        nb(5, [0.5, 0.0, 5.0], [0.0; 3]),
+    ]);
+    assert_eq!(a, b);
+    let d = c.drops();
+    assert_eq!(d.get(Refusal::NotMember), 3);
+    assert_eq!(d.get(Refusal::WrongRole), 3);
+    assert_eq!(d.get(Refusal::SpeedImplausible), 2);
+    assert_eq!(d.get(Refusal::PositionOutOfVolume), 1);
+    assert_eq!(d.get(Refusal::NonFinite), 1);
+    // Neighbour 3 was kept (lost after 1 s, then avoided as the static vehicle it was).
+    assert_eq!(c.lost_neighbour_ids(), vec![3]);
+}
+
+#[test]
+fn huge_obstacles_and_obstacles_around_us_do_not_move_the_setpoint() {
+    let (a, b, c) = with_and_without(&[
+        obstacle(1, [3.0, 0.0, 5.0], 1e30),
+        obstacle(2, [0.0, 0.0, 5.0], 50.0),
+        obstacle(3, [0.0, 0.0, 5.0], 5.0),
+        obstacle(4, [0.5, 0.5, 5.0], 1.0),
+        obstacle(5, [0.0, 0.0, 1e30], 1.0),
+        obstacle(6, [1.0, 0.0, 5.0], 0.0),
+        obstacle(7, [1.0, f64::INFINITY, 5.0], 1.0),
+    ]);
+    assert_eq!(a, b);
+    let d = c.drops();
+    assert_eq!(d.get(Refusal::ObstacleTooLarge), 2);
+    assert_eq!(d.get(Refusal::ObstacleEnclosesUs), 2);
+    assert_eq!(d.get(Refusal::PositionOutOfVolume), 1);
+    assert_eq!(d.get(Refusal::ObstacleTooSmall), 1);
+    assert_eq!(d.get(Refusal::NonFinite), 1);
+    assert_eq!(c.live_obstacle_count(), 0);
+    // The same obstacle 10 m across, 5 m off: taken, and it does push.
+    let (a, b, _) = {
+        let mut clean = core();
+        let mut near = core();
+        for c in [&mut clean, &mut near] {
+            c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+        }
+        assert!(near.on_swarm(0.0, &obstacle(8, [5.5, 0.0, 5.0], 5.0)));
+        (clean.step(0.0), near.step(0.0), ())
+    };
+    assert_ne!(a, b);
+}
+
+#[test]
+fn goals_outside_the_region_from_anyone_do_not_move_the_setpoint() {
+    let (a, b, c) = with_and_without(&[
+        goal_from(250, [1e30, 0.0, 5.0]),
+        goal_from(250, [0.0, 1e30, 1e30]),
+        // 150 m off and 101 m up, as the unsigned-fleet attack did, from both roles.
+        goal_from(250, [0.0, 150.0, 5.0]),
+        goal_from(255, [0.0, 150.0, 5.0]),
+        goal_from(255, [0.0, 0.0, 101.0]),
+        // Just past the coordinator's margin (x in [-11, 11]) and the operator's ([-24, 24]).
+        goal_from(250, [11.01, 0.0, 5.0]),
+        goal_from(255, [24.01, 0.0, 5.0]),
+        // Inside, but from a member, from outside the fleet, or too fast.
+        goal_from(3, [1.0, 0.0, 5.0]),
+        goal_from(42, [1.0, 0.0, 5.0]),
+        SwarmMsg::Goal {
+            uav_id: 2,
+            from_system_id: 250,
+            time_boot_ms: 0,
+            pos_enu_m: Vec3::new(1.0, 0.0, 5.0),
+            vel_enu_mps: Vec3::new(0.0, 3.0, 0.0),
+        },
+        // For another UAV.
+        SwarmMsg::Goal {
+            uav_id: 3,
+            from_system_id: 250,
+            time_boot_ms: 0,
+            pos_enu_m: Vec3::new(1.0, 0.0, 5.0),
+            vel_enu_mps: Vec3::zeros(),
+        },
+    ]);
+    assert_eq!(a, b);
+    let d = c.drops();
+    assert_eq!(d.get(Refusal::PositionOutOfVolume), 2);
+    assert_eq!(d.get(Refusal::GoalOutsideRegion), 5);
+    assert_eq!(d.get(Refusal::WrongRole), 1);
+    assert_eq!(d.get(Refusal::NotMember), 1);
+    assert_eq!(d.get(Refusal::SpeedImplausible), 1);
+    assert_eq!(d.get(Refusal::NotForUs), 1);
+}
+
+#[test]
+fn a_refused_goal_changes_nothing_held() {
+    let mut c = core();
+    c.set_hold(Vec3::new(0.0, 0.0, 5.0));
+    c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+    c.on_swarm(0.0, &goal(2, [1.0, 0.0, 5.0], [0.0; 3]));
+    let far = SwarmMsg::Goal {
+        uav_id: 2,
+        from_system_id: 250,
+        time_boot_ms: 99_000,
+        pos_enu_m: Vec3::new(0.0, 150.0, 5.0),
+        vel_enu_mps: Vec3::zeros(),
+    };
+    let before = c.clone();
+    assert!(!c.on_swarm(0.5, &far));
+    assert_eq!(c.mission_s(0.5), before.mission_s(0.5), "mission clock");
+    assert_eq!(c.clone().step(0.5), before.clone().step(0.5), "goal and hold");
+}
+
+#[test]
+fn heartbeats_are_taken_from_members_and_the_coordinator_only() {
+    let mut c = core();
+    let hb = |id| SwarmMsg::Heartbeat {
+        system_id: id,
+        active: true,
+    };
+    assert!(c.on_swarm(0.0, &hb(3)));
+    assert!(c.on_swarm(0.0, &hb(250)));
+    assert!(!c.on_swarm(0.0, &hb(2)));
+    assert!(!c.on_swarm(0.0, &hb(255)));
+    assert!(!c.on_swarm(0.0, &hb(42)));
+    assert_eq!(
+        (c.drops().get(Refusal::WrongRole), c.drops().get(Refusal::NotMember)),
+        (2, 1)
+    );
+}
+
+#[test]
+fn obstacles_from_a_known_sender_only_when_the_transport_says_who() {
+    let mut c = core();
+    c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+    let o = obstacle(1, [3.0, 0.0, 5.0], 1.0);
+    assert_eq!(c.admit(0.0, Some(42), &o), Err(Refusal::NotMember));
+    assert_eq!(c.live_obstacle_count(), 0);
+    for from in [255, 250, 3] {
+        assert_eq!(c.admit(0.0, Some(from), &o), Ok(()));
+    }
+    // A frame whose sender contradicts the id the message names.
+    assert_eq!(
+        c.admit(0.0, Some(42), &nb(3, [1.5, 0.0, 5.0], [0.0; 3])),
+        Err(Refusal::WrongRole)
+    );
+    assert!(c.neighbour_ids().is_empty());
+}
+
+/// Flies UAV 2 (a double integrator, 20 ms ticks) from (-10, 0, 5), where its goal is, to a
+/// goal that jumps at 1 s to (10, 0, 5): straight through UAV 3, which holds at (0, 0.3, 5)
+/// and keeps publishing. Returns the closest approach to it and the largest closing speed
+/// within r_d.
+fn jump_through_a_neighbour() -> (f64, f64) {
+    let mut c = core();
+    let other = Vec3::new(0.0, 0.3, 5.0);
+    let (mut p, mut v) = (Vec3::new(-10.0, 0.0, 5.0), Vec3::zeros());
+    let (mut closest, mut closing) = (f64::INFINITY, 0.0f64);
+    for k in 0..1000 {
+        let t = 0.02 * k as f64;
+        let x = if t < 1.0 { -10.0 } else { 10.0 };
+        c.on_own_state(t, state(p.into(), v.into()));
+        c.on_swarm(t, &nb(3, other.into(), [0.0; 3]));
+        c.on_swarm(t, &goal(2, [x, 0.0, 5.0], [0.0; 3]));
+        let (a, _, _) = accel(c.step(t));
+        v += a * 0.02;
+        p += v * 0.02;
+        let d = p - other;
+        closest = closest.min(d.norm());
+        if d.norm() < ControlParams::default().detection_range_m {
+            closing = closing.max(-v.dot(&d) / d.norm());
+        }
+    }
+    assert!((p - Vec3::new(10.0, 0.0, 5.0)).norm() < 0.3, "arrived: {p}");
+    (closest, closing)
+}
+
+#[test]
+fn a_goal_jumping_across_a_neighbour_is_flown_at_a_speed_avoidance_stops() {
+    // Through the ramp: 1.46 m, closing at 1.87 m/s. The same jump stepped to (the ramp
+    // disabled) came to 1.05 m at 3.3 m/s, a hair from r_s.
+    let (closest, closing) = jump_through_a_neighbour();
+    let r_s = ControlParams::default().safety_range_m;
+    assert!(closest >= r_s, "closest {closest} < r_s");
+    assert!(closing <= 2.0 + 0.1, "closing at {closing} m/s within r_d");
+}
+
+// --- Adversarial swarm traffic: whatever arrives, the command stays finite and within the
+// limits, and everything not taken is counted. ---
+
+mod adversarial {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn num() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            8 => -30.0..30.0f64,
+            2 => -20_000.0..20_000.0f64,
+            1 => Just(f64::NAN),
+            1 => Just(f64::INFINITY),
+            1 => Just(f64::NEG_INFINITY),
+            1 => Just(1e30),
+            1 => Just(-1e30),
+            1 => Just(0.0),
+        ]
+    }
+
+    fn vec3() -> impl Strategy<Value = Vec3> {
+        (num(), num(), num()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+    }
+
+    fn id() -> impl Strategy<Value = u8> {
+        prop_oneof![4 => 0u8..6, 1 => Just(250u8), 1 => Just(255u8), 1 => any::<u8>()]
+    }
+
+    #[derive(Debug, Clone)]
+    enum Op {
+        Own(Vec3, Vec3),
+        Swarm(Option<u8>, SwarmMsg),
+        Step(f64),
+    }
+
+    fn msg() -> impl Strategy<Value = SwarmMsg> {
+        prop_oneof![
+            (id(), vec3(), vec3()).prop_map(|(uav_id, pos_enu_m, vel_enu_mps)| SwarmMsg::State {
+                uav_id,
+                time_boot_ms: 0,
+                pos_enu_m,
+                vel_enu_mps,
+            }),
+            (
+                prop_oneof![3 => Just(2u8), 1 => id()],
+                id(),
+                prop_oneof![0u32..60_000, any::<u32>()],
+                vec3(),
+                vec3()
+            )
+                .prop_map(|(uav_id, from_system_id, time_boot_ms, pos_enu_m, vel_enu_mps)| {
+                    SwarmMsg::Goal {
+                        uav_id,
+                        from_system_id,
+                        time_boot_ms,
+                        pos_enu_m,
+                        vel_enu_mps,
+                    }
+                }),
+            (0u16..4, vec3(), num()).prop_map(|(obstacle_id, pos_enu_m, radius_m)| {
+                SwarmMsg::Obstacle {
+                    obstacle_id,
+                    time_boot_ms: 0,
+                    pos_enu_m,
+                    radius_m,
+                }
+            }),
+            (id(), any::<bool>())
+                .prop_map(|(system_id, active)| SwarmMsg::Heartbeat { system_id, active }),
+        ]
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        prop_oneof![
+            // Own fixes mostly plausible (they come from the autopilot), sometimes not.
+            3 => (
+                prop::array::uniform3(-30.0..30.0f64),
+                prop::array::uniform3(-5.0..5.0f64)
+            )
+                .prop_map(|(p, v)| Op::Own(Vec3::from(p), Vec3::from(v))),
+            1 => (vec3(), vec3()).prop_map(|(p, v)| Op::Own(p, v)),
+            6 => (prop::option::of(id()), msg()).prop_map(|(f, m)| Op::Swarm(f, m)),
+            4 => (0.0..0.3f64).prop_map(Op::Step),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        #[test]
+        fn the_command_stays_finite_and_within_the_limits_and_drops_are_counted(
+            ops in prop::collection::vec(op(), 1..200)
+        ) {
+            let mut c = core();
+            let l = Limits::default();
+            let mut t = 0.0;
+            let (mut sent, mut taken) = (0u64, 0u64);
+            for o in ops {
+                match o {
+                    Op::Own(p, v) => c.on_own_state(t, UavState { pos_enu_m: p, vel_enu_mps: v }),
+                    Op::Swarm(from, m) => {
+                        let before = c.drops().total();
+                        let r = c.admit(t, from, &m);
+                        sent += 1;
+                        taken += r.is_ok() as u64;
+                        prop_assert_eq!(c.drops().total(), before + r.is_err() as u64);
+                        if let Err(reason) = r {
+                            prop_assert!(c.drops().get(reason) >= 1);
+                        }
+                    }
+                    Op::Step(dt) => {
+                        t += dt;
+                        if let Decision::Accel { command, goal, .. } = c.step(t) {
+                            let a = command.accel_enu_mps2;
+                            prop_assert!(is_finite(&a), "{a}");
+                            prop_assert!(a.x.hypot(a.y) <= l.accel_hor_max_mps2 * (1.0 + 1e-9), "{a}");
+                            prop_assert!(a.z <= l.accel_up_max_mps2 * (1.0 + 1e-9), "{a}");
+                            prop_assert!(a.z >= -l.accel_down_max_mps2 * (1.0 + 1e-9), "{a}");
+                            if let Some(g) = goal {
+                                prop_assert!(is_finite(&g.pos_enu_m) && is_finite(&g.vel_enu_mps));
+                            }
+                        }
+                    }
+                }
+            }
+            prop_assert_eq!(taken + c.drops().total(), sent);
+        }
+    }
+}
