@@ -429,7 +429,10 @@ impl GoalRamp {
         if !is_finite(&target.pos_enu_m) || !is_finite(&target.vel_enu_mps) {
             return target;
         }
-        if self.point.is_none_or(|(p, t)| !is_finite(&p) || !t.is_finite()) {
+        if self
+            .point
+            .is_none_or(|(p, t)| !is_finite(&p) || !t.is_finite())
+        {
             self.set(now_s, start);
         }
         let (p, t) = self.point.expect("set above");

@@ -224,9 +224,7 @@ impl UavCore {
                 vel_enu_mps,
                 ..
             } => {
-                self.cfg
-                    .admission
-                    .state(uav_id, &pos_enu_m, &vel_enu_mps)?;
+                self.cfg.admission.state(uav_id, &pos_enu_m, &vel_enu_mps)?;
                 let s = UavState {
                     pos_enu_m,
                     vel_enu_mps,

@@ -209,6 +209,7 @@ mod tests {
         // Its estimate never exceeds the bound either (here 10.4 m in 0.5 s, averaged with 10).
         assert!(l.obstacles()[0].vel_enu_mps.norm() <= OBSTACLE_SPEED_MAX_MPS + 1e-9);
         // Another id is another obstacle.
-        l.on_report(4, 1.0, Vec3::new(900.0, 0.0, 5.0), 1.0).unwrap();
+        l.on_report(4, 1.0, Vec3::new(900.0, 0.0, 5.0), 1.0)
+            .unwrap();
     }
 }

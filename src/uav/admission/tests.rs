@@ -46,7 +46,11 @@ fn reasons_have_dense_indices_and_names() {
     d.count(Refusal::NotMember);
     d.count(Refusal::GoalOutsideRegion);
     assert_eq!(
-        (d.get(Refusal::NotMember), d.get(Refusal::WrongRole), d.total()),
+        (
+            d.get(Refusal::NotMember),
+            d.get(Refusal::WrongRole),
+            d.total()
+        ),
         (2, 0, 3)
     );
     assert_eq!(d.iter().count(), Refusal::ALL.len());
@@ -175,10 +179,7 @@ fn obstacles_from_the_fleet_with_a_bounded_radius_not_around_us() {
 fn goals_only_for_us_from_the_coordinator_or_the_operator() {
     let a = rules();
     let z = Vec3::zeros();
-    assert_eq!(
-        a.goal(2, 250, 0.0, 0.0, &P, &z),
-        Ok(GoalRole::Coordinator)
-    );
+    assert_eq!(a.goal(2, 250, 0.0, 0.0, &P, &z), Ok(GoalRole::Coordinator));
     assert_eq!(a.goal(2, 255, 0.0, 0.0, &P, &z), Ok(GoalRole::Operator));
     assert_eq!(a.goal(3, 250, 0.0, 0.0, &P, &z), Err(Refusal::NotForUs));
     assert_eq!(a.goal(2, 1, 0.0, 0.0, &P, &z), Err(Refusal::WrongRole));
@@ -201,7 +202,10 @@ fn coordinator_goals_inside_the_stretched_barrier_at_their_mission_time() {
     let at = |t: f64, p: Vec3| a.goal(2, 250, t, 0.0, &p, &vb);
     // Mission time 15 s: centre x = 10; half length 3 x 3 + 2 = 11, half width 6 + 2, height
     // 0 + 2 about z = 5.
-    assert_eq!(a.barrier_box(15.0, 2.0), (v(-1.0, -8.0, 3.0), v(21.0, 8.0, 7.0)));
+    assert_eq!(
+        a.barrier_box(15.0, 2.0),
+        (v(-1.0, -8.0, 3.0), v(21.0, 8.0, 7.0))
+    );
     for p in [
         v(21.0, 0.0, 5.0),
         v(-1.0, 0.0, 5.0),
@@ -222,10 +226,7 @@ fn coordinator_goals_inside_the_stretched_barrier_at_their_mission_time() {
     }
     // The same point is in at one mission time and out at another: the barrier moved on.
     assert_eq!(at(15.0, v(-0.5, 0.0, 5.0)), Ok(GoalRole::Coordinator));
-    assert_eq!(
-        at(20.0, v(-0.5, 0.0, 5.0)),
-        Err(Refusal::GoalOutsideRegion)
-    );
+    assert_eq!(at(20.0, v(-0.5, 0.0, 5.0)), Err(Refusal::GoalOutsideRegion));
     // Before start_s the barrier waits at its centre.
     assert_eq!(a.barrier_box(2.0, 0.0), a.barrier_box(5.0, 0.0));
     assert_eq!(at(2.0, v(-11.0, 0.0, 5.0)), Ok(GoalRole::Coordinator));
@@ -314,7 +315,11 @@ fn a_jump_up_to_1_m_is_followed_at_once_a_larger_one_through_a_2_m_s_ramp() {
     let far = P + v(0.0, 10.0, 0.0);
     let out = r.follow(0.0, g(far, z), P);
     assert!((out.pos_enu_m - (P + v(0.0, 1.0, 0.0))).norm() < 1e-12);
-    assert_eq!(out.vel_enu_mps, v(0.0, 2.0, 0.0), "the ramp's velocity is fed forward");
+    assert_eq!(
+        out.vel_enu_mps,
+        v(0.0, 2.0, 0.0),
+        "the ramp's velocity is fed forward"
+    );
     // Then 2 m/s: 9 m more take 4.5 s.
     let mut prev = out.pos_enu_m;
     for k in 1..=224 {

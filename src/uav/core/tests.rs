@@ -141,7 +141,10 @@ fn goal_loss_extrapolates_then_holds_where_it_was() {
     let (_, g, src) = accel(c.step(6.1));
     assert_eq!(src, GoalSource::Fresh);
     let g = g.unwrap();
-    assert!((g.pos_enu_m - Vec3::new(6.6, 0.0, 5.0)).norm() < 1e-12, "{g:?}");
+    assert!(
+        (g.pos_enu_m - Vec3::new(6.6, 0.0, 5.0)).norm() < 1e-12,
+        "{g:?}"
+    );
     assert_eq!(g.vel_enu_mps, Vec3::new(2.0, 0.0, 0.0));
 }
 
@@ -267,7 +270,10 @@ fn operator_goals_override_the_coordinators_while_they_keep_coming() {
     let (a, g, src) = accel(c.step(0.2));
     let g = g.unwrap();
     assert_eq!(src, GoalSource::Override);
-    assert!((g.pos_enu_m.x - 0.6).abs() < 1e-12, "0.2 s at 2 m/s back: {g:?}");
+    assert!(
+        (g.pos_enu_m.x - 0.6).abs() < 1e-12,
+        "0.2 s at 2 m/s back: {g:?}"
+    );
     assert_eq!(g.vel_enu_mps, Vec3::new(-2.0, 0.0, 0.0));
     assert!(a.x < 0.0, "towards the operator's goal: {a}");
     // The operator stops: after goal_stale_s the coordinator's goal is back (and the point
@@ -574,7 +580,11 @@ fn a_refused_goal_changes_nothing_held() {
     let before = c.clone();
     assert!(!c.on_swarm(0.5, &far));
     assert_eq!(c.mission_s(0.5), before.mission_s(0.5), "mission clock");
-    assert_eq!(c.clone().step(0.5), before.clone().step(0.5), "goal and hold");
+    assert_eq!(
+        c.clone().step(0.5),
+        before.clone().step(0.5),
+        "goal and hold"
+    );
 }
 
 #[test]
@@ -590,7 +600,10 @@ fn heartbeats_are_taken_from_members_and_the_coordinator_only() {
     assert!(!c.on_swarm(0.0, &hb(255)));
     assert!(!c.on_swarm(0.0, &hb(42)));
     assert_eq!(
-        (c.drops().get(Refusal::WrongRole), c.drops().get(Refusal::NotMember)),
+        (
+            c.drops().get(Refusal::WrongRole),
+            c.drops().get(Refusal::NotMember)
+        ),
         (2, 1)
     );
 }
@@ -701,15 +714,17 @@ mod adversarial {
                 vec3(),
                 vec3()
             )
-                .prop_map(|(uav_id, from_system_id, time_boot_ms, pos_enu_m, vel_enu_mps)| {
-                    SwarmMsg::Goal {
-                        uav_id,
-                        from_system_id,
-                        time_boot_ms,
-                        pos_enu_m,
-                        vel_enu_mps,
+                .prop_map(
+                    |(uav_id, from_system_id, time_boot_ms, pos_enu_m, vel_enu_mps)| {
+                        SwarmMsg::Goal {
+                            uav_id,
+                            from_system_id,
+                            time_boot_ms,
+                            pos_enu_m,
+                            vel_enu_mps,
+                        }
                     }
-                }),
+                ),
             (0u16..4, vec3(), num()).prop_map(|(obstacle_id, pos_enu_m, radius_m)| {
                 SwarmMsg::Obstacle {
                     obstacle_id,
