@@ -51,8 +51,9 @@ pub fn derive_fleet(
             origin_lat_deg: DEFAULT_HOME.0,
             origin_lon_deg: DEFAULT_HOME.1,
             origin_alt_m: DEFAULT_HOME.2,
+            // sitl_mock signs with the same key: both links signed.
+            sign_autopilot_links: signing_key_hex.is_some(),
             signing_key_hex,
-            sign_autopilot_links: false,
         },
         swarm: SwarmSection {
             coordinator_system_id: 250,
@@ -142,6 +143,29 @@ pub fn final_goals(csv: &str, n_uavs: usize) -> Option<Trajectory> {
             goal_enu_m: None,
         }],
     })
+}
+
+/// The truth CSV without a last sample that lacks some of the `n_uavs` vehicles: the mock is
+/// stopped by a signal and flushes what it holds, which can end mid-sample. Only the tail is
+/// trimmed; a gap anywhere else is still an error of the reader.
+pub fn trim_incomplete_tail(csv: &str, n_uavs: usize) -> &str {
+    let mut end = csv.trim_end_matches('\n').len();
+    let body = &csv[..end];
+    let Some(last_t) = body.rsplit('\n').next().and_then(|l| l.split(',').next()) else {
+        return csv;
+    };
+    let mut rows = 0;
+    for line in body.rsplit('\n') {
+        if line.split(',').next() != Some(last_t) || line.starts_with("t,") {
+            break;
+        }
+        rows += 1;
+        end -= line.len() + 1;
+    }
+    if rows >= n_uavs || rows == 0 {
+        return csv;
+    }
+    &csv[..end.max(0) + 1]
 }
 
 /// A UAV whose last goal is older than this at the end of the goals file is out of the final
@@ -254,6 +278,17 @@ mod tests {
         assert!(s.pos_enu_m[2].x.is_nan());
         assert!(s.pos_enu_m[3].x.is_nan());
         assert!(final_goals("t,id,x,y,z,vx,vy,vz\n", 4).is_none());
+    }
+
+    #[test]
+    fn an_incomplete_last_truth_sample_is_trimmed() {
+        let full = "t,id,x,y,z,vx,vy,vz\n0.0,1,0,0,0,0,0,0\n0.0,2,0,0,0,0,0,0\n";
+        assert_eq!(trim_incomplete_tail(full, 2), full);
+        let cut = format!("{full}0.1,1,0,0,0,0,0,0\n");
+        assert_eq!(trim_incomplete_tail(&cut, 2), full);
+        let no_newline = format!("{full}0.1,2,0,0,0,0,0,0");
+        assert_eq!(trim_incomplete_tail(&no_newline, 2), full);
+        assert!(Trajectory::read_csv(trim_incomplete_tail(&cut, 2).as_bytes()).is_ok());
     }
 
     #[test]

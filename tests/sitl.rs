@@ -16,6 +16,10 @@ const TIME_SCALE: &str = "5";
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn sitl(case: &str, autopilot: &str) -> (Trajectory, Summary) {
+    sitl_with(case, autopilot, &[])
+}
+
+fn sitl_with(case: &str, autopilot: &str, extra: &[&str]) -> (Trajectory, Summary) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_aviary"))
@@ -32,6 +36,7 @@ fn sitl(case: &str, autopilot: &str) -> (Trajectory, Summary) {
             autopilot,
             "--no-plots",
         ])
+        .args(extra)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("aviary runs");
@@ -104,6 +109,29 @@ fn case2_px4() {
 #[test]
 fn case3_px4() {
     check("case3.toml", "px4");
+}
+
+/// The fault matrix's combined row (the whole matrix is `scripts/fault_matrix.py`): 200 ms of
+/// latency each way and 30 % loss on every autopilot link. Every check of a clean flight holds:
+/// every pair at r_s or more, no contact, the formation through the street (final RMS).
+#[test]
+fn case2_px4_autopilot_links_200ms_and_30_percent_loss() {
+    let scn = load("case2.toml");
+    let (traj, summary) = sitl_with(
+        "case2.toml",
+        "px4",
+        &["--autopilot-latency-ms", "200", "--autopilot-drop", "0.3"],
+    );
+    let faults = summary.faults.expect("faults recorded in summary.json");
+    assert_eq!((faults.autopilot_latency_ms, faults.autopilot_drop), (200.0, 0.3));
+    eprintln!(
+        "case 2, 200 ms + 30 %: min pair {:.3} m, obstacle {:.3} m, building {:.3} m, RMS {:.3} m",
+        summary.min_pair_distance_m,
+        summary.min_obstacle_clearance_m,
+        summary.min_building_clearance_m,
+        summary.final_formation_rms_m
+    );
+    check_csv_whole_flight(&scn, &traj, &summary);
 }
 
 #[test]

@@ -51,7 +51,9 @@ def recording(tmp_path_factory):
     out = tmp_path_factory.mktemp("replay-rec")
     proc = subprocess.run(
         [str(aviary_bin()), "sitl", str(SCENARIO), "--out", str(out), "--time-scale", str(TIME_SCALE),
-         "--no-plots"],
+         # Unsigned, so the signed-replay test below shows the replayer signing an unsigned
+         # recording afresh (aviary sitl signs by default).
+         "--no-plots", "--unsigned"],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=RECORD_TIMEOUT_S,
     )
     # 1 = the flight ran but failed its formation checks: still a recording to replay.
@@ -119,7 +121,7 @@ def test_a_daemon_with_other_gains_is_reported_as_a_mismatch(recording, tmp_path
 
 
 def test_signed_fleet_is_replayed_with_fresh_signatures(recording, tmp_path):
-    # aviary sitl flies unsigned; the replay daemon gets a key on both links, so every frame must
+    # The recording is unsigned (--unsigned); the replay daemon gets a key on both links, so every frame must
     # be re-signed with timestamps it accepts (an unsigned or stale one is dropped).
     key = "5a" * 32
     fleet = fleet_variant(recording, tmp_path / "signed.toml", "sign_autopilot_links = false",

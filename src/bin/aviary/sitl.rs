@@ -39,6 +39,11 @@ pub struct SitlArgs {
     /// Skip the plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Fly an unsigned fleet. Default: a fresh MAVLink 2 signing key for every run, written into
+    /// DIR/fleet.toml (`signing_key_hex`, `sign_autopilot_links = true`) and given to sitl_mock,
+    /// so every swarm and autopilot frame is signed and unsigned or forged ones are dropped.
+    #[arg(long)]
+    pub unsigned: bool,
     /// Fault: added one-way latency on every autopilot link, each direction, ms of simulated
     /// time (sitl_mock's --latency-ms).
     #[arg(long, default_value_t = 0.0, value_parser = latency_ms)]
@@ -196,6 +201,11 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let truth = out.join("truth.csv");
     let _ = std::fs::remove_file(&truth);
 
+    // Secure by default: a fresh key per run (the thread RNG is a CSPRNG seeded by the OS).
+    let key_hex: Option<String> = (!args.unsigned).then(|| {
+        let key: [u8; 32] = rand::random();
+        key.iter().map(|b| format!("{b:02x}")).collect()
+    });
     let mut stack = Stack {
         children: Vec::new(),
     };
@@ -221,6 +231,9 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         .args(["--latency-ms", &args.autopilot_latency_ms.to_string()])
         .args(["--drop-rate", &args.autopilot_drop.to_string()])
         .stdout(Stdio::piped());
+        if let Some(k) = &key_hex {
+            cmd.args(["--signing-key", k]);
+        }
         stack.spawn("sitl_mock", cmd, &logs.join("sitl_mock.log"))?;
         let stdout = stack.children[0]
             .1
@@ -263,7 +276,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             coordinator,
             daemons: free,
         };
-        let fleet = derive_fleet(&scn, &addrs, None);
+        let fleet = derive_fleet(&scn, &addrs, key_hex.clone());
         let fleet_path = out.join("fleet.toml");
         std::fs::write(&fleet_path, fleet.to_toml())
             .with_context(|| format!("writing {}", fleet_path.display()))?;
@@ -341,7 +354,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     // 5. The same checks and plots as `aviary sim`, on the mock's ground truth.
     let text =
         std::fs::read_to_string(&truth).with_context(|| format!("reading {}", truth.display()))?;
-    let mut traj = Trajectory::read_csv(text.as_bytes())
+    let mut traj = Trajectory::read_csv(aviary::sitl::trim_incomplete_tail(&text, n).as_bytes())
         .with_context(|| format!("parsing {}", truth.display()))?;
     // The flight is the scenario's duration plus the take-off allowance; what the mock recorded
     // while the stack shut down (vehicles braking into their hold) is not part of it.
