@@ -1,10 +1,24 @@
 //! MAVLink telemetry logs (.tlog), the format QGroundControl, MAVProxy and pymavlink's mavlogdump
 //! read: every frame preceded by its time as an 8-byte big-endian count of microseconds since the
 //! Unix epoch. The record format is encoded and split on byte slices; a writer task owns the file.
+//!
+//! Bounded: a log stops growing at its size cap ([`DEFAULT_CAP_BYTES`], 256 MiB, for `--tlog`)
+//! with one warning; it is not rotated, so the recording keeps the start of the flight, which the
+//! flight replayer needs. The swarm transport records only the frames it accepts (and every frame
+//! it sends), so junk, forged or replayed traffic does not reach the log at all. Recording never
+//! blocks a sender: when the writer falls more than [`QUEUE_RECORDS`] records behind, records are
+//! lost, counted and warned about once.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use tokio::sync::mpsc;
+
+/// The size cap of a log opened with [`open`]: 256 MiB.
+pub const DEFAULT_CAP_BYTES: u64 = 256 * 1024 * 1024;
+/// Records waiting for the writer at most.
+pub const QUEUE_RECORDS: usize = 65_536;
 
 /// MAVLink 1 and 2 start bytes.
 const STX_V1: u8 = 0xFE;
@@ -81,53 +95,106 @@ pub struct TlogError {
 /// Where transports send the frames they see. Cheap to clone; recording never blocks a sender.
 #[derive(Debug, Clone)]
 pub struct TlogSink {
-    tx: mpsc::UnboundedSender<(u64, Vec<u8>)>,
+    tx: mpsc::Sender<(u64, Vec<u8>)>,
+    /// Set by the writer once the cap is reached: records are not even queued any more.
+    full: Arc<AtomicBool>,
+    /// Records lost because the writer was behind.
+    lost: Arc<AtomicU64>,
 }
 
 impl TlogSink {
     /// Records every frame of `datagram`, stamped with the wall clock now.
     pub fn record(&self, datagram: &[u8]) {
+        if self.full.load(Ordering::Relaxed) {
+            return;
+        }
         let t_us = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_micros() as u64);
         for frame in split_frames(datagram) {
-            // A closed writer means shutdown is under way: the frame is not needed any more.
-            let _ = self.tx.send((t_us, frame.to_vec()));
+            match self.tx.try_send((t_us, frame.to_vec())) {
+                Ok(()) => {}
+                Err(mpsc::error::TrySendError::Full(_)) => {
+                    if self.lost.fetch_add(1, Ordering::Relaxed) == 0 {
+                        tracing::warn!("tlog writer behind: records lost (counted at the end)");
+                    }
+                }
+                // A closed writer means shutdown is under way: the frame is not needed any more.
+                Err(mpsc::error::TrySendError::Closed(_)) => {}
+            }
         }
+    }
+
+    /// Records lost so far because the writer was behind.
+    pub fn lost(&self) -> u64 {
+        self.lost.load(Ordering::Relaxed)
     }
 }
 
-/// Opens `path` and starts the writer task. The task ends, with the file flushed, when every
-/// sink clone has been dropped; await the handle to be sure the file is complete.
+/// Opens `path` with the [`DEFAULT_CAP_BYTES`] cap and starts the writer task. The task ends,
+/// with the file flushed, when every sink clone has been dropped; await the handle (records
+/// written) to be sure the file is complete.
 pub fn open(
     path: &Path,
+) -> Result<(TlogSink, tokio::task::JoinHandle<std::io::Result<u64>>), TlogError> {
+    open_capped(path, DEFAULT_CAP_BYTES)
+}
+
+/// [`open`] with a cap of `cap_bytes`: the first record that would take the file beyond it
+/// stops the recording, with one warning.
+pub fn open_capped(
+    path: &Path,
+    cap_bytes: u64,
 ) -> Result<(TlogSink, tokio::task::JoinHandle<std::io::Result<u64>>), TlogError> {
     let file = std::fs::File::create(path).map_err(|source| TlogError {
         path: path.to_path_buf(),
         source,
     })?;
-    let (tx, mut rx) = mpsc::unbounded_channel::<(u64, Vec<u8>)>();
+    let (tx, mut rx) = mpsc::channel::<(u64, Vec<u8>)>(QUEUE_RECORDS);
+    let full = Arc::new(AtomicBool::new(false));
+    let lost = Arc::new(AtomicU64::new(0));
+    let sink = TlogSink {
+        tx,
+        full: Arc::clone(&full),
+        lost: Arc::clone(&lost),
+    };
     let path = path.to_path_buf();
     let handle = tokio::task::spawn_blocking(move || {
         let mut w = std::io::BufWriter::new(file);
         let mut buf = Vec::with_capacity(512);
         let mut n = 0u64;
+        let mut bytes = 0u64;
         while let Some((t, frame)) = rx.blocking_recv() {
+            if full.load(Ordering::Relaxed) {
+                continue; // drain what was queued before the cap was reached
+            }
             buf.clear();
             encode_record(t, &frame, &mut buf);
+            if bytes + buf.len() as u64 > cap_bytes {
+                full.store(true, Ordering::Relaxed);
+                tracing::warn!(path = %path.display(), cap_bytes, records = n,
+                    "tlog reached its size cap: recording stopped");
+                w.flush()?;
+                continue;
+            }
             if let Err(e) = w.write_all(&buf) {
                 tracing::error!(path = %path.display(), error = %e, "tlog write failed");
                 return Err(e);
             }
+            bytes += buf.len() as u64;
             n += 1;
             if rx.is_empty() {
                 w.flush()?;
             }
         }
         w.flush()?;
+        let lost = lost.load(Ordering::Relaxed);
+        if lost > 0 {
+            tracing::warn!(path = %path.display(), lost, "tlog records lost (writer behind)");
+        }
         Ok(n)
     });
-    Ok((TlogSink { tx }, handle))
+    Ok((sink, handle))
 }
 
 #[cfg(test)]
@@ -203,5 +270,21 @@ mod tests {
         assert_eq!(recs.len(), 3);
         assert!(recs[0].0 > 1_600_000_000_000_000, "Unix microseconds");
         assert!(open(Path::new("/nonexistent/dir/x.tlog")).is_err());
+    }
+
+    #[tokio::test]
+    async fn a_capped_log_stops_at_its_cap() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("capped.tlog");
+        let frame = v2(20, false); // 32 bytes, 40 with its time
+        let (sink, handle) = open_capped(&path, 40 * 10 + 39).unwrap();
+        for _ in 0..1000 {
+            sink.record(&frame);
+        }
+        drop(sink);
+        assert_eq!(handle.await.unwrap().unwrap(), 10);
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(bytes.len(), 400);
+        assert_eq!(records(&bytes).len(), 10);
     }
 }
