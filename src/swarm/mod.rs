@@ -10,6 +10,6 @@ pub mod wire;
 
 pub use mem::{channel_pair, MemHub, MemSwarm};
 pub use msg::{SwarmMsg, SwarmTransport, TransportError};
-pub use stats::{SwarmStats, SwarmStatsSnapshot};
-pub use udp::UdpSwarm;
-pub use wire::{DropReason, Header, Identity, SwarmCodec};
+pub use stats::{CountersLog, DropLog, SwarmStats, SwarmStatsSnapshot};
+pub use udp::{SenderAllowlist, UdpSwarm};
+pub use wire::{Datagram, DropReason, Header, Identity, SigningClock, SwarmCodec};

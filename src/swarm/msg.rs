@@ -66,4 +66,8 @@ pub trait SwarmTransport: Send {
     fn recv(
         &mut self,
     ) -> impl std::future::Future<Output = Result<SwarmMsg, TransportError>> + Send;
+    /// The transport's counters, when it keeps any (the UDP transport does).
+    fn stats(&self) -> Option<super::stats::SwarmStatsSnapshot> {
+        None
+    }
 }

@@ -1,8 +1,19 @@
-//! Counters of one swarm endpoint: frames received (valid), sent, send errors, and drops per
-//! reason. Atomic, so a handle can be read from another task while the transport is busy.
+//! Counters of one swarm endpoint: messages received (valid), datagrams sent, send errors, and
+//! dropped datagrams per reason. Atomic, so a handle can be read from another task while the
+//! transport is busy. Also the two log throttles: [`DropLog`] (per-reason token bucket for drop
+//! lines) and [`CountersLog`] (the periodic info line of the totals).
 
 use super::wire::DropReason;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// Drop lines a reason may log in a burst.
+pub const DROP_LOG_BURST: u32 = 5;
+/// One more drop line per reason is allowed every this long.
+pub const DROP_LOG_REFILL: Duration = Duration::from_secs(10);
+/// How often the daemon and the coordinator log their counters (wall time; only when they
+/// changed).
+pub const COUNTERS_LOG_EVERY: Duration = Duration::from_secs(10);
 
 /// Live counters (shared through an `Arc`).
 #[derive(Debug, Default)]
@@ -22,7 +33,7 @@ pub struct SwarmStatsSnapshot {
     pub sent: u64,
     /// Datagrams whose send failed (e.g. ECONNREFUSED when a peer is down).
     pub send_errors: u64,
-    /// Dropped frames (or junk runs), indexed by [`DropReason::index`].
+    /// Dropped datagrams (one per datagram, under its first reason), by [`DropReason::index`].
     pub dropped: [u64; DropReason::ALL.len()],
 }
 
@@ -35,6 +46,92 @@ impl SwarmStatsSnapshot {
     /// All drops.
     pub fn dropped_total(&self) -> u64 {
         self.dropped.iter().sum()
+    }
+
+    /// The non-zero drop counters as `reason=n` pairs ("none" without drops).
+    pub fn dropped_by_reason(&self) -> String {
+        let parts: Vec<String> = DropReason::ALL
+            .iter()
+            .filter(|r| self.dropped(**r) > 0)
+            .map(|r| format!("{r}={}", self.dropped(*r)))
+            .collect();
+        if parts.is_empty() {
+            "none".into()
+        } else {
+            parts.join(" ")
+        }
+    }
+}
+
+/// A token bucket per drop reason: [`DROP_LOG_BURST`] lines at once, then one per
+/// [`DROP_LOG_REFILL`]; so a flood of N bad datagrams over T seconds logs at most
+/// `reasons x (BURST + T / 10 s)` lines, each saying how many were not logged since the last.
+#[derive(Debug, Clone)]
+pub struct DropLog {
+    buckets: [(f64, Option<Instant>, u64); DropReason::ALL.len()],
+}
+
+impl Default for DropLog {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl DropLog {
+    /// Full buckets.
+    pub fn new() -> Self {
+        DropLog {
+            buckets: [(DROP_LOG_BURST as f64, None, 0); DropReason::ALL.len()],
+        }
+    }
+
+    /// A drop for `reason` at `now`: `Some(suppressed since the last line)` when it may be
+    /// logged, None when it may not (it is then counted as suppressed).
+    pub fn allow(&mut self, reason: DropReason, now: Instant) -> Option<u64> {
+        let (tokens, last, suppressed) = &mut self.buckets[reason.index()];
+        if let Some(l) = *last {
+            let refill =
+                now.saturating_duration_since(l).as_secs_f64() / DROP_LOG_REFILL.as_secs_f64();
+            *tokens = (*tokens + refill).min(DROP_LOG_BURST as f64);
+        }
+        *last = Some(now);
+        if *tokens >= 1.0 {
+            *tokens -= 1.0;
+            Some(std::mem::take(suppressed))
+        } else {
+            *suppressed += 1;
+            None
+        }
+    }
+}
+
+/// The periodic counters line: logged (info) only when something changed since the last one.
+#[derive(Debug, Default)]
+pub struct CountersLog {
+    last: Option<SwarmStatsSnapshot>,
+}
+
+impl CountersLog {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Logs `s` at info under `who` when it differs from the last logged; true when it logged.
+    pub fn log(&mut self, who: &str, s: SwarmStatsSnapshot) -> bool {
+        if self.last == Some(s) {
+            return false;
+        }
+        self.last = Some(s);
+        tracing::info!(
+            who,
+            received = s.received,
+            sent = s.sent,
+            send_errors = s.send_errors,
+            dropped = s.dropped_total(),
+            by_reason = %s.dropped_by_reason(),
+            "swarm counters"
+        );
+        true
     }
 }
 
@@ -97,5 +194,35 @@ mod tests {
         for (i, r) in DropReason::ALL.iter().enumerate() {
             assert_eq!(r.index(), i);
         }
+        assert_eq!(snap.dropped_by_reason(), "malformed=1 replay=2");
+        assert_eq!(SwarmStatsSnapshot::default().dropped_by_reason(), "none");
+    }
+
+    #[test]
+    fn drop_log_is_a_token_bucket_per_reason() {
+        let mut l = DropLog::new();
+        let t0 = Instant::now();
+        let mut lines = 0;
+        // 100k drops within one second: the burst only.
+        for k in 0..100_000u32 {
+            let t = t0 + Duration::from_micros(k as u64 * 10);
+            lines += l.allow(DropReason::Malformed, t).is_some() as u32;
+        }
+        assert_eq!(lines, DROP_LOG_BURST);
+        // Another reason has its own bucket.
+        assert_eq!(l.allow(DropReason::Replay, t0), Some(0));
+        // One refill later: one line, telling how many were not logged.
+        let later = t0 + Duration::from_secs(1) + DROP_LOG_REFILL;
+        assert_eq!(
+            l.allow(DropReason::Malformed, later),
+            Some(100_000 - DROP_LOG_BURST as u64)
+        );
+        assert_eq!(l.allow(DropReason::Malformed, later), None);
+        // A long quiet spell refills the burst, no more.
+        let quiet = later + DROP_LOG_REFILL * 100;
+        let burst: u32 = (0..50)
+            .map(|_| l.allow(DropReason::Malformed, quiet).is_some() as u32)
+            .sum();
+        assert_eq!(burst, DROP_LOG_BURST);
     }
 }

@@ -1,18 +1,92 @@
 //! [`SwarmTransport`] over one UDP socket: MAVLink 2 datagrams (see [`super::wire`]) to a fixed
 //! list of peers, signed when the fleet has a key.
+//!
+//! Hostile traffic: every datagram is decoded whole and counts at most one drop (see
+//! [`super::wire`]); drops are logged through a per-reason token bucket ([`DropLog`]); after
+//! [`RECV_BUDGET`] datagrams read the receiver yields to the runtime, so a task `select!`ing
+//! between receive and its send timers gets to the timers even under a flood; in an unsigned
+//! fleet an optional [`SenderAllowlist`] drops frames that do not come from their sender's
+//! configured address ([`DropReason::SenderAddress`]). Only accepted frames are recorded to a
+//! .tlog on the receive side (every frame sent is recorded).
 
 use super::msg::{SwarmMsg, SwarmTransport, TransportError};
-use super::stats::{SwarmStats, SwarmStatsSnapshot};
-use super::wire::{Header, Identity, SwarmCodec};
-use std::collections::{HashSet, VecDeque};
+use super::stats::{DropLog, SwarmStats, SwarmStatsSnapshot};
+use super::wire::{DropReason, Header, Identity, SwarmCodec};
+use crate::fleet::FleetConfig;
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::io::ErrorKind;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use tokio::net::UdpSocket;
 
-/// A swarm endpoint on a UDP socket. `recv` and `recv_with_header` are cancel-safe (the only
-/// await is the socket's `recv_from`; frames after the first valid one of a datagram wait in a
-/// queue), so they can sit in a `tokio::select!` beside timers.
+/// Datagrams read before the receiver yields to the runtime once (bounded work per wake-up).
+pub const RECV_BUDGET: u32 = 64;
+
+/// Who may send from where, for fleets without a signing key (a key authenticates senders by
+/// itself). A frame from a system with a fixed address must come from it; a system allowed
+/// anywhere (the operator) may send from any address; any other system is refused.
+///
+/// Address match: the IP and the port; a configured unspecified IP (0.0.0.0, ::) matches any IP
+/// and a configured port 0 (bound at run time, unknown here) any port. IPv4-mapped IPv6 source
+/// addresses are compared as IPv4.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SenderAllowlist {
+    fixed: HashMap<u8, SocketAddr>,
+    anywhere: HashSet<u8>,
+}
+
+impl SenderAllowlist {
+    /// An empty list (refuses everybody).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// `system_id` may send from `addr` only.
+    pub fn fixed(mut self, system_id: u8, addr: SocketAddr) -> Self {
+        self.anywhere.remove(&system_id);
+        self.fixed.insert(system_id, addr);
+        self
+    }
+
+    /// `system_id` may send from any address.
+    pub fn anywhere(mut self, system_id: u8) -> Self {
+        self.fixed.remove(&system_id);
+        self.anywhere.insert(system_id);
+        self
+    }
+
+    /// A fleet's senders: each UAV at its `swarm_addr`, the coordinator at `coordinator_addr`,
+    /// the operator (`operator_system_id`, no configured address) anywhere.
+    pub fn for_fleet(fleet: &FleetConfig) -> Self {
+        let mut l = SenderAllowlist::new();
+        for u in &fleet.uav {
+            l = l.fixed(u.id, u.swarm_addr);
+        }
+        l.fixed(
+            fleet.swarm.coordinator_system_id,
+            fleet.swarm.coordinator_addr,
+        )
+        .anywhere(fleet.swarm.operator_system_id)
+    }
+
+    /// May `system_id` send from `from`?
+    pub fn permits(&self, system_id: u8, from: SocketAddr) -> bool {
+        if self.anywhere.contains(&system_id) {
+            return true;
+        }
+        let Some(want) = self.fixed.get(&system_id) else {
+            return false;
+        };
+        let ip_ok =
+            want.ip().is_unspecified() || want.ip().to_canonical() == from.ip().to_canonical();
+        let port_ok = want.port() == 0 || want.port() == from.port();
+        ip_ok && port_ok
+    }
+}
+
+/// A swarm endpoint on a UDP socket. `recv` and `recv_with_header` are cancel-safe (the awaits
+/// are the socket's `recv_from` and a yield between whole datagrams; frames after the first
+/// valid one of a datagram wait in a queue), so they can sit in a `tokio::select!` beside timers.
 #[derive(Debug)]
 pub struct UdpSwarm {
     socket: UdpSocket,
@@ -24,7 +98,11 @@ pub struct UdpSwarm {
     stats: Arc<SwarmStats>,
     pending: VecDeque<(Header, SwarmMsg)>,
     buf: Vec<u8>,
-    /// Where every datagram sent and received is recorded, when asked.
+    /// Datagrams read since the last yield to the runtime.
+    since_yield: u32,
+    allowlist: Option<SenderAllowlist>,
+    drop_log: DropLog,
+    /// Where every datagram sent and every frame accepted is recorded, when asked.
     tlog: Option<crate::tlog::TlogSink>,
 }
 
@@ -48,13 +126,22 @@ impl UdpSwarm {
             stats: Arc::new(SwarmStats::new()),
             pending: VecDeque::new(),
             buf: vec![0u8; 65_536],
+            since_yield: 0,
+            allowlist: None,
+            drop_log: DropLog::new(),
             tlog: None,
         })
     }
 
-    /// Records every datagram this transport sends or receives (valid or not) to a .tlog.
+    /// Records every datagram this transport sends and every frame it accepts to a .tlog.
     pub fn set_tlog(&mut self, sink: crate::tlog::TlogSink) {
         self.tlog = Some(sink);
+    }
+
+    /// Accepts frames only as `allowlist` permits (meant for unsigned fleets); others are
+    /// dropped as [`DropReason::SenderAddress`].
+    pub fn set_allowlist(&mut self, allowlist: SenderAllowlist) {
+        self.allowlist = Some(allowlist);
     }
 
     /// The bound address (with the real port when bound to port 0).
@@ -127,13 +214,18 @@ impl UdpSwarm {
         }
     }
 
-    /// Waits for the next valid message and its sender. Invalid frames are dropped, counted and
-    /// logged (debug) with reason and source.
+    /// Waits for the next valid message and its sender. A datagram holding anything else is
+    /// one drop, counted under its first reason and logged (rate-limited) with its source.
     pub async fn recv_with_header(&mut self) -> Result<(Header, SwarmMsg), TransportError> {
         loop {
             if let Some(m) = self.pending.pop_front() {
                 self.stats.add_received();
                 return Ok(m);
+            }
+            if self.since_yield >= RECV_BUDGET {
+                // Let the caller's other branches (send timers) and other tasks run.
+                self.since_yield = 0;
+                tokio::task::yield_now().await;
             }
             let (n, from) = match self.socket.recv_from(&mut self.buf).await {
                 Ok(r) => r,
@@ -149,17 +241,31 @@ impl UdpSwarm {
                 }
                 Err(e) => return Err(TransportError::Io(e)),
             };
-            if let Some(t) = &self.tlog {
-                t.record(&self.buf[..n]);
-            }
-            for verdict in self.codec.decode(&self.buf[..n]) {
-                match verdict {
-                    Ok(m) => self.pending.push_back(m),
-                    Err(reason) => {
-                        self.stats.add_dropped(reason);
-                        tracing::debug!(%from, %reason, "swarm frame dropped");
-                    }
+            self.since_yield += 1;
+            self.on_datagram(n, from);
+        }
+    }
+
+    fn on_datagram(&mut self, n: usize, from: SocketAddr) {
+        let datagram = &self.buf[..n];
+        let mut d = self.codec.decode(datagram);
+        for a in d.accepted.drain(..) {
+            if let Some(allow) = &self.allowlist {
+                if !allow.permits(a.header.system_id, from) {
+                    d.dropped.get_or_insert(DropReason::SenderAddress);
+                    continue;
                 }
+            }
+            if let Some(t) = &self.tlog {
+                t.record(&datagram[a.frame.clone()]);
+            }
+            self.pending.push_back((a.header, a.msg));
+        }
+        if let Some(reason) = d.dropped {
+            self.stats.add_dropped(reason);
+            if let Some(suppressed) = self.drop_log.allow(reason, std::time::Instant::now()) {
+                tracing::warn!(%from, %reason, bytes = n, suppressed,
+                    "swarm datagram dropped (rate-limited log: `suppressed` since the last line)");
             }
         }
     }
@@ -179,5 +285,42 @@ impl SwarmTransport for UdpSwarm {
 
     async fn recv(&mut self) -> Result<SwarmMsg, TransportError> {
         self.recv_with_header().await.map(|(_, m)| m)
+    }
+
+    fn stats(&self) -> Option<SwarmStatsSnapshot> {
+        Some(self.stats.snapshot())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn a(s: &str) -> SocketAddr {
+        s.parse().unwrap()
+    }
+
+    #[test]
+    fn allowlist_matches_ip_and_port_unspecified_ip_any() {
+        let l = SenderAllowlist::new()
+            .fixed(1, a("127.0.0.1:5001"))
+            .fixed(2, a("0.0.0.0:5002"))
+            .fixed(3, a("127.0.0.1:0"))
+            .fixed(250, a("[::]:6000"))
+            .anywhere(255);
+        assert!(l.permits(1, a("127.0.0.1:5001")));
+        assert!(l.permits(1, a("[::ffff:127.0.0.1]:5001")), "v4-mapped");
+        assert!(!l.permits(1, a("127.0.0.1:5002")), "port");
+        assert!(!l.permits(1, a("127.0.0.2:5001")), "ip");
+        assert!(l.permits(2, a("10.1.2.3:5002")));
+        assert!(!l.permits(2, a("10.1.2.3:5003")));
+        assert!(l.permits(3, a("127.0.0.1:40000")), "port 0: any port");
+        assert!(!l.permits(3, a("127.0.0.9:40000")));
+        assert!(l.permits(250, a("192.168.1.9:6000")));
+        assert!(l.permits(255, a("8.8.8.8:1")));
+        assert!(!l.permits(77, a("127.0.0.1:5001")), "unknown system");
+        // Re-declaring moves a system between the kinds.
+        let l = l.anywhere(1).fixed(255, a("127.0.0.1:1"));
+        assert!(l.permits(1, a("1.1.1.1:1")) && !l.permits(255, a("1.1.1.1:1")));
     }
 }

@@ -8,10 +8,29 @@
 //! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control) or STANDBY |
 //!
 //! Floats travel as f32: positions keep ~1e-7 relative precision (under 1 mm within 10 km of the
-//! fleet origin). Every frame sent is MAVLink 2, signed (link id 0) when a key is set; with a key,
-//! unsigned frames (MAVLink 1 included), frames signed with another key and replays (a signature
-//! timestamp not newer than the last accepted one of the same (link id, system, component) stream,
-//! or a new stream more than a minute older than the newest timestamp known) are dropped.
+//! fleet origin). Every frame sent is MAVLink 2, signed (link id 0) when a key is set.
+//!
+//! **Decoding** works on whole datagrams ([`SwarmCodec::decode`]): every valid frame in it is
+//! delivered, and whatever is not (junk, a bad frame, a refused one) makes the datagram count as
+//! *one* drop, under the first reason met, however long it is. After junk the decoder
+//! resynchronises on the next start byte, at most [`MAX_RESYNC`] times per datagram (the rest of
+//! a datagram that fails more often is part of the same drop): our senders put one frame per
+//! datagram, so that bound only ever cuts floods short.
+//!
+//! **Signing** (with a key): unsigned frames (MAVLink 1 included) and frames signed with another
+//! key are dropped. Signature timestamps (10 µs units since 2015-01-01 UTC) are checked against
+//! the codec's [`SigningClock`] (the wall clock, or a manual one in tests), *after* the signature:
+//! - more than [`FUTURE_TOLERANCE`] (10 s) ahead of our clock: dropped
+//!   ([`DropReason::FutureTimestamp`]) and *nothing is stored*, so one such frame cannot make
+//!   every later legitimate frame of its stream look like a replay; a key holder whose clock was
+//!   ahead and steps back loses at most that much;
+//! - a known (link id, system, component) stream: the timestamp must be newer than its last
+//!   accepted one ([`DropReason::Replay`]);
+//! - a new stream: the timestamp must be at least the codec's creation (the process start, for
+//!   the transports) minus [`NEW_STREAM_SKEW`] (5 s, for senders whose clock lags ours) and not
+//!   more than [`NEW_STREAM_WINDOW`] (60 s) behind our clock. So a frame captured before a
+//!   restart cannot be replayed to the restarted process; a sender lagging more than 5 s is
+//!   accepted once its clock passes our start minus 5 s.
 //!
 //! Fleets larger than 254 UAVs (MAVLink system ids) are split into several networks, one
 //! coordinator and one UDP port range each.
@@ -23,11 +42,11 @@ use mavlink::dialects::ardupilotmega::{
     PositionTargetTypemask, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, OBSTACLE_DISTANCE_3D_DATA,
     SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
-use mavlink::{
-    calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, SigningConfig,
-    SigningData,
-};
+use mavlink::{calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
 use std::collections::HashMap;
+use std::ops::Range;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER: the component of every UAV daemon.
 pub const COMP_ONBOARD_COMPUTER: u8 = 191;
@@ -41,9 +60,17 @@ const STX_V2: u8 = 0xFD;
 const IFLAG_SIGNED: u8 = 0x01;
 const SIGNATURE_LEN: usize = 13;
 const MAX_FRAME: usize = mavlink::consts::MAX_FRAME_SIZE;
-/// A new signed stream may start at most this much (10 us units: one minute) before the newest
-/// timestamp known.
-const NEW_STREAM_WINDOW: u64 = 60 * 100_000;
+/// Signing timestamp units per second (they count 10 µs).
+pub const SIGNING_UNITS_PER_S: u64 = 100_000;
+/// A new signed stream may start at most this long (one minute) before our clock.
+pub const NEW_STREAM_WINDOW: u64 = 60 * SIGNING_UNITS_PER_S;
+/// A new signed stream may start at most this long (5 s) before the codec was created (the
+/// process start): the clock skew tolerated without delay between a sender and us.
+pub const NEW_STREAM_SKEW: u64 = 5 * SIGNING_UNITS_PER_S;
+/// A signed frame more than this far (10 s) ahead of our clock is refused, and stores nothing.
+pub const FUTURE_TOLERANCE: u64 = 10 * SIGNING_UNITS_PER_S;
+/// Failed frame starts the decoder resynchronises after, per datagram.
+pub const MAX_RESYNC: usize = 16;
 
 /// Who a codec speaks as.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -88,8 +115,14 @@ pub enum DropReason {
     Unsigned,
     /// Signed with another key (or tampered with).
     BadSignature,
-    /// A correctly signed frame whose timestamp is not newer than its stream's last one.
+    /// A correctly signed frame whose timestamp is not newer than its stream's last one, or a new
+    /// stream starting before this process did (see the module doc).
     Replay,
+    /// A correctly signed frame timestamped too far in the future (see [`FUTURE_TOLERANCE`]).
+    FutureTimestamp,
+    /// A valid frame from an address its sender is not configured at (unsigned fleets; see
+    /// `UdpSwarm::set_allowlist`), or from a system the fleet does not know.
+    SenderAddress,
     /// A valid frame we do not use: another message, frame, mask or sender component, or a
     /// message id outside the dialect.
     Unsupported,
@@ -99,17 +132,19 @@ pub enum DropReason {
 
 impl DropReason {
     /// Every reason, in [`DropReason::index`] order.
-    pub const ALL: [DropReason; 7] = [
+    pub const ALL: [DropReason; 9] = [
         DropReason::Malformed,
         DropReason::BadCrc,
         DropReason::Unsigned,
         DropReason::BadSignature,
         DropReason::Replay,
+        DropReason::FutureTimestamp,
+        DropReason::SenderAddress,
         DropReason::Unsupported,
         DropReason::NonFinite,
     ];
 
-    /// Dense index 0..7.
+    /// Dense index 0..9.
     pub fn index(self) -> usize {
         self as usize
     }
@@ -122,6 +157,8 @@ impl DropReason {
             DropReason::Unsigned => "unsigned",
             DropReason::BadSignature => "bad_signature",
             DropReason::Replay => "replay",
+            DropReason::FutureTimestamp => "future_timestamp",
+            DropReason::SenderAddress => "sender_address",
             DropReason::Unsupported => "unsupported",
             DropReason::NonFinite => "non_finite",
         }
@@ -137,17 +174,74 @@ impl std::fmt::Display for DropReason {
 /// One decoded frame's verdict.
 pub type Decoded = Result<(Header, SwarmMsg), DropReason>;
 
+/// A message accepted from a datagram, with the bytes of its frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Accepted {
+    pub header: Header,
+    pub msg: SwarmMsg,
+    /// The frame's bytes within the datagram (for recording it).
+    pub frame: Range<usize>,
+}
+
+/// What one datagram held: the messages accepted and, when anything else was in it, why the
+/// datagram counts as a drop (the first reason met; counted once whatever else followed).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Datagram {
+    pub accepted: Vec<Accepted>,
+    pub dropped: Option<DropReason>,
+}
+
+impl Datagram {
+    fn drop(&mut self, reason: DropReason) {
+        self.dropped.get_or_insert(reason);
+    }
+}
+
+/// Where a codec reads the MAVLink signing time: 10 µs units since 2015-01-01 UTC.
+#[derive(Debug, Clone, Default)]
+pub enum SigningClock {
+    /// The system's wall clock.
+    #[default]
+    Wall,
+    /// A value its owner sets (deterministic tests; share the `Arc` to move it).
+    Manual(Arc<AtomicU64>),
+}
+
+impl SigningClock {
+    /// A manual clock reading `t` (signing units).
+    pub fn manual(t: u64) -> Self {
+        SigningClock::Manual(Arc::new(AtomicU64::new(t)))
+    }
+
+    /// Sets a manual clock (a wall clock ignores it).
+    pub fn set(&self, t: u64) {
+        if let SigningClock::Manual(a) = self {
+            a.store(t, Ordering::Relaxed);
+        }
+    }
+
+    /// The time now, in signing units.
+    pub fn now(&self) -> u64 {
+        match self {
+            SigningClock::Wall => wall_timestamp(),
+            SigningClock::Manual(a) => a.load(Ordering::Relaxed),
+        }
+    }
+}
+
 /// Encoder and decoder of one swarm endpoint. Encoding keeps the sequence number (and the
 /// signing timestamp); decoding keeps the per-stream signature timestamps for replay checks.
 pub struct SwarmCodec {
     identity: Identity,
     seq: u8,
     key: Option<[u8; 32]>,
-    signer: Option<SigningData>,
+    clock: SigningClock,
+    /// The clock when the codec was made: new streams may not start (much) before it.
+    started: u64,
+    /// The last signature timestamp sent (each frame gets a newer one).
+    last_sent: u64,
     /// Last accepted signature timestamp per (link id, system id, component id).
     streams: HashMap<(u8, u8, u8), u64>,
-    /// The newest timestamp known (accepted, sent or the wall clock).
-    newest: u64,
 }
 
 impl std::fmt::Debug for SwarmCodec {
@@ -160,17 +254,28 @@ impl std::fmt::Debug for SwarmCodec {
 }
 
 impl SwarmCodec {
-    /// A codec speaking as `identity`; with `signing_key`, signs everything it sends and
-    /// requires valid signatures on everything it receives.
+    /// A codec speaking as `identity` on the wall clock; with `signing_key`, signs everything it
+    /// sends and requires valid signatures on everything it receives.
     pub fn new(identity: Identity, signing_key: Option<[u8; 32]>) -> Self {
+        Self::with_clock(identity, signing_key, SigningClock::Wall)
+    }
+
+    /// [`SwarmCodec::new`] on `clock`; its reading now is the start new streams are checked
+    /// against.
+    pub fn with_clock(
+        identity: Identity,
+        signing_key: Option<[u8; 32]>,
+        clock: SigningClock,
+    ) -> Self {
+        let started = clock.now();
         SwarmCodec {
             identity,
             seq: 0,
             key: signing_key,
-            signer: signing_key
-                .map(|k| SigningData::from_config(SigningConfig::new(k, 0, true, false))),
+            clock,
+            started,
+            last_sent: 0,
             streams: HashMap::new(),
-            newest: 0,
         }
     }
 
@@ -288,41 +393,60 @@ impl SwarmCodec {
         };
         self.seq = self.seq.wrapping_add(1);
         let mut raw = MAVLinkV2MessageRaw::new();
-        match &self.signer {
-            Some(sd) => {
+        match &self.key {
+            Some(key) => {
                 raw.serialize_message_for_signing(header, mav);
-                sd.sign_message(&mut raw);
-                self.newest = self.newest.max(raw.signature_timestamp());
+                // Strictly increasing, on our clock (the MAVLink signing rules).
+                let ts = self.clock.now().max(self.last_sent + 1);
+                self.last_sent = ts;
+                raw.signature_timestamp_bytes_mut()
+                    .copy_from_slice(&ts.to_le_bytes()[..6]);
+                *raw.signature_link_id_mut() = 0;
+                let mut sig = [0u8; 6];
+                raw.calculate_signature(key, &mut sig);
+                raw.signature_value_mut().copy_from_slice(&sig);
             }
             None => raw.serialize_message(header, mav),
         }
         raw.raw_bytes().to_vec()
     }
 
-    /// Decodes every frame of one datagram. Junk between frames counts once per run.
-    pub fn decode(&mut self, datagram: &[u8]) -> Vec<Decoded> {
-        let mut out = Vec::new();
+    /// Decodes one datagram: every valid frame in it is accepted; anything else makes it one
+    /// drop (see the module doc).
+    pub fn decode(&mut self, datagram: &[u8]) -> Datagram {
+        let mut out = Datagram::default();
         let buf = datagram;
         let mut i = 0;
+        let mut resyncs = 0;
+        let is_stx = |b: &u8| *b == STX_V1 || *b == STX_V2;
         while i < buf.len() {
-            if buf[i] != STX_V1 && buf[i] != STX_V2 {
-                while i < buf.len() && buf[i] != STX_V1 && buf[i] != STX_V2 {
-                    i += 1;
+            if !is_stx(&buf[i]) {
+                out.drop(DropReason::Malformed);
+                match buf[i..].iter().position(is_stx) {
+                    Some(k) => i += k,
+                    None => break,
                 }
-                out.push(Err(DropReason::Malformed));
                 continue;
             }
             match self.frame_at(&buf[i..]) {
                 Ok((len, verdict)) => {
-                    out.push(verdict);
+                    match verdict {
+                        Ok((header, msg)) => out.accepted.push(Accepted {
+                            header,
+                            msg,
+                            frame: i..i + len,
+                        }),
+                        Err(reason) => out.drop(reason),
+                    }
                     i += len;
                 }
                 Err(reason) => {
-                    out.push(Err(reason));
-                    i += 1;
-                    while i < buf.len() && buf[i] != STX_V1 && buf[i] != STX_V2 {
-                        i += 1;
+                    out.drop(reason);
+                    resyncs += 1;
+                    if resyncs >= MAX_RESYNC {
+                        break;
                     }
+                    i += 1;
                 }
             }
         }
@@ -372,17 +496,10 @@ impl SwarmCodec {
             if sig[..] != *raw.signature_value() {
                 return Ok((len, Err(DropReason::BadSignature)));
             }
-            let ts = raw.signature_timestamp();
             let stream = (raw.signature_link_id(), sys, comp);
-            let fresh = match self.streams.get(&stream) {
-                Some(&last) => ts > last,
-                None => ts + NEW_STREAM_WINDOW >= self.newest.max(wall_timestamp()),
-            };
-            if !fresh {
-                return Ok((len, Err(DropReason::Replay)));
+            if let Err(reason) = self.check_timestamp(stream, raw.signature_timestamp()) {
+                return Ok((len, Err(reason)));
             }
-            self.streams.insert(stream, ts);
-            self.newest = self.newest.max(ts);
         }
         let header = Header {
             system_id: sys,
@@ -402,17 +519,44 @@ impl SwarmCodec {
     }
 }
 
+impl SwarmCodec {
+    /// The timestamp rules of the module doc; stores the timestamp only when it is accepted.
+    fn check_timestamp(&mut self, stream: (u8, u8, u8), ts: u64) -> Result<(), DropReason> {
+        let now = self.clock.now();
+        if ts > now.saturating_add(FUTURE_TOLERANCE) {
+            return Err(DropReason::FutureTimestamp);
+        }
+        let fresh = match self.streams.get(&stream) {
+            Some(&last) => ts > last,
+            None => {
+                ts >= self.started.saturating_sub(NEW_STREAM_SKEW)
+                    && ts.saturating_add(NEW_STREAM_WINDOW) >= now
+            }
+        };
+        if !fresh {
+            return Err(DropReason::Replay);
+        }
+        self.streams.insert(stream, ts);
+        Ok(())
+    }
+}
+
+/// Signing units for a Unix time in microseconds.
+pub fn signing_units_from_unix_us(unix_us: u128) -> u64 {
+    (unix_us.saturating_sub(1_420_070_400u128 * 1_000_000) / 10) as u64
+}
+
 fn extra_crc(msgid: u32) -> Option<u8> {
     MavMessage::default_message_from_id(msgid).map(|_| MavMessage::extra_crc(msgid))
 }
 
 /// The MAVLink signing clock: 10 us units since 2015-01-01 UTC.
-fn wall_timestamp() -> u64 {
+pub fn wall_timestamp() -> u64 {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_micros())
         .unwrap_or(0);
-    (now.saturating_sub(1_420_070_400u128 * 1_000_000) / 10) as u64
+    signing_units_from_unix_us(now)
 }
 
 fn finite(xs: &[f32]) -> Result<(), DropReason> {

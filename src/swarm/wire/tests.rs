@@ -32,10 +32,17 @@ fn obstacle() -> SwarmMsg {
     }
 }
 
+/// The verdict on a datagram of one frame: its message, or the reason it was dropped.
 fn one(codec: &mut SwarmCodec, bytes: &[u8]) -> Decoded {
-    let mut v = codec.decode(bytes);
-    assert_eq!(v.len(), 1, "{v:?}");
-    v.pop().unwrap()
+    let d = codec.decode(bytes);
+    match (d.accepted.as_slice(), d.dropped) {
+        ([a], None) => {
+            assert_eq!(a.frame, 0..bytes.len());
+            Ok((a.header, a.msg))
+        }
+        ([], Some(r)) => Err(r),
+        _ => panic!("not one verdict: {d:?}"),
+    }
 }
 
 fn close(a: &SwarmMsg, b: &SwarmMsg) {
@@ -281,23 +288,172 @@ fn several_frames_per_datagram_and_junk_between() {
     let mut tx = SwarmCodec::new(Identity::uav(4), Some(KEY));
     let mut rx = SwarmCodec::new(Identity::coordinator(250), Some(KEY));
     let mut buf = tx.encode(&state());
+    let first = buf.len();
     buf.extend_from_slice(&[1, 2, 3]);
     buf.extend(tx.encode(&obstacle()));
     buf.extend(tx.encode(&SwarmMsg::Heartbeat {
         system_id: 4,
         active: true,
     }));
-    let v = rx.decode(&buf);
-    assert_eq!(v.len(), 4, "{v:?}");
-    assert!(v[0].is_ok() && v[2].is_ok() && v[3].is_ok());
-    assert_eq!(v[1], Err(DropReason::Malformed));
-    // A truncated frame is malformed. (The decoder then resyncs on any 0xFD left in the rest,
-    // e.g. in the signature's wall-clock timestamp, so there may be more than one verdict: none
-    // may be a message.)
+    let d = rx.decode(&buf);
+    // Every good frame is delivered; the junk makes the datagram one drop.
+    assert_eq!(d.accepted.len(), 3, "{d:?}");
+    assert_eq!(d.dropped, Some(DropReason::Malformed));
+    assert_eq!(d.accepted[0].frame, 0..first);
+    assert_eq!(d.accepted[1].frame.start, first + 3);
+    assert!(matches!(d.accepted[1].msg, SwarmMsg::Obstacle { .. }));
+    assert_eq!(d.accepted[2].frame.end, buf.len());
+    // A truncated frame is malformed, and nothing in it is a message.
     let f = tx.encode(&state());
-    let r = rx.decode(&f[..f.len() - 3]);
-    assert_eq!(r.first(), Some(&Err(DropReason::Malformed)), "{r:?}");
-    assert!(r.iter().all(|d| d.is_err()), "{r:?}");
+    let d = rx.decode(&f[..f.len() - 3]);
+    assert!(d.accepted.is_empty(), "{d:?}");
+    assert_eq!(d.dropped, Some(DropReason::Malformed));
+    // Several good frames without junk: no drop.
+    let two = [tx.encode(&state()), tx.encode(&obstacle())].concat();
+    let d = rx.decode(&two);
+    assert_eq!((d.accepted.len(), d.dropped), (2, None));
+}
+
+#[test]
+fn a_junk_datagram_is_one_drop_whatever_its_length() {
+    let mut tx = SwarmCodec::new(Identity::uav(4), None);
+    let mut rx = SwarmCodec::new(Identity::coordinator(250), None);
+    for junk in [
+        vec![0xFD; 65_000],
+        vec![0xFE; 65_000],
+        vec![0x00; 65_000],
+        (0..65_000u32).map(|i| (i * 7919 % 251) as u8).collect(),
+        // Frame-like starts: STX, a length, clean flags, then bad CRCs over and over.
+        [0xFD, 9, 0, 0, 0, 1, 191, 0, 0, 0].repeat(6_000),
+    ] {
+        let d = rx.decode(&junk);
+        assert!(d.accepted.is_empty());
+        assert!(d.dropped.is_some(), "one drop");
+    }
+    // A good frame after a short junk run is still found (resynchronised)...
+    let mut buf = vec![0xFD; MAX_RESYNC - 1];
+    buf.extend(tx.encode(&state()));
+    let d = rx.decode(&buf);
+    assert_eq!(d.accepted.len(), 1, "{d:?}");
+    assert_eq!(d.dropped, Some(DropReason::Malformed));
+    // ... but not after more failed starts than the bound: the rest is the same drop.
+    let mut buf = vec![0xFD; MAX_RESYNC];
+    buf.extend(tx.encode(&state()));
+    let d = rx.decode(&buf);
+    assert!(d.accepted.is_empty());
+    assert_eq!(d.dropped, Some(DropReason::Malformed));
+    // The first reason met names the drop.
+    let mut f = tx.encode(&state());
+    let n = f.len();
+    f[n - 1] ^= 0xFF;
+    f.extend([1, 2, 3]);
+    assert_eq!(rx.decode(&f).dropped, Some(DropReason::BadCrc));
+}
+
+/// Signing units of 2025-06-01 (a fixed "now" for the clock tests).
+const NOW: u64 = 328_000_000 * SIGNING_UNITS_PER_S;
+const S: u64 = SIGNING_UNITS_PER_S;
+
+fn codec_at(identity: Identity, t: u64) -> (SwarmCodec, SigningClock) {
+    let clock = SigningClock::manual(t);
+    (
+        SwarmCodec::with_clock(identity, Some(KEY), clock.clone()),
+        clock,
+    )
+}
+
+#[test]
+fn signed_frames_carry_our_clock_strictly_increasing() {
+    let (mut tx, clock) = codec_at(Identity::uav(1), NOW);
+    let ts = |f: &[u8]| {
+        let mut b = [0u8; 8];
+        b[..6].copy_from_slice(&f[f.len() - 12..f.len() - 6]);
+        u64::from_le_bytes(b)
+    };
+    let a = tx.encode(&state());
+    let b = tx.encode(&state());
+    assert_eq!((ts(&a), ts(&b)), (NOW, NOW + 1));
+    clock.set(NOW + 5 * S);
+    assert_eq!(ts(&tx.encode(&state())), NOW + 5 * S);
+    // A wall-clock codec stamps the wall clock.
+    let mut wall = SwarmCodec::new(Identity::uav(1), Some(KEY));
+    let w = ts(&wall.encode(&state()));
+    assert!(w.abs_diff(wall_timestamp()) < 10 * S, "{w}");
+}
+
+#[test]
+fn a_frame_captured_before_a_restart_is_refused_by_the_restarted_codec() {
+    let (mut operator, op_clock) = codec_at(
+        Identity {
+            system_id: 255,
+            component_id: 190,
+        },
+        NOW,
+    );
+    let (mut daemon, _) = codec_at(Identity::uav(3), NOW);
+    let captured = operator.encode(&goal());
+    assert!(one(&mut daemon, &captured).is_ok(), "normal flow");
+    assert_eq!(one(&mut daemon, &captured), Err(DropReason::Replay));
+    // The daemon restarts 20 s later: a fresh codec. The capture is refused (older than the
+    // process start minus the skew), though it is well inside the old 60 s window.
+    let (mut restarted, _) = codec_at(Identity::uav(3), NOW + 20 * S);
+    assert_eq!(one(&mut restarted, &captured), Err(DropReason::Replay));
+    // The operator's live frames are accepted (its stream is new to the restarted codec).
+    op_clock.set(NOW + 20 * S);
+    assert!(one(&mut restarted, &operator.encode(&goal())).is_ok());
+    // A sender lagging our clock by less than the skew is accepted at once, one lagging more
+    // only once its clock passes our start minus the skew.
+    let (mut fresh, _) = codec_at(Identity::coordinator(250), NOW);
+    let (mut slow, slow_clock) = codec_at(Identity::uav(4), NOW - NEW_STREAM_SKEW);
+    assert!(one(&mut fresh, &slow.encode(&state())).is_ok());
+    let (mut slower, slower_clock) = codec_at(Identity::uav(5), NOW - 2 * NEW_STREAM_SKEW);
+    assert_eq!(
+        one(&mut fresh, &slower.encode(&state())),
+        Err(DropReason::Replay)
+    );
+    slower_clock.set(NOW - NEW_STREAM_SKEW + 1);
+    assert!(one(&mut fresh, &slower.encode(&state())).is_ok());
+    slow_clock.set(NOW + S);
+    assert!(one(&mut fresh, &slow.encode(&state())).is_ok());
+}
+
+#[test]
+fn a_far_future_frame_is_refused_and_does_not_poison_its_stream() {
+    let (mut rx, rx_clock) = codec_at(Identity::uav(3), NOW);
+    let (mut tx, tx_clock) = codec_at(Identity::coordinator(250), NOW);
+    assert!(one(&mut rx, &tx.encode(&goal())).is_ok());
+    // One correctly signed frame a day ahead: refused, nothing stored.
+    tx_clock.set(NOW + 86_400 * S);
+    let future = tx.encode(&goal());
+    assert_eq!(one(&mut rx, &future), Err(DropReason::FutureTimestamp));
+    // The sender's clock is put right (the codec's own timestamps stay monotonic, so use a
+    // fresh sender on the same stream): later legitimate frames are accepted.
+    let (mut fixed, fixed_clock) = codec_at(Identity::coordinator(250), NOW + S);
+    assert!(one(&mut rx, &fixed.encode(&goal())).is_ok());
+    // The same holds for a stream never heard before.
+    let (mut rx2, _) = codec_at(Identity::uav(3), NOW);
+    assert_eq!(one(&mut rx2, &future), Err(DropReason::FutureTimestamp));
+    assert!(one(&mut rx2, &fixed.encode(&goal())).is_ok());
+    // Within the tolerance is accepted (clocks differ a little); the frame then still counts
+    // for the replay check.
+    fixed_clock.set(NOW + FUTURE_TOLERANCE);
+    let ahead = fixed.encode(&goal());
+    assert!(one(&mut rx, &ahead).is_ok());
+    assert_eq!(one(&mut rx, &ahead), Err(DropReason::Replay));
+    // Once our clock has moved on, the refused frame is no more than a replay... or, a day on,
+    // an ordinary frame: the rule is relative to our clock.
+    rx_clock.set(NOW + 86_400 * S);
+    assert!(one(&mut rx, &future).is_ok());
+}
+
+#[test]
+fn long_running_codec_refuses_new_streams_older_than_a_minute() {
+    let (mut rx, rx_clock) = codec_at(Identity::uav(3), NOW);
+    rx_clock.set(NOW + 3_600 * S);
+    let (mut old, old_clock) = codec_at(Identity::uav(6), NOW + 3_600 * S - NEW_STREAM_WINDOW - 1);
+    assert_eq!(one(&mut rx, &old.encode(&state())), Err(DropReason::Replay));
+    old_clock.set(NOW + 3_600 * S - NEW_STREAM_WINDOW);
+    assert!(one(&mut rx, &old.encode(&state())).is_ok());
 }
 
 #[test]
@@ -379,12 +535,17 @@ fn random_bytes_never_panic_and_are_counted() {
             } else if i % 3 == 1 && !buf.is_empty() {
                 buf[0] = 0xFD;
             }
-            let v = rx.decode(&buf);
+            let d = rx.decode(&buf);
             if !buf.is_empty() {
-                assert!(!v.is_empty(), "non-empty input yields verdicts");
+                assert!(
+                    !d.accepted.is_empty() || d.dropped.is_some(),
+                    "non-empty input yields a verdict"
+                );
             }
-            drops += v.iter().filter(|r| r.is_err()).count();
+            assert!(d.accepted.len() <= 1, "{d:?}");
+            drops += d.dropped.is_some() as usize;
         }
-        assert!(drops > 4000, "{drops}");
+        // One drop per datagram at most.
+        assert!(drops > 4000 && drops <= 5000, "{drops}");
     }
 }
