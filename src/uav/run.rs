@@ -348,6 +348,11 @@ async fn link_task(mut t: LinkTask) {
     }
 }
 
+/// The swarm task: receive and send never starve each other. The `select!` is biased towards
+/// the send timers (ready only when due, so they cannot starve receive), and after
+/// `RECV_BUDGET` messages handled in a row the task yields once so the timers' driver runs
+/// (the UDP transport also yields every `RECV_BUDGET` datagrams, junk included). Logs the
+/// transport's counters at info every `COUNTERS_LOG_EVERY` of wall time when they changed.
 #[allow(clippy::too_many_arguments)]
 #[instrument(name = "swarm", skip_all, fields(uav = id))]
 async fn swarm_task<T: SwarmTransport>(
@@ -361,26 +366,29 @@ async fn swarm_task<T: SwarmTransport>(
     to_control: mpsc::Sender<(f64, SwarmMsg)>,
     cancel: CancellationToken,
 ) {
+    use crate::swarm::stats::{CountersLog, COUNTERS_LOG_EVERY};
+    use crate::swarm::udp::RECV_BUDGET;
     let mut state_tick = interval(&clock, 1.0 / state_hz);
     let mut hb_tick = interval(&clock, 1.0 / heartbeat_hz);
+    let mut counters_tick = tokio::time::interval(COUNTERS_LOG_EVERY);
+    counters_tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    counters_tick.reset();
+    let mut counters = CountersLog::new();
     let mut send_errors = 0u64;
     let mut receiving = true;
+    let mut received_in_a_row = 0u32;
     loop {
+        if received_in_a_row >= RECV_BUDGET {
+            received_in_a_row = 0;
+            tokio::task::yield_now().await;
+        }
         let out = tokio::select! {
             biased;
-            _ = cancel.cancelled() => return,
-            r = transport.recv(), if receiving => {
-                match r {
-                    Ok(msg) => {
-                        let _ = to_control.send((clock.now_s(), msg)).await;
-                    }
-                    Err(TransportError::Closed) => {
-                        error!("swarm transport closed: no more goals or neighbours");
-                        receiving = false;
-                    }
-                    Err(e) => warn!(error = %e, "swarm receive failed"),
+            _ = cancel.cancelled() => {
+                if let Some(s) = transport.stats() {
+                    counters.log("uav", s);
                 }
-                None
+                return;
             }
             _ = state_tick.tick() => {
                 let s = *own.borrow();
@@ -398,8 +406,29 @@ async fn swarm_task<T: SwarmTransport>(
                 info!(active = a, "control status");
                 Some(SwarmMsg::Heartbeat { system_id: id, active: a })
             }
+            _ = counters_tick.tick() => {
+                if let Some(s) = transport.stats() {
+                    counters.log("uav", s);
+                }
+                None
+            }
+            r = transport.recv(), if receiving => {
+                received_in_a_row += 1;
+                match r {
+                    Ok(msg) => {
+                        let _ = to_control.send((clock.now_s(), msg)).await;
+                    }
+                    Err(TransportError::Closed) => {
+                        error!("swarm transport closed: no more goals or neighbours");
+                        receiving = false;
+                    }
+                    Err(e) => warn!(error = %e, "swarm receive failed"),
+                }
+                None
+            }
         };
         if let Some(msg) = out {
+            received_in_a_row = 0;
             if let Err(e) = transport.send(&msg).await {
                 send_errors += 1;
                 if send_errors.is_power_of_two() {
