@@ -5,15 +5,24 @@
 //! clock), the goal timer
 //! (`rates.goal_hz` per scaled second: a goal to each UAV present, sent to that UAV's
 //! `swarm_addr` only) and the heartbeat timer (`rates.heartbeat_hz`, MAV_TYPE_GCS, to every
-//! UAV). A second task logs the swarm counters every 10 s. Both live in one `TaskTracker` and
-//! stop when the caller's token is cancelled (the CLI cancels it on SIGINT/SIGTERM).
+//! UAV). A second task logs the swarm counters (totals per drop reason) every 10 s of wall time
+//! when they changed. Both live in one `TaskTracker` and stop when the caller's token is
+//! cancelled (the CLI cancels it on SIGINT/SIGTERM).
+//!
+//! Under hostile traffic the goal rate holds: the `select!` is biased towards the timers (ready
+//! only when due, so they cannot starve receive), the transport yields every `RECV_BUDGET`
+//! datagrams and the loop every `RECV_BUDGET` messages, so a flood only delays a goal tick by
+//! one budget's worth of work. In an unsigned fleet the socket accepts each UAV only from its
+//! `swarm_addr` (see [`SenderAllowlist`]) and warns at start that the fleet is unsigned.
 
 use super::core::Coordinator;
 use crate::clock::ScaledClock;
 use crate::fleet::FleetConfig;
-use crate::swarm::stats::SwarmStats;
+use crate::swarm::stats::{CountersLog, SwarmStats, COUNTERS_LOG_EVERY};
+use crate::swarm::udp::RECV_BUDGET;
 use crate::swarm::{
-    Identity, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError, UdpSwarm,
+    Identity, SenderAllowlist, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError,
+    UdpSwarm,
 };
 use std::collections::HashMap;
 use std::io::Write;
@@ -121,6 +130,15 @@ pub async fn run(
     if let Some(sink) = opts.tlog.clone() {
         swarm.set_tlog(sink);
     }
+    if cfg.signing_key().is_none() {
+        swarm.set_allowlist(SenderAllowlist::for_fleet(&cfg));
+        tracing::warn!(
+            operator_system_id = cfg.swarm.operator_system_id,
+            "unsigned fleet (no fleet.signing_key_hex): swarm frames are accepted only from \
+             their senders' configured addresses, but anyone on the network can send from \
+             them, and the operator is accepted from any address"
+        );
+    }
     let local = swarm.local_addr();
     tracing::info!(%local, uavs = cfg.uav.len(), signed = cfg.signing_key().is_some(),
         time_scale = opts.time_scale, "coordinator up");
@@ -151,21 +169,22 @@ pub async fn run(
         stats: stats.snapshot(),
         goals_sent,
     };
-    tracing::info!(?report, "coordinator stopped");
+    tracing::info!(goals_sent, received = report.stats.received,
+        dropped = %report.stats.dropped_by_reason(), "coordinator stopped");
     Ok(report)
 }
 
 #[tracing::instrument(skip_all)]
 async fn report_stats(stats: Arc<SwarmStats>, cancel: CancellationToken) {
-    let mut every = interval(Duration::from_secs(10));
+    let mut every = interval(COUNTERS_LOG_EVERY);
+    every.set_missed_tick_behavior(MissedTickBehavior::Skip);
     every.tick().await;
+    let mut log = CountersLog::new();
     loop {
         tokio::select! {
             _ = cancel.cancelled() => return,
             _ = every.tick() => {
-                let s = stats.snapshot();
-                tracing::info!(received = s.received, sent = s.sent, send_errors = s.send_errors,
-                    dropped = s.dropped_total(), "swarm counters");
+                log.log("coordinator", stats.snapshot());
             }
         }
     }
@@ -195,23 +214,17 @@ async fn coordinator_loop(
         path: path.clone(),
         source,
     };
+    let mut received_in_a_row = 0u32;
     let result = 'run: loop {
+        if received_in_a_row >= RECV_BUDGET {
+            received_in_a_row = 0;
+            tokio::task::yield_now().await;
+        }
         tokio::select! {
+            biased;
             _ = cancel.cancelled() => break Ok(goals_sent),
-            r = swarm.recv_with_header() => match r {
-                Ok((h, SwarmMsg::State { uav_id, time_boot_ms, pos_enu_m, vel_enu_mps })) => {
-                    let mission_s = time_boot_ms as f64 / 1000.0;
-                    if !core.on_state(uav_id, pos_enu_m, vel_enu_mps, mission_s, clock.now_s()) {
-                        tracing::debug!(sysid = h.system_id, "state from a UAV not in the fleet ignored");
-                    }
-                }
-                Ok((h, SwarmMsg::Heartbeat { system_id, active })) if h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
-                    core.on_heartbeat(system_id, active);
-                }
-                Ok((h, m)) => tracing::trace!(sysid = h.system_id, ?m, "swarm message ignored"),
-                Err(source) => break Err(RunError::Swarm { addr, source }),
-            },
             _ = goal_timer.tick() => {
+                received_in_a_row = 0;
                 let now_s = clock.now_s();
                 let goals = core.tick(now_s);
                 let t_barrier = core.t_barrier();
@@ -248,6 +261,22 @@ async fn coordinator_loop(
                     if let Err(e) = w.flush() {
                         break Err(csv_err(path, e));
                     }
+                }
+            }
+            r = swarm.recv_with_header() => {
+                received_in_a_row += 1;
+                match r {
+                    Ok((h, SwarmMsg::State { uav_id, time_boot_ms, pos_enu_m, vel_enu_mps })) => {
+                        let mission_s = time_boot_ms as f64 / 1000.0;
+                        if !core.on_state(uav_id, pos_enu_m, vel_enu_mps, mission_s, clock.now_s()) {
+                            tracing::debug!(sysid = h.system_id, "state from a UAV not in the fleet ignored");
+                        }
+                    }
+                    Ok((h, SwarmMsg::Heartbeat { system_id, active })) if h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
+                        core.on_heartbeat(system_id, active);
+                    }
+                    Ok((h, m)) => tracing::trace!(sysid = h.system_id, ?m, "swarm message ignored"),
+                    Err(source) => break Err(RunError::Swarm { addr, source }),
                 }
             }
         }

@@ -4,7 +4,7 @@ use crate::BadInput;
 use anyhow::Context;
 use aviary::clock::ScaledClock;
 use aviary::fleet::{FleetConfig, FleetError};
-use aviary::swarm::udp::UdpSwarm;
+use aviary::swarm::udp::{SenderAllowlist, UdpSwarm};
 use aviary::swarm::wire::Identity;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -68,6 +68,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
         .await
         .with_context(|| format!("binding the swarm socket {}", uav.swarm_addr))?;
+        if fleet.signing_key().is_none() {
+            // Without a key only the source address says who sent a frame: each UAV from its
+            // swarm_addr, the coordinator from coordinator_addr, the operator from anywhere.
+            swarm.set_allowlist(SenderAllowlist::for_fleet(&fleet));
+            tracing::warn!(
+                operator_system_id = fleet.swarm.operator_system_id,
+                "unsigned fleet (no fleet.signing_key_hex): swarm frames are accepted only from \
+                 their senders' configured addresses, but anyone on the network can send from \
+                 them, and the operator's goals are accepted from any address"
+            );
+        }
         let tlog = match &args.tlog {
             Some(path) => Some(aviary::tlog::open(path).map_err(|e| BadInput(format!("{e:#}")))?),
             None => None,
