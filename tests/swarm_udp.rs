@@ -192,3 +192,142 @@ async fn a_dead_peer_is_counted_and_does_not_stop_the_others() {
     // counted, not fatal. Other platforms may report nothing.
     assert_eq!(s.sent + s.send_errors, 6, "{s:?}");
 }
+
+#[tokio::test]
+async fn an_unsigned_endpoint_accepts_senders_only_from_their_addresses() {
+    use aviary::swarm::SenderAllowlist;
+    let mut rx = UdpSwarm::bind(lo(), vec![], Identity::uav(1), None)
+        .await
+        .unwrap();
+    let at = rx.local_addr();
+    let mut u2 = UdpSwarm::bind(lo(), vec![at], Identity::uav(2), None)
+        .await
+        .unwrap();
+    let mut coord = UdpSwarm::bind(lo(), vec![at], Identity::coordinator(250), None)
+        .await
+        .unwrap();
+    // The operator (255) sends from wherever it likes: here an ephemeral socket.
+    let op_sock = UdpSocket::bind(lo()).await.unwrap();
+    let mut op = SwarmCodec::new(
+        Identity {
+            system_id: 255,
+            component_id: 190,
+        },
+        None,
+    );
+    rx.set_allowlist(
+        SenderAllowlist::new()
+            .fixed(2, u2.local_addr())
+            // Unspecified IP: only the port must match.
+            .fixed(
+                250,
+                format!("0.0.0.0:{}", coord.local_addr().port())
+                    .parse()
+                    .unwrap(),
+            )
+            .anywhere(255),
+    );
+    // The attacker speaks as UAV 2, the coordinator, and an unknown system 77.
+    let attacker = UdpSocket::bind(lo()).await.unwrap();
+    let mut as2 = SwarmCodec::new(Identity::uav(2), None);
+    let mut as250 = SwarmCodec::new(Identity::coordinator(250), None);
+    let mut as77 = SwarmCodec::new(Identity::uav(77), None);
+    let forged = Vec3::new(9.0, 9.0, 9.0);
+    let goal = |from: u8| SwarmMsg::Goal {
+        uav_id: 1,
+        from_system_id: from,
+        time_boot_ms: 1,
+        pos_enu_m: Vec3::new(1.0, 2.0, 3.0),
+        vel_enu_mps: Vec3::zeros(),
+    };
+    for f in [
+        as2.encode(&state(forged)),
+        as2.encode(&SwarmMsg::Heartbeat {
+            system_id: 2,
+            active: false,
+        }),
+        as250.encode(&goal(250)),
+        as77.encode(&state(forged)),
+    ] {
+        attacker.send_to(&f, at).await.unwrap();
+    }
+    // A datagram holding a real frame of UAV 2 after a forged one, from the attacker: both
+    // refused (the address is the datagram's), one drop.
+    let two = [as2.encode(&state(forged)), as2.encode(&state(forged))].concat();
+    attacker.send_to(&two, at).await.unwrap();
+    // The real ones.
+    u2.send(&state(Vec3::new(2.0, 0.0, 0.0))).await.unwrap();
+    coord.send(&goal(250)).await.unwrap();
+    op_sock.send_to(&op.encode(&goal(255)), at).await.unwrap();
+    let mut got = Vec::new();
+    timeout(T, async {
+        while got.len() < 3 {
+            let (h, m) = rx.recv_with_header().await.unwrap();
+            if let SwarmMsg::State { pos_enu_m, .. } = m {
+                assert_ne!(pos_enu_m, forged, "forged state accepted");
+            }
+            assert!(
+                !matches!(m, SwarmMsg::Heartbeat { .. }),
+                "forged heartbeat accepted"
+            );
+            got.push(h.system_id);
+        }
+    })
+    .await
+    .expect("the three real senders get through");
+    got.sort();
+    assert_eq!(got, vec![2, 250, 255]);
+    // Loopback delivers one socket pair's datagrams in order, but the attacker's and the real
+    // senders' may interleave: pump until the five attacker datagrams are counted.
+    let s = timeout(T, async {
+        loop {
+            let s = rx.stats();
+            if s.dropped(DropReason::SenderAddress) >= 5 {
+                return s;
+            }
+            u2.send(&state(Vec3::new(2.0, 0.0, 0.0))).await.unwrap();
+            let _ = rx.recv_with_header().await.unwrap();
+        }
+    })
+    .await
+    .expect("drops counted");
+    assert_eq!(s.dropped(DropReason::SenderAddress), 5, "{s:?}");
+    assert_eq!(s.dropped_total(), 5, "{s:?}");
+}
+
+#[tokio::test]
+async fn a_flood_datagram_is_one_drop_and_good_frames_in_it_still_arrive() {
+    let mut rx = UdpSwarm::bind(lo(), vec![], Identity::coordinator(250), Some(KEY))
+        .await
+        .unwrap();
+    let at = rx.local_addr();
+    let sock = UdpSocket::bind(lo()).await.unwrap();
+    let mut tx = SwarmCodec::new(Identity::uav(3), Some(KEY));
+    // 50 datagrams of 0xFD runs and junk (60 kB each), then one with junk + 3 good frames.
+    for i in 0..50u32 {
+        let d = if i % 2 == 0 {
+            vec![0xFD; 60_000]
+        } else {
+            (0..60_000u32)
+                .map(|k| (k.wrapping_mul(2_654_435_761) >> 24) as u8)
+                .collect()
+        };
+        sock.send_to(&d, at).await.unwrap();
+    }
+    let mut mixed = vec![0x55; 100];
+    for k in 0..3 {
+        mixed.extend(tx.encode(&state(Vec3::new(k as f64, 0.0, 0.0))));
+    }
+    sock.send_to(&mixed, at).await.unwrap();
+    for k in 0..3 {
+        let m = timeout(T, rx.recv()).await.unwrap().unwrap();
+        let SwarmMsg::State { pos_enu_m, .. } = m else {
+            panic!("{m:?}")
+        };
+        assert_eq!(pos_enu_m.x, k as f64);
+    }
+    let s = rx.stats();
+    // Loopback may drop datagrams when the socket buffer is full, never add any.
+    assert!(s.dropped_total() <= 51 && s.dropped_total() >= 1, "{s:?}");
+    assert_eq!(s.received, 3);
+}
