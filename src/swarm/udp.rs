@@ -300,6 +300,51 @@ mod tests {
         s.parse().unwrap()
     }
 
+    #[tokio::test]
+    async fn receive_yields_after_its_budget_of_datagrams() {
+        use std::future::Future;
+        use std::task::Poll;
+        let mut rx = UdpSwarm::bind(
+            "127.0.0.1:0".parse().unwrap(),
+            vec![],
+            Identity::uav(1),
+            None,
+        )
+        .await
+        .unwrap();
+        let stats = rx.stats_handle();
+        let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        // Junk already queued in the socket (loopback delivers during send_to).
+        let queued = 200u64; // fits the default receive buffer
+        for _ in 0..queued {
+            tx.send_to(&[0xFD; 64], rx.local_addr()).unwrap();
+        }
+        let mut fut = std::pin::pin!(rx.recv());
+        let mut chunks = Vec::new();
+        for _ in 0..10_000 {
+            let before = stats.snapshot().dropped_total();
+            let r = std::future::poll_fn(|cx| Poll::Ready(fut.as_mut().poll(cx))).await;
+            assert!(r.is_pending(), "junk only: nothing to return");
+            let after = stats.snapshot().dropped_total();
+            if after > before {
+                chunks.push(after - before);
+            }
+            if after == queued {
+                break;
+            }
+            tokio::task::yield_now().await;
+        }
+        assert_eq!(chunks.iter().sum::<u64>(), queued, "{chunks:?}");
+        assert!(
+            chunks.iter().all(|c| *c <= RECV_BUDGET as u64),
+            "{chunks:?}"
+        );
+        assert!(
+            chunks.len() >= (queued / RECV_BUDGET as u64) as usize,
+            "{chunks:?}"
+        );
+    }
+
     #[test]
     fn allowlist_matches_ip_and_port_unspecified_ip_any() {
         let l = SenderAllowlist::new()
