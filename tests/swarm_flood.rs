@@ -1,8 +1,8 @@
-//! Floods on loopback at full speed (junk, runs of 0xFD, forged heartbeats) against a daemon (with
-//! an in-process sitl_mock PX4) and against the coordinator: their state and goal rates stay at
-//! >= 90 % of nominal, every bad datagram is one drop, and the logs stay short. Each flood is
-//! bounded (1M datagrams or 3 s, whichever first: ~1.5 s at loopback speed here); every wait is bounded; no fixed sleeps.
-//! Run with `--nocapture` to see the figures.
+//! Floods on loopback at full speed (junk, runs of 0xFD, forged heartbeats and goals) against a
+//! daemon (with an in-process sitl_mock PX4) and against the coordinator: their state and goal
+//! rates stay at 90 % of nominal or more, every bad datagram is one drop, and the logs stay
+//! short. Each flood is bounded (1M datagrams or 3 s, whichever first); every wait is bounded;
+//! no fixed sleeps. Run with `--nocapture` to see the figures.
 
 use aviary::clock::ScaledClock;
 use aviary::coordinator::run::{run as run_coordinator, RunOptions};
