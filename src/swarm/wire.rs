@@ -4,7 +4,7 @@
 //! | --- | --- | --- | --- |
 //! | `State` | LOCAL_POSITION_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED; `uav_id` = sender system id; `time_boot_ms` = the daemon's mission clock |
 //! | `Goal` | SET_POSITION_TARGET_LOCAL_NED | coordinator (or operator) | target (uav id, 191), MAV_FRAME_LOCAL_NED = fleet NED, type_mask 0x0DC0 (position + velocity); from the coordinator `time_boot_ms` = mission clock (ms since the barrier started) |
-//! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`) |
+//! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone (unsigned fleets: a fleet member from its address, or the operator; see `UdpSwarm::set_allowlist`) | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`) |
 //! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control) or STANDBY |
 //!
 //! Floats travel as f32: positions keep ~1e-7 relative precision (under 1 mm within 10 km of the
