@@ -17,6 +17,7 @@
 //! runs in a [`TaskTracker`]; [`run`] returns when all of them have ended.
 
 use super::autopilot_clock::AutopilotClock;
+use super::admission::Refusal;
 use super::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
 use super::neighbours::NeighbourEvent;
 use super::predict::Predictor;
@@ -530,7 +531,8 @@ async fn control_task(
     let mut tick = interval(&clock, 1.0 / control_hz);
     let mut loop_stats = LoopStats::new(clock.wall(1.0 / control_hz));
     let mut mode = None;
-    let mut ignored_goals = 0u64;
+    let mut drops_logged_s = 0.0f64;
+    let mut drops_logged_total = 0u64;
     let mut autopilot_clock = AutopilotClock::default();
     let mut predictor = Predictor::default();
     // The autopilot link's round trip (TIMESYNC), s; half of it is the uplink delay.
@@ -569,20 +571,31 @@ async fn control_task(
                 }
             },
             Some((t_s, msg)) = swarm.recv() => {
-                if !core.on_swarm(t_s, &msg) {
-                    if let SwarmMsg::Goal { uav_id, from_system_id, .. } = msg {
-                        if uav_id == core.uav_id() {
-                            ignored_goals += 1;
-                            if ignored_goals.is_power_of_two() {
-                                warn!(from_system_id, ignored_goals, "goal from a system that may not send goals dropped");
-                            }
-                        }
+                if let Err(reason) = core.admit(t_s, None, &msg) {
+                    // Rate-limited: the 1st, 2nd, 4th, ... refusal of each reason (goals meant
+                    // for other UAVs are routine and only counted).
+                    let n = core.drops().get(reason);
+                    if n.is_power_of_two() && reason != Refusal::NotForUs {
+                        warn!(reason = reason.as_str(), count = n, msg = ?msg, "swarm message refused");
                     }
                 }
             }
             _ = tick.tick() => {
                 loop_stats.on_tick(tokio::time::Instant::now());
                 let now = clock.now_s();
+                if now - drops_logged_s >= DROPS_SUMMARY_S {
+                    drops_logged_s = now;
+                    let d = core.drops();
+                    if d.total() != drops_logged_total {
+                        drops_logged_total = d.total();
+                        let by_reason: Vec<String> = d
+                            .iter()
+                            .filter(|(_, n)| *n > 0)
+                            .map(|(r, n)| format!("{}={n}", r.as_str()))
+                            .collect();
+                        info!(total = d.total(), refused = %by_reason.join(" "), "swarm messages refused by the core");
+                    }
+                }
                 let uplink_s = 0.5 * rtt_s.unwrap_or(0.0);
                 let act_s = now + uplink_s;
                 let own_at = |t: f64| core.own().map(|(s, m)| predictor.state_at(m, s, t, uplink_s));
