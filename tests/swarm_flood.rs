@@ -349,7 +349,7 @@ origin_lon_deg = 8.0
 origin_alt_m = 400.0
 
 [swarm]
-coordinator_addr = "127.0.0.1:0"
+coordinator_addr = "127.0.0.1:15000"
 
 [barrier]
 center = [0.0, 0.0, 5.0]
@@ -368,7 +368,11 @@ initial_iters = 50
             14540 + *id as u16
         );
     }
-    FleetConfig::parse(&text, Path::new("flood-fleet.toml")).expect("valid fleet")
+    let mut cfg = FleetConfig::parse(&text, Path::new("flood-fleet.toml")).expect("valid fleet");
+    // A file must name a real port; the in-process coordinator binds an ephemeral one and
+    // tells where (`on_bound`).
+    cfg.swarm.coordinator_addr = "127.0.0.1:0".parse().unwrap();
+    cfg
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
