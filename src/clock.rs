@@ -10,6 +10,8 @@ use tokio::time::Instant;
 pub struct ScaledClock {
     start: Instant,
     scale: f64,
+    /// Added to every reading, s: a clock set differently from the others' (clock-skew tests).
+    offset_s: f64,
 }
 
 impl ScaledClock {
@@ -19,6 +21,19 @@ impl ScaledClock {
         ScaledClock {
             start: Instant::now(),
             scale,
+            offset_s: 0.0,
+        }
+    }
+
+    /// Like [`ScaledClock::new`], reading `offset_s` more (negative: less): a companion whose
+    /// clock is not synchronised with the others'. Nothing in Aviary compares one process's
+    /// clock with another's (ages are measured on the receiver's clock, the mission clock is
+    /// carried as a count), which the clock-skew fault of `aviary sitl` tests.
+    pub fn with_offset(scale: f64, offset_s: f64) -> Self {
+        assert!(offset_s.is_finite(), "clock offset must be finite");
+        ScaledClock {
+            offset_s,
+            ..ScaledClock::new(scale)
         }
     }
 
@@ -29,7 +44,7 @@ impl ScaledClock {
 
     /// Scaled seconds since the start.
     pub fn now_s(&self) -> f64 {
-        self.start.elapsed().as_secs_f64() * self.scale
+        self.start.elapsed().as_secs_f64() * self.scale + self.offset_s
     }
 
     /// The wall duration of `sim_s` scaled seconds.

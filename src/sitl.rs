@@ -19,12 +19,33 @@ pub struct Faults {
     pub autopilot_latency_ms: f64,
     /// Probability of losing each autopilot-link datagram, each direction (0..1).
     pub autopilot_drop: f64,
+    /// Added latency on every swarm datagram, at its receiver, ms of simulated time.
+    #[serde(default)]
+    pub swarm_latency_ms: f64,
+    /// Extra swarm latency drawn in [0, this] per datagram, ms.
+    #[serde(default)]
+    pub swarm_jitter_ms: f64,
+    /// Probability of losing each swarm datagram (0..1).
+    #[serde(default)]
+    pub swarm_drop: f64,
+    /// Each daemon's clock offset is drawn in [-this, this], s.
+    #[serde(default)]
+    pub clock_skew_s: f64,
 }
 
 impl Faults {
     /// True when nothing is injected.
     pub fn is_none(&self) -> bool {
-        self.autopilot_latency_ms == 0.0 && self.autopilot_drop == 0.0
+        [
+            self.autopilot_latency_ms,
+            self.autopilot_drop,
+            self.swarm_latency_ms,
+            self.swarm_jitter_ms,
+            self.swarm_drop,
+            self.clock_skew_s,
+        ]
+        .iter()
+        .all(|v| *v == 0.0)
     }
 }
 

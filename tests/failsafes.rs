@@ -301,6 +301,7 @@ impl Stack {
             seed: 1,
             on_bound: Some(tx),
             tlog: None,
+            swarm_faults: None,
         };
         let h = tokio::spawn(aviary::coordinator::run::run(
             self.fleet.clone(),

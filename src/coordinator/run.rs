@@ -50,6 +50,8 @@ pub struct RunOptions {
     pub on_bound: Option<tokio::sync::oneshot::Sender<SocketAddr>>,
     /// Record every swarm frame sent and received to this .tlog.
     pub tlog: Option<crate::tlog::TlogSink>,
+    /// Injected faults on what the coordinator receives (fault tests only).
+    pub swarm_faults: Option<crate::swarm::faults::NetFaults>,
 }
 
 impl Default for RunOptions {
@@ -60,6 +62,7 @@ impl Default for RunOptions {
             seed: 1,
             on_bound: None,
             tlog: None,
+            swarm_faults: None,
         }
     }
 }
@@ -129,6 +132,10 @@ pub async fn run(
     .map_err(|source| RunError::Swarm { addr, source })?;
     if let Some(sink) = opts.tlog.clone() {
         swarm.set_tlog(sink);
+    }
+    if let Some(f) = opts.swarm_faults {
+        swarm.set_faults(f, opts.seed ^ 0xC00D);
+        tracing::warn!(faults = ?f, "injecting swarm faults on receive (test run)");
     }
     if cfg.signing_key().is_none() {
         swarm.set_allowlist(SenderAllowlist::for_fleet(&cfg));

@@ -37,12 +37,13 @@ pub struct LinkDelay {
 impl LinkDelay {
     /// The TIMESYNC request to send at `now_s`: `ts1` in ns of our clock.
     pub fn request_ts1(now_s: f64) -> i64 {
-        (now_s.max(0.0) * 1e9) as i64
+        // Never 0 (an unset field) even on a clock that reads below 0.
+        ((now_s.max(0.0) * 1e9) as i64).max(1)
     }
 
     /// An answer `(tc1, ts1)` arrived at `now_s`; false when it is not a usable sample.
     pub fn on_answer(&mut self, now_s: f64, tc1_ns: i64, ts1_ns: i64) -> bool {
-        if tc1_ns <= 0 || ts1_ns < 0 {
+        if tc1_ns <= 0 || ts1_ns <= 0 {
             return false;
         }
         let sent_s = ts1_ns as f64 * 1e-9;

@@ -2,6 +2,7 @@
 //! format (encode/decode on byte slices, signing) and the narrow transport trait sockets and
 //! in-memory channels implement.
 
+pub mod faults;
 pub mod mem;
 pub mod msg;
 pub mod stats;

@@ -9,6 +9,7 @@
 //! configured address ([`DropReason::SenderAddress`]). Only accepted frames are recorded to a
 //! .tlog on the receive side (every frame sent is recorded).
 
+use super::faults::{FaultStage, NetFaults};
 use super::msg::{SwarmMsg, SwarmTransport, TransportError};
 use super::stats::{DropLog, SwarmStats, SwarmStatsSnapshot};
 use super::wire::{DropReason, Header, Identity, SwarmCodec};
@@ -104,6 +105,8 @@ pub struct UdpSwarm {
     drop_log: DropLog,
     /// Where every datagram sent and every frame accepted is recorded, when asked.
     tlog: Option<crate::tlog::TlogSink>,
+    /// Injected network faults on receive (testing through the whole stack), when asked.
+    faults: Option<FaultStage<(Header, SwarmMsg)>>,
 }
 
 impl UdpSwarm {
@@ -125,6 +128,7 @@ impl UdpSwarm {
             codec: SwarmCodec::new(identity, signing_key),
             stats: Arc::new(SwarmStats::new()),
             pending: VecDeque::new(),
+            faults: None,
             buf: vec![0u8; 65_536],
             since_yield: 0,
             allowlist: None,
@@ -140,6 +144,17 @@ impl UdpSwarm {
 
     /// Accepts frames only as `allowlist` permits (meant for unsigned fleets); others are
     /// dropped as [`DropReason::SenderAddress`].
+    /// Loses and delays what this socket receives ([`super::faults`]; `seed` makes it
+    /// reproducible). For fault tests through the whole stack only.
+    pub fn set_faults(&mut self, faults: NetFaults, seed: u64) {
+        self.faults = (!faults.is_none()).then(|| FaultStage::new(faults, seed));
+    }
+
+    /// Datagrams lost to injected faults so far.
+    pub fn fault_losses(&self) -> u64 {
+        self.faults.as_ref().map_or(0, |f| f.lost)
+    }
+
     pub fn set_allowlist(&mut self, allowlist: SenderAllowlist) {
         self.allowlist = Some(allowlist);
     }
@@ -218,7 +233,17 @@ impl UdpSwarm {
     /// one drop, counted under its first reason and logged (rate-limited) with its source.
     pub async fn recv_with_header(&mut self) -> Result<(Header, SwarmMsg), TransportError> {
         loop {
-            if let Some(m) = self.pending.pop_front() {
+            if let Some(stage) = &mut self.faults {
+                // Decoded frames wait out their injected delay.
+                let now = tokio::time::Instant::now();
+                while let Some(m) = self.pending.pop_front() {
+                    stage.hold(now, m);
+                }
+                if let Some(m) = stage.pop_due(now) {
+                    self.stats.add_received();
+                    return Ok(m);
+                }
+            } else if let Some(m) = self.pending.pop_front() {
                 self.stats.add_received();
                 return Ok(m);
             }
@@ -227,7 +252,15 @@ impl UdpSwarm {
                 self.since_yield = 0;
                 tokio::task::yield_now().await;
             }
-            let (n, from) = match self.socket.recv_from(&mut self.buf).await {
+            let next_due = self.faults.as_ref().and_then(|f| f.next_due());
+            let received = match next_due {
+                Some(due) => tokio::select! {
+                    r = self.socket.recv_from(&mut self.buf) => r,
+                    _ = tokio::time::sleep_until(due) => continue,
+                },
+                None => self.socket.recv_from(&mut self.buf).await,
+            };
+            let (n, from) = match received {
                 Ok(r) => r,
                 // ICMP errors from earlier sends (reported on some platforms): not fatal.
                 Err(e)
@@ -242,6 +275,9 @@ impl UdpSwarm {
                 Err(e) => return Err(TransportError::Io(e)),
             };
             self.since_yield += 1;
+            if self.faults.as_mut().is_some_and(|f| f.lose()) {
+                continue;
+            }
             self.on_datagram(n, from);
         }
     }

@@ -31,6 +31,8 @@ pub struct Args {
     /// before each frame; pymavlink's mavlogdump reads it).
     #[arg(long, value_name = "PATH")]
     pub tlog: Option<PathBuf>,
+    #[command(flatten)]
+    pub faults: crate::faults::SwarmFaultArgs,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -62,6 +64,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             seed: args.seed,
             on_bound: None,
             tlog: sink,
+            swarm_faults: args.faults.to_faults(args.time_scale),
         };
         let r = run_coordinator(cfg, opts, root).await;
         signals.abort();

@@ -2,6 +2,7 @@
 //! its checks or a runtime error, 2 bad input (a scenario or config file, a bad argument).
 
 mod coordinator;
+mod faults;
 mod sim;
 mod sitl;
 mod uav;

@@ -46,27 +46,28 @@ pub struct SitlArgs {
     pub unsigned: bool,
     /// Fault: added one-way latency on every autopilot link, each direction, ms of simulated
     /// time (sitl_mock's --latency-ms).
-    #[arg(long, default_value_t = 0.0, value_parser = latency_ms)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::faults::non_negative_ms)]
     pub autopilot_latency_ms: f64,
     /// Fault: probability of losing each autopilot-link datagram, each direction, 0..1
     /// (sitl_mock's --drop-rate).
-    #[arg(long, default_value_t = 0.0, value_parser = probability)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::faults::probability)]
     pub autopilot_drop: f64,
+    /// Fault: added latency on every swarm datagram (states, goals, heartbeats), ms of
+    /// simulated time, applied once at its receiver.
+    #[arg(long, default_value_t = 0.0, value_parser = crate::faults::non_negative_ms)]
+    pub swarm_latency_ms: f64,
+    /// Fault: extra swarm latency drawn uniformly in [0, this] per datagram (reorders), ms.
+    #[arg(long, default_value_t = 0.0, value_parser = crate::faults::non_negative_ms)]
+    pub swarm_jitter_ms: f64,
+    /// Fault: probability of losing each swarm datagram, 0..1.
+    #[arg(long, default_value_t = 0.0, value_parser = crate::faults::probability)]
+    pub swarm_drop: f64,
+    /// Fault: each daemon's clock is offset by a value drawn in [-S, S] s (seeded).
+    #[arg(long, default_value_t = 0.0, value_parser = crate::faults::clock_offset_s)]
+    pub clock_skew_s: f64,
 }
 
-fn latency_ms(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if (0.0..=10_000.0).contains(&v) => Ok(v),
-        _ => Err(format!("{s:?}: expected milliseconds in 0..=10000")),
-    }
-}
 
-fn probability(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
-        _ => Err(format!("{s:?}: expected a probability in 0..=1")),
-    }
-}
 
 /// Children, stopped in reverse order of start; dropped children are killed (kill_on_drop).
 struct Stack {
@@ -281,8 +282,27 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         std::fs::write(&fleet_path, fleet.to_toml())
             .with_context(|| format!("writing {}", fleet_path.display()))?;
 
-        // 3. Coordinator and daemons.
+        // 3. Coordinator and daemons (with the swarm faults and clock offsets asked for).
         let me = std::env::current_exe()?;
+        let swarm_fault_args: Vec<String> = [
+            ("--swarm-latency-ms", args.swarm_latency_ms),
+            ("--swarm-jitter-ms", args.swarm_jitter_ms),
+            ("--swarm-drop", args.swarm_drop),
+        ]
+        .iter()
+        .filter(|(_, v)| *v > 0.0)
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+        let mut skew_rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5EED);
+        let clock_offsets: Vec<f64> = (0..n)
+            .map(|_| {
+                if args.clock_skew_s > 0.0 {
+                    rand::Rng::random_range(&mut skew_rng, -args.clock_skew_s..=args.clock_skew_s)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let mut cmd = Command::new(&me);
         cmd.args([
             "coordinator",
@@ -293,6 +313,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         ])
         .args(["--goals-csv", out.join("goals.csv").to_str().unwrap()])
         .args(["--tlog", tlogs.join("coordinator.tlog").to_str().unwrap()])
+        .args(&swarm_fault_args)
         .stdout(Stdio::null());
         stack.spawn("coordinator", cmd, &logs.join("coordinator.log"))?;
         for id in 1..=n {
@@ -309,6 +330,8 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
                 "--tlog",
                 tlogs.join(format!("uav-{id}.tlog")).to_str().unwrap(),
             ])
+            .args(&swarm_fault_args)
+            .arg(format!("--clock-offset-s={}", clock_offsets[id - 1]))
             .stdout(Stdio::null());
             stack.spawn(
                 &format!("uav {id}"),
@@ -371,6 +394,10 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     let faults = aviary::sitl::Faults {
         autopilot_latency_ms: args.autopilot_latency_ms,
         autopilot_drop: args.autopilot_drop,
+        swarm_latency_ms: args.swarm_latency_ms,
+        swarm_jitter_ms: args.swarm_jitter_ms,
+        swarm_drop: args.swarm_drop,
+        clock_skew_s: args.clock_skew_s,
     };
     summary.faults = (!faults.is_none()).then_some(faults);
     let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;

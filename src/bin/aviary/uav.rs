@@ -28,6 +28,12 @@ pub struct Args {
     /// (8-byte big-endian microseconds before each frame; pymavlink's mavlogdump reads it).
     #[arg(long, value_name = "PATH")]
     pub tlog: Option<PathBuf>,
+    #[command(flatten)]
+    pub faults: crate::faults::SwarmFaultArgs,
+    /// Test only: this daemon's clock reads this many seconds more than the others'
+    /// (`aviary sitl --clock-skew-s`).
+    #[arg(long, hide = true, default_value_t = 0.0, allow_hyphen_values = true, value_parser = crate::faults::clock_offset_s)]
+    pub clock_offset_s: f64,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -86,6 +92,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if let Some((sink, _)) = &tlog {
             swarm.set_tlog(sink.clone());
         }
+        if let Some(f) = args.faults.to_faults(args.time_scale) {
+            swarm.set_faults(f, uav.id as u64);
+            tracing::warn!(faults = ?f, "injecting swarm faults on receive (test run)");
+        }
         let cancel = CancellationToken::new();
         let on_signal = cancel.clone();
         tokio::spawn(async move {
@@ -97,7 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         aviary::uav::run::run_recorded(
             &fleet,
             uav.id,
-            ScaledClock::new(args.time_scale),
+            ScaledClock::with_offset(args.time_scale, args.clock_offset_s),
             swarm,
             cancel,
             sink,
