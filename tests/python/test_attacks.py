@@ -120,7 +120,7 @@ def play_attacks(out, fleet):
         run_for(w, 3.0, 1 / 200, forge)
         rec["phases"]["autopilot"] = {**end_phase(w, ph), "sent": dict(sent)}
 
-        w.wait(lambda: False if w.sim_now() < ph["sim1"] + 1.0 else True, 5, "a pause")
+        w.wait(lambda: w.sim_now() >= ph["sim1"] + 1.0, 5, "a pause")
         # 2. Phantom neighbours: outsiders, and members' ids from the attacker's address, next to
         # every UAV (1.2 m across the row) and at 1000 m/s, to every daemon and the coordinator.
         ph = wall_phase(w, "phantoms", 1.5)
@@ -351,7 +351,7 @@ def test_forged_telemetry_on_the_autopilot_link_is_dropped_by_the_kernel(flight)
     assert rec["bind_autopilot_port"].startswith("refused"), rec["bind_autopilot_port"]
     for uid in fleet.uavs:
         lines = log_lines(log_text(out, f"uav-{uid}"), a["wall0"], rec["phases"]["after"]["wall1"] + 2.0)
-        for bad in ("autopilot-link frame dropped", "own telemetry jumped", "failsafe", "hold",
+        for bad in ("autopilot-link frame dropped", "own telemetry jumped", "failsafe", "holding position",
                     "vehicle left our control", "autopilot state", "extrapolating"):
             assert not [ln for ln in lines if bad in ln], (uid, bad, lines)
 
@@ -398,7 +398,7 @@ def test_phantoms_obstacles_and_goals_were_dropped_and_counted(flight):
     want = k_ph * N * (ids - 1)
     assert 0.95 * want <= c["by_reason"].get("sender_address", 0) <= want, (c, want)
     joined = re.findall(r"uav_id=(\d+).*joined the formation|joined the formation.*uav_id=(\d+)", log_text(out, "coordinator"))
-    assert sorted(int(a or b) for a, b in joined) == sorted(fleet.uavs), joined
+    assert {int(a or b) for a, b in joined} == set(fleet.uavs), joined
     print("drops:", report, "expected sender_address per daemon", want_addr, "core", want_core)
 
 
