@@ -3,8 +3,12 @@
 flight (markdown): the fault matrix of the README.
 
     cargo build --release --workspace
-    python3 scripts/fault_matrix.py                      # cases 2 and 3, 0/50/100/200 ms x 0/30 %
-    python3 scripts/fault_matrix.py --cases config/case2.toml --latency-ms 200 --drop 0.3
+    python3 scripts/fault_matrix.py                      # cases 2 and 3: the whole matrix
+    python3 scripts/fault_matrix.py --cases config/case2.toml --latency-ms 200 --drop 0.3 --no-swarm-rows
+
+The matrix: autopilot latency 0/50/100/200 ms x loss 0/30 %, then swarm latency 200 ms with 50 ms
+jitter and 30 % loss, clock skew +-2 s, and all of them together (with 200 ms / 30 % on the
+autopilot links).
 
 Each flight writes into OUT/<case>-lat<ms>-drop<p>/ (summary.json, trajectory.csv, logs/); the
 table is printed and also written to OUT/matrix.md. Exit code 1 when any row failed its checks.
@@ -40,6 +44,7 @@ def main() -> int:
     ap.add_argument("--cases", nargs="+", default=["config/case2.toml", "config/case3.toml"])
     ap.add_argument("--latency-ms", nargs="+", type=float, default=[0, 50, 100, 200])
     ap.add_argument("--drop", nargs="+", type=float, default=[0.0, 0.3])
+    ap.add_argument("--no-swarm-rows", action="store_true", help="only the autopilot-link grid")
     ap.add_argument("--time-scale", type=float, default=5.0)
     ap.add_argument("--out", default="out/fault_matrix")
     ap.add_argument("--aviary", default=os.environ.get("AVIARY_BIN", "target/release/aviary"))
@@ -47,23 +52,35 @@ def main() -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = [
-        "| case | autopilot latency | loss | min pair | obstacle clearance | building clearance "
+        "| case | latency | loss | min pair | obstacle clearance | building clearance "
         "| final RMS | max speed hor / vert | result |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     failed = 0
-    for case, lat, drop in itertools.product(a.cases, a.latency_ms, a.drop):
-        name = f"{Path(case).stem}-lat{lat:g}-drop{drop:g}"
+    flights = []
+    for case in a.cases:
+        for lat, drop in itertools.product(a.latency_ms, a.drop):
+            flights.append((case, f"{lat:g} ms", f"{drop:.0%}", f"lat{lat:g}-drop{drop:g}",
+                            ["--autopilot-latency-ms", str(lat), "--autopilot-drop", str(drop)]))
+        if not a.no_swarm_rows:
+            swarm = ["--swarm-latency-ms", "200", "--swarm-jitter-ms", "50", "--swarm-drop", "0.3"]
+            flights.append((case, "swarm 200+-50 ms", "swarm 30%", "swarm", swarm))
+            flights.append((case, "clock skew +-2 s", "-", "skew", ["--clock-skew-s", "2"]))
+            flights.append((case, "all: 200 ms + swarm + skew", "30% + swarm 30%", "all",
+                            ["--autopilot-latency-ms", "200", "--autopilot-drop", "0.3",
+                             *swarm, "--clock-skew-s", "2"]))
+    for case, lat_s, drop_s, tag, extra in flights:
+        name = f"{Path(case).stem}-{tag}"
         d = out / name
         cmd = [a.aviary, "sitl", case, "--out", str(d), "--time-scale", str(a.time_scale),
-               "--autopilot-latency-ms", str(lat), "--autopilot-drop", str(drop), "--no-plots"]
+               *extra, "--no-plots"]
         print("$", " ".join(cmd), file=sys.stderr, flush=True)
         r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         print(r.stdout.strip().splitlines()[0] if r.stdout.strip() else "(no output)", file=sys.stderr)
         try:
             s = json.loads((d / "summary.json").read_text())
         except (OSError, ValueError):
-            rows.append(f"| {Path(case).stem} | {lat:g} ms | {drop:.0%} | - | - | - | - | - | no summary (exit {r.returncode}) |")
+            rows.append(f"| {Path(case).stem} | {lat_s} | {drop_s} | - | - | - | - | - | no summary (exit {r.returncode}) |")
             failed += 1
             continue
         vh, vz = vehicle_limits(d / "trajectory.csv", s.get("mission_start_s", 0.0))
@@ -71,7 +88,7 @@ def main() -> int:
         ok = bool(s["passed"])
         failed += not ok
         rows.append(
-            f"| {Path(case).stem} | {lat:g} ms | {drop:.0%} | {fmt(s['min_pair_distance_m'])} "
+            f"| {Path(case).stem} | {lat_s} | {drop_s} | {fmt(s['min_pair_distance_m'])} "
             f"| {fmt(s['min_obstacle_clearance_m'])} | {fmt(s['min_building_clearance_m'])} "
             f"| {fmt(s['final_formation_rms_m'])} | {vh:.2f} / {vz:.2f} m/s "
             f"| {'passed' if ok else 'FAILED: ' + '; '.join(s.get('failures', []))} |"

@@ -130,6 +130,21 @@ pub enum Decision {
 /// the runtime).
 pub const MAX_LEAD_S: f64 = 0.5;
 
+/// The largest network delay a neighbour's state is stamped back by, s (beyond it the two
+/// mission clocks are not trusted to say more; the state is then carried on for this long).
+pub const MAX_STATE_AGE_S: f64 = 0.5;
+
+/// The largest margin the delay adds to the safety and detection ranges, m.
+pub const MAX_DELAY_MARGIN_M: f64 = 0.5;
+
+/// The margin for a prediction across `lead_s`: `a_max lead^2 / 2` (a_max the larger of the
+/// horizontal and upward acceleration limits), at most [`MAX_DELAY_MARGIN_M`]. 2 mm at a clean
+/// link's 30 ms, 0.4 m at 200 ms each way.
+pub fn delay_margin_m(lead_s: f64, limits: &crate::control::Limits) -> f64 {
+    let a = limits.accel_hor_max_mps2.max(limits.accel_up_max_mps2);
+    (0.5 * a * lead_s.max(0.0).powi(2)).clamp(0.0, MAX_DELAY_MARGIN_M)
+}
+
 /// The daemon's pure core.
 #[derive(Debug, Clone)]
 pub struct UavCore {
@@ -225,17 +240,18 @@ impl UavCore {
         match *msg {
             SwarmMsg::State {
                 uav_id,
+                time_boot_ms,
                 pos_enu_m,
                 vel_enu_mps,
-                ..
             } => {
                 self.cfg.admission.state(uav_id, &pos_enu_m, &vel_enu_mps)?;
                 let s = UavState {
                     pos_enu_m,
                     vel_enu_mps,
                 };
+                let age = self.state_age_s(now_s, time_boot_ms);
                 self.events
-                    .extend(self.neighbours.on_state(uav_id, now_s, s));
+                    .extend(self.neighbours.on_state(uav_id, now_s - age, s));
                 Ok(())
             }
             SwarmMsg::Goal {
@@ -297,6 +313,18 @@ impl UavCore {
 
     /// The mission clock at `now_s`, s: the barrier time of the coordinator's last goal, run on
     /// for at most `goal_hold_after_s` after it (0 before any goal).
+    /// How old a neighbour's state is on arrival, s: our mission clock now minus the sender's
+    /// when it sent it (the state carries it). Both run on the coordinator's goals, so no
+    /// process clock crosses the network (skew between companions does not enter) and the
+    /// difference is the network's delay, to within the two goal streams' jitter. 0 before
+    /// the mission clock runs; at most [`MAX_STATE_AGE_S`].
+    fn state_age_s(&self, now_s: f64, sender_mission_ms: u32) -> f64 {
+        if self.mission.is_none() || sender_mission_ms == 0 {
+            return 0.0;
+        }
+        (self.mission_s(now_s) - sender_mission_ms as f64 / 1000.0).clamp(0.0, MAX_STATE_AGE_S)
+    }
+
     pub fn mission_s(&self, now_s: f64) -> f64 {
         self.mission.map_or(0.0, |(m, heard)| {
             m + (now_s - heard).clamp(0.0, self.cfg.timeouts.goal_hold_after_s)
@@ -419,7 +447,14 @@ impl UavCore {
             }
         };
         let neighbours = self.neighbours.states_at(now_s, &own.pos_enu_m);
-        let p = &self.cfg.control;
+        // What the delay can hide: across the lead the prediction spans, a neighbour (or the
+        // vehicle itself) accelerating at the limit ends up to a t^2 / 2 from where it was
+        // predicted. The safety and detection ranges grow by that much.
+        let margin_m = delay_margin_m(lead, &self.cfg.limits);
+        let mut params = self.cfg.control;
+        params.safety_range_m += margin_m;
+        params.detection_range_m += margin_m;
+        let p = &params;
         let range = 2.0 * p.detection_range_m + p.shell_range_m;
         // Buildings and scripted obstacles on the mission clock (as in the scenario); live
         // obstacles on our own clock (their reports are timed by it).
@@ -448,7 +483,7 @@ impl UavCore {
             dt_s: self.cfg.dt_s,
         };
         let mut command = control::compute(
-            &self.cfg.control,
+            &params,
             &self.cfg.limits,
             &mut self.memory,
             &input,

@@ -794,3 +794,54 @@ mod adversarial {
         }
     }
 }
+
+#[test]
+fn a_neighbours_state_is_aged_by_the_mission_clocks_not_by_its_arrival() {
+    // The mission clock runs (a goal at mission 10 s heard at 0 s); a neighbour's state sent
+    // at its mission 10.7 s arrives at our 1.0 s (mission 11.0 s): 300 ms on the network, so
+    // it is carried on 0.3 s further than its arrival says.
+    let run = |sender_mission_ms: u32| {
+        let mut c = core();
+        c.on_swarm(
+            0.0,
+            &SwarmMsg::Goal {
+                uav_id: 2,
+                from_system_id: 250,
+                time_boot_ms: 10_000,
+                pos_enu_m: Vec3::new(0.0, 0.0, 5.0),
+                vel_enu_mps: Vec3::zeros(),
+            },
+        );
+        c.on_swarm(
+            1.0,
+            &SwarmMsg::State {
+                uav_id: 3,
+                time_boot_ms: sender_mission_ms,
+                pos_enu_m: Vec3::new(3.0, 0.0, 5.0),
+                vel_enu_mps: Vec3::new(-2.0, 0.0, 0.0),
+            },
+        );
+        c
+    };
+    let aged = run(10_700);
+    assert!((aged.state_age_s(1.0, 10_700) - 0.3).abs() < 1e-9);
+    // Carried on from 0.7 s: at 1.0 s it is 0.6 m closer than a state taken as current.
+    let fresh = run(11_000);
+    assert_eq!(fresh.state_age_s(1.0, 11_000), 0.0);
+    // Never negative, never beyond MAX_STATE_AGE_S, nothing before the mission clock runs.
+    assert_eq!(aged.state_age_s(1.0, 11_500), 0.0);
+    assert_eq!(aged.state_age_s(1.0, 1), MAX_STATE_AGE_S);
+    assert_eq!(core().state_age_s(1.0, 10_700), 0.0);
+    let (a_aged, _, _) = {
+        let mut c = aged;
+        c.on_own_state(1.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+        accel(c.step(1.0))
+    };
+    let (a_fresh, _, _) = {
+        let mut c = fresh;
+        c.on_own_state(1.0, state([0.0, 0.0, 5.0], [0.0; 3]));
+        accel(c.step(1.0))
+    };
+    // The aged neighbour is nearer (2.4 m vs 3 m): pushed away harder.
+    assert!(a_aged.x < a_fresh.x, "{a_aged} vs {a_fresh}");
+}
