@@ -66,32 +66,78 @@ pub fn mix(safety: &Vec3, formation: &Vec3, l: &Limits) -> (Vec3, f64) {
     (clamp_accel(&a, l), lam)
 }
 
-/// Speed limits: removes the part of the acceleration that would take the horizontal speed past
-/// its limit (or the vertical speed past the climb/descent limits) within `dt_s`. Turning and
-/// braking stay possible at the limit.
+/// Speed limits that hold at the vehicle, not only in the command: removes the part of the
+/// acceleration along the velocity that would take the horizontal speed past its limit (or the
+/// vertical speed past the climb or descent limit). Turning and braking stay possible at the limit.
+/// Past a limit it brakes back towards it, at the rate the (negative) margin gives: a sampled
+/// loop turning at the limit gains speed each step (`|v + a_perp dt| > |v|`, 0.3 m/s over a
+/// half turn at 5 m/s and 40 ms), and a gust or a repulsion may push a vehicle past it. The
+/// perpendicular part of the command is never touched, so the collision and obstacle terms keep
+/// the priority the mixer gave them except along the velocity at the limit (as before), and the
+/// caller clamps the result into the acceleration limits (`clamp_accel`).
+///
+/// Why not simply `(v_max - v) / dt`: the autopilot achieves the commanded acceleration `a_c`
+/// through a lag, `a' = (a_c - a) / tau` (`Limits::accel_lag_tau_s`; sitl_mock's dynamics are
+/// exactly that). Cutting the command to zero at the limit still leaves the achieved `a` to decay,
+/// which adds `a tau` of speed: 5 m/s^2 x 0.1 s = 0.5 m/s past 5 m/s in SITL (5.47-5.53 m/s
+/// measured), 0.4 m/s past the 3 m/s climb. The limiter here is stateless (it does not know the
+/// achieved `a`, and a daemon restarted or replayed mid-flight must not need to), so it bounds
+/// the command by the speed margin `e = v_max - v`:
+///
+/// `a_c <= e / (4 tau + dt)`.
+///
+/// Proof for the continuous loop (`dt -> 0`): the set `a <= e / (2 tau)` is invariant when
+/// `a_c <= e / (4 tau)`: on its boundary `d/dt (e / (2 tau) - a) = -a / (2 tau) - (a_c - a) / tau
+/// = a / (2 tau) - a_c / tau >= e / (4 tau^2) - e / (4 tau^2) = 0`. Inside it `e' = -a >= -e /
+/// (2 tau)`, so `e` decays at most like `exp(-t / (2 tau))` and never reaches zero: the achieved
+/// speed stays below the limit. A vehicle starts inside (at rest, or below the limit with
+/// `a <= e / (2 tau)`). Of the invariant sets `a <= e / c` (they need `a_c <= e (c - tau) /
+/// c^2`), `c = 2 tau` allows the most command; the speed then approaches the limit critically
+/// damped (double pole at `1 / (2 tau)`). The `+ dt` keeps the one-step bound of a sampled loop (`tau = 0`: exactly
+/// `(v_max - v) / dt`, the limit reached in one step). What it costs: the command along the
+/// velocity is below the acceleration limit over the last `4 tau a_max` of speed (2 m/s
+/// horizontally, 1.6 m/s up, 1.2 m/s down at the defaults).
 pub fn limit_speed(a: &Vec3, vel: &Vec3, dt_s: f64, l: &Limits) -> Vec3 {
     let dt = if dt_s.is_finite() && dt_s > 0.0 {
         dt_s
     } else {
         return *a;
     };
+    let tau = if l.accel_lag_tau_s.is_finite() {
+        l.accel_lag_tau_s.max(0.0)
+    } else {
+        0.0
+    };
+    // Time over which a speed margin may be used up.
+    let horizon = 4.0 * tau + dt;
     let mut out = *a;
     let vh = Vec3::new(vel.x, vel.y, 0.0);
     let vhn = vh.norm();
     if vhn > 1e-9 {
         let u = vh / vhn;
         let along = out.dot(&u);
-        let allowed = (l.speed_hor_max_mps - vhn) / dt;
-        if along > 0.0 && along > allowed {
-            out -= u * (along - allowed.max(0.0));
+        // Turning, a lagging vehicle gains speed: its achieved acceleration still points where
+        // the command pointed about `tau` ago, behind the turn, which has a part `tau P^2 / v`
+        // along the velocity in a steady turn (P the command across it, turning the velocity at
+        // P / v). A sampled loop adds `dt P^2 / 2v` (a command held for dt acts on average dt / 2
+        // late; equally `|v + P dt| > |v|`). The command along gives that back, twice the lag's
+        // share: the gain builds up through the same lag while the turn begins, and with one
+        // `tau` a turn begun near the limit passed it by up to 1.7 % (tau = 0.28 s, the proptest
+        // in `lag_tests`); with `2 tau` 300 random flights, tau up to 0.3 s, stay within 1 %.
+        // Capped at P (a turn of more than a radian per `2 tau + dt / 2` is no steady turn); it
+        // only bites near the limit, where the margin is small: a full 5 m/s^2 turn at the
+        // defaults settles 0.44 m/s under the limit.
+        let across = (Vec3::new(out.x, out.y, 0.0) - u * along).norm();
+        let turn_gain = ((2.0 * tau + 0.5 * dt) * across * across / vhn).min(across);
+        let allowed = (l.speed_hor_max_mps - vhn) / horizon - turn_gain;
+        if along > allowed {
+            out -= u * (along - allowed);
         }
     }
-    let vz_next = vel.z + out.z * dt;
-    if vz_next > l.speed_up_max_mps && out.z > 0.0 {
-        out.z = ((l.speed_up_max_mps - vel.z) / dt).max(0.0).min(out.z);
-    } else if vz_next < -l.speed_down_max_mps && out.z < 0.0 {
-        out.z = ((-l.speed_down_max_mps - vel.z) / dt).min(0.0).max(out.z);
-    }
+    // The interval is never empty: its width is (up + down limits) / horizon > 0.
+    let up_allowed = (l.speed_up_max_mps - vel.z) / horizon;
+    let down_allowed = (l.speed_down_max_mps + vel.z) / horizon;
+    out.z = out.z.clamp(-down_allowed, up_allowed);
     out
 }
 
@@ -138,19 +184,51 @@ mod tests {
         let l = Limits::default();
         let v = Vec3::new(5.0, 0.0, 0.0);
         let a = limit_speed(&Vec3::new(2.0, 3.0, 0.0), &v, 0.1, &l);
-        assert!((a - Vec3::new(0.0, 3.0, 0.0)).norm() < 1e-12);
+        // At the limit, turning at 3 m/s^2: along the velocity goes, and a little more gives back
+        // what the turn gains through the lag and the sampling, (2 x 0.1 + 0.05) 3^2 / 5 = 0.45.
+        assert!((a - Vec3::new(-0.45, 3.0, 0.0)).norm() < 1e-12, "{a:?}");
         // Braking at the limit is kept.
         assert_eq!(
             limit_speed(&Vec3::new(-2.0, 0.0, 0.0), &v, 0.1, &l),
             Vec3::new(-2.0, 0.0, 0.0)
         );
-        // Climb limited to reach exactly 3 m/s.
+        // Without lag (tau = 0) the climb is limited to reach exactly 3 m/s in one step...
+        let instant = Limits {
+            accel_lag_tau_s: 0.0,
+            ..l
+        };
+        let climb = |l: &Limits, vz: f64, dt: f64| {
+            limit_speed(&Vec3::new(0.0, 0.0, 4.0), &Vec3::new(0.0, 0.0, vz), dt, l).z
+        };
+        assert!((climb(&instant, 2.9, 0.1) - 1.0).abs() < 1e-9);
+        // ...with the default 0.1 s lag the margin is used up over 4 tau + dt = 0.5 s.
+        assert!((climb(&l, 2.9, 0.1) - 0.2).abs() < 1e-9);
+        // Far from the limit nothing is taken: 4 m/s^2 needs a 4 x 0.42 = 1.68 m/s margin.
+        assert_eq!(climb(&l, 1.3, 0.02), 4.0);
+        assert!(climb(&l, 1.4, 0.02) < 4.0);
+        // Descent likewise; past the limit it brakes back at the margin's rate, the part across
+        // the velocity untouched.
+        let down = |vz: f64| {
+            limit_speed(
+                &Vec3::new(0.0, 0.0, -3.0),
+                &Vec3::new(0.0, 0.0, vz),
+                0.02,
+                &l,
+            )
+            .z
+        };
+        assert!((down(-1.0) + 0.5 / 0.42).abs() < 1e-9);
+        assert!((down(-2.0) - 0.5 / 0.42).abs() < 1e-9);
         let a = limit_speed(
-            &Vec3::new(0.0, 0.0, 4.0),
-            &Vec3::new(0.0, 0.0, 2.9),
-            0.1,
+            &Vec3::new(3.0, 1.0, 0.0),
+            &Vec3::new(6.0, 0.0, 0.0),
+            0.02,
             &l,
         );
-        assert!((a.z - 1.0).abs() < 1e-9);
+        // (The turn: (2 x 0.1 + 0.01) x 1^2 / 6 more.)
+        assert!((a - Vec3::new(-1.0 / 0.42 - 0.21 / 6.0, 1.0, 0.0)).norm() < 1e-9);
     }
 }
+
+#[cfg(test)]
+mod lag_tests;

@@ -97,7 +97,7 @@ impl Default for ControlParams {
 
 /// Acceleration and speed limits applied after the sum (gap 11). Defaults follow PX4's
 /// multicopter position controller (MPC_ACC_HOR_MAX 5, MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3).
-/// Every limit is in (0, 100] (m/s^2: 10 g; m/s: beyond any multicopter).
+/// Every limit is in (0, 100] (m/s^2: 10 g; m/s: beyond any multicopter); the lag in [0, 1] s.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Limits {
@@ -113,6 +113,17 @@ pub struct Limits {
     pub speed_up_max_mps: f64,
     /// Largest descent rate, m/s. Default 1.5.
     pub speed_down_max_mps: f64,
+    /// Time constant of the autopilot's response from commanded to achieved acceleration,
+    /// modelled as a first-order lag, s, [0, 1]. Default 0.1: sitl_mock's (`DynParams::tau_s`),
+    /// and the order of PX4's and ArduPilot's tilt response (PX4 `MC_ROLL_TC`/`MC_PITCH_TC` 0.2 s
+    /// and ArduPilot `ATC_INPUT_TC` 0.15 s shape the attitude loop, which responds faster than
+    /// those time constants suggest; set it to your airframe's measured value). The speed limits
+    /// brake this early (`control/limits.rs::limit_speed`) so the *achieved* speed, not only the
+    /// commanded one, stays within them. 0 trusts the vehicle to follow instantly (the
+    /// one-step limiter). Larger values cost acceleration near the speed limits: the command
+    /// along the velocity falls off linearly over the last `4 tau` times the acceleration limit
+    /// below them (2 m/s horizontally at the defaults).
+    pub accel_lag_tau_s: f64,
 }
 
 impl Default for Limits {
@@ -124,6 +135,7 @@ impl Default for Limits {
             speed_hor_max_mps: 5.0,
             speed_up_max_mps: 3.0,
             speed_down_max_mps: 1.5,
+            accel_lag_tau_s: 0.1,
         }
     }
 }
@@ -173,6 +185,9 @@ const MAX_REPULSION: f64 = 1000.0;
 const MAX_RANGE_M: f64 = 100.0;
 /// Largest acceleration limit, m/s^2, and speed limit, m/s.
 const MAX_LIMIT: f64 = 100.0;
+/// Largest acceleration lag the speed limits brake for, s: a multicopter slower than this does not
+/// fly a 50 Hz acceleration loop.
+const MAX_LAG_TAU_S: f64 = 1.0;
 
 impl ControlParams {
     /// Checks ranges once at start; keys are relative to the `[control]` table.
@@ -220,6 +235,7 @@ impl Limits {
         positive(self.speed_hor_max_mps, MAX_LIMIT, "speed_hor_max_mps")?;
         positive(self.speed_up_max_mps, MAX_LIMIT, "speed_up_max_mps")?;
         positive(self.speed_down_max_mps, MAX_LIMIT, "speed_down_max_mps")?;
+        non_negative(self.accel_lag_tau_s, MAX_LAG_TAU_S, "accel_lag_tau_s")?;
         Ok(())
     }
 }
