@@ -83,6 +83,85 @@ fn check(case: &str, autopilot: &str) {
         "flew the whole scenario"
     );
     check_csv_whole_flight(&scn, &traj, &summary);
+    check_kinematics(&scn, &traj, case, autopilot);
+}
+
+/// Largest speeds and accelerations of every UAV over a trajectory: horizontal, up, down.
+#[derive(Debug, Default, Clone, Copy)]
+struct Peaks {
+    speed: [f64; 3],
+    accel: [f64; 3],
+}
+
+fn peaks(traj: &Trajectory) -> Peaks {
+    let mut p = Peaks::default();
+    let hud = |v: &aviary::geom::Vec3| [v.x.hypot(v.y), v.z, -v.z];
+    for i in 0..traj.n_uavs {
+        // Accelerations: velocity differences over one sample period, smoothed over 3.
+        let mut diffs = Vec::new();
+        for w in traj.samples.windows(2) {
+            let dt = w[1].t_s - w[0].t_s;
+            if dt > 1e-9 {
+                diffs.push((w[1].vel_enu_mps[i] - w[0].vel_enu_mps[i]) / dt);
+            }
+        }
+        for s in &traj.samples {
+            for (m, x) in p.speed.iter_mut().zip(hud(&s.vel_enu_mps[i])) {
+                *m = m.max(x);
+            }
+        }
+        for w in diffs.windows(3) {
+            let a = (w[0] + w[1] + w[2]) / 3.0;
+            for (m, x) in p.accel.iter_mut().zip(hud(&a)) {
+                *m = m.max(x);
+            }
+        }
+    }
+    p
+}
+
+/// The speed limits hold at the vehicle (the mock's ground truth), within 1 %: the limiter brakes
+/// for the autopilot's acceleration lag (`control/limits.rs::limit_speed`). The accelerations,
+/// from the truth's velocities, within the limits + 5 % + 0.1 m/s^2: the mock achieves at most
+/// its own limits (the same values), and finite differences of velocities sampled at `dt_s` and
+/// resampled from the mock's own steps carry a little of the next step's change.
+fn check_kinematics(
+    scn: &aviary::world::scenario::Scenario,
+    traj: &Trajectory,
+    case: &str,
+    autopilot: &str,
+) {
+    let l = &scn.file.limits;
+    let p = peaks(traj);
+    eprintln!(
+        "{case} {autopilot}: largest speed hor/up/down {:.3}/{:.3}/{:.3} m/s, \
+         acceleration {:.3}/{:.3}/{:.3} m/s^2",
+        p.speed[0], p.speed[1], p.speed[2], p.accel[0], p.accel[1], p.accel[2]
+    );
+    let speed = [
+        l.speed_hor_max_mps,
+        l.speed_up_max_mps,
+        l.speed_down_max_mps,
+    ];
+    let accel = [
+        l.accel_hor_max_mps2,
+        l.accel_up_max_mps2,
+        l.accel_down_max_mps2,
+    ];
+    for (k, what) in ["horizontal", "up", "down"].iter().enumerate() {
+        assert!(
+            p.speed[k] <= speed[k] * 1.01,
+            "{case} {autopilot}: {what} speed {:.3} m/s over {} m/s",
+            p.speed[k],
+            speed[k]
+        );
+        assert!(
+            p.accel[k] <= accel[k] * 1.05 + 0.1,
+            "{case} {autopilot}: {what} acceleration {:.3} m/s^2 over {} m/s^2",
+            p.accel[k],
+            accel[k]
+        );
+    }
 }
 
 /// Like the simulator's checks; the SITL flight lasts a little longer (take-off allowance).
