@@ -296,7 +296,9 @@ mod tests {
         // 1 s of the new stream at 50 Hz: index 50.
         assert_eq!(first_ok, 50);
         assert!(verdicts[..first_ok].iter().all(|v| *v == FixVerdict::Jump));
-        assert!(verdicts[first_ok + 1..].iter().all(|v| *v == FixVerdict::Accepted));
+        assert!(verdicts[first_ok + 1..]
+            .iter()
+            .all(|v| *v == FixVerdict::Accepted));
     }
 
     #[test]

@@ -123,9 +123,7 @@ pub fn autopilot_heartbeat_in(
     let mut reader = MavlinkReader::new(datagram);
     let mut any = false;
     // The reader resynchronises past junk; it ends with an error at the datagram's end.
-    while let Ok((h, m)) =
-        reader.read_message_signed::<MavMessage>(MavlinkVersion::V2, signing)
-    {
+    while let Ok((h, m)) = reader.read_message_signed::<MavMessage>(MavlinkVersion::V2, signing) {
         any = true;
         if let MavMessage::HEARTBEAT(hb) = m {
             let autopilot = matches!(
@@ -179,23 +177,36 @@ mod tests {
     #[test]
     fn only_our_autopilots_heartbeat_locks() {
         let px4 = MavAutopilot::MAV_AUTOPILOT_PX4;
-        assert_eq!(autopilot_heartbeat_in(&heartbeat(3, px4, None), 3, None), Ok(()));
+        assert_eq!(
+            autopilot_heartbeat_in(&heartbeat(3, px4, None), 3, None),
+            Ok(())
+        );
         let apm = MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA;
-        assert_eq!(autopilot_heartbeat_in(&heartbeat(3, apm, None), 3, None), Ok(()));
+        assert_eq!(
+            autopilot_heartbeat_in(&heartbeat(3, apm, None), 3, None),
+            Ok(())
+        );
         // Another vehicle, a GCS (no autopilot), junk, nothing.
         assert_eq!(
             autopilot_heartbeat_in(&heartbeat(4, px4, None), 3, None),
             Err(DropBeforeLock::NoAutopilotHeartbeat)
         );
         assert_eq!(
-            autopilot_heartbeat_in(&heartbeat(3, MavAutopilot::MAV_AUTOPILOT_INVALID, None), 3, None),
+            autopilot_heartbeat_in(
+                &heartbeat(3, MavAutopilot::MAV_AUTOPILOT_INVALID, None),
+                3,
+                None
+            ),
             Err(DropBeforeLock::NoAutopilotHeartbeat)
         );
         assert_eq!(
             autopilot_heartbeat_in(&[0xFD; 300], 3, None),
             Err(DropBeforeLock::NoFrame)
         );
-        assert_eq!(autopilot_heartbeat_in(&[], 3, None), Err(DropBeforeLock::NoFrame));
+        assert_eq!(
+            autopilot_heartbeat_in(&[], 3, None),
+            Err(DropBeforeLock::NoFrame)
+        );
         // Junk in front of a heartbeat: the reader resynchronises.
         let mut d = vec![0xFD, 0x09, 0x00];
         d.extend(heartbeat(3, px4, None));
@@ -251,7 +262,10 @@ mod tests {
             tries += 1;
             assert!(tries < 500, "no lock within 5 s");
             attacker.send_to(&[0xFD; 40], target).await.unwrap();
-            attacker.send_to(&heartbeat(9, px4, None), target).await.unwrap();
+            attacker
+                .send_to(&heartbeat(9, px4, None), target)
+                .await
+                .unwrap();
             autopilot.send_to(&ours, target).await.unwrap();
             tokio::time::sleep(std::time::Duration::from_millis(10)).await;
             if open.is_finished() {
@@ -287,7 +301,9 @@ mod tests {
             host: "127.0.0.1".into(),
             port,
         };
-        let s = open_locked(&addr, "udpout", 3, None, |_, _| {}).await.unwrap();
+        let s = open_locked(&addr, "udpout", 3, None, |_, _| {})
+            .await
+            .unwrap();
         assert_eq!(s.peer, autopilot.local_addr().unwrap());
         assert_eq!(s.socket.peer_addr().unwrap(), s.peer);
         // Bound to loopback, not to every interface.

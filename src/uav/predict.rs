@@ -27,11 +27,7 @@ pub struct Predictor {
 impl Predictor {
     /// A setpoint went out at `t_s`.
     pub fn on_sent(&mut self, t_s: f64, accel_enu_mps2: Option<Vec3>) {
-        while self
-            .sent
-            .front()
-            .is_some_and(|(t, _)| *t < t_s - HISTORY_S)
-        {
+        while self.sent.front().is_some_and(|(t, _)| *t < t_s - HISTORY_S) {
             self.sent.pop_front();
         }
         let a = accel_enu_mps2.filter(|a| a.iter().all(|c| c.is_finite()));
@@ -140,7 +136,8 @@ mod tests {
                 if let Some(&(_, tx, tv)) =
                     hist.iter().find(|(ht, _, _)| (*ht - target).abs() < 1e-9)
                 {
-                    worst = worst.max((pred.pos_enu_m.x - tx).abs() + (pred.vel_enu_mps.x - tv).abs());
+                    worst =
+                        worst.max((pred.pos_enu_m.x - tx).abs() + (pred.vel_enu_mps.x - tv).abs());
                 }
             }
         }
@@ -158,7 +155,11 @@ mod tests {
         // Measured at 0, predicted to 1 with no uplink delay: 2 m/s² for 0.5 s, then nothing.
         let s = p.state_at(0.0, st(0.0, 0.0), 1.0, 0.0);
         assert!((s.vel_enu_mps.x - 1.0).abs() < 1e-12);
-        assert!((s.pos_enu_m.x - (0.25 + 0.5)).abs() < 1e-12, "{}", s.pos_enu_m.x);
+        assert!(
+            (s.pos_enu_m.x - (0.25 + 0.5)).abs() < 1e-12,
+            "{}",
+            s.pos_enu_m.x
+        );
         p.on_sent(10.0, None);
         assert_eq!(p.sent.len(), 1);
     }

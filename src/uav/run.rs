@@ -623,9 +623,12 @@ async fn control_task(
                         HoldReason::PositionStale { .. } => "position stale",
                     })),
                 };
+                // Only a vehicle that follows our setpoints acts on them (not before OFFBOARD /
+                // GUIDED, nor during ArduPilot's own take-off, nor after a release).
+                let following = *active.borrow();
                 predictor.on_sent(now, match cmd {
-                    SetpointCmd::Accel(a) => Some(a),
-                    SetpointCmd::ZeroVelocity => None,
+                    SetpointCmd::Accel(a) if following => Some(a),
+                    _ => None,
                 });
                 if mode != Some(m) {
                     match m {
