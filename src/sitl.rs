@@ -130,7 +130,10 @@ pub fn final_goals(csv: &str, n_uavs: usize) -> Option<Trajectory> {
     let mut last: Vec<Option<(f64, Vec3, Vec3)>> = vec![None; n_uavs];
     let mut t_end = f64::NEG_INFINITY;
     for line in csv.lines().skip(1) {
-        let f: Vec<f64> = line.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+        let f: Vec<f64> = line
+            .split(',')
+            .filter_map(|x| x.trim().parse().ok())
+            .collect();
         if f.len() != 8 || f.iter().any(|x| !x.is_finite()) || f[1] < 1.0 {
             continue;
         }
@@ -138,7 +141,11 @@ pub fn final_goals(csv: &str, n_uavs: usize) -> Option<Trajectory> {
         if id > n_uavs || f[1].fract() != 0.0 {
             continue;
         }
-        let row = (f[0], Vec3::new(f[2], f[3], f[4]), Vec3::new(f[5], f[6], f[7]));
+        let row = (
+            f[0],
+            Vec3::new(f[2], f[3], f[4]),
+            Vec3::new(f[5], f[6], f[7]),
+        );
         if last[id - 1].is_none_or(|(t, _, _)| row.0 >= t) {
             last[id - 1] = Some(row);
         }

@@ -120,7 +120,7 @@ async fn goals_for_each_uav_and_redeployment_when_one_is_lost() {
         seed: 7,
         on_bound: Some(bound_tx),
         tlog: None,
-            swarm_faults: None,
+        swarm_faults: None,
     };
     let coord = tokio::spawn(run(cfg, opts, cancel.clone()));
     let coord_addr = timeout(Duration::from_secs(5), bound_rx)

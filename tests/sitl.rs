@@ -202,7 +202,10 @@ fn case2_px4_autopilot_links_200ms_and_30_percent_loss() {
         &["--autopilot-latency-ms", "200", "--autopilot-drop", "0.3"],
     );
     let faults = summary.faults.expect("faults recorded in summary.json");
-    assert_eq!((faults.autopilot_latency_ms, faults.autopilot_drop), (200.0, 0.3));
+    assert_eq!(
+        (faults.autopilot_latency_ms, faults.autopilot_drop),
+        (200.0, 0.3)
+    );
     eprintln!(
         "case 2, 200 ms + 30 %: min pair {:.3} m, obstacle {:.3} m, building {:.3} m, RMS {:.3} m",
         summary.min_pair_distance_m,

@@ -466,7 +466,8 @@ async fn forged_autopilot_frames_from_another_address_do_not_steer_the_vehicle()
     })
     .await;
     // The daemon's autopilot socket, as an attacker on this machine finds it.
-    let port = local_port_connected_to(mock).expect("the daemon's link socket is connected to the mock");
+    let port =
+        local_port_connected_to(mock).expect("the daemon's link socket is connected to the mock");
     let daemon_link: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
     // Forged as the vehicle's own autopilot (system 1, component 1): a position on the
     // ground at the fleet origin with v = 0 at 200 Hz (the climb attack), and a disarmed
@@ -510,7 +511,10 @@ async fn forged_autopilot_frames_from_another_address_do_not_steer_the_vehicle()
     }
     eprintln!("forged frames: {k} datagrams; worst distance from the goal {worst:.3} m");
     assert!(k > 200, "the attack ran ({k} datagrams)");
-    assert!(worst < 0.5, "the vehicle was steered: {worst:.3} m off its goal");
+    assert!(
+        worst < 0.5,
+        "the vehicle was steered: {worst:.3} m off its goal"
+    );
     // Still under the daemon's control: OFFBOARD, armed, holding its goal.
     probe
         .wait_heartbeat(Duration::from_secs(5), "still OFFBOARD and armed", |hb| {

@@ -482,12 +482,7 @@ impl UavCore {
             barrier_vel_enu_mps: barrier_vel,
             dt_s: self.cfg.dt_s,
         };
-        let mut command = control::compute(
-            &params,
-            &self.cfg.limits,
-            &mut self.memory,
-            &input,
-        );
+        let mut command = control::compute(&params, &self.cfg.limits, &mut self.memory, &input);
         if !is_finite(&command.accel_enu_mps2) {
             command.accel_enu_mps2 = Vec3::zeros();
         }

@@ -16,8 +16,8 @@
 //! One shutdown path: the caller's root [`CancellationToken`]; each task gets a child token and
 //! runs in a [`TaskTracker`]; [`run`] returns when all of them have ended.
 
-use super::autopilot_clock::AutopilotClock;
 use super::admission::Refusal;
+use super::autopilot_clock::AutopilotClock;
 use super::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
 use super::neighbours::NeighbourEvent;
 use super::predict::Predictor;
@@ -252,7 +252,10 @@ impl LinkTask {
         if drops != self.drops_logged {
             for (reason, count) in drops.newly_notable(&self.drops_logged) {
                 if reason == "reanchored" {
-                    warn!(count, "own telemetry jumped and a new consistent stream was adopted");
+                    warn!(
+                        count,
+                        "own telemetry jumped and a new consistent stream was adopted"
+                    );
                 } else {
                     warn!(
                         reason,
@@ -355,7 +358,9 @@ async fn link_task(mut t: LinkTask) {
         let conn = match conn {
             Ok((c, peer)) => {
                 match peer {
-                    Some(p) => info!(autopilot_addr = %p, "autopilot link open, locked onto the autopilot's address"),
+                    Some(p) => {
+                        info!(autopilot_addr = %p, "autopilot link open, locked onto the autopilot's address")
+                    }
                     None => info!("autopilot link open"),
                 }
                 Arc::new(c)

@@ -67,8 +67,6 @@ pub struct SitlArgs {
     pub clock_skew_s: f64,
 }
 
-
-
 /// Children, stopped in reverse order of start; dropped children are killed (kill_on_drop).
 struct Stack {
     children: Vec<(String, Child)>,

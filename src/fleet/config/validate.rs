@@ -245,8 +245,20 @@ fn validate_swarm(c: &FleetConfig) -> Check {
         "must be a unicast address (not 0.0.0.0, [::], broadcast or multicast): every daemon sends its state there",
     )?;
     // The swarm-input bounds (see `uav::admission`): within the ±100 km the fleet frame holds.
-    in_range_open(s.mission_radius_m, 0.0, 100_000.0, "swarm.mission_radius_m", "m")?;
-    in_range_open(s.obstacle_radius_max_m, 0.0, 1000.0, "swarm.obstacle_radius_max_m", "m")?;
+    in_range_open(
+        s.mission_radius_m,
+        0.0,
+        100_000.0,
+        "swarm.mission_radius_m",
+        "m",
+    )?;
+    in_range_open(
+        s.obstacle_radius_max_m,
+        0.0,
+        1000.0,
+        "swarm.obstacle_radius_max_m",
+        "m",
+    )?;
     in_range(s.goal_margin_m, 0.0, 1000.0, "swarm.goal_margin_m", "m")?;
     in_range(
         s.operator_goal_margin_m,

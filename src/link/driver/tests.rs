@@ -419,7 +419,11 @@ fn locks_onto_the_first_autopilot_component_and_drops_the_rest() {
         component_id: 100,
         ..hdr()
     };
-    d.on_message(0.0, &cam, &hb(MavAutopilot::MAV_AUTOPILOT_INVALID, 0, false));
+    d.on_message(
+        0.0,
+        &cam,
+        &hb(MavAutopilot::MAV_AUTOPILOT_INVALID, 0, false),
+    );
     assert_eq!(d.autopilot_component(), None);
     d.on_message(0.0, &hdr(), &hb(px4, 0, false));
     assert_eq!(d.autopilot_component(), Some(1));
@@ -438,7 +442,9 @@ fn locks_onto_the_first_autopilot_component_and_drops_the_rest() {
         ..hdr()
     };
     d.on_message(0.3, &other, &hb(px4, 0, false));
-    assert!(d.on_message(0.3, &forger, &local_at(300, 0.0, 0.0)).is_none());
+    assert!(d
+        .on_message(0.3, &forger, &local_at(300, 0.0, 0.0))
+        .is_none());
     assert_eq!(d.drops().other_component, 2);
     assert_eq!(d.drops().other_system, 1);
     assert!(d.armed());
@@ -461,13 +467,23 @@ fn own_telemetry_that_jumps_is_refused_with_the_fleet_bounds() {
             .is_some());
     }
     // A forged fix 30 m away, at rest: refused; a forged 40 m/s: refused.
-    assert!(d.on_message(1.0, &hdr(), &local_at(1001, 30.0, 0.0)).is_none());
-    assert!(d.on_message(1.0, &hdr(), &local_at(1002, 1.0, 40.0)).is_none());
+    assert!(d
+        .on_message(1.0, &hdr(), &local_at(1001, 30.0, 0.0))
+        .is_none());
+    assert!(d
+        .on_message(1.0, &hdr(), &local_at(1002, 1.0, 40.0))
+        .is_none());
     assert_eq!(d.drops().fix_jump, 1);
     assert_eq!(d.drops().fix_speed, 1);
     // The real stream goes on, and the driver's fix is the real one.
-    let f = d.on_message(1.0, &hdr(), &local_at(1000, 1.0, 1.0)).unwrap();
-    assert!((f.pos_enu_m.y - (20.0 + 1.0)).abs() < 1e-6, "{}", f.pos_enu_m);
+    let f = d
+        .on_message(1.0, &hdr(), &local_at(1000, 1.0, 1.0))
+        .unwrap();
+    assert!(
+        (f.pos_enu_m.y - (20.0 + 1.0)).abs() < 1e-6,
+        "{}",
+        f.pos_enu_m
+    );
     assert_eq!(d.fix().unwrap(), f);
 }
 
@@ -497,7 +513,11 @@ fn timesync_measures_the_round_trip_and_answers_the_autopilots_requests() {
     assert!(ts(&d.poll(1.2)).is_none());
     assert!(ts(&d.poll(1.5)).is_some());
     // The autopilot's own request is answered with our time.
-    d.on_message(2.0, &hdr(), &MavMessage::TIMESYNC(TIMESYNC_DATA { tc1: 0, ts1: 77 }));
+    d.on_message(
+        2.0,
+        &hdr(),
+        &MavMessage::TIMESYNC(TIMESYNC_DATA { tc1: 0, ts1: 77 }),
+    );
     let reply = ts(&d.poll(2.0)).expect("an answer");
     assert_eq!(reply, (2_000_000_000, 77));
 }

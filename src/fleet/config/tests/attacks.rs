@@ -201,7 +201,11 @@ fn uavs_do_not_share_addresses_or_links() {
     let e = err(&two);
     assert_eq!(key(&e), "uav[1].link", "{e}");
     // The same local link on every companion is how real fleets look: accepted.
-    for same in ["serial:/dev/ttyAMA0:921600", "udpin:0.0.0.0:14540", "udpout:127.0.0.1:14550"] {
+    for same in [
+        "serial:/dev/ttyAMA0:921600",
+        "udpin:0.0.0.0:14540",
+        "udpout:127.0.0.1:14550",
+    ] {
         let t = GOOD
             .replace("udpout:127.0.0.1:14540", same)
             .replace("udpin:0.0.0.0:14541", same);
