@@ -1,4 +1,4 @@
-//! Controller gains (the paper's Table 2 as defaults), the gaps DESIGN.md asks us to decide, and
+//! Controller gains (the paper's Table 2 as defaults), the gaps the paper leaves open (docs/contracts.md), and
 //! the vehicle limits applied after the sum (Eq. 25).
 
 use serde::{Deserialize, Serialize};

@@ -4,7 +4,7 @@
 use crate::geom::Vec3;
 use std::io::{BufRead, Write};
 
-/// The exact CSV header of DESIGN.md.
+/// The exact CSV header of `trajectory.csv` (docs/contracts.md, "Outputs").
 pub const CSV_HEADER: &str = "t,id,x,y,z,vx,vy,vz";
 
 /// The state of the whole fleet at one time.

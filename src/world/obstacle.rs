@@ -1,7 +1,7 @@
 //! Obstacle solids (spheres, vertical cylinders, axis-aligned boxes), their motion and clearance.
 //!
 //! Clearance is the distance from a point to the obstacle's solid, negative inside: the same
-//! quantity DESIGN.md uses for `min_obstacle_clearance_m` and `min_building_clearance_m`.
+//! quantity docs/contracts.md defines for `min_obstacle_clearance_m` and `min_building_clearance_m`.
 
 use crate::geom::Vec3;
 

@@ -1,4 +1,4 @@
-//! Scenario files: the TOML a user writes (DESIGN.md's keys plus the swarm, barrier and gains),
+//! Scenario files: the TOML a user writes (the keys of docs/contracts.md plus the swarm, barrier and gains),
 //! parsed strictly and validated once into typed values. Every error names the file and the key.
 
 use crate::control::{ControlParams, Limits};
