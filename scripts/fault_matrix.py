@@ -11,7 +11,7 @@ jitter and 30 % loss, clock skew +-2 s, and all of them together (with 200 ms / 
 autopilot links).
 
 Each flight writes into OUT/<case>-lat<ms>-drop<p>/ (summary.json, trajectory.csv, logs/); the
-table is printed and also written to OUT/matrix.md. Exit code 1 when any row failed its checks.
+table is printed and also written to OUT/matrix.md. Exit code 1 when any row failed its checks, 2 for bad input.
 Standard library only.
 """
 import argparse
@@ -41,14 +41,26 @@ def vehicle_limits(traj_csv: Path, after_s: float):
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", nargs="+", default=["config/case2.toml", "config/case3.toml"])
-    ap.add_argument("--latency-ms", nargs="+", type=float, default=[0, 50, 100, 200])
-    ap.add_argument("--drop", nargs="+", type=float, default=[0.0, 0.3])
+    ap.add_argument("--cases", nargs="+", default=["config/case2.toml", "config/case3.toml"],
+                    help="scenario files (default: cases 2 and 3)")
+    ap.add_argument("--latency-ms", nargs="+", type=float, default=[0, 50, 100, 200],
+                    help="autopilot-link latencies, each way, simulated ms")
+    ap.add_argument("--drop", nargs="+", type=float, default=[0.0, 0.3],
+                    help="autopilot-link loss probabilities, each way")
     ap.add_argument("--no-swarm-rows", action="store_true", help="only the autopilot-link grid")
-    ap.add_argument("--time-scale", type=float, default=5.0)
-    ap.add_argument("--out", default="out/fault_matrix")
-    ap.add_argument("--aviary", default=os.environ.get("AVIARY_BIN", "target/release/aviary"))
+    ap.add_argument("--time-scale", type=float, default=5.0, help="aviary sitl --time-scale (5)")
+    ap.add_argument("--out", default="out/fault_matrix", help="one folder per flight, and matrix.md")
+    ap.add_argument("--aviary", default=os.environ.get("AVIARY_BIN", "target/release/aviary"),
+                    help="the aviary binary (default: $AVIARY_BIN or target/release/aviary)")
     a = ap.parse_args()
+    if not os.access(a.aviary, os.X_OK):
+        print(f"fault_matrix: {a.aviary}: no such executable (cargo build --release --workspace, "
+              "or --aviary PATH)", file=sys.stderr)
+        return 2
+    missing = [c for c in a.cases if not Path(c).is_file()]
+    if missing:
+        print(f"fault_matrix: no such scenario file: {', '.join(missing)}", file=sys.stderr)
+        return 2
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = [
