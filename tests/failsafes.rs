@@ -879,6 +879,11 @@ async fn autopilot_link_outage_and_reconnect() {
             || !log_lines(&["no longer under its daemon's control", "uav_id=2"]).is_empty(),
         )
         .await;
+        // And the operator is told, by the daemon's STATUSTEXT the coordinator logs.
+        until(LONG, "the coordinator logs uav 2's release", || {
+            !log_lines(&["UAV status", "uav=2", "left our control"]).is_empty()
+        })
+        .await;
         s.sim_wait(1.0).await;
         let last_goal = s.taps[1].lock().unwrap().map(|g| g.0);
         s.formation_flying(&[1, 3]).await;

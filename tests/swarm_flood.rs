@@ -454,6 +454,7 @@ async fn the_coordinator_keeps_its_goal_rate_under_a_flood_of_junk_and_forged_he
             forged.push(c.encode(&SwarmMsg::Heartbeat {
                 system_id: id,
                 active,
+                holding: false,
             }));
         }
     }

@@ -133,6 +133,7 @@ async fn signed_traffic_flows_and_attacks_are_dropped_and_counted() {
             u1.send(&SwarmMsg::Heartbeat {
                 system_id: 1,
                 active: true,
+                holding: false,
             })
             .await
             .unwrap();
@@ -245,6 +246,7 @@ async fn an_unsigned_endpoint_accepts_senders_only_from_their_addresses() {
         as2.encode(&SwarmMsg::Heartbeat {
             system_id: 2,
             active: false,
+            holding: false,
         }),
         as250.encode(&goal(250)),
         as77.encode(&state(forged)),

@@ -356,6 +356,164 @@ async fn px4_offboard_arm_fly_to_goal_then_loiter_on_cancel() {
     sitl.shutdown().await;
 }
 
+const PX4_POSCTL: u32 = 3 << 16;
+
+impl Probe {
+    /// Sends a COMMAND_LONG to vehicle 1 as a ground station (system 255) would, unsigned.
+    async fn command(&self, command: MavCmd, params: [f32; 7]) {
+        let mut buf = Vec::new();
+        let hdr = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let msg = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: params[0],
+            param2: params[1],
+            param3: params[2],
+            param4: params[3],
+            param5: params[4],
+            param6: params[5],
+            param7: params[6],
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        });
+        mavlink::write_v2_msg_signed(&mut buf, hdr, &msg, None).unwrap();
+        self.sock.send_to(&buf, self.to).await.unwrap();
+    }
+}
+
+/// The next message the daemon sends to the swarm for which `f` holds, and what it sent before.
+async fn next_out(
+    rig: &mut Rig,
+    what: &str,
+    mut f: impl FnMut(&SwarmMsg) -> bool,
+) -> (SwarmMsg, Vec<SwarmMsg>) {
+    let mut before = Vec::new();
+    let r = timeout(LONG, async {
+        loop {
+            let m = rig.out.recv().await.expect("daemon's swarm output");
+            if f(&m) {
+                return m;
+            }
+            before.push(m);
+        }
+    })
+    .await;
+    (
+        r.unwrap_or_else(|_| panic!("timed out waiting for the daemon to send {what}")),
+        before,
+    )
+}
+
+/// A mode change the daemon did not ask for (here a ground station's DO_SET_MODE, as a forger
+/// on an unsigned link could send it) takes the vehicle out of OFFBOARD. The daemon does not
+/// take it back, and tells the swarm at once: a STANDBY heartbeat sent on the change (not on its
+/// timer) followed by a CRITICAL status line for the operator; its counters keep flowing.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_unrequested_mode_change_is_announced_to_the_swarm_at_once() {
+    let mut rig = rig(AutopilotKind::Px4, "").await;
+    let probe = Probe::new(rig.sitl.addr(1).unwrap()).await;
+    probe.set_param("COM_OF_LOSS_T", 60.0).await;
+    probe
+        .wait_heartbeat(LONG, "OFFBOARD and armed", |hb| {
+            hb.custom_mode == PX4_OFFBOARD && armed(hb)
+        })
+        .await;
+    let (taken, _) = next_out(&mut rig, "the status line of taking control", |m| {
+        matches!(m, SwarmMsg::Status { .. })
+    })
+    .await;
+    let SwarmMsg::Status { severity, text, .. } = taken else {
+        unreachable!()
+    };
+    assert_eq!(
+        (severity, text.as_string().as_str()),
+        (6, "Aviary: vehicle follows our setpoints")
+    );
+    until(LONG, "take-off altitude", || {
+        (pos(&rig.sitl).z - 3.0).abs() < 0.5
+    })
+    .await;
+    let (c, _) = next_out(&mut rig, "counters", |m| {
+        matches!(m, SwarmMsg::Counters { .. })
+    })
+    .await;
+    assert!(
+        matches!(c, SwarmMsg::Counters { system_id: 1, .. }),
+        "{c:?}"
+    );
+    let (hb, _) = next_out(&mut rig, "an ACTIVE heartbeat", |m| {
+        matches!(m, SwarmMsg::Heartbeat { .. })
+    })
+    .await;
+    assert_eq!(
+        hb,
+        SwarmMsg::Heartbeat {
+            system_id: 1,
+            active: true,
+            holding: false
+        }
+    );
+
+    probe
+        .command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .await;
+    let (line, before) = next_out(&mut rig, "the release status line", |m| {
+        matches!(m, SwarmMsg::Status { .. })
+    })
+    .await;
+    let SwarmMsg::Status { severity, text, .. } = line else {
+        unreachable!()
+    };
+    let text = text.as_string();
+    assert_eq!(severity, 2, "critical: {text}");
+    assert_eq!(
+        text,
+        format!("Aviary: left our control (mode {PX4_POSCTL}, armed)")
+    );
+    // Sent with the STANDBY heartbeat of the change, right before it.
+    assert_eq!(
+        before.last(),
+        Some(&SwarmMsg::Heartbeat {
+            system_id: 1,
+            active: false,
+            holding: false
+        }),
+        "{before:?}"
+    );
+    assert!(
+        before
+            .iter()
+            .all(|m| !matches!(m, SwarmMsg::Heartbeat { active: false, .. })
+                || std::ptr::eq(m, before.last().unwrap())),
+        "the first STANDBY heartbeat is the one sent on the change: {before:?}"
+    );
+    // The daemon does not take the vehicle back; the vehicle holds in POSCTL, and the daemon
+    // keeps publishing its state for the others to avoid.
+    let t = rig.sitl.sim_time();
+    until(LONG, "3 s of simulated time", || {
+        rig.sitl.sim_time() > t + 3.0
+    })
+    .await;
+    // A fresh client socket: the first probe's holds heartbeats queued from before.
+    let fresh = Probe::new(rig.sitl.addr(1).unwrap()).await;
+    let hb = fresh.wait_heartbeat(LONG, "a heartbeat", |_| true).await;
+    assert_eq!(hb.custom_mode, PX4_POSCTL, "not taken back");
+    let (s, _) = next_out(&mut rig, "a state after the release", |m| {
+        matches!(m, SwarmMsg::State { .. })
+    })
+    .await;
+    assert!(matches!(s, SwarmMsg::State { uav_id: 1, .. }));
+    let sitl = stop(rig).await;
+    sitl.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ardupilot_guided_arm_takeoff_fly_to_goal_then_brake_on_cancel() {
     let rig = rig(AutopilotKind::ArduPilot, "").await;

@@ -21,10 +21,10 @@ use crate::fleet::FleetConfig;
 use crate::swarm::stats::{CountersLog, SwarmStats, COUNTERS_LOG_EVERY};
 use crate::swarm::udp::RECV_BUDGET;
 use crate::swarm::{
-    Identity, SenderAllowlist, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError,
-    UdpSwarm,
+    Counters, Identity, SenderAllowlist, SwarmMsg, SwarmStatsSnapshot, SwarmTransport,
+    TransportError, UdpSwarm,
 };
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -199,6 +199,64 @@ async fn report_stats(stats: Arc<SwarmStats>, cancel: CancellationToken) {
 
 type Csv = (PathBuf, std::io::BufWriter<std::fs::File>);
 
+/// What the UAVs report of themselves besides their states: their counters (logged at info
+/// every [`COUNTERS_LOG_EVERY`] when they changed) and failsafe holds (logged when they change).
+#[derive(Debug, Default)]
+struct FleetStatus {
+    counters: BTreeMap<u8, Counters>,
+    logged: BTreeMap<u8, Counters>,
+    holding: BTreeMap<u8, bool>,
+    /// The coordinator's transport totals at its previous report: (received, dropped).
+    reported: (u64, u64),
+}
+
+impl FleetStatus {
+    fn on_counters(&mut self, id: u8, c: Counters) {
+        self.counters.insert(id, c);
+    }
+
+    fn on_holding(&mut self, id: u8, holding: bool) {
+        if self.holding.insert(id, holding).unwrap_or(false) != holding {
+            if holding {
+                tracing::warn!(uav = id, "UAV in a failsafe hold (heartbeat CRITICAL)");
+            } else {
+                tracing::info!(uav = id, "UAV out of its failsafe hold");
+            }
+        }
+    }
+
+    fn log_if_changed(&mut self) {
+        // Only the totals matter here: a rate that moves alone is no news.
+        let key = |m: &BTreeMap<u8, Counters>| {
+            m.iter()
+                .map(|(i, c)| (*i, c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks))
+                .collect::<Vec<_>>()
+        };
+        if key(&self.counters) == key(&self.logged) {
+            return;
+        }
+        let line: Vec<String> = self
+            .counters
+            .iter()
+            .filter(|(_, c)| c.swarm_dropped + c.link_dropped + c.refused + c.hold_ticks > 0)
+            .map(|(i, c)| {
+                format!(
+                    "{i}:swarm_dropped={},link_dropped={},refused={},hold_ticks={}",
+                    c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks
+                )
+            })
+            .collect();
+        tracing::info!(uavs = self.counters.len(), counters = %if line.is_empty() { "none".into() } else { line.join(" ") },
+            "fleet counters (from the UAVs' SYS_STATUS)");
+        self.logged = self.counters.clone();
+    }
+
+    /// The coordinator's own counters: its transport's drops.
+    fn own_counters(&mut self, stats: Option<SwarmStatsSnapshot>) -> Counters {
+        Counters::from_transport(stats, &mut self.reported)
+    }
+}
+
 async fn coordinator_loop(
     cfg: FleetConfig,
     mut swarm: UdpSwarm,
@@ -222,6 +280,9 @@ async fn coordinator_loop(
         source,
     };
     let mut received_in_a_row = 0u32;
+    let mut fleet = FleetStatus::default();
+    let mut fleet_timer = interval(COUNTERS_LOG_EVERY);
+    fleet_timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let result = 'run: loop {
         if received_in_a_row >= RECV_BUDGET {
             received_in_a_row = 0;
@@ -261,8 +322,12 @@ async fn coordinator_loop(
                 }
             }
             _ = hb_timer.tick() => {
-                let _ = swarm.send(&SwarmMsg::Heartbeat { system_id: cfg.swarm.coordinator_system_id, active: true }).await;
+                let me = cfg.swarm.coordinator_system_id;
+                let _ = swarm.send(&SwarmMsg::Heartbeat { system_id: me, active: true, holding: false }).await;
+                let c = fleet.own_counters(Some(swarm.stats()));
+                let _ = swarm.send(&SwarmMsg::Counters { system_id: me, counters: c }).await;
             }
+            _ = fleet_timer.tick() => fleet.log_if_changed(),
             _ = flush_timer.tick() => {
                 if let Some((path, w)) = &mut csv {
                     if let Err(e) = w.flush() {
@@ -279,8 +344,20 @@ async fn coordinator_loop(
                             tracing::debug!(sysid = h.system_id, "state from a UAV not in the fleet ignored");
                         }
                     }
-                    Ok((h, SwarmMsg::Heartbeat { system_id, active })) if h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
+                    Ok((h, SwarmMsg::Heartbeat { system_id, active, holding })) if h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
                         core.on_heartbeat(system_id, active);
+                        fleet.on_holding(system_id, active && holding);
+                    }
+                    Ok((h, SwarmMsg::Status { system_id, severity, text })) if addrs.contains_key(&system_id) && h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
+                        let text = text.as_string();
+                        if severity <= 4 {
+                            tracing::warn!(uav = system_id, severity, text = %text, "UAV status");
+                        } else {
+                            tracing::info!(uav = system_id, severity, text = %text, "UAV status");
+                        }
+                    }
+                    Ok((h, SwarmMsg::Counters { system_id, counters })) if addrs.contains_key(&system_id) && h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
+                        fleet.on_counters(system_id, counters);
                     }
                     Ok((h, m)) => tracing::trace!(sysid = h.system_id, ?m, "swarm message ignored"),
                     Err(source) => break Err(RunError::Swarm { addr, source }),

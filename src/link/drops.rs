@@ -34,6 +34,15 @@ impl LinkDrops {
         ]
     }
 
+    /// Frames and fixes dropped, all reasons (a re-anchoring is not a drop).
+    pub fn total(&self) -> u64 {
+        self.fields()
+            .iter()
+            .filter(|(name, _)| *name != "reanchored")
+            .map(|(_, n)| n)
+            .sum()
+    }
+
     /// The fields whose count rose since `before` to a power of two (1, 2, 4, ...): the ones
     /// worth a log line now (a flood of N frames writes log2 N lines per reason).
     pub fn newly_notable(&self, before: &LinkDrops) -> Vec<(&'static str, u64)> {
@@ -87,5 +96,7 @@ mod tests {
         assert_eq!(d.newly_notable(&before), vec![("other_system", 5)]);
         assert_eq!(d.to_string(), "other_system=5 fix_jump=1000");
         assert_eq!(LinkDrops::default().to_string(), "none");
+        d.reanchored += 3;
+        assert_eq!(d.total(), 1005, "a re-anchoring is not a drop");
     }
 }

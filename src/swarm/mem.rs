@@ -83,7 +83,8 @@ impl SwarmTransport for MemSwarm {
             system_id: self.identity.system_id,
             component_id: self.identity.component_id,
         };
-        // As on the wire, a State's id, a Goal's sender and a Heartbeat's system id are the sender's.
+        // As on the wire, a State's id, a Goal's sender and the system id of a Heartbeat, Status or
+        // Counters are the sender's.
         let msg = match *msg {
             SwarmMsg::State {
                 time_boot_ms,
@@ -96,9 +97,21 @@ impl SwarmTransport for MemSwarm {
                 pos_enu_m,
                 vel_enu_mps,
             },
-            SwarmMsg::Heartbeat { active, .. } => SwarmMsg::Heartbeat {
+            SwarmMsg::Heartbeat {
+                active, holding, ..
+            } => SwarmMsg::Heartbeat {
                 system_id: header.system_id,
                 active,
+                holding,
+            },
+            SwarmMsg::Status { severity, text, .. } => SwarmMsg::Status {
+                system_id: header.system_id,
+                severity,
+                text,
+            },
+            SwarmMsg::Counters { counters, .. } => SwarmMsg::Counters {
+                system_id: header.system_id,
+                counters,
             },
             SwarmMsg::Goal {
                 uav_id,
@@ -157,6 +170,7 @@ mod tests {
         y.send(&SwarmMsg::Heartbeat {
             system_id: 0,
             active: true,
+            holding: false,
         })
         .await
         .unwrap();
@@ -164,7 +178,8 @@ mod tests {
             x.recv().await.unwrap(),
             SwarmMsg::Heartbeat {
                 system_id: 250,
-                active: true
+                active: true,
+                holding: false,
             }
         );
     }

@@ -10,7 +10,7 @@ pub mod udp;
 pub mod wire;
 
 pub use mem::{channel_pair, MemHub, MemSwarm};
-pub use msg::{SwarmMsg, SwarmTransport, TransportError};
+pub use msg::{Counters, StatusText, SwarmMsg, SwarmTransport, TransportError};
 pub use stats::{CountersLog, DropLog, SwarmStats, SwarmStatsSnapshot};
 pub use udp::{SenderAllowlist, UdpSwarm};
 pub use wire::{Datagram, DropReason, Header, Identity, SigningClock, SwarmCodec};

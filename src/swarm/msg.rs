@@ -40,8 +40,97 @@ pub enum SwarmMsg {
     /// `active` travels as `system_status`: MAV_STATE_ACTIVE while a daemon commands its vehicle
     /// (the coordinator: always), MAV_STATE_STANDBY before it has control or after the
     /// autopilot took it away (pilot or failsafe); the coordinator keeps only active UAVs in
-    /// the formation.
-    Heartbeat { system_id: u8, active: bool },
+    /// the formation. `holding` (an active daemon holding its vehicle at zero velocity for a
+    /// failsafe: no or stale position, autopilot link too slow) travels as MAV_STATE_CRITICAL;
+    /// the coordinator keeps a holding UAV in the formation (a hold is meant to be short).
+    Heartbeat {
+        system_id: u8,
+        active: bool,
+        holding: bool,
+    },
+    /// A line for the operator: a daemon's control changes (taken, released by the autopilot,
+    /// a failsafe hold and its end), at once. On the wire: STATUSTEXT with its MAV_SEVERITY
+    /// (0 emergency .. 7 debug) and up to 50 bytes of text.
+    Status {
+        system_id: u8,
+        severity: u8,
+        text: StatusText,
+    },
+    /// A participant's drop and refusal counters, sent with its heartbeat. On the wire:
+    /// SYS_STATUS, where a ground station shows communication errors (each count saturates at
+    /// 65,535 there): `errors_comm` = swarm datagrams dropped by the transport,
+    /// `drop_rate_comm` = their share of the datagrams received since the last report (c%),
+    /// `errors_count1` = autopilot-link frames dropped, `errors_count2` = swarm messages the
+    /// core refused, `errors_count3` = control ticks spent in a failsafe hold.
+    Counters { system_id: u8, counters: Counters },
+}
+
+/// STATUSTEXT's text: up to 50 bytes, NUL-padded.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct StatusText(pub [u8; 50]);
+
+impl StatusText {
+    /// `text` cut to 50 bytes (at a character boundary).
+    pub fn new(text: &str) -> Self {
+        let mut end = text.len().min(50);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        let mut b = [0u8; 50];
+        b[..end].copy_from_slice(&text.as_bytes()[..end]);
+        StatusText(b)
+    }
+
+    /// The text up to the first NUL, invalid UTF-8 replaced.
+    pub fn as_string(&self) -> String {
+        let end = self.0.iter().position(|&c| c == 0).unwrap_or(50);
+        String::from_utf8_lossy(&self.0[..end]).into_owned()
+    }
+}
+
+impl std::fmt::Debug for StatusText {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_string())
+    }
+}
+
+/// The counters a [`SwarmMsg::Counters`] reports (totals since start, except the rate).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    /// Swarm datagrams the transport dropped (malformed, unsigned, replayed, wrong sender...).
+    pub swarm_dropped: u64,
+    /// Dropped datagrams per 10,000 received since the previous report.
+    pub swarm_drop_rate_cpct: u16,
+    /// Autopilot-link frames the daemon's driver dropped (other systems, implausible fixes...).
+    pub link_dropped: u64,
+    /// Swarm messages the daemon's core refused (outsiders, implausible states, goals outside
+    /// the region...).
+    pub refused: u64,
+    /// Control ticks spent in a failsafe hold.
+    pub hold_ticks: u64,
+}
+
+impl Counters {
+    /// The transport's part (`swarm_dropped` and the rate) from its snapshot; `reported` holds
+    /// the (received, dropped) totals of the previous report and is moved on to these.
+    pub fn from_transport(
+        stats: Option<super::stats::SwarmStatsSnapshot>,
+        reported: &mut (u64, u64),
+    ) -> Counters {
+        let (received, dropped) = stats.map_or((0, 0), |s| (s.received, s.dropped_total()));
+        let d_rx = received.saturating_sub(reported.0);
+        let d_drop = dropped.saturating_sub(reported.1);
+        *reported = (received, dropped);
+        let rate = match d_rx + d_drop {
+            0 => 0,
+            n => (u128::from(d_drop) * 10_000 / u128::from(n)) as u16,
+        };
+        Counters {
+            swarm_dropped: dropped,
+            swarm_drop_rate_cpct: rate,
+            ..Counters::default()
+        }
+    }
 }
 
 /// Why a transport call failed.

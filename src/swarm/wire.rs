@@ -5,7 +5,9 @@
 //! | `State` | LOCAL_POSITION_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED; `uav_id` = sender system id; `time_boot_ms` = the daemon's mission clock |
 //! | `Goal` | SET_POSITION_TARGET_LOCAL_NED | coordinator (or operator) | target (uav id, 191), MAV_FRAME_LOCAL_NED = fleet NED, type_mask 0x0DC0 (position + velocity); from the coordinator `time_boot_ms` = mission clock (ms since the barrier started) |
 //! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone (unsigned fleets: a fleet member from its address, or the operator; see `UdpSwarm::set_allowlist`) | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`) |
-//! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control) or STANDBY |
+//! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control), CRITICAL (in control, holding for a failsafe) or STANDBY |
+//! | `Status` | STATUSTEXT | anyone | severity and text; `id` 0, `chunk_seq` 0 (one line per frame) |
+//! | `Counters` | SYS_STATUS | anyone | `errors_comm`, `drop_rate_comm`, `errors_count1..3` (see [`Counters`](super::msg::Counters)), saturating at 65,535 |
 //!
 //! Floats travel as f32: positions keep ~1e-7 relative precision (under 1 mm within 10 km of the
 //! fleet origin). Every frame sent is MAVLink 2, signed (link id 0) when a key is set.
@@ -35,12 +37,13 @@
 //! Fleets larger than 254 UAVs (MAVLink system ids) are split into several networks, one
 //! coordinator and one UDP port range each.
 
-use super::msg::SwarmMsg;
+use super::msg::{Counters, StatusText, SwarmMsg};
 use crate::geom::{enu_to_ned, ned_to_enu, Vec3};
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavDistanceSensor, MavFrame, MavMessage, MavModeFlag, MavState, MavType,
-    PositionTargetTypemask, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, OBSTACLE_DISTANCE_3D_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavAutopilot, MavDistanceSensor, MavFrame, MavMessage, MavModeFlag, MavSeverity, MavState,
+    MavType, PositionTargetTypemask, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+    OBSTACLE_DISTANCE_3D_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    SYS_STATUS_DATA,
 };
 use mavlink::{calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
 use std::collections::HashMap;
@@ -357,7 +360,28 @@ impl SwarmCodec {
                     frame: MavFrame::MAV_FRAME_LOCAL_NED,
                 })
             }
-            SwarmMsg::Heartbeat { active, .. } => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            SwarmMsg::Status { severity, text, .. } => MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: severity_of(severity),
+                text: text.0.into(),
+                ..Default::default()
+            }),
+            SwarmMsg::Counters { counters: c, .. } => {
+                let sat = |n: u64| n.min(u64::from(u16::MAX)) as u16;
+                MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                    drop_rate_comm: c.swarm_drop_rate_cpct.min(10_000),
+                    errors_comm: sat(c.swarm_dropped),
+                    errors_count1: sat(c.link_dropped),
+                    errors_count2: sat(c.refused),
+                    errors_count3: sat(c.hold_ticks),
+                    battery_remaining: -1,
+                    current_battery: -1,
+                    voltage_battery: u16::MAX,
+                    ..Default::default()
+                })
+            }
+            SwarmMsg::Heartbeat {
+                active, holding, ..
+            } => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype: if self.identity.component_id == COMP_ONBOARD_COMPUTER {
                     MavType::MAV_TYPE_ONBOARD_CONTROLLER
@@ -366,10 +390,10 @@ impl SwarmCodec {
                 },
                 autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
                 base_mode: MavModeFlag::empty(),
-                system_status: if active {
-                    MavState::MAV_STATE_ACTIVE
-                } else {
-                    MavState::MAV_STATE_STANDBY
+                system_status: match (active, holding) {
+                    (true, false) => MavState::MAV_STATE_ACTIVE,
+                    (true, true) => MavState::MAV_STATE_CRITICAL,
+                    (false, _) => MavState::MAV_STATE_STANDBY,
                 },
                 mavlink_version: 3,
             }),
@@ -567,6 +591,21 @@ fn finite(xs: &[f32]) -> Result<(), DropReason> {
     }
 }
 
+/// MAV_SEVERITY from its number (0 emergency .. 7 debug; larger numbers read as debug).
+fn severity_of(n: u8) -> MavSeverity {
+    use MavSeverity::*;
+    [
+        MAV_SEVERITY_EMERGENCY,
+        MAV_SEVERITY_ALERT,
+        MAV_SEVERITY_CRITICAL,
+        MAV_SEVERITY_ERROR,
+        MAV_SEVERITY_WARNING,
+        MAV_SEVERITY_NOTICE,
+        MAV_SEVERITY_INFO,
+        MAV_SEVERITY_DEBUG,
+    ][usize::from(n.min(7))]
+}
+
 fn vec_ned(x: f32, y: f32, z: f32) -> Vec3 {
     ned_to_enu(Vec3::new(x as f64, y as f64, z as f64))
 }
@@ -623,7 +662,26 @@ pub fn from_mavlink(header: Header, mav: &MavMessage) -> Result<SwarmMsg, DropRe
         }
         MavMessage::HEARTBEAT(d) => Ok(SwarmMsg::Heartbeat {
             system_id: header.system_id,
-            active: d.system_status == MavState::MAV_STATE_ACTIVE,
+            active: matches!(
+                d.system_status,
+                MavState::MAV_STATE_ACTIVE | MavState::MAV_STATE_CRITICAL
+            ),
+            holding: d.system_status == MavState::MAV_STATE_CRITICAL,
+        }),
+        MavMessage::STATUSTEXT(d) => Ok(SwarmMsg::Status {
+            system_id: header.system_id,
+            severity: d.severity as u8,
+            text: StatusText(<[u8; 50]>::from(d.text)),
+        }),
+        MavMessage::SYS_STATUS(d) => Ok(SwarmMsg::Counters {
+            system_id: header.system_id,
+            counters: Counters {
+                swarm_dropped: d.errors_comm.into(),
+                swarm_drop_rate_cpct: d.drop_rate_comm.min(10_000),
+                link_dropped: d.errors_count1.into(),
+                refused: d.errors_count2.into(),
+                hold_ticks: d.errors_count3.into(),
+            },
         }),
         _ => Err(DropReason::Unsupported),
     }

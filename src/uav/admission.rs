@@ -9,7 +9,8 @@
 //! - `Goal`: addressed to us, from `swarm.coordinator_system_id` or `swarm.operator_system_id`.
 //! - `Obstacle`: from the operator, the coordinator or any configured UAV (when the sender is
 //!   known: [`SwarmMsg::Obstacle`] does not carry it yet, see [`Admission::obstacle`]).
-//! - `Heartbeat`: from a configured UAV other than ourselves, or the coordinator.
+//! - `Heartbeat`, `Status`, `Counters`: from a configured UAV other than ourselves, or the
+//!   coordinator.
 //!
 //! Bounds:
 //! - Speeds (neighbour states, goal velocities): within the fleet's `[limits]`, horizontal and
@@ -386,7 +387,9 @@ impl Admission {
         match *msg {
             SwarmMsg::State { uav_id, .. } => Some(uav_id),
             SwarmMsg::Goal { from_system_id, .. } => Some(from_system_id),
-            SwarmMsg::Heartbeat { system_id, .. } => Some(system_id),
+            SwarmMsg::Heartbeat { system_id, .. }
+            | SwarmMsg::Status { system_id, .. }
+            | SwarmMsg::Counters { system_id, .. } => Some(system_id),
             SwarmMsg::Obstacle { .. } => None,
         }
     }

@@ -299,7 +299,11 @@ impl UavCore {
                     .obstacle(from, &pos_enu_m, radius_m, own.as_ref())?;
                 self.live.on_report(obstacle_id, now_s, pos_enu_m, radius_m)
             }
-            SwarmMsg::Heartbeat { system_id, .. } => self.cfg.admission.heartbeat(system_id),
+            // Status lines and counters are for the operator: admitted like heartbeats, no
+            // effect on control.
+            SwarmMsg::Heartbeat { system_id, .. }
+            | SwarmMsg::Status { system_id, .. }
+            | SwarmMsg::Counters { system_id, .. } => self.cfg.admission.heartbeat(system_id),
         }
     }
 

@@ -7,8 +7,11 @@
 //!   the driver) for up to 5 s of scaled time, then ends.
 //! - swarm task: the [`SwarmTransport`]: sends own State (with the mission clock) at
 //!   `rates.state_hz` and a Heartbeat at `rates.heartbeat_hz` — ACTIVE while the vehicle
-//!   follows our setpoints, STANDBY before and after (and at once when that changes);
-//!   forwards received messages to the control task.
+//!   follows our setpoints, CRITICAL while it does but holds for a failsafe, STANDBY before
+//!   and after — each followed by our Counters (SYS_STATUS); when the control status changes,
+//!   a Heartbeat and a Status line (STATUSTEXT) for the operator go out at once (a vehicle the
+//!   autopilot took away, by a pilot, a failsafe or a forged command, is announced at
+//!   CRITICAL severity); forwards received messages to the control task.
 //! - control task: own fixes stamped with their measurement time (the autopilot's
 //!   `time_boot_ms` through [`AutopilotClock`]); at `rates.control_hz`, [`UavCore::step`] -> an
 //!   acceleration setpoint, or a zero-velocity setpoint when the core holds.
@@ -21,6 +24,13 @@ use super::autopilot_clock::AutopilotClock;
 use super::core::{CoreConfig, Decision, GoalSource, HoldReason, UavCore};
 use super::neighbours::NeighbourEvent;
 use super::predict::Predictor;
+use loop_stats::LoopStats;
+use status::{ControlCounters, ControlStatus};
+use swarm_task::{swarm_task, ControlOutputs, SwarmInputs};
+
+mod loop_stats;
+mod status;
+mod swarm_task;
 use crate::clock::ScaledClock;
 use crate::control::UavState;
 use crate::fleet::FleetConfig;
@@ -28,7 +38,7 @@ use crate::geom::Vec3;
 use crate::link::driver::{Driver, DriverConfig, DriverEvent, Fix};
 use crate::link::drops::LinkDrops;
 use crate::link::{self, AutopilotConnection, LinkAddress, LinkError};
-use crate::swarm::{SwarmMsg, SwarmTransport, TransportError};
+use crate::swarm::{SwarmMsg, SwarmTransport};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{AsyncMavConnection, MavHeader};
 use std::sync::Arc;
@@ -36,7 +46,7 @@ use tokio::sync::{mpsc, watch};
 use tokio::time::MissedTickBehavior;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
-use tracing::{debug, error, info, instrument, warn};
+use tracing::{debug, info, instrument, warn};
 
 /// Why the daemon could not start.
 #[derive(Debug, thiserror::Error)]
@@ -123,7 +133,9 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
     let (swarm_tx, swarm_rx) = mpsc::channel(256);
     let (sp_tx, sp_rx) = mpsc::channel(8);
     let (state_tx, state_rx) = watch::channel(None);
-    let (active_tx, active_rx) = watch::channel(false);
+    let (status_tx, status_rx) = watch::channel(ControlStatus::default());
+    let (counters_tx, counters_rx) = watch::channel(ControlCounters::default());
+    let (link_drops_tx, link_drops_rx) = watch::channel(0u64);
     let tracker = TaskTracker::new();
     tracker.spawn(link_task(LinkTask {
         id,
@@ -139,6 +151,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         drops_logged: LinkDrops::default(),
         drops_summary: LinkDrops::default(),
         drops_summary_s: 0.0,
+        drops_total: link_drops_tx,
     }));
     tracker.spawn(swarm_task(
         id,
@@ -146,8 +159,12 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         clock,
         fleet.rates.state_hz,
         fleet.rates.heartbeat_hz,
-        state_rx,
-        active_rx,
+        SwarmInputs {
+            own: state_rx,
+            status: status_rx,
+            counters: counters_rx,
+            link_drops: link_drops_rx,
+        },
         swarm_tx,
         cancel.child_token(),
     ));
@@ -159,7 +176,10 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         swarm_rx,
         sp_tx,
         state_tx,
-        active_tx,
+        ControlOutputs {
+            status: status_tx,
+            counters: counters_tx,
+        },
         cancel.child_token(),
     ));
     tracker.close();
@@ -190,6 +210,8 @@ struct LinkTask {
     drops_logged: LinkDrops,
     drops_summary: LinkDrops,
     drops_summary_s: f64,
+    /// All drops so far, for the swarm task's Counters.
+    drops_total: watch::Sender<u64>,
 }
 
 type Frames = mpsc::Receiver<(MavHeader, MavMessage)>;
@@ -267,6 +289,7 @@ impl LinkTask {
                 }
             }
             self.drops_logged = drops;
+            self.drops_total.send_replace(drops.total());
         }
         let after = (
             self.driver.phase(),
@@ -423,97 +446,6 @@ async fn link_task(mut t: LinkTask) {
     }
 }
 
-/// The swarm task: receive and send never starve each other. The `select!` is biased towards
-/// the send timers (ready only when due, so they cannot starve receive), and after
-/// `RECV_BUDGET` messages handled in a row the task yields once so the timers' driver runs
-/// (the UDP transport also yields every `RECV_BUDGET` datagrams, junk included). Logs the
-/// transport's counters at info every `COUNTERS_LOG_EVERY` of wall time when they changed.
-#[allow(clippy::too_many_arguments)]
-#[instrument(name = "swarm", skip_all, fields(uav = id))]
-async fn swarm_task<T: SwarmTransport>(
-    id: u8,
-    mut transport: T,
-    clock: ScaledClock,
-    state_hz: f64,
-    heartbeat_hz: f64,
-    own: watch::Receiver<Option<(UavState, f64)>>,
-    mut active: watch::Receiver<bool>,
-    to_control: mpsc::Sender<(f64, SwarmMsg)>,
-    cancel: CancellationToken,
-) {
-    use crate::swarm::stats::{CountersLog, COUNTERS_LOG_EVERY};
-    use crate::swarm::udp::RECV_BUDGET;
-    let mut state_tick = interval(&clock, 1.0 / state_hz);
-    let mut hb_tick = interval(&clock, 1.0 / heartbeat_hz);
-    let mut counters_tick = tokio::time::interval(COUNTERS_LOG_EVERY);
-    counters_tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
-    counters_tick.reset();
-    let mut counters = CountersLog::new();
-    let mut send_errors = 0u64;
-    let mut receiving = true;
-    let mut received_in_a_row = 0u32;
-    loop {
-        if received_in_a_row >= RECV_BUDGET {
-            received_in_a_row = 0;
-            tokio::task::yield_now().await;
-        }
-        let out = tokio::select! {
-            biased;
-            _ = cancel.cancelled() => {
-                if let Some(s) = transport.stats() {
-                    counters.log("uav", s);
-                }
-                return;
-            }
-            _ = state_tick.tick() => {
-                let s = *own.borrow();
-                s.map(|(s, mission_s)| SwarmMsg::State {
-                    uav_id: id,
-                    time_boot_ms: (mission_s.max(0.0) * 1000.0) as u32,
-                    pos_enu_m: s.pos_enu_m,
-                    vel_enu_mps: s.vel_enu_mps,
-                })
-            }
-            _ = hb_tick.tick() => Some(SwarmMsg::Heartbeat { system_id: id, active: *active.borrow() }),
-            // Tell the coordinator at once when we take or lose control.
-            Ok(()) = active.changed() => {
-                let a = *active.borrow_and_update();
-                info!(active = a, "control status");
-                Some(SwarmMsg::Heartbeat { system_id: id, active: a })
-            }
-            _ = counters_tick.tick() => {
-                if let Some(s) = transport.stats() {
-                    counters.log("uav", s);
-                }
-                None
-            }
-            r = transport.recv(), if receiving => {
-                received_in_a_row += 1;
-                match r {
-                    Ok(msg) => {
-                        let _ = to_control.send((clock.now_s(), msg)).await;
-                    }
-                    Err(TransportError::Closed) => {
-                        error!("swarm transport closed: no more goals or neighbours");
-                        receiving = false;
-                    }
-                    Err(e) => warn!(error = %e, "swarm receive failed"),
-                }
-                None
-            }
-        };
-        if let Some(msg) = out {
-            received_in_a_row = 0;
-            if let Err(e) = transport.send(&msg).await {
-                send_errors += 1;
-                if send_errors.is_power_of_two() {
-                    warn!(error = %e, send_errors, "swarm send failed");
-                }
-            }
-        }
-    }
-}
-
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Mode {
     Control(GoalSource),
@@ -530,7 +462,7 @@ async fn control_task(
     mut swarm: mpsc::Receiver<(f64, SwarmMsg)>,
     setpoints: mpsc::Sender<SetpointCmd>,
     own: watch::Sender<Option<(UavState, f64)>>,
-    active: watch::Sender<bool>,
+    out: ControlOutputs,
     cancel: CancellationToken,
 ) {
     let mut tick = interval(&clock, 1.0 / control_hz);
@@ -569,10 +501,16 @@ async fn control_task(
                 }
                 LinkEvent::Driver(DriverEvent::Engaged { hold_enu_m }) => {
                     core.set_hold(hold_enu_m);
-                    active.send_replace(true);
+                    out.status.send_modify(|s| {
+                        s.active = true;
+                        s.released = None;
+                    });
                 }
-                LinkEvent::Driver(DriverEvent::Released { .. }) => {
-                    active.send_replace(false);
+                LinkEvent::Driver(DriverEvent::Released { custom_mode, armed }) => {
+                    out.status.send_modify(|s| {
+                        s.active = false;
+                        s.released = Some((custom_mode, armed));
+                    });
                 }
             },
             Some((t_s, msg)) = swarm.recv() => {
@@ -619,7 +557,7 @@ async fn control_task(
                     }
                 }
                 let (cmd, m) = match decision {
-                    Decision::Accel { .. } if delay_hold => (SetpointCmd::ZeroVelocity, Mode::Hold("autopilot link delay beyond what the daemon flies across")),
+                    Decision::Accel { .. } if delay_hold => (SetpointCmd::ZeroVelocity, Mode::Hold("autopilot link too slow")),
                     Decision::Accel { command, source, .. } => {
                         (SetpointCmd::Accel(command.accel_enu_mps2), Mode::Control(source))
                     }
@@ -630,7 +568,7 @@ async fn control_task(
                 };
                 // Only a vehicle that follows our setpoints acts on them (not before OFFBOARD /
                 // GUIDED, nor during ArduPilot's own take-off, nor after a release).
-                let following = *active.borrow();
+                let following = out.status.borrow().active;
                 predictor.on_sent(now, match cmd {
                     SetpointCmd::Accel(a) if following => Some(a),
                     _ => None,
@@ -646,6 +584,19 @@ async fn control_task(
                     }
                     mode = Some(m);
                 }
+                let hold = match m {
+                    Mode::Hold(r) => Some(r),
+                    Mode::Control(_) => None,
+                };
+                out.status.send_if_modified(|s| {
+                    let changed = s.hold != hold;
+                    s.hold = hold;
+                    changed
+                });
+                out.counters.send_modify(|c| {
+                    c.refused = core.drops().total();
+                    c.hold_ticks += u64::from(hold.is_some());
+                });
                 // Published: our state as predicted for now (not the fix as it arrived, one
                 // downlink delay old), while the fix is fresh.
                 let fresh = matches!(m, Mode::Control(_)) || delay_hold;
@@ -654,62 +605,5 @@ async fn control_task(
                 let _ = setpoints.try_send(cmd);
             }
         }
-    }
-}
-
-/// The control loop's timing, logged at shutdown: did it keep its rate? A tick is late when it
-/// comes more than 1.5 periods after the previous one (the interval skips missed ticks).
-struct LoopStats {
-    period: std::time::Duration,
-    first: Option<tokio::time::Instant>,
-    last: Option<tokio::time::Instant>,
-    ticks: u64,
-    late: u64,
-    max_gap: std::time::Duration,
-}
-
-impl LoopStats {
-    fn new(period: std::time::Duration) -> Self {
-        LoopStats {
-            period,
-            first: None,
-            last: None,
-            ticks: 0,
-            late: 0,
-            max_gap: std::time::Duration::ZERO,
-        }
-    }
-
-    fn on_tick(&mut self, t: tokio::time::Instant) {
-        if let Some(last) = self.last {
-            let gap = t - last;
-            if gap > self.period.mul_f64(1.5) {
-                self.late += 1;
-            }
-            self.max_gap = self.max_gap.max(gap);
-        }
-        self.first.get_or_insert(t);
-        self.last = Some(t);
-        self.ticks += 1;
-    }
-
-    fn log(&self) {
-        let span_s = match (self.first, self.last) {
-            (Some(a), Some(b)) => (b - a).as_secs_f64(),
-            _ => 0.0,
-        };
-        let rate_hz = if span_s > 0.0 {
-            (self.ticks - 1) as f64 / span_s
-        } else {
-            0.0
-        };
-        info!(
-            ticks = self.ticks,
-            late = self.late,
-            max_gap_ms = format_args!("{:.1}", self.max_gap.as_secs_f64() * 1e3),
-            rate_hz = format_args!("{rate_hz:.2}"),
-            wall_s = format_args!("{span_s:.1}"),
-            "control loop timing"
-        );
     }
 }

@@ -115,10 +115,32 @@ fn every_variant_round_trips_unsigned_and_signed() {
             SwarmMsg::Heartbeat {
                 system_id: 3,
                 active: true,
+                holding: false,
             },
             SwarmMsg::Heartbeat {
                 system_id: 3,
                 active: false,
+                holding: false,
+            },
+            SwarmMsg::Heartbeat {
+                system_id: 3,
+                active: true,
+                holding: true,
+            },
+            SwarmMsg::Status {
+                system_id: 3,
+                severity: 2,
+                text: StatusText::new("Aviary: left our control (mode 196608, armed)"),
+            },
+            SwarmMsg::Counters {
+                system_id: 3,
+                counters: Counters {
+                    swarm_dropped: 65_534,
+                    swarm_drop_rate_cpct: 9_999,
+                    link_dropped: 7,
+                    refused: 12,
+                    hold_ticks: 3,
+                },
             },
         ] {
             let (h, back) = one(&mut coord, &uav.encode(&m)).expect("accepted");
@@ -164,6 +186,7 @@ fn every_variant_round_trips_unsigned_and_signed() {
             &coord.encode(&SwarmMsg::Heartbeat {
                 system_id: 0,
                 active: true,
+                holding: false,
             }),
         )
         .unwrap();
@@ -171,10 +194,51 @@ fn every_variant_round_trips_unsigned_and_signed() {
             hb,
             SwarmMsg::Heartbeat {
                 system_id: 250,
-                active: true
+                active: true,
+                holding: false,
             }
         );
     }
+}
+
+#[test]
+fn status_text_and_counters_on_the_wire() {
+    let uav = SwarmCodec::new(Identity::uav(3), None);
+    // Texts are cut to STATUSTEXT's 50 bytes at a character boundary (é is two bytes).
+    let long = format!("{}é", "x".repeat(49));
+    let t = StatusText::new(&long);
+    assert_eq!(t.as_string(), "x".repeat(49));
+    let MavMessage::STATUSTEXT(d) = uav.to_mavlink(&SwarmMsg::Status {
+        system_id: 3,
+        severity: 2,
+        text: StatusText::new("hold"),
+    }) else {
+        panic!()
+    };
+    assert_eq!(d.severity, MavSeverity::MAV_SEVERITY_CRITICAL);
+    assert_eq!(&<[u8; 50]>::from(d.text)[..5], b"hold\0");
+    // Counts saturate at u16::MAX where SYS_STATUS has no room for more; the rate is c%.
+    let MavMessage::SYS_STATUS(d) = uav.to_mavlink(&SwarmMsg::Counters {
+        system_id: 3,
+        counters: Counters {
+            swarm_dropped: 1_000_000,
+            swarm_drop_rate_cpct: 2_500,
+            link_dropped: 70_000,
+            refused: 5,
+            hold_ticks: 0,
+        },
+    }) else {
+        panic!()
+    };
+    assert_eq!(
+        (
+            d.errors_comm,
+            d.drop_rate_comm,
+            d.errors_count1,
+            d.errors_count2
+        ),
+        (65_535, 2_500, 65_535, 5)
+    );
 }
 
 #[test]
@@ -232,6 +296,7 @@ fn wire_is_ned_with_the_documented_fields() {
     let MavMessage::HEARTBEAT(h) = uav.to_mavlink(&SwarmMsg::Heartbeat {
         system_id: 3,
         active: true,
+        holding: false,
     }) else {
         panic!()
     };
@@ -239,6 +304,7 @@ fn wire_is_ned_with_the_documented_fields() {
     let MavMessage::HEARTBEAT(h) = coord.to_mavlink(&SwarmMsg::Heartbeat {
         system_id: 250,
         active: true,
+        holding: false,
     }) else {
         panic!()
     };
@@ -294,6 +360,7 @@ fn several_frames_per_datagram_and_junk_between() {
     buf.extend(tx.encode(&SwarmMsg::Heartbeat {
         system_id: 4,
         active: true,
+        holding: false,
     }));
     let d = rx.decode(&buf);
     // Every good frame is delivered; the junk makes the datagram one drop.

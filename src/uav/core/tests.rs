@@ -593,6 +593,7 @@ fn heartbeats_are_taken_from_members_and_the_coordinator_only() {
     let hb = |id| SwarmMsg::Heartbeat {
         system_id: id,
         active: true,
+        holding: false,
     };
     assert!(c.on_swarm(0.0, &hb(3)));
     assert!(c.on_swarm(0.0, &hb(250)));
@@ -733,8 +734,11 @@ mod adversarial {
                     radius_m,
                 }
             }),
-            (id(), any::<bool>())
-                .prop_map(|(system_id, active)| SwarmMsg::Heartbeat { system_id, active }),
+            (id(), any::<bool>()).prop_map(|(system_id, active)| SwarmMsg::Heartbeat {
+                system_id,
+                active,
+                holding: false
+            }),
         ]
     }
 

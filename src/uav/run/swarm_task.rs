@@ -1,0 +1,163 @@
+//! The daemon's swarm task: sends our State, Heartbeat and Counters on their timers and a
+//! Heartbeat plus a Status line at once when the control status changes; hands what it
+//! receives to the control task.
+
+use super::interval;
+use super::status::{ControlCounters, ControlStatus};
+use crate::clock::ScaledClock;
+use crate::control::UavState;
+use crate::swarm::{Counters, StatusText, SwarmMsg, SwarmTransport, TransportError};
+use tokio::sync::{mpsc, watch};
+use tokio::time::MissedTickBehavior;
+use tokio_util::sync::CancellationToken;
+use tracing::{error, info, instrument, warn};
+
+/// The swarm task: receive and send never starve each other. The `select!` is biased towards
+/// the send timers (ready only when due, so they cannot starve receive), and after
+/// `RECV_BUDGET` messages handled in a row the task yields once so the timers' driver runs
+/// (the UDP transport also yields every `RECV_BUDGET` datagrams, junk included). Logs the
+/// transport's counters at info every `COUNTERS_LOG_EVERY` of wall time when they changed.
+#[allow(clippy::too_many_arguments)]
+#[instrument(name = "swarm", skip_all, fields(uav = id))]
+pub(super) async fn swarm_task<T: SwarmTransport>(
+    id: u8,
+    mut transport: T,
+    clock: ScaledClock,
+    state_hz: f64,
+    heartbeat_hz: f64,
+    mut input: SwarmInputs,
+    to_control: mpsc::Sender<(f64, SwarmMsg)>,
+    cancel: CancellationToken,
+) {
+    use crate::swarm::stats::{CountersLog, COUNTERS_LOG_EVERY};
+    use crate::swarm::udp::RECV_BUDGET;
+    let mut state_tick = interval(&clock, 1.0 / state_hz);
+    let mut hb_tick = interval(&clock, 1.0 / heartbeat_hz);
+    let mut counters_tick = tokio::time::interval(COUNTERS_LOG_EVERY);
+    counters_tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    counters_tick.reset();
+    let mut counters = CountersLog::new();
+    let mut send_errors = 0u64;
+    let mut receiving = true;
+    let mut received_in_a_row = 0u32;
+    let mut status = ControlStatus::default();
+    // Transport totals at the previous Counters report (for its drop rate).
+    let mut reported = (0u64, 0u64);
+    loop {
+        if received_in_a_row >= RECV_BUDGET {
+            received_in_a_row = 0;
+            tokio::task::yield_now().await;
+        }
+        let out: [Option<SwarmMsg>; 2] = tokio::select! {
+            biased;
+            _ = cancel.cancelled() => {
+                if let Some(s) = transport.stats() {
+                    counters.log("uav", s);
+                }
+                return;
+            }
+            _ = state_tick.tick() => {
+                let s = *input.own.borrow();
+                [s.map(|(s, mission_s)| SwarmMsg::State {
+                    uav_id: id,
+                    time_boot_ms: (mission_s.max(0.0) * 1000.0) as u32,
+                    pos_enu_m: s.pos_enu_m,
+                    vel_enu_mps: s.vel_enu_mps,
+                }), None]
+            }
+            _ = hb_tick.tick() => {
+                let c = input.report(id, transport.stats(), &mut reported);
+                [Some(heartbeat(id, &status)), Some(c)]
+            }
+            // Tell the coordinator and the operator at once when our hold on the vehicle changes.
+            Ok(()) = input.status.changed() => {
+                let now = *input.status.borrow_and_update();
+                let line = now.announce(&status).map(|(severity, text)| {
+                    if severity <= 4 {
+                        warn!(severity, text = %text, "control status");
+                    } else {
+                        info!(severity, text = %text, "control status");
+                    }
+                    SwarmMsg::Status { system_id: id, severity, text: StatusText::new(&text) }
+                });
+                status = now;
+                [Some(heartbeat(id, &status)), line]
+            }
+            _ = counters_tick.tick() => {
+                if let Some(s) = transport.stats() {
+                    counters.log("uav", s);
+                }
+                [None, None]
+            }
+            r = transport.recv(), if receiving => {
+                received_in_a_row += 1;
+                match r {
+                    Ok(msg) => {
+                        let _ = to_control.send((clock.now_s(), msg)).await;
+                    }
+                    Err(TransportError::Closed) => {
+                        error!("swarm transport closed: no more goals or neighbours");
+                        receiving = false;
+                    }
+                    Err(e) => warn!(error = %e, "swarm receive failed"),
+                }
+                [None, None]
+            }
+        };
+        for msg in out.into_iter().flatten() {
+            received_in_a_row = 0;
+            if let Err(e) = transport.send(&msg).await {
+                send_errors += 1;
+                if send_errors.is_power_of_two() {
+                    warn!(error = %e, send_errors, "swarm send failed");
+                }
+            }
+        }
+    }
+}
+
+/// Our heartbeat for a control status.
+fn heartbeat(id: u8, s: &ControlStatus) -> SwarmMsg {
+    SwarmMsg::Heartbeat {
+        system_id: id,
+        active: s.active,
+        holding: s.active && s.hold.is_some(),
+    }
+}
+
+/// What the swarm task reads from the other two tasks.
+pub(super) struct SwarmInputs {
+    pub own: watch::Receiver<Option<(UavState, f64)>>,
+    pub status: watch::Receiver<ControlStatus>,
+    pub counters: watch::Receiver<ControlCounters>,
+    pub link_drops: watch::Receiver<u64>,
+}
+
+impl SwarmInputs {
+    /// Our Counters now; `reported` holds the transport's (received, dropped) at the previous
+    /// report, for the drop rate since then.
+    fn report(
+        &self,
+        id: u8,
+        stats: Option<crate::swarm::SwarmStatsSnapshot>,
+        reported: &mut (u64, u64),
+    ) -> SwarmMsg {
+        let t = Counters::from_transport(stats, reported);
+        let c = *self.counters.borrow();
+        SwarmMsg::Counters {
+            system_id: id,
+            counters: Counters {
+                link_dropped: *self.link_drops.borrow(),
+                refused: c.refused,
+                hold_ticks: c.hold_ticks,
+                ..t
+            },
+        }
+    }
+}
+
+/// What the control task publishes besides its state.
+pub(super) struct ControlOutputs {
+    pub status: watch::Sender<ControlStatus>,
+    pub counters: watch::Sender<ControlCounters>,
+}
