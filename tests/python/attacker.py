@@ -86,6 +86,7 @@ class Watcher:
         self.mav = mavlink.MAVLink(None, srcSystem=254, srcComponent=COMP_GCS)
         self.parsers = {}
         self.pos = {}  # uav id -> (sim t, (x, y, z))
+        self.mode = {}  # uav id -> custom_mode of its autopilot's last HEARTBEAT
         self.sim_offset = None  # sim = offset + wall (x scale), from the least delayed fix
         self.scale = None
         self.last_hb = 0.0
@@ -108,6 +109,8 @@ class Watcher:
             p = self.parsers.setdefault(src, mavlink.MAVLink(None))
             p.robust_parsing = True
             for m in p.parse_buffer(buf) or []:
+                if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == COMP_AUTOPILOT:
+                    self.mode[m.get_srcSystem()] = m.custom_mode
                 if m.get_type() == "GLOBAL_POSITION_INT":
                     t = m.time_boot_ms / 1000.0
                     self.pos[m.get_srcSystem()] = (t, self.fleet.enu(m.lat / 1e7, m.lon / 1e7, m.relative_alt / 1000.0))
@@ -164,6 +167,14 @@ def forged_fix(mav, fleet, time_ms):
     lat, lon, alt = fleet.origin
     return mavlink.MAVLink_global_position_int_message(
         time_ms, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), 0, 0, 0, 0, 0).pack(mav)
+
+
+def forged_set_mode(mav, target, px4_main_mode):
+    """COMMAND_LONG DO_SET_MODE (custom mode) for vehicle `target`'s autopilot, as a ground
+    station sends it."""
+    return mav.command_long_encode(target, COMP_AUTOPILOT, mavlink.MAV_CMD_DO_SET_MODE, 0,
+                                   mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, px4_main_mode,
+                                   0, 0, 0, 0, 0).pack(mav)
 
 
 def forged_heartbeat(mav):

@@ -1,7 +1,9 @@
 """Attacks on a formation flying through `aviary sitl` (unsigned fleet: the defences are the
 kernel's connected autopilot sockets, the senders' address allowlist and the daemons' plausibility
 checks), played by one attacker process (tests/python/attacker.py) at different times of one
-flight, then checked on the mock's ground truth (trajectory.csv), the stack's logs and tlogs.
+flight, then checked on the mock's ground truth (trajectory.csv), the stack's logs and tlogs. The last
+attack, a forged DO_SET_MODE at one autopilot, takes that UAV out of the formation for the rest of
+the flight: the others must keep r_s from it and finish in formation without it.
 A small signed coordinator of our own checks the signed decoder (unsigned, forged, replayed and
 far-future frames).
 
@@ -170,6 +172,16 @@ def play_attacks(out, fleet):
         after = wall_phase(w, "after", 2.0)
         run_for(w, 2.0, 0.05, lambda k: None)
         rec["phases"]["after"] = end_phase(w, after)
+
+        # 5. A forged command at an autopilot (an unsigned link takes commands from anyone):
+        # DO_SET_MODE POSCTL to the UAV at the +y edge, as a ground station would send it. It
+        # leaves OFFBOARD and holds where it is; the row flies on without it.
+        edge = max(w.pos, key=lambda i: w.pos[i][1][1])
+        ph = wall_phase(w, "command", 0.0)
+        gcs = atk.encoder(255, atk.COMP_GCS)
+        send(atk.forged_set_mode(gcs, edge, 3), fleet.uavs[edge]["link"])
+        w.wait(lambda: w.mode.get(edge) == atk.PX4_POSCTL, 5, f"UAV {edge} out of OFFBOARD")
+        rec["phases"]["command"] = {**end_phase(w, ph), "uav": edge}
     finally:
         s.close()
         w.close()
@@ -278,6 +290,8 @@ def truth(flight):
 # The flight
 
 def test_the_attacked_flight_passed(flight, truth):
+    """Passed: every pair >= r_s, no contact, the final formation of the UAVs still in it
+    (all but the one the forged command took away) within its RMS bound."""
     out, rec, rc, _ = flight
     _, summary = truth
     assert rc == 0, (out / "sitl_console.txt").read_text()
@@ -350,7 +364,7 @@ def test_forged_telemetry_on_the_autopilot_link_is_dropped_by_the_kernel(flight)
     assert sorted(rec["links"]) == sorted(fleet.uavs) and all(a[0] == "127.0.0.1" for a in rec["links"].values())
     assert rec["bind_autopilot_port"].startswith("refused"), rec["bind_autopilot_port"]
     for uid in fleet.uavs:
-        lines = log_lines(log_text(out, f"uav-{uid}"), a["wall0"], rec["phases"]["after"]["wall1"] + 2.0)
+        lines = log_lines(log_text(out, f"uav-{uid}"), a["wall0"], rec["phases"]["command"]["wall0"])
         for bad in ("autopilot-link frame dropped", "own telemetry jumped", "failsafe", "holding position",
                     "vehicle left our control", "autopilot state", "extrapolating"):
             assert not [ln for ln in lines if bad in ln], (uid, bad, lines)
@@ -434,8 +448,67 @@ def test_a_flood_is_counted_and_does_not_thin_the_goal_and_state_streams(flight)
             assert v[0] > 0 and v[1] >= 0.9 * v[0], (k, v)
 
 
+def test_every_uav_reports_its_counters_in_sys_status(flight):
+    """The daemons' SYS_STATUS (with every heartbeat) reaches the coordinator: after the flood
+    each UAV reports swarm drops (errors_comm) and a drop rate during it, and the coordinator
+    logs the fleet's counters."""
+    out, rec, _, fleet = flight
+    fl = rec["phases"]["flood"]
+    m = mavutil.mavlink_connection(str(out / "tlogs" / "coordinator.tlog"), robust_parsing=True)
+    last, peak_rate = {}, defaultdict(int)
+    for _ in range(2_000_000):
+        msg = m.recv_match(type="SYS_STATUS")
+        if msg is None:
+            break
+        if msg.get_srcComponent() == atk.COMP_ONBOARD:
+            last[msg.get_srcSystem()] = msg.errors_comm
+            if fl["wall0"] <= msg._timestamp <= fl["wall1"] + 1.5:
+                peak_rate[msg.get_srcSystem()] = max(peak_rate[msg.get_srcSystem()], msg.drop_rate_comm)
+    print("SYS_STATUS errors_comm:", last, "peak drop_rate_comm (c%) in the flood:", dict(peak_rate))
+    assert set(last) == set(fleet.uavs), last
+    for uid in fleet.uavs:
+        assert last[uid] > 0, (uid, last)
+        assert peak_rate[uid] > 0, (uid, dict(peak_rate))
+    lines = [ln for ln in log_text(out, "coordinator").splitlines() if "fleet counters" in ln]
+    assert lines and "swarm_dropped=" in lines[-1], lines
+
+
+def test_a_forged_command_at_an_autopilot_is_announced_and_the_others_fly_on(flight, truth):
+    """The vehicle a forged DO_SET_MODE took out of OFFBOARD: its daemon does not take it back
+    and announces it at once (STANDBY heartbeat, CRITICAL STATUSTEXT the coordinator logs); the
+    coordinator takes it out of the formation; the others keep r_s from it (the pair test above
+    covers the whole flight) and finish the flight in formation without it."""
+    out, rec, _, fleet = flight
+    traj, summary = truth
+    cmd = rec["phases"]["command"]
+    edge = cmd["uav"]
+    t0 = cmd["wall0"]
+    daemon = log_lines(log_text(out, f"uav-{edge}"), t0, t0 + 30)
+    released = [ln for ln in daemon if "vehicle left our control" in ln]
+    assert released, daemon[-20:]
+    coord = log_lines(log_text(out, "coordinator"), t0, t0 + 30)
+    status = [ln for ln in coord if "UAV status" in ln and f"uav={edge}" in ln and "left our control" in ln]
+    assert status, coord[-20:]
+    assert "severity=2" in status[0], status[0]
+    out_of_formation = [ln for ln in coord if "no longer under its daemon's control" in ln and f"uav_id={edge}" in ln]
+    assert out_of_formation, coord[-20:]
+    for uid in fleet.uavs:
+        if uid != edge:
+            assert not [ln for ln in log_lines(log_text(out, f"uav-{uid}"), t0, t0 + 30)
+                        if "vehicle left our control" in ln], uid
+    # It stays where the command caught it (POSCTL holds), the row flies on.
+    after = [(t, ps) for t, ps in traj.items() if t >= cmd["sim1"] + 1.0 and edge in ps]
+    assert after, "no truth after the command"
+    x0 = after[0][1][edge][0]
+    assert max(abs(ps[edge][0] - x0) for _, ps in after) < 1.0, "the released UAV held its place"
+    others = [i for i in fleet.uavs if i != edge]
+    assert all(after[-1][1][i][0] > x0 + 2.0 for i in others), after[-1]
+    assert summary["formation_excluded_ids"] == [edge], summary["formation_excluded_ids"]
+    print(f"forged command: UAV {edge} released; coordinator: {status[0].split('UAV status')[1].strip()}")
+
+
 # ---------------------------------------------------------------------------------------------
-# 5. The signed decoder: a coordinator of a small signed fleet of our own
+# 6. The signed decoder: a coordinator of a small signed fleet of our own
 
 def test_a_signed_coordinator_drops_unsigned_forged_replayed_and_far_future_frames(tmp_path):
     """Three frames each: unsigned, signed with another key, a replay of an accepted frame and
