@@ -4,13 +4,11 @@
 //! This program plays PX4 on a UDP socket (MAVLink 2): HEARTBEAT at 1 Hz reflecting the mode and
 //! arming it was asked for, COMMAND_LONG -> COMMAND_ACK ACCEPTED, GLOBAL_POSITION_INT at 50 Hz.
 //! It timestamps every position it sends and every SET_POSITION_TARGET_LOCAL_NED it receives;
-//! latency = setpoint arrival - last position sent before it. The two 50 Hz clocks would keep
-//! one fixed phase for a whole run, so every 50 positions the stream's phase is shifted by a
-//! random -10..+10 ms (the mean rate stays 50 Hz) and all phases are sampled.
-//!
-//! Split: the daemon's ticks lie on a fixed 20 ms grid (tokio interval); its phase is fitted
-//! from the earliest setpoints. processing = arrival - grid tick (relative to the 1st-percentile
-//! setpoint), loop wait = latency - processing = the share due to the loop period.
+//! latency = setpoint arrival - last position sent before it. The daemon steps on every fresh
+//! position (its 50 Hz tick is only the floor when telemetry is late), so this is the time a
+//! position takes through the daemon's link reader, control step and sender. Every 50 positions
+//! the stream's phase is shifted by a random -10..+10 ms (the mean rate stays 50 Hz), so floor
+//! ticks that fire between two positions show up too ("after a floor tick" below).
 //!
 //! Run: `cargo bench --bench stack_latency` (release) or
 //! `cargo bench --profile dev --bench stack_latency`; `LATENCY_SECONDS` (default 50) after the
@@ -196,49 +194,35 @@ fn main() {
         .filter(|&a| a >= from)
         .collect();
     let mut lat = Vec::new();
-    let mut phase = Vec::new();
     for &a in &sps {
         let i = pos.partition_point(|&p| p <= a);
         if i > 0 {
             lat.push((a - pos[i - 1]) as f64 / 1e6);
-            let r = (a - sps[0] + PERIOD_NS / 2) % PERIOD_NS;
-            phase.push(r as f64 / 1e6);
         }
     }
-    // The grid's phase: the 1st percentile of the arrival phases (robust to a stray early one).
-    let mut sorted_phase = phase.clone();
-    sorted_phase.sort_by(f64::total_cmp);
-    let base = pct(&sorted_phase, 0.01);
-    let mut proc_ms: Vec<f64> = phase.iter().map(|p| (p - base).max(0.0)).collect();
-    let mut wait_ms: Vec<f64> = lat.iter().zip(&proc_ms).map(|(l, p)| l - p).collect();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let share = mean(&wait_ms) / mean(&lat);
     lat.sort_by(f64::total_cmp);
-    proc_ms.sort_by(f64::total_cmp);
-    wait_ms.sort_by(f64::total_cmp);
     let span_s = (sps.last().unwrap() - sps[0]) as f64 / 1e9;
     println!(
-        "setpoints: {} over {:.1} s ({:.2} Hz)",
+        "setpoints: {} over {:.1} s ({:.2} Hz), positions {} in that time",
         lat.len(),
         span_s,
-        (sps.len() - 1) as f64 / span_s
+        (sps.len() - 1) as f64 / span_s,
+        pos.iter().filter(|&&p| p >= sps[0]).count()
     );
-    for (name, v) in [
-        ("latency position -> setpoint", &lat),
-        ("  loop wait (period share)", &wait_ms),
-        ("  processing above grid", &proc_ms),
-    ] {
-        println!(
-            "{name:30} ms: mean {:6.2}  p50 {:6.2}  p99 {:6.2}  max {:6.2}  min {:6.2}",
-            mean(v),
-            pct(v, 0.5),
-            pct(v, 0.99),
-            v[v.len() - 1],
-            v[0]
-        );
-    }
     println!(
-        "share of the mean latency due to the 20 ms loop period: {:.0} %",
-        share * 100.0
+        "latency position -> setpoint ms: mean {:6.3}  p50 {:6.3}  p99 {:6.3}  p99.9 {:6.3}  max {:6.3}  min {:6.3}",
+        mean(&lat),
+        pct(&lat, 0.5),
+        pct(&lat, 0.99),
+        pct(&lat, 0.999),
+        lat[lat.len() - 1],
+        lat[0]
+    );
+    let fresh = lat.iter().filter(|&&l| l <= 1.0).count();
+    println!(
+        "within 1 ms of a position: {fresh} ({:.1} %); the rest: floor ticks after a late \
+         position, or the scheduler of a loaded machine",
+        100.0 * fresh as f64 / lat.len() as f64
     );
 }

@@ -153,7 +153,8 @@ fn default_operator_goal_margin() -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Rates {
-    /// The daemon's control loop, Hz, [10, 1000]. Default 50. Below 10 Hz PX4 and ArduPilot
+    /// The daemon's control floor, Hz, [10, 1000]. Default 50. The daemon steps on every fresh
+    /// position fix, and at least this often (after 1.25 periods without one). Below 10 Hz PX4 and ArduPilot
     /// drop out of offboard/guided (setpoints older than ~0.5 s) and the control law's 0.1 s
     /// step is the largest the Table 2 gains stay stable at; above 1 kHz no autopilot link
     /// carries the setpoints.

@@ -7,7 +7,7 @@
 //! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone (unsigned fleets: a fleet member from its address, or the operator; see `UdpSwarm::set_allowlist`) | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`) |
 //! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control), CRITICAL (in control, holding for a failsafe) or STANDBY |
 //! | `Status` | STATUSTEXT | anyone | severity and text; `id` 0, `chunk_seq` 0 (one line per frame) |
-//! | `Counters` | SYS_STATUS | anyone | `errors_comm`, `drop_rate_comm`, `errors_count1..3` (see [`Counters`](super::msg::Counters)), saturating at 65,535 |
+//! | `Counters` | SYS_STATUS | anyone | `errors_comm`, `drop_rate_comm`, `errors_count1..3` (see [`Counters`]), saturating at 65,535 |
 //!
 //! Floats travel as f32: positions keep ~1e-7 relative precision (under 1 mm within 10 km of the
 //! fleet origin). Every frame sent is MAVLink 2, signed (link id 0) when a key is set.

@@ -1,0 +1,235 @@
+//! The daemon's control task: own fixes stamped with their measurement time, swarm messages
+//! admitted into the core, and one step of the core (an acceleration setpoint, or a zero-velocity
+//! one when it holds) on every fresh fix, with the control tick as the floor.
+
+use super::loop_stats::LoopStats;
+use super::swarm_task::ControlOutputs;
+use super::{interval, LinkEvent, SetpointCmd, DROPS_SUMMARY_S, MAX_LINK_RTT_S};
+use crate::clock::ScaledClock;
+use crate::control::UavState;
+use crate::link::driver::DriverEvent;
+use crate::swarm::SwarmMsg;
+use crate::uav::admission::Refusal;
+use crate::uav::autopilot_clock::AutopilotClock;
+use crate::uav::core::{Decision, GoalSource, HoldReason, UavCore};
+use crate::uav::neighbours::NeighbourEvent;
+use crate::uav::predict::Predictor;
+use tokio::sync::{mpsc, watch};
+use tokio_util::sync::CancellationToken;
+use tracing::{info, instrument, warn};
+
+/// Control periods without a step after which the tick steps anyway (the floor when telemetry
+/// is slower than `rates.control_hz` or stops).
+pub const FLOOR_PERIODS: f64 = 1.25;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    Control(GoalSource),
+    Hold(&'static str),
+}
+
+#[allow(clippy::too_many_arguments)]
+#[instrument(name = "control", skip_all, fields(uav = core.uav_id()))]
+pub(super) async fn control_task(
+    mut core: UavCore,
+    clock: ScaledClock,
+    control_hz: f64,
+    mut link: mpsc::Receiver<LinkEvent>,
+    mut swarm: mpsc::Receiver<(f64, SwarmMsg)>,
+    setpoints: watch::Sender<Option<SetpointCmd>>,
+    own: watch::Sender<Option<(UavState, f64)>>,
+    out: ControlOutputs,
+    cancel: CancellationToken,
+) {
+    let period = clock.wall(1.0 / control_hz);
+    // The floor: a step after FLOOR_PERIODS control periods without one. A little over one
+    // period, so a fix stream at the control rate with ordinary jitter is followed fix for fix
+    // (a tick that fires just before a fix sends a setpoint of the previous one, a period old).
+    let mut tick = interval(&clock, FLOOR_PERIODS / control_hz);
+    // When the last step ran (wall). A fresh fix steps at once unless a step ran within a
+    // quarter period: a floor tick that fired just before the fix must not hold the fresh
+    // estimate back for a whole period, and telemetry faster than 4x the control rate is not
+    // followed fix for fix.
+    let mut last_step: Option<tokio::time::Instant> = None;
+    let mut loop_stats = LoopStats::new(clock.wall(1.0 / control_hz));
+    let mut mode = None;
+    let mut drops_logged_s = 0.0f64;
+    let mut drops_logged_total = 0u64;
+    let mut autopilot_clock = AutopilotClock::default();
+    let mut predictor = Predictor::default();
+    // The autopilot link's round trip (TIMESYNC), s; half of it is the uplink delay.
+    let mut rtt_s: Option<f64> = None;
+    loop {
+        // A fresh fix and the tick both step the core: the setpoint goes out as soon as the
+        // autopilot's estimate arrives, and the tick is the floor when telemetry is slower or
+        // stops (it is moved on by every step, so it only fires after a period without one).
+        let mut step = false;
+        tokio::select! {
+            biased;
+            _ = cancel.cancelled() => {
+                loop_stats.log();
+                return;
+            }
+            Some(ev) = link.recv() => match ev {
+                LinkEvent::Fix { t_s, fix, timesync } => {
+                    let measured_s = match timesync {
+                        // Measured, so a constant delay is seen (never after the arrival).
+                        Some((offset_s, rtt)) => {
+                            if rtt_s.is_none_or(|r| (r - rtt).abs() > 0.02) {
+                                info!(rtt_ms = format_args!("{:.0}", rtt * 1e3), "autopilot link delay (TIMESYNC)");
+                            }
+                            rtt_s = Some(rtt);
+                            (fix.autopilot_time_s - offset_s).min(t_s)
+                        }
+                        None => autopilot_clock.measured_at(t_s, fix.autopilot_time_s),
+                    };
+                    core.on_own_state(measured_s, UavState {
+                        pos_enu_m: fix.pos_enu_m,
+                        vel_enu_mps: fix.vel_enu_mps,
+                    });
+                    step = last_step.is_none_or(|t| t.elapsed() >= period / 4);
+                }
+                LinkEvent::Driver(DriverEvent::Engaged { hold_enu_m }) => {
+                    core.set_hold(hold_enu_m);
+                    out.status.send_modify(|s| {
+                        s.active = true;
+                        s.released = None;
+                    });
+                }
+                LinkEvent::Driver(DriverEvent::Released { custom_mode, armed }) => {
+                    out.status.send_modify(|s| {
+                        s.active = false;
+                        s.released = Some((custom_mode, armed));
+                    });
+                }
+            },
+            Some((t_s, msg)) = swarm.recv() => {
+                if let Err(reason) = core.admit(t_s, None, &msg) {
+                    // Rate-limited: the 1st, 2nd, 4th, ... refusal of each reason (goals meant
+                    // for other UAVs are routine and only counted).
+                    let n = core.drops().get(reason);
+                    if n.is_power_of_two() && reason != Refusal::NotForUs {
+                        warn!(reason = reason.as_str(), count = n, msg = ?msg, "swarm message refused");
+                    }
+                }
+            }
+            _ = tick.tick() => step = true,
+        }
+        if step {
+            let at = tokio::time::Instant::now();
+            last_step = Some(at);
+            tick.reset();
+            loop_stats.on_tick(at);
+            let now = clock.now_s();
+            if now - drops_logged_s >= DROPS_SUMMARY_S {
+                drops_logged_s = now;
+                let d = core.drops();
+                if d.total() != drops_logged_total {
+                    drops_logged_total = d.total();
+                    let by_reason: Vec<String> = d
+                        .iter()
+                        .filter(|(_, n)| *n > 0)
+                        .map(|(r, n)| format!("{}={n}", r.as_str()))
+                        .collect();
+                    info!(total = d.total(), refused = %by_reason.join(" "), "swarm messages refused by the core");
+                }
+            }
+            let uplink_s = 0.5 * rtt_s.unwrap_or(0.0);
+            let act_s = now + uplink_s;
+            let own_at = |t: f64| {
+                core.own()
+                    .map(|(s, m)| predictor.state_at(m, s, t, uplink_s))
+            };
+            let own_at_act = own_at(act_s);
+            let own_now = own_at(now);
+            let too_slow = rtt_s.is_some_and(|r| r > MAX_LINK_RTT_S);
+            let decision = core.step_at(now, act_s, own_at_act);
+            // Beyond the delay it flies across, the daemon holds; its fix is still fresh.
+            let delay_hold = too_slow && matches!(decision, Decision::Accel { .. });
+            for e in core.take_events() {
+                match e {
+                    NeighbourEvent::Lost { uav_id, last_enu_m } => warn!(neighbour = uav_id,
+                            last = ?last_enu_m.as_slice(), "neighbour silent: avoided as a static vehicle"),
+                    NeighbourEvent::Back { uav_id } => {
+                        info!(neighbour = uav_id, "lost neighbour heard again")
+                    }
+                    NeighbourEvent::Forgotten { uav_id } => {
+                        info!(neighbour = uav_id, "lost neighbour forgotten")
+                    }
+                }
+            }
+            let (cmd, m) = match decision {
+                Decision::Accel { .. } if delay_hold => (
+                    SetpointCmd::ZeroVelocity,
+                    Mode::Hold("autopilot link too slow"),
+                ),
+                Decision::Accel {
+                    command, source, ..
+                } => (
+                    SetpointCmd::Accel(command.accel_enu_mps2),
+                    Mode::Control(source),
+                ),
+                Decision::Hold(r) => (
+                    SetpointCmd::ZeroVelocity,
+                    Mode::Hold(match r {
+                        HoldReason::NoPosition => "no position yet",
+                        HoldReason::PositionStale { .. } => "position stale",
+                    }),
+                ),
+            };
+            // Only a vehicle that follows our setpoints acts on them (not before OFFBOARD /
+            // GUIDED, nor during ArduPilot's own take-off, nor after a release).
+            let following = out.status.borrow().active;
+            predictor.on_sent(
+                now,
+                match cmd {
+                    SetpointCmd::Accel(a) if following => Some(a),
+                    _ => None,
+                },
+            );
+            if mode != Some(m) {
+                match m {
+                    Mode::Control(GoalSource::Fresh) => info!(goal = "fresh", "control"),
+                    Mode::Control(GoalSource::Extrapolated) => warn!(
+                        goal = "extrapolated",
+                        "goal stale: extrapolating with its velocity"
+                    ),
+                    Mode::Control(GoalSource::Override) => {
+                        warn!(goal = "override", "following the operator's goal")
+                    }
+                    Mode::Control(GoalSource::Hold) => {
+                        info!(goal = "hold", "holding position (no goal)")
+                    }
+                    Mode::Control(GoalSource::None) => {
+                        info!(goal = "none", "no goal: avoidance only")
+                    }
+                    Mode::Hold(reason) => warn!(reason, "failsafe: zero-velocity hold"),
+                }
+                mode = Some(m);
+            }
+            let hold = match m {
+                Mode::Hold(r) => Some(r),
+                Mode::Control(_) => None,
+            };
+            out.status.send_if_modified(|s| {
+                let changed = s.hold != hold;
+                s.hold = hold;
+                changed
+            });
+            out.counters.send_modify(|c| {
+                c.refused = core.drops().total();
+                c.hold_ticks += u64::from(hold.is_some());
+            });
+            // Published: our state as predicted for now (not the fix as it arrived, one
+            // downlink delay old), while the fix is fresh.
+            let fresh = matches!(m, Mode::Control(_)) || delay_hold;
+            let mission_s = core.mission_s(now);
+            own.send_replace(if fresh {
+                own_now.map(|s| (s, mission_s))
+            } else {
+                None
+            });
+            setpoints.send_replace(Some(cmd));
+        }
+    }
+}
