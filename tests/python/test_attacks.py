@@ -510,11 +510,8 @@ def test_a_forged_command_at_an_autopilot_is_announced_and_the_others_fly_on(fli
 # ---------------------------------------------------------------------------------------------
 # 6. The signed decoder: a coordinator of a small signed fleet of our own
 
-def test_a_signed_coordinator_drops_unsigned_forged_replayed_and_far_future_frames(tmp_path):
-    """Three frames each: unsigned, signed with another key, a replay of an accepted frame and
-    one an hour ahead; then five fresh frames, all accepted (the far-future one locked nothing
-    out). The coordinator's final counters say exactly that."""
-    key = os.urandom(32)
+def signed_fleet(tmp_path, key):
+    """A one-UAV signed fleet file whose coordinator and UAV 1 have free loopback ports."""
     base = free_udp_base(2)
     fleet = tmp_path / "fleet.toml"
     fleet.write_text(
@@ -522,41 +519,30 @@ def test_a_signed_coordinator_drops_unsigned_forged_replayed_and_far_future_fram
         f'signing_key_hex = "{key.hex()}"\n[swarm]\ncoordinator_addr = "127.0.0.1:{base}"\n'
         "[barrier]\ncenter = [0.0, 0.0, 5.0]\nsize = [4.0, 12.0, 0.0]\n"
         f'[[uav]]\nid = 1\nlink = "udpout:127.0.0.1:9"\nswarm_addr = "127.0.0.1:{base + 1}"\n')
-    log = open(tmp_path / "coordinator.log", "w")
+    return fleet, base
+
+
+def run_signed_coordinator(tmp_path, name, fleet, base, frames, drop_lines):
+    """Starts `aviary coordinator` on the fleet, sends `frames` from UAV 1's address, waits for
+    `drop_lines` drop log lines, stops it and returns its final 'coordinator stopped' line."""
+    log_path = tmp_path / f"{name}.log"
+    log = open(log_path, "w")
     proc = subprocess.Popen([str(aviary_bin()), "coordinator", "--config", str(fleet)],
                             stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "info"})
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", base + 1))
     try:
         end = deadline(15)
-        while "coordinator up" not in (tmp_path / "coordinator.log").read_text():
-            assert proc.poll() is None and time.monotonic() < end, (tmp_path / "coordinator.log").read_text()
+        while "coordinator up" not in log_path.read_text():
+            assert proc.poll() is None and time.monotonic() < end, log_path.read_text()
             time.sleep(0.05)
-        now_ts = int((time.time() - 1420070400) * 100_000)
-
-        def mav(k, ts):
-            m = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
-            if k is not None:
-                m.signing.secret_key, m.signing.link_id, m.signing.sign_outgoing = k, 0, True
-                m.signing.timestamp = ts
-            return m
-
-        def state(m):
-            return mavlink.MAVLink_local_position_ned_message(1000, 0, 0, -5, 0, 0, 0).pack(m)
-        good = mav(key, now_ts)
-        captured = state(good)
-        frames = [captured] * 4  # the first one is accepted, then three replays
-        frames += [state(mav(key, now_ts + 3600 * 100_000 + i)) for i in range(3)]
-        frames += [state(good) for _ in range(5)]
-        frames += [state(mav(os.urandom(32), now_ts + i)) for i in range(3)]
-        frames += [state(mav(None, 0)) for _ in range(3)]  # last: its log line says all were read
         for f in frames:
             s.sendto(f, ("127.0.0.1", base))
             time.sleep(0.005)
-        # Every drop is logged (5 lines per reason before the rate limit): wait for the 12.
+        # Every drop is logged (5 lines per reason before the rate limit).
         end = deadline(10)
-        while (tmp_path / "coordinator.log").read_text().count("swarm datagram dropped") < 12:
-            assert time.monotonic() < end, (tmp_path / "coordinator.log").read_text()
+        while log_path.read_text().count("swarm datagram dropped") < drop_lines:
+            assert time.monotonic() < end, log_path.read_text()
             time.sleep(0.02)
     finally:
         s.close()
@@ -567,10 +553,68 @@ def test_a_signed_coordinator_drops_unsigned_forged_replayed_and_far_future_fram
             if proc.poll() is None:
                 proc.kill()
             log.close()
-    text = re.sub(r"\x1b\[[0-9;]*m", "", (tmp_path / "coordinator.log").read_text())
+    text = re.sub(r"\x1b\[[0-9;]*m", "", log_path.read_text())
     stopped = [ln for ln in text.splitlines() if "coordinator stopped" in ln]
     assert stopped, text
-    assert "received=6 " in stopped[0], stopped[0]
+    return stopped[0]
+
+
+def signing_now():
+    """MAVLink 2 signing time now: 10 us units since 2015-01-01 UTC."""
+    return int((time.time() - 1420070400) * 100_000)
+
+
+def signer(k, ts):
+    m = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    if k is not None:
+        m.signing.secret_key, m.signing.link_id, m.signing.sign_outgoing = k, 0, True
+        m.signing.timestamp = ts
+    return m
+
+
+def state_frame_of(m):
+    return mavlink.MAVLink_local_position_ned_message(1000, 0, 0, -5, 0, 0, 0).pack(m)
+
+
+def test_a_signed_coordinator_drops_unsigned_forged_replayed_and_far_future_frames(tmp_path):
+    """Three frames each: unsigned, signed with another key, a replay of an accepted frame and
+    one an hour ahead; then five fresh frames, all accepted (the far-future one locked nothing
+    out). The coordinator's final counters say exactly that."""
+    key = os.urandom(32)
+    fleet, base = signed_fleet(tmp_path, key)
+    now_ts = signing_now()
+    good = signer(key, now_ts)
+    captured = state_frame_of(good)
+    frames = [captured] * 4  # the first one is accepted, then three replays
+    frames += [state_frame_of(signer(key, now_ts + 3600 * 100_000 + i)) for i in range(3)]
+    frames += [state_frame_of(good) for _ in range(5)]
+    frames += [state_frame_of(signer(os.urandom(32), now_ts + i)) for i in range(3)]
+    frames += [state_frame_of(signer(None, 0)) for _ in range(3)]
+    stopped = run_signed_coordinator(tmp_path, "coordinator", fleet, base, frames, 12)
+    assert "received=6 " in stopped, stopped
     for r in ("unsigned=3", "bad_signature=3", "replay=3", "future_timestamp=3"):
-        assert r in stopped[0], stopped[0]
-    print("signed coordinator:", stopped[0].split("coordinator stopped")[1])
+        assert r in stopped, stopped
+    print("signed coordinator:", stopped.split("coordinator stopped")[1])
+
+
+def test_a_frame_captured_before_a_restart_is_refused_after_it(tmp_path):
+    """A state frame from a sender whose clock lags 4 s (within the 5 s a new stream may lag
+    the receiver's start: the first coordinator accepts it) is captured and replayed to the
+    coordinator after a restart: the restarted process refuses a new stream older than its own
+    start minus 5 s, so it is a replay, while a fresh frame of the same sender still gets
+    through."""
+    key = os.urandom(32)
+    fleet, base = signed_fleet(tmp_path, key)
+    ts = signing_now() - 4 * 100_000
+    old = state_frame_of(signer(key, ts))
+    first = run_signed_coordinator(tmp_path, "before", fleet, base, [old], 0)
+    assert "received=1 " in first and "dropped=none" in first, first
+    # The restart comes more than 5 s after the frame's time (bounded wait on the wall clock).
+    end = deadline(10)
+    while signing_now() < ts + 55 * 10_000:
+        assert time.monotonic() < end
+        time.sleep(0.05)
+    fresh = state_frame_of(signer(key, signing_now() + 100_000))
+    second = run_signed_coordinator(tmp_path, "after", fleet, base, [old, fresh], 1)
+    assert "received=1 " in second and "replay=1" in second, second
+    print("restart:", first.split("coordinator stopped")[1], "|", second.split("coordinator stopped")[1])
