@@ -20,30 +20,15 @@ pub const DEFAULT_CAP_BYTES: u64 = 256 * 1024 * 1024;
 /// Records waiting for the writer at most.
 pub const QUEUE_RECORDS: usize = 65_536;
 
-/// MAVLink 1 and 2 start bytes.
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
-/// MAVLink 2 incompatibility flag: the frame carries a 13-byte signature.
-const IFLAG_SIGNED: u8 = 0x01;
-
 /// Appends one record: `t_us` big-endian, then the frame.
 pub fn encode_record(t_us: u64, frame: &[u8], out: &mut Vec<u8>) {
     out.extend_from_slice(&t_us.to_be_bytes());
     out.extend_from_slice(frame);
 }
 
-/// Length of the MAVLink frame at the start of `bytes`, if one is there whole.
-pub fn frame_len(bytes: &[u8]) -> Option<usize> {
-    let len = match *bytes.first()? {
-        STX_V1 => 6 + usize::from(*bytes.get(1)?) + 2,
-        STX_V2 => {
-            let signed = bytes.get(2)? & IFLAG_SIGNED != 0;
-            10 + usize::from(*bytes.get(1)?) + 2 + if signed { 13 } else { 0 }
-        }
-        _ => return None,
-    };
-    (len <= bytes.len()).then_some(len)
-}
+/// Length of the MAVLink frame at the start of `bytes`, if one is there whole (the framing is
+/// `mavframe`'s, shared with the swarm codec and the mock autopilots).
+pub use mavframe::frame_len;
 
 /// Splits a datagram into its MAVLink frames (a datagram may carry several). Bytes that do not
 /// start a frame end the split: what follows is not MAVLink and is not logged.
@@ -200,22 +185,12 @@ pub fn open_capped(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mavframe::{IFLAG_SIGNED, STX_V2};
 
     fn v2(payload: usize, signed: bool) -> Vec<u8> {
         let mut f = vec![STX_V2, payload as u8, if signed { IFLAG_SIGNED } else { 0 }];
         f.resize(10 + payload + 2 + if signed { 13 } else { 0 }, 0xAA);
         f
-    }
-
-    #[test]
-    fn frame_lengths() {
-        assert_eq!(frame_len(&v2(9, false)), Some(21));
-        assert_eq!(frame_len(&v2(9, true)), Some(34));
-        let mut v1 = vec![STX_V1, 9];
-        v1.resize(17, 0);
-        assert_eq!(frame_len(&v1), Some(17));
-        assert_eq!(frame_len(&v2(9, false)[..20]), None, "truncated");
-        assert_eq!(frame_len(&[0x00, 1, 2]), None, "not MAVLink");
     }
 
     #[test]

@@ -1,22 +1,17 @@
-//! MAVLink framing on byte slices (sans-io): decoding datagrams into messages with a precise
-//! reason for every dropped frame, encoding outgoing messages, and MAVLink 2 signing.
+//! A vehicle's MAVLink link on byte slices (sans-io), over the shared framing and signing of
+//! `mavframe`: decoding datagrams into messages with a precise reason for every dropped frame,
+//! the target-system/component check, and encoding outgoing messages.
 //!
 //! Accepts MAVLink 1 and 2 frames (several per datagram, junk between them is skipped), checks
-//! the CRC with the dialect's CRC_EXTRA, the signature when a key is set, and the target
-//! system/component. Always sends MAVLink 2, signed when a key is set.
+//! the CRC with the dialect's CRC_EXTRA, the signature and its timestamp rules when a key is set
+//! (see `mavframe::signing`), and the target system/component. Always sends MAVLink 2, signed
+//! (link id 0) when a key is set.
 
+use mavframe::{Decoder, Encoder, Frame, Signer, SigningClock, Verifier};
 use mavlink::dialects::ardupilotmega::{MavMessage, MavResult, COMMAND_ACK_DATA};
 use mavlink::error::ParserError;
-use mavlink::{
-    calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, MessageData,
-    SigningConfig, SigningData,
-};
+use mavlink::{MavHeader, Message, MessageData};
 
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
-const IFLAG_SIGNED: u8 = 0x01;
-const SIGNATURE_LEN: usize = 13;
-const MAX_FRAME: usize = mavlink::consts::MAX_FRAME_SIZE;
 const ID_COMMAND_INT: u32 = 75;
 const ID_COMMAND_LONG: u32 = 76;
 
@@ -32,10 +27,24 @@ pub enum DropReason {
     UnknownMessage,
     /// Unsigned (or MAVLink 1) frame on a signed link.
     Unsigned,
-    /// Signed with another key, or replayed (old timestamp).
+    /// Signed with another key, replayed (old timestamp) or timestamped too far ahead.
     BadSignature,
     /// Addressed to another system or component.
     WrongTarget,
+}
+
+impl From<mavframe::DropReason> for DropReason {
+    fn from(r: mavframe::DropReason) -> Self {
+        use mavframe::DropReason as F;
+        match r {
+            F::Malformed => DropReason::Malformed,
+            F::BadCrc => DropReason::BadCrc,
+            F::UnknownMessage => DropReason::UnknownMessage,
+            F::Unsigned => DropReason::Unsigned,
+            // The mock's statistics keep one counter for every refused signature.
+            F::BadSignature | F::Replay | F::FutureTimestamp => DropReason::BadSignature,
+        }
+    }
 }
 
 /// A frame that passed every check.
@@ -48,193 +57,94 @@ pub enum Inbound {
 }
 
 /// Decoder and encoder of one vehicle's link.
+#[derive(Debug)]
 pub struct Codec {
     sysid: u8,
     compid: u8,
-    seq: u8,
-    signing: Option<SigningData>,
-}
-
-impl std::fmt::Debug for Codec {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Codec")
-            .field("sysid", &self.sysid)
-            .field("signed", &self.signing.is_some())
-            .finish()
-    }
+    decoder: Decoder,
+    encoder: Encoder,
 }
 
 impl Codec {
     /// A codec for system `sysid`, component `compid`; with `key`, a signed link (link id 0).
     pub fn new(sysid: u8, compid: u8, key: Option<[u8; 32]>) -> Self {
+        Self::with_clock(sysid, compid, key, SigningClock::Wall)
+    }
+
+    /// [`Codec::new`] signing and verifying on `clock` (a manual one makes signed traffic
+    /// deterministic: the fuzz target and its corpus).
+    pub fn with_clock(sysid: u8, compid: u8, key: Option<[u8; 32]>, clock: SigningClock) -> Self {
         Self {
             sysid,
             compid,
-            seq: 0,
-            signing: key.map(|k| SigningData::from_config(SigningConfig::new(k, 0, true, false))),
+            decoder: Decoder::new(key.map(|k| Verifier::new(k, clock.clone()))),
+            encoder: Encoder::new(sysid, compid, key.map(|k| Signer::new(k, 0, clock))),
         }
     }
 
     /// Decodes every frame in `buf`, calling `f` with each accepted frame or drop reason.
-    pub fn decode(&self, buf: &[u8], mut f: impl FnMut(Result<Inbound, DropReason>)) {
-        let mut i = 0;
-        while i < buf.len() {
-            if buf[i] != STX_V1 && buf[i] != STX_V2 {
-                // Skip a run of junk up to the next start byte; count it once.
-                while i < buf.len() && buf[i] != STX_V1 && buf[i] != STX_V2 {
-                    i += 1;
-                }
-                f(Err(DropReason::Malformed));
-                continue;
-            }
-            match self.frame_at(&buf[i..]) {
-                Ok((len, r)) => {
-                    f(r);
-                    i += len;
-                }
-                Err(reason) => {
-                    f(Err(reason));
-                    // Resynchronise on the next start byte.
-                    i += 1;
-                    while i < buf.len() && buf[i] != STX_V1 && buf[i] != STX_V2 {
-                        i += 1;
-                    }
-                }
-            }
-        }
-    }
-
-    /// Parses the frame at the start of `b`: Ok((frame length, verdict)) or Err when no frame
-    /// can be delimited there.
-    fn frame_at(&self, b: &[u8]) -> Result<(usize, Result<Inbound, DropReason>), DropReason> {
-        let v2 = b[0] == STX_V2;
-        let (hdr_len, min) = if v2 { (10, 12) } else { (6, 8) };
-        if b.len() < min {
-            return Err(DropReason::Malformed);
-        }
-        let plen = b[1] as usize;
-        let signed = v2 && b[2] & IFLAG_SIGNED != 0;
-        if v2 && b[2] & !IFLAG_SIGNED != 0 {
-            return Err(DropReason::Malformed);
-        }
-        let len = hdr_len + plen + 2 + if signed { SIGNATURE_LEN } else { 0 };
-        if b.len() < len {
-            return Err(DropReason::Malformed);
-        }
-        let (seq, sys, comp, msgid) = if v2 {
-            (b[4], b[5], b[6], u32::from_le_bytes([b[7], b[8], b[9], 0]))
-        } else {
-            (b[2], b[3], b[4], b[5] as u32)
-        };
-        let crc_end = hdr_len + plen;
-        let payload = &b[hdr_len..crc_end];
-        if MavMessage::default_message_from_id(msgid).is_none() {
-            return Err(DropReason::UnknownMessage);
-        }
-        let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
-        if crc != calculate_crc(&b[1..crc_end], MavMessage::extra_crc(msgid)) {
-            return Err(DropReason::BadCrc);
-        }
-        if let Some(sd) = &self.signing {
-            if !signed {
-                return Ok((len, Err(DropReason::Unsigned)));
-            }
-            let mut raw = [0u8; MAX_FRAME];
-            raw[..len].copy_from_slice(&b[..len]);
-            if !sd.verify_signature(&MAVLinkV2MessageRaw::from_bytes_unparsed(raw)) {
-                return Ok((len, Err(DropReason::BadSignature)));
-            }
-        }
-        let header = MavHeader {
-            system_id: sys as u32,
-            component_id: comp,
-            sequence: seq,
-        };
-        let version = if v2 {
-            MavlinkVersion::V2
-        } else {
-            MavlinkVersion::V1
-        };
-        let verdict = match MavMessage::parse(version, msgid, payload) {
-            Ok(msg) => self
-                .check_target(msg.target_system_id(), msg.target_component_id())
-                .map(|()| Inbound::Message(header, msg)),
-            Err(ParserError::InvalidEnum {
-                enum_type: "MavCmd",
-                value,
-            }) if msgid == ID_COMMAND_LONG || msgid == ID_COMMAND_INT => {
-                // In both messages the targets follow the u16 command id at offset 28.
-                let at = 30;
-                let mut p = [0u8; 64];
-                let n = payload.len().min(64);
-                p[..n].copy_from_slice(&payload[..n]);
-                self.check_target(Some(p[at]), Some(p[at + 1]))
-                    .map(|()| Inbound::UnknownCommand(header, value as u16))
-            }
-            Err(_) => Err(DropReason::Malformed),
-        };
-        Ok((len, verdict))
-    }
-
-    fn check_target(&self, sys: Option<u8>, comp: Option<u8>) -> Result<(), DropReason> {
-        let sys_ok = sys.is_none_or(|t| t == 0 || t == self.sysid);
-        let comp_ok = comp.is_none_or(|t| t == 0 || t == self.compid);
-        if sys_ok && comp_ok {
-            Ok(())
-        } else {
-            Err(DropReason::WrongTarget)
-        }
-    }
-
-    fn next_header(&mut self) -> MavHeader {
-        let h = MavHeader {
-            system_id: self.sysid as u32,
-            component_id: self.compid,
-            sequence: self.seq,
-        };
-        self.seq = self.seq.wrapping_add(1);
-        h
+    pub fn decode(&mut self, buf: &[u8], mut f: impl FnMut(Result<Inbound, DropReason>)) {
+        let (sysid, compid) = (self.sysid, self.compid);
+        self.decoder.decode(buf, |r| match r {
+            Ok(frame) => f(inbound(sysid, compid, &frame)),
+            Err(reason) => f(Err(reason.into())),
+        });
     }
 
     /// Appends `msg` as one MAVLink 2 frame (signed on a signed link) to `out`.
     pub fn encode(&mut self, msg: &MavMessage, out: &mut Vec<u8>) {
-        let header = self.next_header();
-        let mut raw = MAVLinkV2MessageRaw::new();
-        match &self.signing {
-            Some(sd) => {
-                raw.serialize_message_for_signing(header, msg);
-                sd.sign_message(&mut raw);
-            }
-            None => raw.serialize_message(header, msg),
-        }
-        out.extend_from_slice(raw.raw_bytes());
+        self.encoder.encode(msg, out);
     }
 
     /// Appends a COMMAND_ACK for a command id outside the dialect.
     pub fn encode_raw_ack(&mut self, command: u16, result: MavResult, out: &mut Vec<u8>) {
-        let h = self.next_header();
-        let signed = self.signing.is_some();
-        let payload = [command as u8, (command >> 8) as u8, result as u8];
-        let mut b = [0u8; MAX_FRAME];
-        b[..10].copy_from_slice(&[
-            STX_V2,
-            payload.len() as u8,
-            if signed { IFLAG_SIGNED } else { 0 },
-            0,
-            h.sequence,
-            h.system_id as u8,
-            h.component_id,
-            COMMAND_ACK_DATA::ID as u8,
-            0,
-            0,
-        ]);
-        b[10..13].copy_from_slice(&payload);
-        let crc = calculate_crc(&b[1..13], COMMAND_ACK_DATA::EXTRA_CRC);
-        b[13..15].copy_from_slice(&crc.to_le_bytes());
-        let mut raw = MAVLinkV2MessageRaw::from_bytes_unparsed(b);
-        if let Some(sd) = &self.signing {
-            sd.sign_message(&mut raw);
+        let [lo, hi] = command.to_le_bytes();
+        self.encoder
+            .encode_payload(COMMAND_ACK_DATA::ID, &[lo, hi, result as u8], out)
+            .expect("COMMAND_ACK is in the dialect and its payload is 3 bytes");
+    }
+}
+
+/// The message of an intact (and, on a signed link, verified) frame, if it is for us.
+fn inbound(sysid: u8, compid: u8, frame: &Frame<'_>) -> Result<Inbound, DropReason> {
+    let header = frame.header();
+    match frame.parse() {
+        Ok(msg) => check_target(
+            sysid,
+            compid,
+            msg.target_system_id(),
+            msg.target_component_id(),
+        )
+        .map(|()| Inbound::Message(header, msg)),
+        Err(ParserError::InvalidEnum {
+            enum_type: "MavCmd",
+            value,
+        }) if frame.message_id == ID_COMMAND_LONG || frame.message_id == ID_COMMAND_INT => {
+            // In both messages the targets follow the u16 command id at offset 28 (a trimmed
+            // payload reads as zeros there).
+            let at = 30;
+            let mut p = [0u8; 64];
+            let payload = frame.payload();
+            let n = payload.len().min(64);
+            p[..n].copy_from_slice(&payload[..n]);
+            check_target(sysid, compid, Some(p[at]), Some(p[at + 1]))
+                .map(|()| Inbound::UnknownCommand(header, value as u16))
         }
-        out.extend_from_slice(raw.raw_bytes());
+        Err(_) => Err(DropReason::Malformed),
+    }
+}
+
+fn check_target(
+    sysid: u8,
+    compid: u8,
+    sys: Option<u8>,
+    comp: Option<u8>,
+) -> Result<(), DropReason> {
+    let sys_ok = sys.is_none_or(|t| t == 0 || t == sysid);
+    let comp_ok = comp.is_none_or(|t| t == 0 || t == compid);
+    if sys_ok && comp_ok {
+        Ok(())
+    } else {
+        Err(DropReason::WrongTarget)
     }
 }

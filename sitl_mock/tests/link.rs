@@ -188,8 +188,8 @@ async fn fuzz_random_bytes_bad_crc_and_foreign_targets_are_dropped_and_counted()
 
 #[test]
 fn codec_fuzz_never_panics() {
-    let codec = sitl_mock::codec::Codec::new(1, 1, Some(KEY));
-    let plain = sitl_mock::codec::Codec::new(1, 1, None);
+    let mut codec = sitl_mock::codec::Codec::new(1, 1, Some(KEY));
+    let mut plain = sitl_mock::codec::Codec::new(1, 1, None);
     let mut rng = StdRng::seed_from_u64(99);
     let mut outcomes = 0u64;
     for _ in 0..50_000 {

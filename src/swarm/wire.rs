@@ -18,35 +18,34 @@
 //! datagram, so that bound only ever cuts floods short.
 //!
 //! **Signing** (with a key): unsigned frames (MAVLink 1 included) and frames signed with another
-//! key are dropped. Signature timestamps (10 µs units since 2015-01-01 UTC) are checked against
-//! the codec's [`SigningClock`] (the wall clock, or a manual one in tests), *after* the signature:
-//! - more than [`FUTURE_TOLERANCE`] (10 s) ahead of our clock: dropped
-//!   ([`DropReason::FutureTimestamp`]) and *nothing is stored*, so one such frame cannot make
-//!   every later legitimate frame of its stream look like a replay; a key holder whose clock was
-//!   ahead and steps back loses at most that much;
-//! - a known (link id, system, component) stream: the timestamp must be newer than its last
-//!   accepted one ([`DropReason::Replay`]);
-//! - a new stream: the timestamp must be at least the codec's creation (the process start, for
-//!   the transports) minus [`NEW_STREAM_SKEW`] (5 s, for senders whose clock lags ours) and not
-//!   more than [`NEW_STREAM_WINDOW`] (60 s) behind our clock. So a frame captured before a
-//!   restart cannot be replayed to the restarted process; a sender lagging more than 5 s is
-//!   accepted once its clock passes our start minus 5 s.
+//! key are dropped; signature timestamps are checked against the codec's [`SigningClock`] (the
+//! wall clock, or a manual one in tests) by the rules of `mavframe::signing`: a frame more than
+//! [`FUTURE_TOLERANCE`] (10 s) ahead is refused without poisoning its stream
+//! ([`DropReason::FutureTimestamp`]); a known stream must move forward, and a new one may not
+//! start before the codec's creation (the process start) minus [`NEW_STREAM_SKEW`] nor more
+//! than [`NEW_STREAM_WINDOW`] behind our clock ([`DropReason::Replay`]), so a frame captured
+//! before a restart is refused by the restarted process.
+//!
+//! Framing, CRC and signing are `mavframe`'s (shared with the mock autopilots and the .tlog
+//! reader); this module adds the datagram accounting and the swarm message mapping.
 //!
 //! Fleets larger than 254 UAVs (MAVLink system ids) are split into several networks, one
 //! coordinator and one UDP port range each.
 
 use super::msg::SwarmMsg;
 use crate::geom::{enu_to_ned, ned_to_enu, Vec3};
+use mavframe::{Decoder, Encoder, Signer, Verifier};
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavDistanceSensor, MavFrame, MavMessage, MavModeFlag, MavState, MavType,
     PositionTargetTypemask, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, OBSTACLE_DISTANCE_3D_DATA,
     SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
-use mavlink::{calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
-use std::collections::HashMap;
 use std::ops::Range;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+
+pub use mavframe::{
+    signing_units_from_unix_us, wall_timestamp, SigningClock, FUTURE_TOLERANCE, NEW_STREAM_SKEW,
+    NEW_STREAM_WINDOW, SIGNING_UNITS_PER_S,
+};
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER: the component of every UAV daemon.
 pub const COMP_ONBOARD_COMPUTER: u8 = 191;
@@ -55,20 +54,6 @@ pub const COMP_MISSIONPLANNER: u8 = 190;
 /// Goals carry position and velocity; acceleration, yaw and yaw rate are ignored.
 pub const GOAL_TYPE_MASK: u16 = 0x0DC0;
 
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
-const IFLAG_SIGNED: u8 = 0x01;
-const SIGNATURE_LEN: usize = 13;
-const MAX_FRAME: usize = mavlink::consts::MAX_FRAME_SIZE;
-/// Signing timestamp units per second (they count 10 µs).
-pub const SIGNING_UNITS_PER_S: u64 = 100_000;
-/// A new signed stream may start at most this long (one minute) before our clock.
-pub const NEW_STREAM_WINDOW: u64 = 60 * SIGNING_UNITS_PER_S;
-/// A new signed stream may start at most this long (5 s) before the codec was created (the
-/// process start): the clock skew tolerated without delay between a sender and us.
-pub const NEW_STREAM_SKEW: u64 = 5 * SIGNING_UNITS_PER_S;
-/// A signed frame more than this far (10 s) ahead of our clock is refused, and stores nothing.
-pub const FUTURE_TOLERANCE: u64 = 10 * SIGNING_UNITS_PER_S;
 /// Failed frame starts the decoder resynchronises after, per datagram.
 pub const MAX_RESYNC: usize = 16;
 
@@ -171,6 +156,22 @@ impl std::fmt::Display for DropReason {
     }
 }
 
+impl From<mavframe::DropReason> for DropReason {
+    fn from(r: mavframe::DropReason) -> Self {
+        use mavframe::DropReason as F;
+        match r {
+            F::Malformed => DropReason::Malformed,
+            F::BadCrc => DropReason::BadCrc,
+            // Valid or not, a message id outside the dialect is not one we use.
+            F::UnknownMessage => DropReason::Unsupported,
+            F::Unsigned => DropReason::Unsigned,
+            F::BadSignature => DropReason::BadSignature,
+            F::Replay => DropReason::Replay,
+            F::FutureTimestamp => DropReason::FutureTimestamp,
+        }
+    }
+}
+
 /// One decoded frame's verdict.
 pub type Decoded = Result<(Header, SwarmMsg), DropReason>;
 
@@ -197,51 +198,13 @@ impl Datagram {
     }
 }
 
-/// Where a codec reads the MAVLink signing time: 10 µs units since 2015-01-01 UTC.
-#[derive(Debug, Clone, Default)]
-pub enum SigningClock {
-    /// The system's wall clock.
-    #[default]
-    Wall,
-    /// A value its owner sets (deterministic tests; share the `Arc` to move it).
-    Manual(Arc<AtomicU64>),
-}
-
-impl SigningClock {
-    /// A manual clock reading `t` (signing units).
-    pub fn manual(t: u64) -> Self {
-        SigningClock::Manual(Arc::new(AtomicU64::new(t)))
-    }
-
-    /// Sets a manual clock (a wall clock ignores it).
-    pub fn set(&self, t: u64) {
-        if let SigningClock::Manual(a) = self {
-            a.store(t, Ordering::Relaxed);
-        }
-    }
-
-    /// The time now, in signing units.
-    pub fn now(&self) -> u64 {
-        match self {
-            SigningClock::Wall => wall_timestamp(),
-            SigningClock::Manual(a) => a.load(Ordering::Relaxed),
-        }
-    }
-}
-
 /// Encoder and decoder of one swarm endpoint. Encoding keeps the sequence number (and the
 /// signing timestamp); decoding keeps the per-stream signature timestamps for replay checks.
 pub struct SwarmCodec {
     identity: Identity,
-    seq: u8,
     key: Option<[u8; 32]>,
-    clock: SigningClock,
-    /// The clock when the codec was made: new streams may not start (much) before it.
-    started: u64,
-    /// The last signature timestamp sent (each frame gets a newer one).
-    last_sent: u64,
-    /// Last accepted signature timestamp per (link id, system id, component id).
-    streams: HashMap<(u8, u8, u8), u64>,
+    encoder: Encoder,
+    decoder: Decoder,
 }
 
 impl std::fmt::Debug for SwarmCodec {
@@ -267,15 +230,16 @@ impl SwarmCodec {
         signing_key: Option<[u8; 32]>,
         clock: SigningClock,
     ) -> Self {
-        let started = clock.now();
         SwarmCodec {
             identity,
-            seq: 0,
             key: signing_key,
-            clock,
-            started,
-            last_sent: 0,
-            streams: HashMap::new(),
+            encoder: Encoder::new(
+                identity.system_id,
+                identity.component_id,
+                signing_key.map(|k| Signer::new(k, 0, clock.clone())),
+            ),
+            decoder: Decoder::new(signing_key.map(|k| Verifier::new(k, clock)))
+                .with_max_resync(MAX_RESYNC),
         }
     }
 
@@ -386,177 +350,38 @@ impl SwarmCodec {
 
     /// One MAVLink 2 frame carrying any dialect message (tests use it to send what we do not).
     pub fn encode_mavlink(&mut self, mav: &MavMessage) -> Vec<u8> {
-        let header = MavHeader {
-            system_id: self.identity.system_id as u32,
-            component_id: self.identity.component_id,
-            sequence: self.seq,
-        };
-        self.seq = self.seq.wrapping_add(1);
-        let mut raw = MAVLinkV2MessageRaw::new();
-        match &self.key {
-            Some(key) => {
-                raw.serialize_message_for_signing(header, mav);
-                // Strictly increasing, on our clock (the MAVLink signing rules).
-                let ts = self.clock.now().max(self.last_sent + 1);
-                self.last_sent = ts;
-                raw.signature_timestamp_bytes_mut()
-                    .copy_from_slice(&ts.to_le_bytes()[..6]);
-                *raw.signature_link_id_mut() = 0;
-                let mut sig = [0u8; 6];
-                raw.calculate_signature(key, &mut sig);
-                raw.signature_value_mut().copy_from_slice(&sig);
-            }
-            None => raw.serialize_message(header, mav),
-        }
-        raw.raw_bytes().to_vec()
+        let mut out = Vec::with_capacity(mavframe::MAX_FRAME);
+        self.encoder.encode(mav, &mut out);
+        out
     }
 
     /// Decodes one datagram: every valid frame in it is accepted; anything else makes it one
     /// drop (see the module doc).
     pub fn decode(&mut self, datagram: &[u8]) -> Datagram {
         let mut out = Datagram::default();
-        let buf = datagram;
-        let mut i = 0;
-        let mut resyncs = 0;
-        let is_stx = |b: &u8| *b == STX_V1 || *b == STX_V2;
-        while i < buf.len() {
-            if !is_stx(&buf[i]) {
-                out.drop(DropReason::Malformed);
-                match buf[i..].iter().position(is_stx) {
-                    Some(k) => i += k,
-                    None => break,
-                }
-                continue;
-            }
-            match self.frame_at(&buf[i..]) {
-                Ok((len, verdict)) => {
-                    match verdict {
-                        Ok((header, msg)) => out.accepted.push(Accepted {
-                            header,
-                            msg,
-                            frame: i..i + len,
-                        }),
-                        Err(reason) => out.drop(reason),
-                    }
-                    i += len;
-                }
-                Err(reason) => {
-                    out.drop(reason);
-                    resyncs += 1;
-                    if resyncs >= MAX_RESYNC {
-                        break;
-                    }
-                    i += 1;
+        self.decoder.decode(datagram, |r| match r {
+            Ok(frame) => {
+                let header = Header {
+                    system_id: frame.system_id,
+                    component_id: frame.component_id,
+                };
+                let verdict = match frame.parse() {
+                    Ok(mav) => from_mavlink(header, &mav),
+                    Err(_) => Err(DropReason::Malformed),
+                };
+                match verdict {
+                    Ok(msg) => out.accepted.push(Accepted {
+                        header,
+                        msg,
+                        frame: frame.offset..frame.offset + frame.bytes.len(),
+                    }),
+                    Err(reason) => out.drop(reason),
                 }
             }
-        }
+            Err(reason) => out.drop(reason.into()),
+        });
         out
     }
-
-    /// The frame at the start of `b`: Ok((length, verdict)) once a frame is delimited and its
-    /// CRC checks, Err when no valid frame starts here (resynchronise).
-    fn frame_at(&mut self, b: &[u8]) -> Result<(usize, Decoded), DropReason> {
-        let v2 = b[0] == STX_V2;
-        let (hdr_len, min) = if v2 { (10, 12) } else { (6, 8) };
-        if b.len() < min {
-            return Err(DropReason::Malformed);
-        }
-        let plen = b[1] as usize;
-        let signed = v2 && b[2] & IFLAG_SIGNED != 0;
-        if v2 && b[2] & !IFLAG_SIGNED != 0 {
-            return Err(DropReason::Malformed);
-        }
-        let len = hdr_len + plen + 2 + if signed { SIGNATURE_LEN } else { 0 };
-        if b.len() < len {
-            return Err(DropReason::Malformed);
-        }
-        let (sys, comp, msgid) = if v2 {
-            (b[5], b[6], u32::from_le_bytes([b[7], b[8], b[9], 0]))
-        } else {
-            (b[3], b[4], b[5] as u32)
-        };
-        let crc_end = hdr_len + plen;
-        let Some(extra) = extra_crc(msgid) else {
-            // Unknown id: the CRC cannot be checked, so the length cannot be trusted either.
-            return Err(DropReason::Unsupported);
-        };
-        let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
-        if crc != calculate_crc(&b[1..crc_end], extra) {
-            return Err(DropReason::BadCrc);
-        }
-        if let Some(key) = &self.key {
-            if !signed {
-                return Ok((len, Err(DropReason::Unsigned)));
-            }
-            let mut bytes = [0u8; MAX_FRAME];
-            bytes[..len].copy_from_slice(&b[..len]);
-            let raw = MAVLinkV2MessageRaw::from_bytes_unparsed(bytes);
-            let mut sig = [0u8; 6];
-            raw.calculate_signature(key, &mut sig);
-            if sig[..] != *raw.signature_value() {
-                return Ok((len, Err(DropReason::BadSignature)));
-            }
-            let stream = (raw.signature_link_id(), sys, comp);
-            if let Err(reason) = self.check_timestamp(stream, raw.signature_timestamp()) {
-                return Ok((len, Err(reason)));
-            }
-        }
-        let header = Header {
-            system_id: sys,
-            component_id: comp,
-        };
-        let version = if v2 {
-            MavlinkVersion::V2
-        } else {
-            MavlinkVersion::V1
-        };
-        let payload = &b[hdr_len..crc_end];
-        let verdict = match MavMessage::parse(version, msgid, payload) {
-            Ok(mav) => from_mavlink(header, &mav).map(|m| (header, m)),
-            Err(_) => Err(DropReason::Malformed),
-        };
-        Ok((len, verdict))
-    }
-}
-
-impl SwarmCodec {
-    /// The timestamp rules of the module doc; stores the timestamp only when it is accepted.
-    fn check_timestamp(&mut self, stream: (u8, u8, u8), ts: u64) -> Result<(), DropReason> {
-        let now = self.clock.now();
-        if ts > now.saturating_add(FUTURE_TOLERANCE) {
-            return Err(DropReason::FutureTimestamp);
-        }
-        let fresh = match self.streams.get(&stream) {
-            Some(&last) => ts > last,
-            None => {
-                ts >= self.started.saturating_sub(NEW_STREAM_SKEW)
-                    && ts.saturating_add(NEW_STREAM_WINDOW) >= now
-            }
-        };
-        if !fresh {
-            return Err(DropReason::Replay);
-        }
-        self.streams.insert(stream, ts);
-        Ok(())
-    }
-}
-
-/// Signing units for a Unix time in microseconds.
-pub fn signing_units_from_unix_us(unix_us: u128) -> u64 {
-    (unix_us.saturating_sub(1_420_070_400u128 * 1_000_000) / 10) as u64
-}
-
-fn extra_crc(msgid: u32) -> Option<u8> {
-    MavMessage::default_message_from_id(msgid).map(|_| MavMessage::extra_crc(msgid))
-}
-
-/// The MAVLink signing clock: 10 us units since 2015-01-01 UTC.
-pub fn wall_timestamp() -> u64 {
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_micros())
-        .unwrap_or(0);
-    signing_units_from_unix_us(now)
 }
 
 fn finite(xs: &[f32]) -> Result<(), DropReason> {

@@ -1,4 +1,5 @@
 use super::*;
+use mavlink::{calculate_crc, Message};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -362,98 +363,33 @@ fn codec_at(identity: Identity, t: u64) -> (SwarmCodec, SigningClock) {
     )
 }
 
+// The timestamp rules themselves are tested in mavframe; these show the codec applies them on
+// its clock, and that its timestamps come from that clock.
 #[test]
-fn signed_frames_carry_our_clock_strictly_increasing() {
-    let (mut tx, clock) = codec_at(Identity::uav(1), NOW);
+fn the_codec_applies_the_signing_rules_on_its_clock() {
+    let (mut tx, tx_clock) = codec_at(Identity::coordinator(250), NOW);
+    let (mut rx, _) = codec_at(Identity::uav(3), NOW);
     let ts = |f: &[u8]| {
         let mut b = [0u8; 8];
         b[..6].copy_from_slice(&f[f.len() - 12..f.len() - 6]);
         u64::from_le_bytes(b)
     };
-    let a = tx.encode(&state());
-    let b = tx.encode(&state());
-    assert_eq!((ts(&a), ts(&b)), (NOW, NOW + 1));
-    clock.set(NOW + 5 * S);
-    assert_eq!(ts(&tx.encode(&state())), NOW + 5 * S);
-    // A wall-clock codec stamps the wall clock.
-    let mut wall = SwarmCodec::new(Identity::uav(1), Some(KEY));
-    let w = ts(&wall.encode(&state()));
-    assert!(w.abs_diff(wall_timestamp()) < 10 * S, "{w}");
-}
-
-#[test]
-fn a_frame_captured_before_a_restart_is_refused_by_the_restarted_codec() {
-    let (mut operator, op_clock) = codec_at(
-        Identity {
-            system_id: 255,
-            component_id: 190,
-        },
-        NOW,
-    );
-    let (mut daemon, _) = codec_at(Identity::uav(3), NOW);
-    let captured = operator.encode(&goal());
-    assert!(one(&mut daemon, &captured).is_ok(), "normal flow");
-    assert_eq!(one(&mut daemon, &captured), Err(DropReason::Replay));
-    // The daemon restarts 20 s later: a fresh codec. The capture is refused (older than the
-    // process start minus the skew), though it is well inside the old 60 s window.
+    let captured = tx.encode(&goal());
+    assert_eq!(ts(&captured), NOW);
+    assert!(one(&mut rx, &captured).is_ok());
+    assert_eq!(one(&mut rx, &captured), Err(DropReason::Replay));
     let (mut restarted, _) = codec_at(Identity::uav(3), NOW + 20 * S);
     assert_eq!(one(&mut restarted, &captured), Err(DropReason::Replay));
-    // The operator's live frames are accepted (its stream is new to the restarted codec).
-    op_clock.set(NOW + 20 * S);
-    assert!(one(&mut restarted, &operator.encode(&goal())).is_ok());
-    // A sender lagging our clock by less than the skew is accepted at once, one lagging more
-    // only once its clock passes our start minus the skew.
-    let (mut fresh, _) = codec_at(Identity::coordinator(250), NOW);
-    let (mut slow, slow_clock) = codec_at(Identity::uav(4), NOW - NEW_STREAM_SKEW);
-    assert!(one(&mut fresh, &slow.encode(&state())).is_ok());
-    let (mut slower, slower_clock) = codec_at(Identity::uav(5), NOW - 2 * NEW_STREAM_SKEW);
-    assert_eq!(
-        one(&mut fresh, &slower.encode(&state())),
-        Err(DropReason::Replay)
-    );
-    slower_clock.set(NOW - NEW_STREAM_SKEW + 1);
-    assert!(one(&mut fresh, &slower.encode(&state())).is_ok());
-    slow_clock.set(NOW + S);
-    assert!(one(&mut fresh, &slow.encode(&state())).is_ok());
-}
-
-#[test]
-fn a_far_future_frame_is_refused_and_does_not_poison_its_stream() {
-    let (mut rx, rx_clock) = codec_at(Identity::uav(3), NOW);
-    let (mut tx, tx_clock) = codec_at(Identity::coordinator(250), NOW);
-    assert!(one(&mut rx, &tx.encode(&goal())).is_ok());
-    // One correctly signed frame a day ahead: refused, nothing stored.
     tx_clock.set(NOW + 86_400 * S);
     let future = tx.encode(&goal());
     assert_eq!(one(&mut rx, &future), Err(DropReason::FutureTimestamp));
-    // The sender's clock is put right (the codec's own timestamps stay monotonic, so use a
-    // fresh sender on the same stream): later legitimate frames are accepted.
-    let (mut fixed, fixed_clock) = codec_at(Identity::coordinator(250), NOW + S);
-    assert!(one(&mut rx, &fixed.encode(&goal())).is_ok());
-    // The same holds for a stream never heard before.
-    let (mut rx2, _) = codec_at(Identity::uav(3), NOW);
-    assert_eq!(one(&mut rx2, &future), Err(DropReason::FutureTimestamp));
-    assert!(one(&mut rx2, &fixed.encode(&goal())).is_ok());
-    // Within the tolerance is accepted (clocks differ a little); the frame then still counts
-    // for the replay check.
-    fixed_clock.set(NOW + FUTURE_TOLERANCE);
-    let ahead = fixed.encode(&goal());
-    assert!(one(&mut rx, &ahead).is_ok());
-    assert_eq!(one(&mut rx, &ahead), Err(DropReason::Replay));
-    // Once our clock has moved on, the refused frame is no more than a replay... or, a day on,
-    // an ordinary frame: the rule is relative to our clock.
-    rx_clock.set(NOW + 86_400 * S);
-    assert!(one(&mut rx, &future).is_ok());
-}
-
-#[test]
-fn long_running_codec_refuses_new_streams_older_than_a_minute() {
-    let (mut rx, rx_clock) = codec_at(Identity::uav(3), NOW);
-    rx_clock.set(NOW + 3_600 * S);
-    let (mut old, old_clock) = codec_at(Identity::uav(6), NOW + 3_600 * S - NEW_STREAM_WINDOW - 1);
+    let (mut fixed, _) = codec_at(Identity::coordinator(250), NOW + S);
+    assert!(one(&mut rx, &fixed.encode(&goal())).is_ok(), "not poisoned");
+    let (mut old, _) = codec_at(Identity::uav(6), NOW - NEW_STREAM_WINDOW - 1);
     assert_eq!(one(&mut rx, &old.encode(&state())), Err(DropReason::Replay));
-    old_clock.set(NOW + 3_600 * S - NEW_STREAM_WINDOW);
-    assert!(one(&mut rx, &old.encode(&state())).is_ok());
+    let mut wall = SwarmCodec::new(Identity::uav(1), Some(KEY));
+    let w = ts(&wall.encode(&state()));
+    assert!(w.abs_diff(wall_timestamp()) < 10 * S, "{w}");
 }
 
 #[test]

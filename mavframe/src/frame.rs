@@ -1,0 +1,219 @@
+//! Frames on byte slices: how long the frame at a position is, whether it is intact (flags,
+//! length, dialect message id, CRC), and a datagram scanner that resynchronises over junk.
+
+use crate::dialect::MavMessage;
+use crate::signing::Verifier;
+use crate::{DropReason, IFLAG_SIGNED, SIGNATURE_LEN, STX_V1, STX_V2};
+use mavlink::error::ParserError;
+use mavlink::{calculate_crc, MavHeader, MavlinkVersion, Message};
+
+/// MAVLink 1 header after the start byte: len, seq, sys, comp, msgid.
+const V1_HEADER: usize = 6;
+/// MAVLink 2 header after the start byte: len, incompat, compat, seq, sys, comp, msgid (3).
+const V2_HEADER: usize = 10;
+const CRC_LEN: usize = 2;
+
+/// Length of the MAVLink frame at the start of `bytes` as its header states it (signature
+/// included), if one is there whole. Only the start byte, length and signed flag are read: the
+/// frame may still be corrupt (see [`Decoder`] for the checks).
+pub fn frame_len(bytes: &[u8]) -> Option<usize> {
+    let len = match *bytes.first()? {
+        STX_V1 => V1_HEADER + usize::from(*bytes.get(1)?) + CRC_LEN,
+        STX_V2 => {
+            let signed = bytes.get(2)? & IFLAG_SIGNED != 0;
+            V2_HEADER
+                + usize::from(*bytes.get(1)?)
+                + CRC_LEN
+                + if signed { SIGNATURE_LEN } else { 0 }
+        }
+        _ => return None,
+    };
+    (len <= bytes.len()).then_some(len)
+}
+
+/// The signature block of a signed MAVLink 2 frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Signature {
+    pub link_id: u8,
+    /// 10 µs units since 2015-01-01 UTC (48 bits).
+    pub timestamp: u64,
+    pub value: [u8; 6],
+}
+
+/// A whole frame with a dialect message id and a good CRC (not yet interpreted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Frame<'a> {
+    /// The frame's bytes, start byte to signature.
+    pub bytes: &'a [u8],
+    /// Where the frame starts in the buffer it was found in.
+    pub offset: usize,
+    pub version: MavlinkVersion,
+    pub sequence: u8,
+    pub system_id: u8,
+    pub component_id: u8,
+    pub message_id: u32,
+}
+
+impl<'a> Frame<'a> {
+    /// Checks the frame at the start of `b` (which must begin with a start byte): Err when no
+    /// intact frame of the dialect starts there.
+    pub fn at(b: &'a [u8], offset: usize) -> Result<Frame<'a>, DropReason> {
+        let v2 = match b.first() {
+            Some(&STX_V2) => true,
+            Some(&STX_V1) => false,
+            _ => return Err(DropReason::Malformed),
+        };
+        // Unknown incompatibility flags change the layout (e.g. 32-bit system ids): refuse.
+        if v2 && b.get(2).is_some_and(|f| f & !IFLAG_SIGNED != 0) {
+            return Err(DropReason::Malformed);
+        }
+        let len = frame_len(b).ok_or(DropReason::Malformed)?;
+        let bytes = &b[..len];
+        let (sequence, system_id, component_id, message_id) = if v2 {
+            let id = u32::from_le_bytes([bytes[7], bytes[8], bytes[9], 0]);
+            (bytes[4], bytes[5], bytes[6], id)
+        } else {
+            (bytes[2], bytes[3], bytes[4], u32::from(bytes[5]))
+        };
+        let hdr = if v2 { V2_HEADER } else { V1_HEADER };
+        let crc_end = hdr + usize::from(bytes[1]);
+        let extra = extra_crc(message_id).ok_or(DropReason::UnknownMessage)?;
+        let crc = u16::from_le_bytes([bytes[crc_end], bytes[crc_end + 1]]);
+        if crc != calculate_crc(&bytes[1..crc_end], extra) {
+            return Err(DropReason::BadCrc);
+        }
+        Ok(Frame {
+            bytes,
+            offset,
+            version: if v2 {
+                MavlinkVersion::V2
+            } else {
+                MavlinkVersion::V1
+            },
+            sequence,
+            system_id,
+            component_id,
+            message_id,
+        })
+    }
+
+    /// The payload (as sent: MAVLink 2 trims trailing zeros).
+    pub fn payload(&self) -> &'a [u8] {
+        let hdr = match self.version {
+            MavlinkVersion::V2 => V2_HEADER,
+            MavlinkVersion::V1 => V1_HEADER,
+        };
+        &self.bytes[hdr..hdr + usize::from(self.bytes[1])]
+    }
+
+    /// The header as the mavlink crate spells it.
+    pub fn header(&self) -> MavHeader {
+        MavHeader {
+            system_id: u32::from(self.system_id),
+            component_id: self.component_id,
+            sequence: self.sequence,
+        }
+    }
+
+    /// The signature block, when the frame is signed.
+    pub fn signature(&self) -> Option<Signature> {
+        if self.version != MavlinkVersion::V2 || self.bytes[2] & IFLAG_SIGNED == 0 {
+            return None;
+        }
+        let s = &self.bytes[self.bytes.len() - SIGNATURE_LEN..];
+        let mut ts = [0u8; 8];
+        ts[..6].copy_from_slice(&s[1..7]);
+        let mut value = [0u8; 6];
+        value.copy_from_slice(&s[7..13]);
+        Some(Signature {
+            link_id: s[0],
+            timestamp: u64::from_le_bytes(ts),
+            value,
+        })
+    }
+
+    /// The message the payload holds.
+    pub fn parse(&self) -> Result<MavMessage, ParserError> {
+        MavMessage::parse(self.version, self.message_id, self.payload())
+    }
+}
+
+/// The dialect's CRC_EXTRA for `msgid`, None for an id it does not define.
+pub fn extra_crc(msgid: u32) -> Option<u8> {
+    MavMessage::default_message_from_id(msgid).map(|_| MavMessage::extra_crc(msgid))
+}
+
+fn is_stx(b: &u8) -> bool {
+    *b == STX_V1 || *b == STX_V2
+}
+
+/// Scans datagrams for frames: junk is skipped, a failed frame start resynchronises on the next
+/// start byte (at most `max_resync` times per datagram when bounded), and with a [`Verifier`]
+/// every frame must be correctly signed.
+#[derive(Debug)]
+pub struct Decoder {
+    verifier: Option<Verifier>,
+    max_resync: Option<usize>,
+}
+
+impl Decoder {
+    /// A decoder that requires signatures when `verifier` is set; resynchronisation unbounded.
+    pub fn new(verifier: Option<Verifier>) -> Self {
+        Decoder {
+            verifier,
+            max_resync: None,
+        }
+    }
+
+    /// Gives up on a datagram after `n` failed frame starts: the rest of it is not scanned, so a
+    /// flood of start bytes costs at most `n` frame checks.
+    pub fn with_max_resync(mut self, n: usize) -> Self {
+        self.max_resync = Some(n);
+        self
+    }
+
+    /// True when signatures are required.
+    pub fn is_signed(&self) -> bool {
+        self.verifier.is_some()
+    }
+
+    /// Calls `f` with every frame of `buf` that passes every check, in order, and with the reason
+    /// for everything else: once per run of junk, once per failed frame start (the junk after
+    /// it is part of that drop), once per whole frame refused by the signature check.
+    pub fn decode<'a>(&mut self, buf: &'a [u8], mut f: impl FnMut(Result<Frame<'a>, DropReason>)) {
+        let mut i = 0;
+        let mut resyncs = 0;
+        while i < buf.len() {
+            if !is_stx(&buf[i]) {
+                f(Err(DropReason::Malformed));
+                i = next_stx(buf, i);
+                continue;
+            }
+            match Frame::at(&buf[i..], i) {
+                Ok(frame) => {
+                    i += frame.bytes.len();
+                    match &mut self.verifier {
+                        Some(v) => f(v.verify(&frame).map(|()| frame)),
+                        None => f(Ok(frame)),
+                    }
+                }
+                Err(reason) => {
+                    f(Err(reason));
+                    resyncs += 1;
+                    if self.max_resync.is_some_and(|m| resyncs >= m) {
+                        return;
+                    }
+                    i = next_stx(buf, i + 1);
+                }
+            }
+        }
+    }
+}
+
+/// The index of the first start byte at or after `from`, or `buf.len()`.
+fn next_stx(buf: &[u8], from: usize) -> usize {
+    buf[from..]
+        .iter()
+        .position(is_stx)
+        .map_or(buf.len(), |k| from + k)
+}

@@ -1,0 +1,198 @@
+//! MAVLink 2 signing: the clock signatures are stamped with, verification with per-stream
+//! timestamps, and signing outgoing frames.
+//!
+//! Timestamps count 10 µs units since 2015-01-01 UTC. A [`Verifier`] checks them against its
+//! [`SigningClock`] *after* the signature (so only a key holder can move its state):
+//! - more than [`FUTURE_TOLERANCE`] (10 s) ahead of our clock: refused
+//!   ([`DropReason::FutureTimestamp`]) and *nothing is stored*, so one such frame cannot make
+//!   every later legitimate frame of its stream look like a replay; a key holder whose clock was
+//!   ahead and steps back loses at most that much;
+//! - a known (link id, system, component) stream: the timestamp must be newer than its last
+//!   accepted one ([`DropReason::Replay`]);
+//! - a new stream: the timestamp must be at least the verifier's creation (the process start)
+//!   minus [`NEW_STREAM_SKEW`] (5 s, for senders whose clock lags ours) and not more than
+//!   [`NEW_STREAM_WINDOW`] (60 s) behind our clock. So a frame captured before a restart cannot
+//!   be replayed to the restarted process; a sender lagging more than 5 s is accepted once its
+//!   clock passes our start minus 5 s.
+
+use crate::frame::Frame;
+use crate::{DropReason, MAX_FRAME};
+use mavlink::MAVLinkV2MessageRaw;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// Signing timestamp units per second (they count 10 µs).
+pub const SIGNING_UNITS_PER_S: u64 = 100_000;
+/// A new signed stream may start at most this long (one minute) before our clock.
+pub const NEW_STREAM_WINDOW: u64 = 60 * SIGNING_UNITS_PER_S;
+/// A new signed stream may start at most this long (5 s) before the verifier was created (the
+/// process start): the clock skew tolerated without delay between a sender and us.
+pub const NEW_STREAM_SKEW: u64 = 5 * SIGNING_UNITS_PER_S;
+/// A signed frame more than this far (10 s) ahead of our clock is refused, and stores nothing.
+pub const FUTURE_TOLERANCE: u64 = 10 * SIGNING_UNITS_PER_S;
+
+/// Signing units for a Unix time in microseconds.
+pub fn signing_units_from_unix_us(unix_us: u128) -> u64 {
+    (unix_us.saturating_sub(1_420_070_400u128 * 1_000_000) / 10) as u64
+}
+
+/// The MAVLink signing clock: 10 us units since 2015-01-01 UTC.
+pub fn wall_timestamp() -> u64 {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_micros())
+        .unwrap_or(0);
+    signing_units_from_unix_us(now)
+}
+
+/// Where signing time is read: 10 µs units since 2015-01-01 UTC.
+#[derive(Debug, Clone, Default)]
+pub enum SigningClock {
+    /// The system's wall clock.
+    #[default]
+    Wall,
+    /// A value its owner sets (deterministic tests; share the `Arc` to move it).
+    Manual(Arc<AtomicU64>),
+}
+
+impl SigningClock {
+    /// A manual clock reading `t` (signing units).
+    pub fn manual(t: u64) -> Self {
+        SigningClock::Manual(Arc::new(AtomicU64::new(t)))
+    }
+
+    /// Sets a manual clock (a wall clock ignores it).
+    pub fn set(&self, t: u64) {
+        if let SigningClock::Manual(a) = self {
+            a.store(t, Ordering::Relaxed);
+        }
+    }
+
+    /// The time now, in signing units.
+    pub fn now(&self) -> u64 {
+        match self {
+            SigningClock::Wall => wall_timestamp(),
+            SigningClock::Manual(a) => a.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// The 6-byte signature of a signed MAVLink 2 frame's bytes under `key` (the frame's own link id
+/// and timestamp are part of what is signed).
+fn signature_of(key: &[u8; 32], frame: &[u8]) -> [u8; 6] {
+    let mut bytes = [0u8; MAX_FRAME];
+    let n = frame.len().min(MAX_FRAME);
+    bytes[..n].copy_from_slice(&frame[..n]);
+    let raw = MAVLinkV2MessageRaw::from_bytes_unparsed(bytes);
+    let mut sig = [0u8; 6];
+    raw.calculate_signature(key, &mut sig);
+    sig
+}
+
+/// Checks signatures and the timestamp rules of the module doc; remembers the last accepted
+/// timestamp of every stream.
+pub struct Verifier {
+    key: [u8; 32],
+    clock: SigningClock,
+    /// The clock when the verifier was made: new streams may not start (much) before it.
+    started: u64,
+    /// Last accepted timestamp per (link id, system id, component id). Only correctly signed
+    /// frames add entries, so only a key holder can grow it (at most 2^24 streams).
+    streams: HashMap<(u8, u8, u8), u64>,
+}
+
+impl std::fmt::Debug for Verifier {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Verifier")
+            .field("started", &self.started)
+            .field("streams", &self.streams.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Verifier {
+    /// A verifier for `key` on `clock`; its reading now is the start new streams are checked
+    /// against.
+    pub fn new(key: [u8; 32], clock: SigningClock) -> Self {
+        let started = clock.now();
+        Verifier {
+            key,
+            clock,
+            started,
+            streams: HashMap::new(),
+        }
+    }
+
+    /// Ok when `frame` is signed with our key and its timestamp passes the rules; stores the
+    /// timestamp only then.
+    pub fn verify(&mut self, frame: &Frame<'_>) -> Result<(), DropReason> {
+        let Some(sig) = frame.signature() else {
+            return Err(DropReason::Unsigned);
+        };
+        if signature_of(&self.key, frame.bytes) != sig.value {
+            return Err(DropReason::BadSignature);
+        }
+        let stream = (sig.link_id, frame.system_id, frame.component_id);
+        let ts = sig.timestamp;
+        let now = self.clock.now();
+        if ts > now.saturating_add(FUTURE_TOLERANCE) {
+            return Err(DropReason::FutureTimestamp);
+        }
+        let fresh = match self.streams.get(&stream) {
+            Some(&last) => ts > last,
+            None => {
+                ts >= self.started.saturating_sub(NEW_STREAM_SKEW)
+                    && ts.saturating_add(NEW_STREAM_WINDOW) >= now
+            }
+        };
+        if !fresh {
+            return Err(DropReason::Replay);
+        }
+        self.streams.insert(stream, ts);
+        Ok(())
+    }
+}
+
+/// Signs outgoing frames: the timestamp is our clock, strictly increasing frame to frame (the
+/// MAVLink signing rules), with a fixed link id.
+pub struct Signer {
+    key: [u8; 32],
+    link_id: u8,
+    clock: SigningClock,
+    /// The last timestamp sent.
+    last_sent: u64,
+}
+
+impl std::fmt::Debug for Signer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Signer")
+            .field("link_id", &self.link_id)
+            .field("last_sent", &self.last_sent)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Signer {
+    /// A signer for `key` on link `link_id`, stamping `clock`.
+    pub fn new(key: [u8; 32], link_id: u8, clock: SigningClock) -> Self {
+        Signer {
+            key,
+            link_id,
+            clock,
+            last_sent: 0,
+        }
+    }
+
+    /// Fills the signature block of `raw` (whose signed flag is set and whose CRC is final).
+    pub fn sign(&mut self, raw: &mut MAVLinkV2MessageRaw) {
+        let ts = self.clock.now().max(self.last_sent + 1);
+        self.last_sent = ts;
+        raw.signature_timestamp_bytes_mut()
+            .copy_from_slice(&ts.to_le_bytes()[..6]);
+        *raw.signature_link_id_mut() = self.link_id;
+        let mut sig = [0u8; 6];
+        raw.calculate_signature(&self.key, &mut sig);
+        raw.signature_value_mut().copy_from_slice(&sig);
+    }
+}
