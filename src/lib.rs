@@ -10,6 +10,8 @@ pub mod control;
 pub mod coordinator;
 pub mod cvt;
 pub mod fleet;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod geom;
 pub mod link;
 pub mod plot;

@@ -14,6 +14,8 @@ pub mod error;
 pub mod faults;
 pub mod fleet;
 pub mod flight;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod geo;
 pub mod guidance;
 pub mod modes;
