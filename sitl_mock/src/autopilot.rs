@@ -8,7 +8,7 @@ use crate::dynamics::{DynParams, State};
 use crate::geo::Geodetic;
 use crate::guidance::Setpoint;
 use crate::modes::{AutopilotKind, CopterMode, Mode, Px4Mode};
-use crate::params::{Params, Tuning};
+use crate::params::{ParamError, Params, Tuning};
 use crate::telemetry::{self, Snapshot, StreamRates, Streams};
 use mavlink::dialects::ardupilotmega::{
     MavLandedState, MavMessage, MavResult, MavSeverity, STATUSTEXT_DATA,
@@ -41,6 +41,8 @@ pub struct AutopilotConfig {
     pub origin: Geodetic,
     /// Boot stream rates.
     pub rates: StreamRates,
+    /// The EKF origin is set (GPS_GLOBAL_ORIGIN is sent). Default in the fleet: true.
+    pub ekf_origin: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -311,6 +313,13 @@ impl Autopilot {
         self.params.take_trigger(crate::params::SIM_LINK_CUT_S)
     }
 
+    /// Sets parameter `name` at boot (a SITL parameter file), as a PARAM_SET of `value` would.
+    pub fn set_boot_param(&mut self, name: &str, value: f64) -> Result<(), ParamError> {
+        self.params.set_from_wire(name, value as f32)?;
+        self.params_changed();
+        Ok(())
+    }
+
     /// Applies a parameter change to the behaviour.
     pub(crate) fn params_changed(&mut self) {
         self.tuning = self.params.tuning();
@@ -326,6 +335,7 @@ impl Autopilot {
             landed: self.landed_state(est),
             est,
             origin: self.cfg.origin,
+            ekf_origin: self.cfg.ekf_origin,
         };
         self.streams.for_each_due(now, |id| {
             if let Some(m) = telemetry::build(id, &snap) {
@@ -344,6 +354,7 @@ impl Autopilot {
             landed: self.landed_state(est),
             est,
             origin: self.cfg.origin,
+            ekf_origin: self.cfg.ekf_origin,
         };
         telemetry::build(id, &snap)
     }

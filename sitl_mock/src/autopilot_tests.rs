@@ -27,6 +27,7 @@ impl Sim {
             sysid: 1,
             origin: Geodetic::PX4_SITL_HOME,
             rates: StreamRates::default(),
+            ekf_origin: true,
         });
         Self {
             dynp: ap.dyn_params(),

@@ -159,6 +159,15 @@ pub struct FleetConfig {
     /// Seed of every random stream (noise, gusts, fault drops), mixed with the vehicle id.
     /// Default 1.
     pub seed: u64,
+    /// Parameters set at boot, (name, value), as a SITL parameter file (or PARAM_SET) would:
+    /// e.g. a wrong failsafe value for a preflight test. Default none.
+    pub params: Vec<(String, f64)>,
+    /// No vehicle has an EKF origin: GPS_GLOBAL_ORIGIN is never sent (and REQUEST_MESSAGE for
+    /// it is DENIED), as on a vehicle whose origin was never set. Default false.
+    pub no_ekf_origin: bool,
+    /// Vehicles speaking as another MAVLink system id: (vehicle, system id), e.g. (2, 1) gives
+    /// the network two systems 1 (a duplicate id). Default none: vehicle i is system i.
+    pub sysids: Vec<(u8, u8)>,
 }
 
 impl Default for FleetConfig {
@@ -184,6 +193,9 @@ impl Default for FleetConfig {
             noise: NoiseConfig::default(),
             wind: WindConfig::default(),
             seed: 1,
+            params: Vec::new(),
+            no_ekf_origin: false,
+            sysids: Vec::new(),
         }
     }
 }
@@ -222,6 +234,20 @@ impl FleetConfig {
                 self.faults.drop_rate
             ));
         }
+        let mut table = crate::params::Params::new(self.autopilot, 1);
+        for (name, value) in &self.params {
+            if let Err(e) = table.set_from_wire(name, *value as f32) {
+                return bad(format!("parameter {name}={value}: {e}"));
+            }
+        }
+        for (vehicle, sysid) in &self.sysids {
+            if *vehicle == 0 || *vehicle as usize > self.vehicles || !(1..=254).contains(sysid) {
+                return bad(format!(
+                    "system id {vehicle}={sysid}: the vehicle must be 1..={}, the id 1..=254",
+                    self.vehicles
+                ));
+            }
+        }
         if let Spawn::Explicit(v) = &self.spawn {
             if v.len() < self.vehicles {
                 return bad(format!(
@@ -232,6 +258,14 @@ impl FleetConfig {
             }
         }
         Ok(())
+    }
+
+    /// The MAVLink system id vehicle `id` speaks as (its id unless [`FleetConfig::sysids`] says).
+    pub fn sysid_of(&self, id: u8) -> u8 {
+        self.sysids
+            .iter()
+            .find(|(v, _)| *v == id)
+            .map_or(id, |(_, s)| *s)
     }
 
     /// The faults of vehicle `id`: the fleet-wide ones plus its own outages and silence.

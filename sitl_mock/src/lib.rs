@@ -15,6 +15,7 @@ pub mod faults;
 pub mod fleet;
 pub mod flight;
 pub mod geo;
+pub mod gps;
 pub mod guidance;
 pub mod modes;
 pub mod params;

@@ -122,6 +122,19 @@ struct RunArgs {
     /// Stop after this many simulated seconds (default: run until Ctrl-C / SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
+    /// Set parameter NAME to VALUE at boot on every vehicle, like a SITL parameter file
+    /// (e.g. `--param COM_OBL_RC_ACT=5`); an unknown name or a value out of range is an error.
+    /// Repeatable.
+    #[arg(long, value_name = "NAME=VALUE", value_parser = parse_param)]
+    param: Vec<(String, f64)>,
+    /// Start without an EKF origin: no GPS_GLOBAL_ORIGIN is sent (REQUEST_MESSAGE 49 is
+    /// DENIED), as on a vehicle whose origin was never set.
+    #[arg(long)]
+    no_ekf_origin: bool,
+    /// Vehicle V speaks as MAVLink system id S: V=S (e.g. 2=1 puts two systems 1 on the
+    /// network, a duplicate id). Repeatable.
+    #[arg(long, value_name = "V=S", value_parser = parse_sysid)]
+    sysid: Vec<(u8, u8)>,
 }
 
 #[derive(Args, Debug)]
@@ -200,6 +213,20 @@ fn parse_silent(s: &str) -> Result<(u8, f64), String> {
     ))
 }
 
+fn parse_param(s: &str) -> Result<(String, f64), String> {
+    let (n, v) = s.split_once('=').ok_or("expected NAME=VALUE")?;
+    let v: f64 = v.trim().parse().map_err(|e| format!("{v:?}: {e}"))?;
+    Ok((n.trim().to_string(), v))
+}
+
+fn parse_sysid(s: &str) -> Result<(u8, u8), String> {
+    let (v, id) = s.split_once('=').ok_or("expected VEHICLE=SYSID")?;
+    Ok((
+        v.trim().parse().map_err(|e| format!("{v:?}: {e}"))?,
+        id.trim().parse().map_err(|e| format!("{id:?}: {e}"))?,
+    ))
+}
+
 fn fleet_config(a: RunArgs) -> Result<(FleetConfig, Option<f64>)> {
     let spawn = match &a.spawn_file {
         Some(p) => Spawn::from_file(p, a.vehicles)?,
@@ -258,6 +285,9 @@ fn fleet_config(a: RunArgs) -> Result<(FleetConfig, Option<f64>)> {
             gust_tau_s: a.gust_tau,
         },
         seed: a.seed,
+        params: a.param,
+        no_ekf_origin: a.no_ekf_origin,
+        sysids: a.sysid,
     };
     cfg.validate()?;
     Ok((cfg, a.duration))

@@ -1,7 +1,12 @@
 //! The parameter table of each mock autopilot and its MAVLink wire encoding.
 //!
-//! Only parameters that change the mock's behaviour are listed (see [`Tuning`]); a ground station
-//! that lists or reads parameters gets a complete, consistent answer and does not hang.
+//! The parameters that change the mock's behaviour are listed (see [`Tuning`]), and the failsafe
+//! and limit parameters `aviary preflight` judges, with PX4's (v1.14) and ArduPilot Copter's
+//! (4.5) real defaults and ranges: PX4 COM_RCL_EXCEPT, MPC_ACC_HOR; ArduPilot FS_THR_ENABLE,
+//! FS_GCS_ENABLE, FS_EKF_ACTION, FS_OPTIONS (read and set like the others; the mock does not
+//! model RC, a GCS or the EKF, and its dynamics take the acceleration limit from MPC_ACC_HOR_MAX
+//! and a fixed 9 m/s^2 for ArduPilot, so these change nothing it does). A ground station that
+//! lists or reads parameters gets a complete, consistent answer and does not hang.
 //! PX4 encodes INT32 parameters byte-wise into PARAM_VALUE's float (MAV_PROTOCOL_CAPABILITY_
 //! PARAM_ENCODE_BYTEWISE); ArduPilot casts them (PARAM_ENCODE_C_CAST). On PARAM_SET of a PX4
 //! INT32 parameter the mock accepts both: a value whose bits are a small integer (a denormal
@@ -114,10 +119,13 @@ impl Params {
             AutopilotKind::Px4 => vec![
                 p("COM_OF_LOSS_T", 1.0, Real32, 0.0, 60.0),
                 p("COM_OBL_RC_ACT", 0.0, Int32, 0.0, 7.0),
+                // Bitmask: 1 Mission, 2 Hold, 4 Offboard keep flying on RC loss.
+                p("COM_RCL_EXCEPT", 0.0, Int32, 0.0, 7.0),
                 p("COM_DISARM_PRFLT", 10.0, Real32, -1.0, 20.0),
                 p("COM_DISARM_LAND", 2.0, Real32, -1.0, 20.0),
                 p("MAV_SYS_ID", sysid as f64, Int32, 1.0, 254.0),
                 p("MIS_TAKEOFF_ALT", 2.5, Real32, 0.0, 100.0),
+                p("MPC_ACC_HOR", 3.0, Real32, 2.0, 15.0),
                 p("MPC_ACC_HOR_MAX", 5.0, Real32, 2.0, 15.0),
                 p("MPC_ACC_UP_MAX", 4.0, Real32, 1.0, 15.0),
                 p("MPC_ACC_DOWN_MAX", 3.0, Real32, 1.0, 15.0),
@@ -131,6 +139,15 @@ impl Params {
             AutopilotKind::ArduPilot => vec![
                 p("ANGLE_MAX", 3000.0, Int32, 1000.0, 8000.0),
                 p("DISARM_DELAY", 10.0, Int32, 0.0, 127.0),
+                // 1 Land, 2 AltHold, 3 Land even in Stabilize.
+                p("FS_EKF_ACTION", 1.0, Int32, 1.0, 3.0),
+                // 0 off, 1 RTL, 2 (deprecated), 3 SmartRTL or RTL, 4 SmartRTL or Land, 5 Land,
+                // 6 DO_LAND_START or RTL, 7 Brake or Land.
+                p("FS_GCS_ENABLE", 0.0, Int32, 0.0, 7.0),
+                // Bitmask; 4 = continue in GUIDED on RC failsafe.
+                p("FS_OPTIONS", 0.0, Int32, 0.0, 63.0),
+                // As FS_GCS_ENABLE, for RC (throttle) loss; 3 Land.
+                p("FS_THR_ENABLE", 1.0, Int32, 0.0, 7.0),
                 p("GUID_TIMEOUT", 3.0, Real32, 0.1, 5.0),
                 p("LAND_SPEED", 50.0, Int32, 30.0, 200.0),
                 p("PILOT_TKOFF_ALT", 0.0, Real32, 0.0, 1000.0),
@@ -300,6 +317,32 @@ mod tests {
             assert_eq!(ps.get(SIM_LINK_CUT_S), 0.0);
             assert!(ps.set_from_wire(SIM_LINK_CUT_S, -1.0).is_err());
             assert!(ps.set_from_wire(SIM_LINK_CUT_S, 4000.0).is_err());
+        }
+    }
+
+    #[test]
+    fn failsafe_parameters_have_the_real_defaults() {
+        let px4 = Params::new(AutopilotKind::Px4, 1);
+        for (n, v) in [
+            ("COM_OF_LOSS_T", 1.0),
+            ("COM_OBL_RC_ACT", 0.0),
+            ("COM_RCL_EXCEPT", 0.0),
+            ("MPC_ACC_HOR", 3.0),
+            ("MPC_XY_VEL_MAX", 12.0),
+        ] {
+            assert_eq!(px4.get(n), v, "{n}");
+        }
+        let ap = Params::new(AutopilotKind::ArduPilot, 1);
+        for (n, v) in [
+            ("GUID_TIMEOUT", 3.0),
+            ("FS_THR_ENABLE", 1.0),
+            ("FS_GCS_ENABLE", 0.0),
+            ("FS_EKF_ACTION", 1.0),
+            ("FS_OPTIONS", 0.0),
+            ("WPNAV_ACCEL", 250.0),
+            ("ANGLE_MAX", 3000.0),
+        ] {
+            assert_eq!(ap.get(n), v, "{n}");
         }
     }
 

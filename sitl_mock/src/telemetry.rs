@@ -28,7 +28,7 @@ pub const ID_HOME_POSITION: u32 = 242;
 pub const ID_EXTENDED_SYS_STATE: u32 = 245;
 
 /// The messages that can be streamed.
-pub const STREAMABLE: [u32; 8] = [
+pub const STREAMABLE: [u32; 10] = [
     ID_HEARTBEAT,
     ID_SYS_STATUS,
     ID_ATTITUDE,
@@ -37,6 +37,8 @@ pub const STREAMABLE: [u32; 8] = [
     ID_VFR_HUD,
     ID_HOME_POSITION,
     ID_EXTENDED_SYS_STATE,
+    crate::gps::ID_GPS_RAW_INT,
+    crate::gps::ID_GPS_GLOBAL_ORIGIN,
 ];
 
 /// Default stream rates at boot, Hz of simulated time (0 = off).
@@ -48,9 +50,9 @@ pub struct StreamRates {
     pub position_hz: f64,
     /// ATTITUDE, Hz. Default 10.
     pub attitude_hz: f64,
-    /// SYS_STATUS, EXTENDED_SYS_STATE, Hz. Default 1.
+    /// SYS_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT, Hz. Default 1.
     pub status_hz: f64,
-    /// HOME_POSITION and VFR_HUD, Hz. Default 0.5.
+    /// HOME_POSITION, GPS_GLOBAL_ORIGIN and VFR_HUD, Hz. Default 0.5.
     pub slow_hz: f64,
 }
 
@@ -91,7 +93,7 @@ impl Streams {
             ID_HEARTBEAT => r.heartbeat_hz,
             ID_LOCAL_POSITION_NED | ID_GLOBAL_POSITION_INT => r.position_hz,
             ID_ATTITUDE => r.attitude_hz,
-            ID_SYS_STATUS | ID_EXTENDED_SYS_STATE => r.status_hz,
+            ID_SYS_STATUS | ID_EXTENDED_SYS_STATE | crate::gps::ID_GPS_RAW_INT => r.status_hz,
             _ => r.slow_hz,
         };
         let entries = STREAMABLE
@@ -189,14 +191,19 @@ pub struct Snapshot<'a> {
     pub est: &'a State,
     /// The geodetic position of the local origin (home = fleet home + spawn offset).
     pub origin: Geodetic,
+    /// The EKF origin is set (it is the local origin); false: no GPS_GLOBAL_ORIGIN.
+    pub ekf_origin: bool,
 }
 
 fn ms(now: f64) -> u32 {
     (now * 1000.0) as u32
 }
 
-/// The message `id` for `snap`, or None if it is not one the mock produces.
+/// The message `id` for `snap`, or None if it is not one the mock produces (or not now).
 pub fn build(id: u32, snap: &Snapshot) -> Option<MavMessage> {
+    if let Some(gps) = crate::gps::build(id, snap) {
+        return gps;
+    }
     let s = snap.est;
     let pos = enu_to_ned(s.pos);
     let vel = enu_to_ned(s.vel);
@@ -375,6 +382,7 @@ mod tests {
             landed: MavLandedState::MAV_LANDED_STATE_IN_AIR,
             est: &s,
             origin: Geodetic::PX4_SITL_HOME,
+            ekf_origin: true,
         };
         let Some(MavMessage::GLOBAL_POSITION_INT(g)) = build(ID_GLOBAL_POSITION_INT, &snap) else {
             panic!()

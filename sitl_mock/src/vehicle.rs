@@ -81,18 +81,26 @@ impl VehicleCore {
         stats: Arc<VehicleStats>,
     ) -> Self {
         let spawn = cfg.spawn.position(id, cfg.vehicles);
-        let ap = Autopilot::new(AutopilotConfig {
+        let sysid = cfg.sysid_of(id);
+        let mut ap = Autopilot::new(AutopilotConfig {
             kind: cfg.autopilot,
-            sysid: id,
+            sysid,
             origin: enu_to_geodetic(cfg.home, spawn),
             rates: cfg.rates,
+            ekf_origin: !cfg.no_ekf_origin,
         });
+        for (name, value) in &cfg.params {
+            // FleetConfig::validate checked every one against the same table.
+            if let Err(e) = ap.set_boot_param(name, *value) {
+                tracing::error!(vehicle = id, %name, value, error = %e, "boot parameter refused");
+            }
+        }
         let seed = cfg.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let dt = 1.0 / cfg.physics_hz;
         let mut core = Self {
             id,
             spawn,
-            codec: Codec::new(id, 1, cfg.signing_key),
+            codec: Codec::new(sysid, 1, cfg.signing_key),
             dynp: ap.dyn_params(),
             ap,
             state: State::default(),
