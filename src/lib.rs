@@ -13,6 +13,7 @@ pub mod fleet;
 pub mod geom;
 pub mod link;
 pub mod plot;
+pub mod preflight;
 pub mod sim;
 pub mod sitl;
 pub mod swarm;

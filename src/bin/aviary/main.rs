@@ -3,6 +3,7 @@
 
 mod coordinator;
 mod faults;
+mod preflight;
 mod sim;
 mod sitl;
 mod uav;
@@ -48,6 +49,25 @@ enum Command {
     /// (`shutdown = "land"`), then exit 0. Exit 2: bad fleet file (file and key named), unknown
     /// id or bad argument; 1: runtime error. Logs on stderr, RUST_LOG=info for more.
     Uav(uav::Args),
+    /// Is UAV N (or every UAV) ready to fly with this fleet file? One line per check, OK / WARN / FAIL.
+    ///
+    /// Connects to `[[uav]].link` exactly as `aviary uav` does (locked UDP socket, MAVLink 2,
+    /// the fleet key when `sign_autopilot_links`) without flying: the link (HEARTBEAT, autopilot
+    /// and AUTOPILOT_VERSION firmware, MAVLink 2, signing, TIMESYNC round trip against the
+    /// 600 ms the daemon flies across, system id); the autopilot's failsafes and limits read
+    /// as parameters and judged against the fleet's [timeouts] and [limits] (PX4 COM_OF_LOSS_T,
+    /// COM_OBL_RC_ACT, COM_RCL_EXCEPT, MPC_ACC_HOR, MPC_ACC_HOR_MAX, MPC_XY_VEL_MAX,
+    /// MPC_TILTMAX_AIR; ArduPilot GUID_TIMEOUT, FS_THR_ENABLE/FS_OPTIONS, FS_GCS_ENABLE,
+    /// FS_EKF_ACTION, WPNAV_ACCEL, WPNAV_SPEED, ANGLE_MAX); OFFBOARD/GUIDED requested on a
+    /// disarmed vehicle as the daemon does and the previous mode restored; position (GPS fix and
+    /// satellites, EKF origin for position_source = "local", home within
+    /// swarm.mission_radius_m, not inside a building); with --id, the swarm port (coordinator
+    /// and neighbours heard, their frames verifying with the fleet key, nobody else as this id).
+    ///
+    /// Exit 0: nothing FAILed (WARNs are printed, not fatal); 1: a check FAILed; 2: bad input
+    /// (a fleet or scenario file, file and key named; an unknown id). Thresholds and their
+    /// reasons: README, "Companion computer".
+    Preflight(preflight::Args),
 }
 
 /// An error that is the user's input's fault: exit code 2.
@@ -80,6 +100,7 @@ fn main() -> ExitCode {
         Command::Coordinator(args) => coordinator::run(args),
         Command::Sitl(args) => sitl::run(args),
         Command::Uav(args) => uav::run(args),
+        Command::Preflight(args) => preflight::run(args),
     };
     match result {
         Ok(code) => code,
