@@ -233,6 +233,19 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         if let Some(k) = &key_hex {
             cmd.args(["--signing-key", k]);
         }
+        // The failsafe and limit parameters the README has users set on their vehicles
+        // (`aviary preflight` judges them), set as a SITL parameter file would.
+        let kind = if args.autopilot == "ardupilot" {
+            aviary::link::driver::Autopilot::ArduPilot
+        } else {
+            aviary::link::driver::Autopilot::Px4
+        };
+        let timeouts = aviary::fleet::config::Timeouts::default();
+        for (name, value) in
+            aviary::preflight::recommended_params_for(kind, &scn.file.limits, &timeouts)
+        {
+            cmd.arg(format!("--param={name}={value}"));
+        }
         stack.spawn("sitl_mock", cmd, &logs.join("sitl_mock.log"))?;
         let stdout = stack.children[0]
             .1
