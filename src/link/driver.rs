@@ -18,7 +18,10 @@
 //! step. Startup `wait_for_pilot` only requests the telemetry, streams (PX4) and waits until the
 //! pilot arms and selects OFFBOARD / GUIDED. Once engaged, a mode change away from
 //! OFFBOARD/GUIDED or a disarm is the pilot's (or the autopilot's failsafe's) decision: the
-//! driver *releases* the vehicle and never takes it back by itself.
+//! driver *releases* the vehicle and never takes it back by itself. A daemon (re)started with
+//! `auto` takes over a vehicle that is armed only while it is still in OFFBOARD/GUIDED; one
+//! armed in any other mode (a failsafe's Hold after the old daemon died, or a pilot's) is
+//! released at once.
 //!
 //! Shutdown: `hold` = PX4 AUTO.LOITER (main 4, sub 3) / ArduPilot BRAKE (17, stops and holds
 //! position without needing centred RC sticks, unlike LOITER); `land` = NAV_LAND (21).
@@ -532,6 +535,16 @@ impl Driver {
                                 self.was_armed_before_arm_step = true;
                                 Phase::Prestream
                             }
+                            (StartupMode::Auto, _) if self.armed => {
+                                // Armed in another mode: the pilot's, or the autopilot's
+                                // failsafe holds it (a restarted daemon after PX4's
+                                // COM_OF_LOSS_T). Never taken back, as in flight.
+                                self.events.push(DriverEvent::Released {
+                                    custom_mode: self.custom_mode,
+                                    armed: true,
+                                });
+                                Phase::Released
+                            }
                             (StartupMode::Auto, Autopilot::Px4) => Phase::Prestream,
                             (StartupMode::Auto, Autopilot::ArduPilot) => Phase::SetMode,
                         };
@@ -814,5 +827,7 @@ impl Driver {
     }
 }
 
+#[cfg(test)]
+mod restart_tests;
 #[cfg(test)]
 mod tests;
