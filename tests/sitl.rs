@@ -273,3 +273,67 @@ fn ctrl_c_stops_every_process() {
     });
     assert!(gone, "left behind: {:?}", processes_mentioning(&needle));
 }
+
+/// `aviary preflight --all` from the "ground station" against a running `aviary sitl` of case
+/// 2: once every daemon has its vehicle in OFFBOARD (so preflight leaves the modes alone), all
+/// eight UAVs are OK: links, firmware, signing, delay, the failsafe parameters `aviary sitl`
+/// sets as the README says, GPS, origin, home, buildings and unique system ids.
+#[test]
+fn preflight_all_against_a_running_case2_reports_eight_ok() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_aviary"))
+        .args(["sitl", "config/case2.toml", "--out", out.to_str().unwrap()])
+        .args(["--time-scale", TIME_SCALE, "--no-plots"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let log = |id: u8| std::fs::read_to_string(out.join(format!("logs/uav-{id}.log")));
+    let engaged = |id| log(id).is_ok_and(|l| l.contains("vehicle engaged"));
+    // Bounded wait on the daemons' own log lines (the flight lasts ~35 s at x5).
+    let up = (0..600).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        (1..=8).all(engaged)
+    });
+    let pre = up.then(|| {
+        Command::new(env!("CARGO_BIN_EXE_aviary"))
+            .args([
+                "preflight",
+                "--config",
+                out.join("fleet.toml").to_str().unwrap(),
+            ])
+            .args(["--all", "--json"])
+            .output()
+            .unwrap()
+    });
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGINT);
+    }
+    let _ = child.wait();
+    assert!(
+        up,
+        "every daemon engaged: {:?}",
+        (1..=8).map(log).collect::<Vec<_>>()
+    );
+    let pre = pre.unwrap();
+    let doc: serde_json::Value = serde_json::from_slice(&pre.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&pre.stderr)));
+    let pretty = serde_json::to_string_pretty(&doc).unwrap();
+    assert!(pre.status.success(), "{pretty}");
+    assert_eq!(doc["status"], "OK", "{pretty}");
+    let uavs = doc["uavs"].as_array().unwrap();
+    assert_eq!(uavs.len(), 8);
+    for u in uavs {
+        assert_eq!(u["status"], "OK", "{pretty}");
+        let mode = u["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"] == "mode.control")
+            .unwrap();
+        assert_eq!(mode["detail"], "in OFFBOARD now", "{pretty}");
+    }
+}
