@@ -205,7 +205,7 @@ pub fn judge_link(id: u8, f: &LinkFacts) -> Vec<Check> {
     out.push(match f.rtt {
         None => Check::warn("link.delay", "no TIMESYNC answer: the daemon cannot measure the link delay and flies as if there were none", "PX4 and ArduPilot answer TIMESYNC on a MAVLink 2 port; check the port's mode (not a minimal/telemetry-only profile)"),
         Some((med, max, n)) => {
-            let d = format!("TIMESYNC round trip median {:.0} ms, max {:.0} ms ({n} exchanges)", med * 1e3, max * 1e3);
+            let d = format!("TIMESYNC round trip median {:.1} ms, max {:.1} ms ({n} exchanges)", med * 1e3, max * 1e3);
             if med > MAX_LINK_RTT_S {
                 Check::fail("link.delay", format!("{d}: beyond the {:.0} ms the daemon flies across, it would only hold", MAX_LINK_RTT_S * 1e3), "use a faster link (a direct serial port at 921600 baud, not a radio)")
             } else if med > RTT_WARN_S || max > MAX_LINK_RTT_S {
