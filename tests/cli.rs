@@ -283,3 +283,66 @@ fn fleet_files_that_killed_a_task_or_failed_later_are_refused() {
         );
     }
 }
+
+/// `aviary preflight`: bad input is exit 2 with the file and key named; a vehicle that does not
+/// answer is a FAIL line and exit 1.
+#[test]
+fn preflight_bad_input_is_2_and_a_silent_vehicle_is_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let fleet = format!(
+        r#"
+[fleet]
+origin_lat_deg = 47.397742
+origin_lon_deg = 8.545594
+origin_alt_m = 488.0
+[swarm]
+coordinator_addr = "127.0.0.1:15999"
+[barrier]
+center = [0.0, 0.0, 4.0]
+size = [6.0, 12.0, 0.0]
+[[uav]]
+id = 1
+link = "udpout:{}"
+swarm_addr = "127.0.0.1:0"
+"#,
+        silent.local_addr().unwrap()
+    );
+    let good = write(dir.path(), "fleet.toml", &fleet);
+    let bad = write(
+        dir.path(),
+        "bad.toml",
+        &fleet.replace("[swarm]", "[swarm]\nport = 1"),
+    );
+    let out = aviary(&["preflight", "--config", &bad, "--all"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("bad.toml") && err.contains("swarm.port"),
+        "{err}"
+    );
+    assert_eq!(
+        aviary(&["preflight", "--config", &good]).status.code(),
+        Some(2)
+    );
+    assert_eq!(
+        aviary(&["preflight", "--config", &good, "--id", "9"])
+            .status
+            .code(),
+        Some(2)
+    );
+    let out = aviary(&[
+        "preflight",
+        "--config",
+        &good,
+        "--id",
+        "1",
+        "--json",
+        "--no-swarm",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["status"], "FAIL");
+    assert_eq!(doc["uavs"][0]["checks"][0]["name"], "link.heartbeat");
+    assert_eq!(doc["uavs"][0]["checks"][0]["status"], "FAIL");
+}
