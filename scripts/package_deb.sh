@@ -42,6 +42,13 @@ case "${target:-host}" in
     *) echo "package_deb.sh: no Debian architecture known for $target" >&2; exit 2 ;;
 esac
 version=$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)
+# The newest glibc symbol the binaries use is the libc6 they need (2.35 when built on Debian 12:
+# Raspberry Pi OS bookworm and Ubuntu 22.04 have it, Debian 11 does not).
+objdump="${strip%strip}objdump"
+command -v "$objdump" >/dev/null || objdump=objdump
+glibc=$(for b in aviary sitl_mock; do "$objdump" -T "$bindir/$b"; done 2>/dev/null \
+    | grep -o 'GLIBC_[0-9.]*' | sed 's/GLIBC_//' | sort -uV | tail -1)
+glibc=${glibc:-2.31}
 
 root=$(mktemp -d)
 chmod 0755 "$root"
@@ -70,7 +77,7 @@ Architecture: $arch
 Maintainer: Aviary developers <aviary@localhost>
 Section: misc
 Priority: optional
-Depends: libc6 (>= 2.31), adduser
+Depends: libc6 (>= $glibc), adduser
 Suggests: mavlink-router
 Description: MAVLink companion-computer controller for multi-UAV formation flight
  aviary uav (the daemon next to PX4 or ArduPilot, systemd unit aviary-uav@ID),
