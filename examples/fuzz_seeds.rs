@@ -111,8 +111,10 @@ fn snapshot_msgs(kind: AutopilotKind, mode: Mode, armed: bool) -> Vec<MavMessage
         landed: MavLandedState::MAV_LANDED_STATE_IN_AIR,
         est: &est,
         origin: Geodetic::PX4_SITL_HOME,
+        ekf_origin: true,
     };
-    [0, 1, 30, 32, 33, 74, 148, 242, 245]
+    // GPS_RAW_INT (24) and GPS_GLOBAL_ORIGIN (49) too, which the preflight check reads.
+    [0, 1, 24, 30, 32, 33, 49, 74, 148, 242, 245]
         .into_iter()
         .filter_map(|id| build(id, &snap))
         .collect()

@@ -15,6 +15,7 @@ pub mod fuzzing;
 pub mod geom;
 pub mod link;
 pub mod plot;
+pub mod preflight;
 pub mod sim;
 pub mod sitl;
 pub mod swarm;

@@ -17,6 +17,7 @@ pub mod flight;
 #[doc(hidden)]
 pub mod fuzzing;
 pub mod geo;
+pub mod gps;
 pub mod guidance;
 pub mod modes;
 pub mod params;
