@@ -389,5 +389,7 @@ mod vec3_array {
     }
 }
 
+pub(crate) mod block;
+
 #[cfg(test)]
 mod tests;

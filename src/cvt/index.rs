@@ -321,29 +321,52 @@ impl GridIndex {
 /// One cubic cell size `h` for all "active" axes so that `prod(extent/h) ~ n / TARGET_POINTS_PER_CELL`;
 /// an axis thinner than `h` gets a single cell and `h` is recomputed over the remaining axes.
 fn choose_cells(extent: &[f64; 3], n: usize) -> ([usize; 3], [f64; 3]) {
+    if n <= 1 {
+        return ([1; 3], [1.0; 3]);
+    }
+    choose_cells_for(extent, n as f64 / TARGET_POINTS_PER_CELL)
+}
+
+/// Cells per axis and the cell edge (m) for a box of the given extents cut into about
+/// `target_cells` cubic cells (at least one), as [`choose_cells`] does for its point count.
+pub(crate) fn choose_cells_for(extent: &[f64; 3], target_cells: f64) -> ([usize; 3], [f64; 3]) {
     let mut dims = [1usize; 3];
     let mut cell = [1.0f64; 3];
-    let target = (n as f64 / TARGET_POINTS_PER_CELL).max(1.0);
-    let mut active: Vec<usize> = (0..3)
-        .filter(|&a| extent[a] > 0.0 && extent[a].is_finite())
-        .collect();
-    if n <= 1 || active.is_empty() {
+    let target = target_cells.max(1.0);
+    // At most three axes: a fixed array, not a Vec (this runs at every Lloyd index build).
+    let mut active = [0usize; 3];
+    let mut n_active = 0;
+    for a in 0..3 {
+        if extent[a] > 0.0 && extent[a].is_finite() {
+            active[n_active] = a;
+            n_active += 1;
+        }
+    }
+    if n_active == 0 {
         return (dims, cell);
     }
     let h = loop {
-        let k = active.len() as f64;
-        let log_h = (active.iter().map(|&a| extent[a].ln()).sum::<f64>() - target.ln()) / k;
+        let act = &active[..n_active];
+        let k = n_active as f64;
+        let log_h = (act.iter().map(|&a| extent[a].ln()).sum::<f64>() - target.ln()) / k;
         let h = log_h.exp();
-        let before = active.len();
-        active.retain(|&a| extent[a] >= h);
-        if active.len() == before || active.is_empty() {
+        let before = n_active;
+        let mut kept = 0;
+        for i in 0..n_active {
+            if extent[active[i]] >= h {
+                active[kept] = active[i];
+                kept += 1;
+            }
+        }
+        n_active = kept;
+        if n_active == before || n_active == 0 {
             break h;
         }
     };
     if !(h.is_finite() && h > 0.0) {
         return (dims, cell);
     }
-    for &a in &active {
+    for &a in &active[..n_active] {
         let cells = (extent[a] / h).ceil();
         dims[a] = if cells.is_finite() {
             (cells as usize).clamp(1, MAX_CELLS_PER_AXIS)

@@ -84,19 +84,17 @@ impl FormationPlanner {
     pub fn step(&mut self, t_s: f64, buildings: &[Obstacle]) {
         self.barrier.step(t_s, buildings);
         let region = self.barrier.region_local();
-        let clamped: Vec<Vec3> = self
-            .lloyd
-            .generators()
-            .iter()
-            .map(|g| region.clamp(g))
-            .collect();
-        self.lloyd.set_generators(clamped);
+        // In place, counters kept (a warm start in the moved region).
+        self.lloyd.project_onto(&region);
         if self.lloyd.is_empty() {
             return;
         }
+        // Warm: the generators only follow the barrier's changes and average out noise, which
+        // needs fewer samples than deploying them (see `LloydParams::step_samples_per_uav`).
+        let params = self.params.for_step(self.lloyd.len());
         for _ in 0..self.iters_per_step {
             self.lloyd
-                .step(&region, &self.density, &self.params, &mut self.rng);
+                .step(&region, &self.density, &params, &mut self.rng);
         }
     }
 
@@ -169,15 +167,19 @@ impl FormationPlanner {
 
     /// Goal of every UAV (index i = UAV i+1), fleet ENU.
     pub fn goals(&self) -> Vec<Goal> {
+        let mut out = Vec::with_capacity(self.len());
+        self.goals_into(&mut out);
+        out
+    }
+
+    /// [`FormationPlanner::goals`] into a caller's buffer (cleared first).
+    pub fn goals_into(&self, out: &mut Vec<Goal>) {
         let origin = self.barrier.origin_enu_m();
         let vel = self.barrier.velocity_enu_mps();
-        self.lloyd
-            .generators()
-            .iter()
-            .map(|g| Goal {
-                pos_enu_m: origin + g,
-                vel_enu_mps: vel,
-            })
-            .collect()
+        out.clear();
+        out.extend(self.lloyd.generators().iter().map(|g| Goal {
+            pos_enu_m: origin + g,
+            vel_enu_mps: vel,
+        }));
     }
 }

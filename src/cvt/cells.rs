@@ -1,0 +1,688 @@
+//! The cell index behind Lloyd's assignment at many generators: a uniform grid over the region in
+//! which every cell lists the generators that can be nearest to some point of it, so a sample's
+//! nearest generator is one cell computation and a scan of a short list (5-10 entries).
+//!
+//! Exact: the answer is the one brute force gives (the lowest index among the nearest, compared
+//! by the same squared distance). A cell's list keeps every generator that passes two tests, both
+//! of which the nearest generator of any point of the cell (and every generator tied with it)
+//! passes: `dmin(g, B) <= dmax(h, B) + 2 s` for every listed `h`, and the half-space test of
+//! [`prune_by_anchors`].
+//!
+//! Built coarse to fine: the grid is grouped into blocks of 2^k cells per axis; the coarsest level
+//! tests every generator, each finer cell tests only its parent's list. The build costs a few tests
+//! per list entry, not a search per cell.
+//!
+//! Reused between iterations: the lists are built from the generators' positions at one moment and
+//! stay exact while no generator has moved more than the slack `s` from there (a point's nearest
+//! generator is then at most `s` closer or farther than at the build, which both tests allow for).
+//! Only the coordinates in the lists are refreshed every iteration.
+
+use rayon::prelude::*;
+
+/// Cells per generator. Finer cells give shorter lists (fewer distances per sample) but more
+/// cells to build and a larger table.
+pub(crate) const CELLS_PER_GENERATOR: f64 = 4.0;
+/// The slack `s` as a fraction of the cell edge: longer lists against fewer rebuilds.
+pub(crate) const SLACK_PER_CELL: f64 = 0.15;
+/// Cells of a level at or above which its lists are built in parallel.
+const PARALLEL_BUILD_CELLS: usize = 4096;
+/// Cells per parallel build task.
+const BUILD_PART_CELLS: usize = 1024;
+/// The coarsest level has at most this many cells (each tests every generator).
+const TOP_CELLS: usize = 8;
+/// Anchors per cell for [`prune_by_anchors`]: the listed generators nearest to the cell's centre.
+const ANCHORS: usize = 6;
+
+/// The grid's geometry.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Geometry {
+    /// Corners of the box the grid covers (m): the region.
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// Cell edge per axis (m); the box's extent on single-cell axes.
+    h: [f64; 3],
+    /// Reciprocal of `h` on multi-cell axes, 0 on single-cell axes (everything bins to cell 0).
+    inv_h: [f64; 3],
+    dims: [usize; 3],
+    /// `dims - 1` as f64 (the largest cell index).
+    top: [f64; 3],
+    /// Absolute rounding slack (m): cells are tested as boxes grown by it.
+    eps: f64,
+    /// Displacement from the build positions the lists tolerate (m).
+    slack: f64,
+}
+
+impl Geometry {
+    fn new(lo: [f64; 3], hi: [f64; 3], n: usize) -> Self {
+        let extent: [f64; 3] = std::array::from_fn(|a| hi[a] - lo[a]);
+        let (dims, cell) =
+            crate::cvt::index::choose_cells_for(&extent, n as f64 * CELLS_PER_GENERATOR);
+        let h: [f64; 3] = std::array::from_fn(|a| if dims[a] > 1 { cell[a] } else { extent[a] });
+        let inv_h = std::array::from_fn(|a| if dims[a] > 1 { 1.0 / h[a] } else { 0.0 });
+        let scale = (0..3)
+            .map(|a| lo[a].abs().max(hi[a].abs()) + extent[a])
+            .fold(0.0, f64::max);
+        let h_min = (0..3)
+            .filter(|&a| dims[a] > 1)
+            .map(|a| h[a])
+            .fold(f64::INFINITY, f64::min);
+        Geometry {
+            lo,
+            hi,
+            h,
+            inv_h,
+            dims,
+            top: std::array::from_fn(|a| (dims[a] - 1) as f64),
+            eps: 1e-9 * scale.max(1e-300),
+            // One cell and no multi-cell axis: every generator is listed whatever they do.
+            slack: SLACK_PER_CELL * h_min,
+        }
+    }
+
+    fn n_cells(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+
+    /// The cell of a point inside the box (flat index): truncation is floor for the offsets of
+    /// points inside; clamped in floating point first, so the conversion is a plain truncation
+    /// (`as usize` from an arbitrary f64 costs a dozen instructions per axis for saturation).
+    #[inline(always)]
+    fn cell_of_finite(&self, p: [f64; 3]) -> usize {
+        let c: [usize; 3] = std::array::from_fn(|a| {
+            let t = ((p[a] - self.lo[a]) * self.inv_h[a])
+                .max(0.0)
+                .min(self.top[a]);
+            t as i32 as usize
+        });
+        self.flat(c)
+    }
+
+    #[inline(always)]
+    fn flat(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+
+    /// Blocks per axis at level `k` (blocks of 2^k cells; the last one may be partial).
+    fn level_dims(&self, k: u32) -> [usize; 3] {
+        std::array::from_fn(|a| self.dims[a].div_ceil(1 << k))
+    }
+
+    /// The box of block `b` of level `k`, grown by `eps` on every side.
+    fn block_box(&self, k: u32, b: [usize; 3]) -> ([f64; 3], [f64; 3]) {
+        let lo = std::array::from_fn(|a| {
+            if self.dims[a] > 1 {
+                self.lo[a] + (b[a] << k) as f64 * self.h[a] - self.eps
+            } else {
+                self.lo[a] - self.eps
+            }
+        });
+        let hi = std::array::from_fn(|a| {
+            if self.dims[a] > 1 {
+                let end = ((b[a] + 1) << k).min(self.dims[a]);
+                // The last cell ends at the box's face, not at a rounded multiple of h.
+                let x = if end == self.dims[a] {
+                    self.hi[a]
+                } else {
+                    self.lo[a] + end as f64 * self.h[a]
+                };
+                x + self.eps
+            } else {
+                self.hi[a] + self.eps
+            }
+        });
+        (lo, hi)
+    }
+}
+
+/// Four list entries: coordinates (m) and generator indices (as f64, exact; -1 for padding).
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct Quad {
+    x: [f64; 4],
+    y: [f64; 4],
+    z: [f64; 4],
+    i: [f64; 4],
+}
+
+/// One level's lists (CSR, ascending generator indices).
+#[derive(Debug, Clone, Default)]
+struct Level {
+    start: Vec<u32>,
+    cand: Vec<u32>,
+}
+
+/// One parallel build task's output and scratch.
+#[derive(Debug, Clone, Default)]
+struct Part {
+    /// List length of each of the task's cells.
+    counts: Vec<u32>,
+    /// The lists, concatenated.
+    cand: Vec<u32>,
+    /// (generator, dmin^2) of one cell's parent list.
+    tmp: Vec<(u32, f64)>,
+}
+
+/// The index. Keeps every buffer between iterations: after the first build nothing allocates
+/// unless the generator count or the number of list entries grows.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct CellIndex {
+    geo: Geometry,
+    /// Generator positions at the last build; empty when there is no valid build.
+    built: Vec<[f64; 3]>,
+    /// The finest level's lists: the index.
+    fine: Level,
+    /// Every list's current coordinates in quads of four entries, struct of arrays inside a
+    /// quad (one vector load per coordinate for four candidates, and one contiguous run of cache
+    /// lines per list), refreshed every iteration. The last quad of a list is padded with NaN
+    /// entries, which never win a strict <.
+    quads: Vec<Quad>,
+    /// CSR offsets of the lists in `quads`.
+    qstart: Vec<u32>,
+    /// The coarser levels during a build (two, swapped level by level).
+    coarse: [Level; 2],
+    parts: Vec<Part>,
+    /// Builds so far (for tests and benchmarks).
+    builds: u64,
+}
+
+impl CellIndex {
+    /// Makes the index answer for generators `g` (struct of arrays) and samples in the box
+    /// `[lo, hi]`: rebuilds the lists when the box or the generator count changed or a generator
+    /// moved more than the slack since the last build, then refreshes the listed coordinates.
+    /// Returns true when it rebuilt.
+    pub(crate) fn prepare(&mut self, lo: [f64; 3], hi: [f64; 3], g: [&[f64]; 3]) -> bool {
+        let n = g[0].len();
+        // A region that shrank inside the built box keeps the lists (they cover it); one that
+        // grew out of it, or shrank to less than half its extent on an axis, rebuilds. The
+        // barrier's region narrows gradually past buildings and only grows back afterwards.
+        let fits = (0..3).all(|a| {
+            let (blo, bhi) = (self.geo.lo[a], self.geo.hi[a]);
+            lo[a] >= blo && hi[a] <= bhi && 2.0 * (hi[a] - lo[a]) >= bhi - blo
+        });
+        let stale = self.built.len() != n || !fits || {
+            let s2 = self.geo.slack * self.geo.slack;
+            self.built.iter().enumerate().any(|(i, b)| {
+                let d = [g[0][i] - b[0], g[1][i] - b[1], g[2][i] - b[2]];
+                // NaN compares false: a non-finite move also rebuilds.
+                !(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= s2)
+            })
+        };
+        if stale {
+            self.build(lo, hi, g);
+        }
+        self.quads.clear();
+        self.qstart.clear();
+        self.qstart.push(0);
+        for c in 0..self.geo.n_cells() {
+            let list =
+                &self.fine.cand[self.fine.start[c] as usize..self.fine.start[c + 1] as usize];
+            for four in list.chunks(4) {
+                let mut q = Quad {
+                    x: [f64::NAN; 4],
+                    y: [f64::NAN; 4],
+                    z: [f64::NAN; 4],
+                    i: [-1.0; 4],
+                };
+                for (l, &i) in four.iter().enumerate() {
+                    let k = i as usize;
+                    q.x[l] = g[0][k];
+                    q.y[l] = g[1][k];
+                    q.z[l] = g[2][k];
+                    // Exact: indices are below 2^32.
+                    q.i[l] = f64::from(i);
+                }
+                self.quads.push(q);
+            }
+            self.qstart.push(self.quads.len() as u32);
+        }
+        stale
+    }
+
+    /// Number of builds so far.
+    #[cfg(test)]
+    pub(crate) fn builds(&self) -> u64 {
+        self.builds
+    }
+
+    /// Mean list length (candidates scanned per sample for uniformly spread samples).
+    #[cfg(test)]
+    pub(crate) fn mean_list_len(&self) -> f64 {
+        self.fine.cand.len() as f64 / self.geo.n_cells().max(1) as f64
+    }
+
+    /// The nearest generator of the point `(x, y, z)` and its squared distance (m^2), or `None`
+    /// when the point is outside the box (the caller then searches all generators).
+    #[cfg(test)]
+    pub(crate) fn nearest(&self, x: f64, y: f64, z: f64) -> Option<(u32, f64)> {
+        self.locate(x, y, z).and_then(|l| self.scan(l, x, y, z))
+    }
+
+    /// The list of the cell holding `(x, y, z)` (a range of entries), or `None` when the point
+    /// is outside the box. Hints the list into the cache: a batch of samples locates first and
+    /// scans after, so the lists' cache misses overlap instead of following one another.
+    #[inline(always)]
+    pub(crate) fn locate(&self, x: f64, y: f64, z: f64) -> Option<(u32, u32)> {
+        let geo = &self.geo;
+        let p = [x, y, z];
+        let e = geo.eps;
+        if !(0..3).all(|a| p[a] >= geo.lo[a] - e && p[a] <= geo.hi[a] + e) {
+            return None;
+        }
+        let c = geo.cell_of_finite(p);
+        let (s, t) = (self.qstart[c], self.qstart[c + 1]);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(first) = self.quads.get(s as usize) {
+            // SAFETY: a prefetch only hints the cache; the pointer is to a live element.
+            unsafe {
+                use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                _mm_prefetch::<_MM_HINT_T0>((first as *const Quad).cast());
+            }
+        }
+        Some((s, t))
+    }
+
+    /// The nearest generator of `(x, y, z)` among list `range` (from [`locate`](Self::locate))
+    /// and its squared distance (m^2).
+    #[inline(always)]
+    pub(crate) fn scan(&self, (s, t): (u32, u32), x: f64, y: f64, z: f64) -> Option<(u32, f64)> {
+        // Lane l of every quad: a running minimum and the index that reached it. Ascending
+        // entries with a strict < keep the lowest index of each lane; the lanes are combined
+        // below. All selects on f64 lanes, so they stay blends: which candidate wins is random,
+        // and a branch on it would mispredict about every other sample.
+        let mut m = [f64::INFINITY; 4];
+        let mut mi = [-1.0f64; 4];
+        for q in &self.quads[s as usize..t as usize] {
+            for l in 0..4 {
+                // The operand order of `index::dist2` (generator minus point), so every search
+                // in the module compares the same numbers.
+                let dx = q.x[l] - x;
+                let dy = q.y[l] - y;
+                let dz = q.z[l] - z;
+                let d = dx * dx + dy * dy + dz * dz;
+                // LLVM turns a select of the index into a branch; blended arithmetically
+                // (exact: small integers, 0 or 1 times a difference) it stays branch-free.
+                let closer = f64::from(u8::from(d < m[l]));
+                mi[l] += closer * (q.i[l] - mi[l]);
+                m[l] = if d < m[l] { d } else { m[l] };
+            }
+        }
+        let best = m[0].min(m[1]).min(m[2].min(m[3]));
+        // The lowest index among the lanes that reached the minimum.
+        let pick = |l: usize| {
+            if m[l] == best && mi[l] >= 0.0 {
+                mi[l]
+            } else {
+                f64::INFINITY
+            }
+        };
+        let i = pick(0).min(pick(1)).min(pick(2).min(pick(3)));
+        (i < f64::INFINITY).then(|| (i as u32, best))
+    }
+
+    fn build(&mut self, lo: [f64; 3], hi: [f64; 3], g: [&[f64]; 3]) {
+        let n = g[0].len();
+        assert!(
+            n < u32::MAX as usize,
+            "CellIndex: too many generators ({n})"
+        );
+        self.builds += 1;
+        let geo = Geometry::new(lo, hi, n);
+        self.geo = geo;
+        self.built.clear();
+        self.built
+            .extend((0..n).map(|i| [g[0][i], g[1][i], g[2][i]]));
+
+        // The coarsest level: blocks of 2^top cells, at most TOP_CELLS of them, and everyone's
+        // parent is the whole set.
+        let mut top = 0u32;
+        while geo.level_dims(top).iter().product::<usize>() > TOP_CELLS {
+            top += 1;
+        }
+        let [mut cur, mut next] = std::mem::take(&mut self.coarse);
+        cur.start.clear();
+        cur.start.extend([0, n as u32]);
+        cur.cand.clear();
+        cur.cand.extend(0..n as u32);
+        // `cur` holds level k + 1 (as one cell for the first pass); build level k from it.
+        let mut parent_dims = [1usize; 3];
+        let mut parent_shift = [u32::MAX; 3]; // MAX: every block's parent is block 0
+        for k in (0..=top).rev() {
+            let dims = geo.level_dims(k);
+            let out = if k == 0 { &mut self.fine } else { &mut next };
+            build_level(
+                &geo,
+                &self.built,
+                k,
+                dims,
+                parent_dims,
+                parent_shift,
+                &cur,
+                out,
+                &mut self.parts,
+            );
+            if k > 0 {
+                std::mem::swap(&mut cur, &mut next);
+            }
+            parent_dims = dims;
+            parent_shift = [1; 3];
+        }
+        self.coarse = [cur, next];
+    }
+}
+
+/// Builds the lists of level `k` (`dims` blocks) from its parents' (level `k + 1`, `parent`):
+/// the parent of block `b` is `b >> parent_shift` per axis (`u32::MAX`: block 0).
+#[allow(clippy::too_many_arguments)]
+fn build_level(
+    geo: &Geometry,
+    built: &[[f64; 3]],
+    k: u32,
+    dims: [usize; 3],
+    parent_dims: [usize; 3],
+    parent_shift: [u32; 3],
+    parent: &Level,
+    out: &mut Level,
+    parts: &mut Vec<Part>,
+) {
+    let n_cells = dims[0] * dims[1] * dims[2];
+    let n_parts = n_cells.div_ceil(BUILD_PART_CELLS);
+    parts.resize_with(n_parts.max(parts.len()), Part::default);
+    let work = |(p, part): (usize, &mut Part)| {
+        part.counts.clear();
+        part.cand.clear();
+        let first = p * BUILD_PART_CELLS;
+        for c in first..(first + BUILD_PART_CELLS).min(n_cells) {
+            let b = [
+                c % dims[0],
+                (c / dims[0]) % dims[1],
+                c / (dims[0] * dims[1]),
+            ];
+            let pb: [usize; 3] = std::array::from_fn(|a| {
+                if parent_shift[a] == u32::MAX {
+                    0
+                } else {
+                    b[a] >> parent_shift[a]
+                }
+            });
+            let pc = (pb[2] * parent_dims[1] + pb[1]) * parent_dims[0] + pb[0];
+            let list = &parent.cand[parent.start[pc] as usize..parent.start[pc + 1] as usize];
+            let (blo, bhi) = geo.block_box(k, b);
+            let before = part.cand.len();
+            list_block(geo, built, list, &blo, &bhi, part);
+            part.counts.push((part.cand.len() - before) as u32);
+        }
+    };
+    let parts = &mut parts[..n_parts];
+    if n_cells >= PARALLEL_BUILD_CELLS {
+        parts.par_iter_mut().enumerate().for_each(work);
+    } else {
+        parts.iter_mut().enumerate().for_each(work);
+    }
+    out.start.clear();
+    out.start.push(0);
+    out.cand.clear();
+    let mut total = 0u32;
+    for part in parts.iter() {
+        for &c in &part.counts {
+            total += c;
+            out.start.push(total);
+        }
+        out.cand.extend_from_slice(&part.cand);
+    }
+}
+
+/// Squared distances from `p` to the nearest and the farthest point of the box `[lo, hi]`.
+#[inline(always)]
+fn dmin_dmax2(p: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> (f64, f64) {
+    let mut dmin = 0.0;
+    let mut dmax = 0.0;
+    for a in 0..3 {
+        let below = lo[a] - p[a];
+        let above = p[a] - hi[a];
+        let gap = below.max(above).max(0.0);
+        let far = (p[a] - lo[a]).abs().max((hi[a] - p[a]).abs());
+        dmin += gap * gap;
+        dmax += far * far;
+    }
+    (dmin, dmax)
+}
+
+/// Appends to `part.cand` the generators of `list` (ascending, a superset of the candidates of
+/// the box `[blo, bhi]`) that pass both tests for the box, ascending.
+fn list_block(
+    geo: &Geometry,
+    built: &[[f64; 3]],
+    list: &[u32],
+    blo: &[f64; 3],
+    bhi: &[f64; 3],
+    part: &mut Part,
+) {
+    part.tmp.clear();
+    let mut ub = f64::INFINITY;
+    for &i in list {
+        let (dmin, dmax) = dmin_dmax2(&built[i as usize], blo, bhi);
+        ub = ub.min(dmax);
+        part.tmp.push((i, dmin));
+    }
+    // dmin <= dmax(h) + 2 s for the best h, with a little extra for rounding.
+    let t = (ub.sqrt() + 2.0 * geo.slack) * (1.0 + 1e-12) + geo.eps;
+    let t2 = t * t;
+    part.tmp.retain(|(_, dmin)| *dmin <= t2);
+    prune_by_anchors(geo, built, blo, bhi, part);
+    part.cand.extend(part.tmp.iter().map(|(i, _)| *i));
+}
+
+/// Drops from `part.tmp` every generator that is farther than some anchor `h` from every point
+/// of the box, allowing for the slack.
+///
+/// For a point `x`, `f(x) = |x - g|^2 - |x - h|^2` is linear in `x`, so its minimum over the box
+/// is at one corner. If after moves of at most `s` each `g` were nearest at some `x`, then
+/// `|x - g| <= |x - h| + 2 s`, i.e. `f(x) <= 4 s |x - h| + 4 s^2 <= 4 s dmax(h) + 4 s^2`. So `g` is
+/// dropped only when even the minimum of `f` exceeds that (plus a rounding margin): exactness is
+/// kept, and the lists shrink to about the generators whose Voronoi cells meet the box.
+fn prune_by_anchors(
+    geo: &Geometry,
+    built: &[[f64; 3]],
+    blo: &[f64; 3],
+    bhi: &[f64; 3],
+    part: &mut Part,
+) {
+    if part.tmp.len() <= 1 {
+        return;
+    }
+    let centre: [f64; 3] = std::array::from_fn(|a| 0.5 * (blo[a] + bhi[a]));
+    let d2c = |i: u32| {
+        let p = &built[i as usize];
+        (0..3)
+            .map(|a| (p[a] - centre[a]) * (p[a] - centre[a]))
+            .sum::<f64>()
+    };
+    // The ANCHORS nearest to the centre (an insertion into a short sorted array).
+    let mut anchors = [(f64::INFINITY, u32::MAX); ANCHORS];
+    for &(i, _) in &part.tmp {
+        let d = d2c(i);
+        if d < anchors[ANCHORS - 1].0 {
+            let mut k = ANCHORS - 1;
+            while k > 0 && anchors[k - 1].0 > d {
+                anchors[k] = anchors[k - 1];
+                k -= 1;
+            }
+            anchors[k] = (d, i);
+        }
+    }
+    let s = geo.slack;
+    let mut anchor_data = [([0.0f64; 3], 0.0f64); ANCHORS];
+    let mut n_anchors = 0;
+    for &(_, i) in &anchors {
+        if i != u32::MAX {
+            let h = built[i as usize];
+            let (_, dmax) = dmin_dmax2(&h, blo, bhi);
+            anchor_data[n_anchors] = (h, 4.0 * s * dmax.sqrt() + 4.0 * s * s);
+            n_anchors += 1;
+        }
+    }
+    let anchor_data = &anchor_data[..n_anchors];
+    part.tmp.retain(|&(i, _)| {
+        let g = &built[i as usize];
+        !anchor_data.iter().any(|(h, allow)| {
+            if h == g {
+                return false;
+            }
+            // The corner minimising the linear f (gradient 2 (h - g)): away from h on every axis.
+            let x: [f64; 3] = std::array::from_fn(|a| if h[a] > g[a] { blo[a] } else { bhi[a] });
+            let (mut dg, mut dh) = (0.0, 0.0);
+            for a in 0..3 {
+                dg += (x[a] - g[a]) * (x[a] - g[a]);
+                dh += (x[a] - h[a]) * (x[a] - h[a]);
+            }
+            let margin = 1e-9 * (dg + dh) + geo.eps * (dg.sqrt() + dh.sqrt() + geo.eps);
+            dg - dh > allow + margin
+        })
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cvt::index::nearest_brute;
+    use crate::geom::Vec3;
+    use proptest::prelude::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    fn soa(p: &[Vec3]) -> [Vec<f64>; 3] {
+        std::array::from_fn(|a| p.iter().map(|v| v[a]).collect())
+    }
+
+    fn check(idx: &CellIndex, gens: &[Vec3], q: &Vec3) {
+        let got = idx.nearest(q.x, q.y, q.z).map(|(i, d)| (i as usize, d));
+        assert_eq!(got, nearest_brute(gens, q), "query {q:?}");
+    }
+
+    #[test]
+    fn matches_brute_force_and_survives_small_moves_without_rebuilding() {
+        let mut rng = StdRng::seed_from_u64(4);
+        let (lo, hi) = ([0.0, 0.0, 0.0], [40.0, 30.0, 20.0]);
+        let mut gens: Vec<Vec3> = (0..1000)
+            .map(|_| {
+                Vec3::new(rng.random(), rng.random(), rng.random()).component_mul(&Vec3::from(hi))
+            })
+            .collect();
+        let mut idx = CellIndex::default();
+        let g = soa(&gens);
+        assert!(idx.prepare(lo, hi, [&g[0], &g[1], &g[2]]));
+        assert!(idx.mean_list_len() < 20.0, "{}", idx.mean_list_len());
+        for _ in 0..20_000 {
+            let q =
+                Vec3::new(rng.random(), rng.random(), rng.random()).component_mul(&Vec3::from(hi));
+            check(&idx, &gens, &q);
+        }
+        // Every generator moves by less than the slack: no rebuild, still exact.
+        let s = idx.geo.slack;
+        for p in &mut gens {
+            let d = Vec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            *p += d.normalize() * (0.99 * s);
+            *p = p.sup(&Vec3::zeros()).inf(&Vec3::from(hi));
+        }
+        let g = soa(&gens);
+        assert!(!idx.prepare(lo, hi, [&g[0], &g[1], &g[2]]));
+        for _ in 0..20_000 {
+            let q =
+                Vec3::new(rng.random(), rng.random(), rng.random()).component_mul(&Vec3::from(hi));
+            check(&idx, &gens, &q);
+        }
+        // One moves further: rebuilt.
+        gens[17].x += if gens[17].x > 20.0 { -3.0 * s } else { 3.0 * s };
+        let g = soa(&gens);
+        assert!(idx.prepare(lo, hi, [&g[0], &g[1], &g[2]]));
+        assert_eq!(idx.builds(), 2);
+        // Outside the box: no answer.
+        assert_eq!(idx.nearest(-1.0, 5.0, 5.0), None);
+    }
+
+    #[test]
+    #[ignore = "prints list lengths and build times"]
+    fn list_statistics() {
+        let mut rng = StdRng::seed_from_u64(4);
+        let (lo, hi) = ([0.0, 0.0, 0.0], [40.0, 30.0, 20.0]);
+        for n in [12usize, 50, 1000] {
+            let gens: Vec<Vec3> = (0..n)
+                .map(|_| {
+                    Vec3::new(rng.random(), rng.random(), rng.random())
+                        .component_mul(&Vec3::from(hi))
+                })
+                .collect();
+            let g = soa(&gens);
+            let mut idx = CellIndex::default();
+            let t = std::time::Instant::now();
+            for _ in 0..10 {
+                idx.built.clear();
+                idx.prepare(lo, hi, [&g[0], &g[1], &g[2]]);
+            }
+            println!(
+                "{n} generators: {} cells, mean list {:.2}, build {:.3} ms",
+                idx.geo.n_cells(),
+                idx.mean_list_len(),
+                t.elapsed().as_secs_f64() * 100.0
+            );
+        }
+    }
+
+    fn case() -> impl Strategy<Value = ([f64; 3], [f64; 3], Vec<Vec3>, Vec<Vec3>)> {
+        let axis = (
+            -20.0f64..20.0,
+            prop_oneof![1 => Just(0.0), 4 => 0.01f64..30.0],
+        );
+        (axis.clone(), axis.clone(), axis, 1usize..150, 0u8..3).prop_flat_map(
+            |(ax, ay, az, n, lattice)| {
+                let lo = [ax.0, ay.0, az.0];
+                let hi = [ax.0 + ax.1, ay.0 + ay.1, az.0 + az.1];
+                let unit = prop::collection::vec((0.0f64..=1.0, 0.0f64..=1.0, 0.0f64..=1.0), n);
+                let pts = move |u: Vec<(f64, f64, f64)>| {
+                    u.into_iter()
+                        .map(|(a, b, c)| {
+                            let t = [a, b, c];
+                            Vec3::from_fn(|k, _| {
+                                // Lattice points make many exact ties.
+                                let t = if lattice > 0 {
+                                    (t[k] * 4.0).round() / 4.0
+                                } else {
+                                    t[k]
+                                };
+                                lo[k] + (hi[k] - lo[k]) * t
+                            })
+                        })
+                        .collect::<Vec<_>>()
+                };
+                (
+                    Just(lo),
+                    Just(hi),
+                    unit.clone().prop_map(pts),
+                    unit.prop_map(pts),
+                )
+            },
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        #[test]
+        fn nearest_equals_brute_force((lo, hi, gens, queries) in case()) {
+            let mut idx = CellIndex::default();
+            let g = soa(&gens);
+            idx.prepare(lo, hi, [&g[0], &g[1], &g[2]]);
+            let mut qs = queries;
+            qs.extend(gens.iter().copied());
+            qs.extend(gens.windows(2).map(|w| (w[0] + w[1]) * 0.5));
+            for q in &qs {
+                let got = idx.nearest(q.x, q.y, q.z).map(|(i, d)| (i as usize, d));
+                prop_assert_eq!(got, nearest_brute(&gens, q), "query {:?}", q);
+            }
+        }
+    }
+}
