@@ -129,18 +129,21 @@ pub fn compute(
         );
     }
 
-    let obstacles: Vec<ObstacleView> = input
-        .obstacles
-        .iter()
-        .filter(|o| {
-            o.surface.clearance_m.is_finite()
-                && is_finite(&o.surface.outward)
-                && is_finite(&o.vel_enu_mps)
-        })
-        .copied()
-        .collect();
+    let usable = |o: &ObstacleView| {
+        o.surface.clearance_m.is_finite()
+            && is_finite(&o.surface.outward)
+            && is_finite(&o.vel_enu_mps)
+    };
+    // Copy out the unusable views only when there are any: the usual step does not allocate.
+    let filtered: Vec<ObstacleView>;
+    let obstacles: &[ObstacleView] = if input.obstacles.iter().all(usable) {
+        input.obstacles
+    } else {
+        filtered = input.obstacles.iter().copied().filter(usable).collect();
+        &filtered
+    };
     let mut shell = Vec3::zeros();
-    for o in &obstacles {
+    for o in obstacles {
         shell += collision::shell_term(
             params.shell_gain,
             params.k_c2,
@@ -158,7 +161,7 @@ pub fn compute(
         &own.vel_enu_mps,
         &barrier_vel,
         goal.as_ref().map(|g| &g.pos_enu_m),
-        &obstacles,
+        obstacles,
     );
 
     let safety = collision + shell + pigeon.accel_enu_mps2;

@@ -20,17 +20,51 @@ pub fn obstacle_views(
     obstacles: &[Obstacle],
     range_m: f64,
 ) -> Vec<ObstacleView> {
-    let b = buildings.iter().map(|o| (o.id, o));
-    let o = obstacles.iter().map(|o| (OBSTACLE_KEY_BASE + o.id, o));
-    b.chain(o)
-        .filter_map(|(key, ob)| {
-            let surface = ob.nearest(p_enu_m, t_s);
-            (surface.clearance_m < range_m).then(|| ObstacleView {
-                key,
-                surface,
-                radius_m: ob.pigeon_radius_m(),
-                vel_enu_mps: ob.velocity_at(t_s),
-            })
-        })
-        .collect()
+    let mut out = Vec::new();
+    obstacle_views_into(p_enu_m, t_s, buildings, obstacles, range_m, &mut out);
+    out
+}
+
+/// [`obstacle_views`] into a caller's buffer (cleared first), for loops that must not allocate.
+pub fn obstacle_views_into(
+    p_enu_m: &Vec3,
+    t_s: f64,
+    buildings: &[Obstacle],
+    obstacles: &[Obstacle],
+    range_m: f64,
+    out: &mut Vec<ObstacleView>,
+) {
+    out.clear();
+    let nb = buildings.len() as u32;
+    for (k, ob) in buildings.iter().chain(obstacles).enumerate() {
+        if let Some(v) = obstacle_view(k as u32, nb, ob, p_enu_m, t_s, range_m) {
+            out.push(v);
+        }
+    }
+}
+
+/// The view of entry `k` of buildings ++ obstacles (`n_buildings` of them buildings) from
+/// `p_enu_m` at `t_s`, when its clearance is below `range_m`. Buildings are keyed by their id,
+/// obstacles by [`OBSTACLE_KEY_BASE`] + id.
+#[inline]
+pub fn obstacle_view(
+    k: u32,
+    n_buildings: u32,
+    ob: &Obstacle,
+    p_enu_m: &Vec3,
+    t_s: f64,
+    range_m: f64,
+) -> Option<ObstacleView> {
+    let key = if k < n_buildings {
+        ob.id
+    } else {
+        OBSTACLE_KEY_BASE + ob.id
+    };
+    let surface = ob.nearest(p_enu_m, t_s);
+    (surface.clearance_m < range_m).then(|| ObstacleView {
+        key,
+        surface,
+        radius_m: ob.pigeon_radius_m(),
+        vel_enu_mps: ob.velocity_at(t_s),
+    })
 }
