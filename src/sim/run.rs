@@ -1,13 +1,14 @@
 //! One simulated flight: the coordinator's planner, every UAV's control law and double-integrator
 //! dynamics (Eq. 1-2), stepped on simulated time only.
 
+use super::grid::FleetGrid;
 use super::metrics::{summarize, Summary};
 use super::trajectory::{Sample, Trajectory};
-use crate::control::{self, AvoidanceMemory, ControlInput, Goal, UavState};
+use crate::control::{self, AvoidanceMemory, ControlInput, Goal, ObstacleView, UavState};
 use crate::cvt::barrier::Barrier;
 use crate::cvt::planner::FormationPlanner;
 use crate::geom::Vec3;
-use crate::world::obstacle_views;
+use crate::world::obstacle_view;
 use crate::world::scenario::Scenario;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -143,12 +144,23 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let range = 2.0 * f.control.detection_range_m + f.control.shell_range_m;
     let sigma = f.noise.position_sigma_m;
     let tau = f.noise.actuator_tau_s;
+    let n_buildings = scn.buildings.len() as u32;
+
+    // Every buffer of the loop, allocated once.
+    let mut measured: Vec<UavState> = Vec::with_capacity(n);
+    let mut measured_pos: Vec<Vec3> = Vec::with_capacity(n);
+    let mut cmds: Vec<Vec3> = vec![Vec3::zeros(); n];
+    let mut neighbours: Vec<UavState> = Vec::with_capacity(n);
+    let mut candidates: Vec<u32> = Vec::with_capacity(n);
+    let mut views: Vec<ObstacleView> = Vec::new();
+    let mut grid = FleetGrid::default();
 
     let mut traj = Trajectory {
         n_uavs: n,
         samples: Vec::with_capacity(steps + 1),
     };
     let mut goals: Vec<Goal> = planner.goals();
+    // The recorded samples are the output: they are the only allocations per step.
     let record = |t: f64, pos: &[Vec3], vel: &[Vec3], goals: &[Goal]| Sample {
         t_s: t,
         pos_enu_m: pos.to_vec(),
@@ -161,46 +173,50 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
         for s in 0..sub {
             let t = k as f64 * dt + s as f64 * h;
             // What each UAV measures: its own and its neighbours' states, with noise.
-            let measured: Vec<UavState> = (0..n)
-                .map(|i| UavState {
-                    pos_enu_m: pos[i]
-                        + if sigma > 0.0 {
-                            Vec3::from_fn(|_, _| sigma * gaussian(&mut noise_rng))
-                        } else {
-                            Vec3::zeros()
-                        },
-                    vel_enu_mps: vel[i],
-                })
-                .collect();
+            measured.clear();
+            measured.extend((0..n).map(|i| UavState {
+                pos_enu_m: pos[i]
+                    + if sigma > 0.0 {
+                        Vec3::from_fn(|_, _| sigma * gaussian(&mut noise_rng))
+                    } else {
+                        Vec3::zeros()
+                    },
+                vel_enu_mps: vel[i],
+            }));
+            measured_pos.clear();
+            measured_pos.extend(measured.iter().map(|m| m.pos_enu_m));
+            grid.build(&measured_pos, range, t, &scn.buildings, &scn.obstacles);
             let barrier_vel = planner.barrier().velocity_enu_mps();
-            let mut cmds = Vec::with_capacity(n);
-            let mut neighbours = Vec::with_capacity(n);
             for i in 0..n {
+                let own = measured[i];
+                // The grid's candidates come ascending, so the law sums its neighbours and
+                // obstacles in the order the all-pairs scan gave them.
+                grid.neighbour_candidates(i, &mut candidates);
                 neighbours.clear();
                 neighbours.extend(
-                    (0..n)
-                        .filter(|&j| j != i)
-                        .map(|j| measured[j])
-                        .filter(|m| (m.pos_enu_m - measured[i].pos_enu_m).norm() < range),
+                    candidates
+                        .iter()
+                        .map(|&j| measured[j as usize])
+                        .filter(|m| (m.pos_enu_m - own.pos_enu_m).norm() < range),
                 );
-                let views = obstacle_views(
-                    &measured[i].pos_enu_m,
-                    t,
-                    &scn.buildings,
-                    &scn.obstacles,
-                    range,
-                );
+                views.clear();
+                for &kk in grid.obstacle_candidates(i) {
+                    let ob = match kk.checked_sub(n_buildings) {
+                        None => &scn.buildings[kk as usize],
+                        Some(o) => &scn.obstacles[o as usize],
+                    };
+                    views.extend(obstacle_view(kk, n_buildings, ob, &own.pos_enu_m, t, range));
+                }
                 let input = ControlInput {
-                    own: measured[i],
+                    own,
                     goal: Some(goals[i]),
                     neighbours: &neighbours,
                     obstacles: &views,
                     barrier_vel_enu_mps: barrier_vel,
                     dt_s: h,
                 };
-                cmds.push(
-                    control::compute(&f.control, &f.limits, &mut memory[i], &input).accel_enu_mps2,
-                );
+                cmds[i] =
+                    control::compute(&f.control, &f.limits, &mut memory[i], &input).accel_enu_mps2;
             }
             for i in 0..n {
                 // First-order actuator lag (exact discretisation), then exact double integration.
@@ -215,7 +231,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
         }
         let t = (k + 1) as f64 * dt;
         planner.step(t, &scn.buildings);
-        goals = planner.goals();
+        planner.goals_into(&mut goals);
         traj.samples.push(record(t, &pos, &vel, &goals));
         progress((k + 1) as f64 / steps as f64);
     }

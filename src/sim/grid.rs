@@ -1,0 +1,300 @@
+//! The simulator's spatial grid over the fleet, rebuilt every control step: each UAV finds its
+//! neighbours among the UAVs in the 27 cells around its own, and its obstacles in the list of its
+//! own cell, instead of looking at every UAV and every obstacle.
+//!
+//! The look-ups hand back exactly what the all-pairs scans did, in the same order (ascending
+//! index), so the control law sums the same numbers and flights do not change: the grid only
+//! skips what is certainly out of range, the caller still applies the exact range test.
+
+use crate::geom::Vec3;
+use crate::world::Obstacle;
+
+/// Cells at most per UAV (plus a floor): a UAV far from the rest makes the cells bigger, not
+/// more numerous.
+const MAX_CELLS_PER_UAV: usize = 8;
+const MIN_CELLS: usize = 64;
+
+/// The grid and its reusable buffers.
+#[derive(Debug, Clone, Default)]
+pub struct FleetGrid {
+    lo: [f64; 3],
+    inv: f64,
+    dims: [usize; 3],
+    /// UAVs by cell (CSR), ascending index within a cell.
+    uav_start: Vec<u32>,
+    uav_ids: Vec<u32>,
+    /// Cell of every UAV (`u32::MAX` for a non-finite position).
+    cell_of_uav: Vec<u32>,
+    /// Obstacles (buildings first, then obstacles, scenario order) by cell (CSR).
+    obs_start: Vec<u32>,
+    obs_ids: Vec<u32>,
+    /// Cell ranges of each obstacle's box grown by the range (build scratch).
+    obs_cells: Vec<[[usize; 2]; 3]>,
+}
+
+impl FleetGrid {
+    /// Rebuilds the grid over `pos` (fleet ENU m) for look-ups within `range_m`, and lists every
+    /// building and obstacle (at time `t_s`) in the cells its bounding box grown by the range meets.
+    pub fn build(
+        &mut self,
+        pos: &[Vec3],
+        range_m: f64,
+        t_s: f64,
+        buildings: &[Obstacle],
+        obstacles: &[Obstacle],
+    ) {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in pos.iter().filter(|p| crate::geom::is_finite(p)) {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        if lo[0] > hi[0] {
+            lo = [0.0; 3];
+            hi = [0.0; 3];
+        }
+        // A cell at least the range (with a hair for rounding): a UAV within range of another is
+        // then at most one cell away on every axis.
+        let mut cell = range_m.max(1e-6) * (1.0 + 1e-9);
+        let max_cells = (MAX_CELLS_PER_UAV * pos.len()).max(MIN_CELLS);
+        let dims = loop {
+            let d: [usize; 3] = std::array::from_fn(|a| {
+                (((hi[a] - lo[a]) / cell).floor() as usize).saturating_add(1)
+            });
+            if d[0].saturating_mul(d[1]).saturating_mul(d[2]) <= max_cells {
+                break d;
+            }
+            cell *= 2.0;
+        };
+        self.lo = lo;
+        self.inv = 1.0 / cell;
+        self.dims = dims;
+        let n_cells = dims[0] * dims[1] * dims[2];
+
+        // UAVs: counting sort by cell (stable, so ascending within a cell).
+        self.cell_of_uav.clear();
+        self.uav_start.clear();
+        self.uav_start.resize(n_cells + 1, 0);
+        for p in pos {
+            let c = if crate::geom::is_finite(p) {
+                self.flat(self.cell(p)) as u32
+            } else {
+                u32::MAX
+            };
+            self.cell_of_uav.push(c);
+            if c != u32::MAX {
+                self.uav_start[c as usize + 1] += 1;
+            }
+        }
+        for c in 0..n_cells {
+            self.uav_start[c + 1] += self.uav_start[c];
+        }
+        self.uav_ids.clear();
+        self.uav_ids.resize(self.uav_start[n_cells] as usize, 0);
+        for (i, &c) in self.cell_of_uav.iter().enumerate() {
+            if c != u32::MAX {
+                // uav_start[c] is used as the cursor, restored below.
+                let slot = self.uav_start[c as usize];
+                self.uav_ids[slot as usize] = i as u32;
+                self.uav_start[c as usize] += 1;
+            }
+        }
+        for c in (1..=n_cells).rev() {
+            self.uav_start[c] = self.uav_start[c - 1];
+        }
+        self.uav_start[0] = 0;
+
+        // Obstacles: the cells their grown boxes meet, in scenario order.
+        self.obs_cells.clear();
+        for o in buildings.iter().chain(obstacles) {
+            let (bmin, bmax) = o.aabb_at(t_s);
+            // Grown by the range and a rounding margin: a point with clearance < range is inside.
+            let grow = range_m * (1.0 + 1e-9) + 1e-9;
+            let r: [[usize; 2]; 3] = std::array::from_fn(|a| {
+                let lo_c = self.axis_cell(a, bmin[a] - grow);
+                let hi_c = self.axis_cell(a, bmax[a] + grow);
+                [lo_c, hi_c]
+            });
+            self.obs_cells.push(r);
+        }
+        self.obs_start.clear();
+        self.obs_start.resize(n_cells + 1, 0);
+        let [nx, ny, _] = dims;
+        for r in &self.obs_cells {
+            for z in r[2][0]..=r[2][1] {
+                for y in r[1][0]..=r[1][1] {
+                    for x in r[0][0]..=r[0][1] {
+                        self.obs_start[(z * ny + y) * nx + x + 1] += 1;
+                    }
+                }
+            }
+        }
+        for c in 0..n_cells {
+            self.obs_start[c + 1] += self.obs_start[c];
+        }
+        self.obs_ids.clear();
+        self.obs_ids.resize(self.obs_start[n_cells] as usize, 0);
+        for (k, r) in self.obs_cells.iter().enumerate() {
+            for z in r[2][0]..=r[2][1] {
+                for y in r[1][0]..=r[1][1] {
+                    for x in r[0][0]..=r[0][1] {
+                        let c = (z * ny + y) * nx + x;
+                        let slot = self.obs_start[c];
+                        self.obs_ids[slot as usize] = k as u32;
+                        self.obs_start[c] += 1;
+                    }
+                }
+            }
+        }
+        for c in (1..=n_cells).rev() {
+            self.obs_start[c] = self.obs_start[c - 1];
+        }
+        self.obs_start[0] = 0;
+    }
+
+    /// Cell index along axis `a` of coordinate `v`, clamped into the grid. The same arithmetic
+    /// for UAVs and obstacle boxes, and monotone in `v`: a point inside a box bins between the
+    /// box's corner cells.
+    #[inline]
+    fn axis_cell(&self, a: usize, v: f64) -> usize {
+        let t = ((v - self.lo[a]) * self.inv).floor();
+        if t <= 0.0 {
+            0
+        } else {
+            (t as usize).min(self.dims[a] - 1)
+        }
+    }
+
+    #[inline]
+    fn cell(&self, p: &Vec3) -> [usize; 3] {
+        std::array::from_fn(|a| self.axis_cell(a, p[a]))
+    }
+
+    #[inline]
+    fn flat(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+
+    /// Appends to `out` every UAV other than `i` in the 27 cells around UAV `i`'s, ascending
+    /// (nothing for a non-finite position). A superset of the UAVs within the range of `i`.
+    pub fn neighbour_candidates(&self, i: usize, out: &mut Vec<u32>) {
+        out.clear();
+        let c = self.cell_of_uav[i];
+        if c == u32::MAX {
+            return;
+        }
+        let c = c as usize;
+        let [nx, ny, nz] = self.dims;
+        let cc = [c % nx, (c / nx) % ny, c / (nx * ny)];
+        for z in cc[2].saturating_sub(1)..=(cc[2] + 1).min(nz - 1) {
+            for y in cc[1].saturating_sub(1)..=(cc[1] + 1).min(ny - 1) {
+                let row = (z * ny + y) * nx;
+                let x0 = cc[0].saturating_sub(1);
+                let x1 = (cc[0] + 1).min(nx - 1);
+                // Cells x0..=x1 of a row are contiguous in the CSR.
+                let s = self.uav_start[row + x0] as usize;
+                let e = self.uav_start[row + x1 + 1] as usize;
+                out.extend(self.uav_ids[s..e].iter().filter(|&&j| j as usize != i));
+            }
+        }
+        out.sort_unstable();
+    }
+
+    /// The buildings and obstacles (indices into buildings ++ obstacles, ascending) listed in the
+    /// cell of UAV `i`: a superset of those within the range of it (none for a non-finite position).
+    pub fn obstacle_candidates(&self, i: usize) -> &[u32] {
+        let c = self.cell_of_uav[i];
+        if c == u32::MAX {
+            return &[];
+        }
+        let c = c as usize;
+        &self.obs_ids[self.obs_start[c] as usize..self.obs_start[c + 1] as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::Shape;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn candidates_cover_everything_in_range_in_order() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let range = 5.0;
+        let buildings = vec![Obstacle::building(
+            1,
+            Vec3::new(10.0, -5.0, 0.0),
+            Vec3::new(20.0, 5.0, 20.0),
+        )];
+        let obstacles: Vec<Obstacle> = (0..6)
+            .map(|k| Obstacle {
+                id: k + 1,
+                shape: if k % 2 == 0 {
+                    Shape::Sphere { radius_m: 1.0 }
+                } else {
+                    Shape::Cylinder {
+                        radius_m: 0.5,
+                        height_m: 4.0,
+                    }
+                },
+                center0_enu_m: Vec3::new(
+                    rng.random_range(-20.0..30.0),
+                    rng.random_range(-20.0..20.0),
+                    5.0,
+                ),
+                vel_enu_mps: Vec3::new(0.5, 0.0, 0.0),
+                start_s: 1.0,
+            })
+            .collect();
+        let mut grid = FleetGrid::default();
+        let mut cand = Vec::new();
+        for round in 0..20 {
+            let n = 1 + round * 7;
+            let mut pos: Vec<Vec3> = (0..n)
+                .map(|_| {
+                    Vec3::new(
+                        rng.random_range(-25.0..35.0),
+                        rng.random_range(-25.0..25.0),
+                        rng.random_range(0.0..12.0),
+                    )
+                })
+                .collect();
+            if round == 5 {
+                pos[0] = Vec3::new(f64::NAN, 0.0, 0.0);
+                pos.push(Vec3::new(5000.0, 0.0, 0.0)); // far away: bigger cells
+            }
+            let t = round as f64;
+            grid.build(&pos, range, t, &buildings, &obstacles);
+            let all: Vec<&Obstacle> = buildings.iter().chain(&obstacles).collect();
+            for i in 0..pos.len() {
+                grid.neighbour_candidates(i, &mut cand);
+                let want: Vec<u32> = (0..pos.len())
+                    .filter(|&j| j != i && (pos[j] - pos[i]).norm() < range)
+                    .map(|j| j as u32)
+                    .collect();
+                let got: Vec<u32> = cand
+                    .iter()
+                    .copied()
+                    .filter(|&j| (pos[j as usize] - pos[i]).norm() < range)
+                    .collect();
+                assert_eq!(got, want, "uav {i} round {round}");
+                assert!(cand.windows(2).all(|w| w[0] < w[1]));
+                let obs = grid.obstacle_candidates(i);
+                let want: Vec<u32> = (0..all.len())
+                    .filter(|&k| all[k].clearance(&pos[i], t) < range)
+                    .map(|k| k as u32)
+                    .collect();
+                let got: Vec<u32> = obs
+                    .iter()
+                    .copied()
+                    .filter(|&k| all[k as usize].clearance(&pos[i], t) < range)
+                    .collect();
+                assert_eq!(got, want, "uav {i} round {round}");
+            }
+        }
+    }
+}
