@@ -303,7 +303,7 @@ pub(crate) fn deserialize_toml<T: serde::de::DeserializeOwned>(
 ) -> Result<T, (String, String)> {
     let de = toml::Deserializer::new(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
-        let key = e.path().to_string();
+        let key = key_of(e.path());
         let inner = e.into_inner();
         let msg = inner.message().trim().to_string();
         let key = match (key.as_str(), missing_or_unknown(&msg)) {
@@ -318,6 +318,43 @@ pub(crate) fn deserialize_toml<T: serde::de::DeserializeOwned>(
             .map_or(String::new(), |l| format!(" (line {l})"));
         (key, format!("{msg}{at}"))
     })
+}
+
+/// The path of a TOML error as a key to name: serde_path_to_error's rendering (`.` for the file
+/// itself), except that a key which is not bare TOML is quoted the TOML way, so an empty key
+/// (`"" = 1`, found by the `scenario` and `fleet` fuzz targets) is named `""`, not as nothing.
+fn key_of(path: &serde_path_to_error::Path) -> String {
+    use serde_path_to_error::Segment;
+    let mut out = String::new();
+    for seg in path.iter() {
+        let name = match seg {
+            Segment::Seq { index } => {
+                out.push_str(&format!("[{index}]"));
+                continue;
+            }
+            Segment::Map { key } | Segment::Enum { variant: key } => {
+                let bare = !key.is_empty()
+                    && key
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+                if bare {
+                    key.clone()
+                } else {
+                    format!("{key:?}")
+                }
+            }
+            Segment::Unknown => "?".to_string(),
+        };
+        if !out.is_empty() {
+            out.push('.');
+        }
+        out.push_str(&name);
+    }
+    if out.is_empty() {
+        ".".to_string()
+    } else {
+        out
+    }
 }
 
 /// Extracts the field named in serde's "missing field `x`" message (serde_path_to_error's path

@@ -123,3 +123,10 @@ fn the_example_fleet_file_loads() {
 }
 
 mod attacks;
+
+#[test]
+fn an_empty_key_is_named() {
+    // Found by the `fleet` fuzz target: an empty quoted key was refused naming no key.
+    assert_eq!(key(&err("\n''= ''''''''")), "\"\"");
+    assert_eq!(key(&err(&format!("''= 1\n{GOOD}"))), "\"\"");
+}

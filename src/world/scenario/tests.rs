@@ -118,3 +118,14 @@ fn syntax_error_and_missing_file() {
 
 mod attacks;
 mod mutate;
+
+#[test]
+fn an_empty_or_quoted_key_is_named_quoted() {
+    // Found by the `scenario` fuzz target: `'' = ''` was refused naming the key "".
+    let e = err("'' =''");
+    assert_eq!(e.key(), "\"\"", "{e}");
+    let e = err(&format!("{GOOD}\n[swarm.\"a b\"]\n"));
+    assert!(e.key().starts_with("swarm"), "{e}");
+    let e = err(&GOOD.replace("[swarm]", "[swarm]\n\"a b\" = 1"));
+    assert_eq!(e.key(), "swarm.\"a b\"", "{e}");
+}
