@@ -118,3 +118,23 @@ fn syntax_error_and_missing_file() {
 
 mod attacks;
 mod mutate;
+
+#[test]
+fn an_empty_or_quoted_key_is_named_quoted() {
+    // Found by the `scenario` fuzz target: `'' = ''` was refused naming the key "".
+    let e = err("'' =''");
+    assert_eq!(e.key(), "\"\"", "{e}");
+    let e = err(&format!("{GOOD}\n[swarm.\"a b\"]\n"));
+    assert!(e.key().starts_with("swarm"), "{e}");
+    let e = err(&GOOD.replace("[swarm]", "[swarm]\n\"a b\" = 1"));
+    assert_eq!(e.key(), "swarm.\"a b\"", "{e}");
+}
+
+#[test]
+fn a_line_number_from_a_byte_offset_inside_a_character_does_not_panic() {
+    // "é" is two bytes: offset 4 falls inside it.
+    let text = "a\nbé\nc";
+    assert_eq!(super::line_of(text, 4), 2);
+    assert_eq!(super::line_of(text, 100), 3);
+    assert_eq!(super::line_of(text, 0), 1);
+}
