@@ -54,7 +54,15 @@ pub fn collision_term(
         -Vec3::x()
     };
     let v_ij = other_vel_enu_mps - own_vel_enu_mps;
-    let brake = -dir * braking_magnitude(d, -v_ij.dot(&dir), r_s_m, max_mps2);
+    let brake = braking_term(
+        r_s_m,
+        r_d_m,
+        max_mps2,
+        own_pos_enu_m,
+        own_vel_enu_mps,
+        other_pos_enu_m,
+        other_vel_enu_mps,
+    );
     if d >= r_d_m {
         return brake;
     }
@@ -78,6 +86,35 @@ pub fn braking_magnitude(d_m: f64, closing_mps: f64, r_s_m: f64, max: f64) -> f6
         return max;
     }
     (closing_mps * closing_mps / (2.0 * gap)).min(max)
+}
+
+/// The braking part of [`collision_term`] alone: `-dir * braking_magnitude(..)` for a neighbour
+/// within `2 r_d`, zero beyond or when the pair is not closing. `control::compute` keeps it apart
+/// because the formation term may not cancel it (see there).
+pub fn braking_term(
+    r_s_m: f64,
+    r_d_m: f64,
+    max_mps2: f64,
+    own_pos_enu_m: &Vec3,
+    own_vel_enu_mps: &Vec3,
+    other_pos_enu_m: &Vec3,
+    other_vel_enu_mps: &Vec3,
+) -> Vec3 {
+    let p_ij = other_pos_enu_m - own_pos_enu_m;
+    let d = p_ij.norm();
+    if d >= BRAKING_RANGE_FACTOR * r_d_m {
+        return Vec3::zeros();
+    }
+    // Coincident: the same fixed axis as collision_term.
+    let dir = if d > 1e-9 {
+        p_ij / d
+    } else if own_pos_enu_m.x <= other_pos_enu_m.x {
+        Vec3::x()
+    } else {
+        -Vec3::x()
+    };
+    let v_ij = other_vel_enu_mps - own_vel_enu_mps;
+    -dir * braking_magnitude(d, -v_ij.dot(&dir), r_s_m, max_mps2)
 }
 
 /// The braking term acts on neighbours within this many times `r_d`.

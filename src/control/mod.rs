@@ -111,6 +111,7 @@ pub fn compute(
     });
 
     let mut collision = Vec3::zeros();
+    let mut braking = Vec3::zeros();
     for n in input
         .neighbours
         .iter()
@@ -119,6 +120,15 @@ pub fn compute(
         collision += collision::collision_term(
             params.k_c1,
             params.k_c2,
+            params.safety_range_m,
+            params.detection_range_m,
+            params.repulsion_max_mps2,
+            &own.pos_enu_m,
+            &own.vel_enu_mps,
+            &n.pos_enu_m,
+            &n.vel_enu_mps,
+        );
+        braking += collision::braking_term(
             params.safety_range_m,
             params.detection_range_m,
             params.repulsion_max_mps2,
@@ -172,6 +182,15 @@ pub fn compute(
     } else {
         Vec3::zeros()
     };
+    // The braking term is the deceleration that stops a closing pair before r_s. The mixer gives
+    // the formation whatever budget the safety terms leave, and that can point straight back at
+    // the neighbour: a 4 m/s^2 brake and a 24 m/s^2 pull towards a goal beyond it mixed to
+    // 5 m/s^2 *towards* it. So the formation may take the command's component along the braking
+    // direction down to the braking demand, not below it (by as much as the other safety terms
+    // add there, no more). A pair that is not closing has no braking demand: a formation at rest
+    // is unaffected. (Found by the closed-loop goal-sequence proptest, `uav/core`: three UAVs
+    // sent to one point with a fourth crossing them head-on came to 0.964 m.)
+    let formation = yield_to(&formation, &braking, &safety);
     let (mixed, share) = limits::mix(&safety, &formation, limits);
     let limited = limits::limit_speed(&mixed, &own.vel_enu_mps, input.dt_s, limits);
     let accel = limits::clamp_accel(&limited, limits);
@@ -190,6 +209,25 @@ pub fn compute(
         },
         formation_share: share,
         detected: pigeon.detected,
+    }
+}
+
+/// `formation` with its component along `must`'s direction raised so that `safety + formation`
+/// keeps at least `|must|` there, or does not oppose it at all when the other safety terms
+/// already do (unchanged when `must` is zero).
+fn yield_to(formation: &Vec3, must: &Vec3, safety: &Vec3) -> Vec3 {
+    let n = must.norm();
+    if !(n > 1e-9) || !is_finite(must) {
+        return *formation;
+    }
+    let u = must / n;
+    // Never below 0: when the other safety terms oppose the brake, the formation may not add.
+    let floor = (n - safety.dot(&u)).min(0.0);
+    let along = formation.dot(&u);
+    if along < floor {
+        formation + u * (floor - along)
+    } else {
+        *formation
     }
 }
 

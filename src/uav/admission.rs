@@ -61,6 +61,14 @@ pub const GOAL_JUMP_M: f64 = 1.0;
 /// a third brings them at it no faster than that, whatever the goal did.
 pub const GOAL_RAMP_SPEED_MPS: f64 = 2.0;
 
+/// And the ramp waits for the UAV: it advances towards a jumped goal only while the followed
+/// point is within this of the UAV, m. Without it a UAV held back (by a neighbour in its way,
+/// or by the braking term) fell metres behind a point running on at 2 m/s and then sprinted
+/// to catch up at up to the speed limit: two such UAVs closed at 7.3 m/s, from beyond the
+/// braking range, and came to 0.18 m (the goal-sequence proptest, `uav/core`). A ramp the UAV
+/// keeps up with (the burst, then 2 m/s) stays well within it and is unaffected.
+pub const GOAL_LEASH_M: f64 = 2.0;
+
 /// Why a swarm message was not taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Refusal {
@@ -426,9 +434,10 @@ impl GoalRamp {
         self.point.map(|(p, _)| p)
     }
 
-    /// The goal to follow at `now_s` for `target`; without a followed point yet the ramp starts
-    /// at `start` (where the UAV holds or is).
-    pub fn follow(&mut self, now_s: f64, target: Goal, start: Vec3) -> Goal {
+    /// The goal to follow at `now_s` for `target`, for a UAV at `own`: without a followed point
+    /// yet the ramp starts there, and it does not advance beyond [`GOAL_LEASH_M`] of it.
+    pub fn follow(&mut self, now_s: f64, target: Goal, own: Vec3) -> Goal {
+        let start = own;
         if !is_finite(&target.pos_enu_m) || !is_finite(&target.vel_enu_mps) {
             return target;
         }
@@ -449,6 +458,12 @@ impl GoalRamp {
         let out = if d <= self.budget_m {
             self.budget_m -= d;
             target
+        } else if (carried - own).norm() >= GOAL_LEASH_M {
+            // The UAV is behind: the point waits for it, riding on with the goal's velocity.
+            Goal {
+                pos_enu_m: carried,
+                vel_enu_mps: target.vel_enu_mps,
+            }
         } else {
             let dir = e / d;
             let step = self.budget_m;

@@ -499,4 +499,6 @@ impl UavCore {
 }
 
 #[cfg(test)]
+mod goal_sequence_tests;
+#[cfg(test)]
 mod tests;

@@ -323,7 +323,8 @@ fn a_jump_up_to_1_m_is_followed_at_once_a_larger_one_through_a_2_m_s_ramp() {
     // Then 2 m/s: 9 m more take 4.5 s.
     let mut prev = out.pos_enu_m;
     for k in 1..=224 {
-        let out = r.follow(k as f64 * 0.02, g(far, z), P);
+        // A UAV that keeps up (here: on the followed point): the leash never bites.
+        let out = r.follow(k as f64 * 0.02, g(far, z), prev);
         assert!((out.pos_enu_m - prev).norm() <= 2.0 * 0.02 + 1e-9);
         prev = out.pos_enu_m;
     }
@@ -353,4 +354,31 @@ fn many_small_jumps_add_up_to_no_more_than_the_ramp() {
         let moved = (out.pos_enu_m - P).norm();
         assert!(moved <= 1.0 + 2.0 * t + 1e-9, "t {t}: {moved}");
     }
+}
+
+#[test]
+fn the_ramp_waits_for_a_uav_that_falls_behind() {
+    // The UAV stays at P (held back): the point runs out to GOAL_LEASH_M and waits there,
+    // riding on with the goal's velocity only; once the UAV comes up, it moves on.
+    let z = Vec3::zeros();
+    let mut r = GoalRamp::default();
+    r.set(0.0, P);
+    let far = P + v(0.0, 10.0, 0.0);
+    let mut out = r.follow(0.0, g(far, z), P);
+    for k in 1..=200 {
+        out = r.follow(k as f64 * 0.02, g(far, z), P);
+    }
+    let ahead = (out.pos_enu_m - P).norm();
+    assert!(
+        ahead < GOAL_LEASH_M + 2.0 * 0.02 + 1e-9,
+        "ran {ahead} m ahead"
+    );
+    assert!(ahead >= GOAL_LEASH_M - 1e-9, "{ahead}");
+    assert_eq!(out.vel_enu_mps, z, "waiting: no ramp velocity fed forward");
+    let at = out.pos_enu_m;
+    let on = r.follow(4.02, g(far, z), at);
+    assert!(
+        (on.pos_enu_m - at).norm() > 0.0 && on.vel_enu_mps.y > 0.0,
+        "{on:?}"
+    );
 }

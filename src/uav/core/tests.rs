@@ -3,7 +3,7 @@
 use super::*;
 use crate::world::Shape;
 
-fn core() -> UavCore {
+pub(super) fn core() -> UavCore {
     UavCore::new(CoreConfig {
         uav_id: 2,
         control: ControlParams::default(),
