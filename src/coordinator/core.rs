@@ -287,4 +287,6 @@ impl Coordinator {
 }
 
 #[cfg(test)]
+mod replan_tests;
+#[cfg(test)]
 mod tests;
