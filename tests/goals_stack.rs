@@ -1,22 +1,26 @@
 //! Separation whatever the goals, through the whole stack (the rig of `tests/common/stack.rs`:
 //! sitl_mock, three daemons and the coordinator over real loopback UDP): an operator (system
-//! 255, its own UDP socket) first sends UAV 1 goals 1,000 m away, which are refused, then swaps
-//! UAVs 1 and 3 across UAV 2. Every pair stays at or beyond r_s in the vehicles' ground truth
-//! over the whole flight, and the swap is flown.
+//! 255, its own UDP socket) swapping UAVs 1 and 3 across UAV 2; goals 1,000 m away from the
+//! operator and from the coordinator's id; a member toggling STANDBY/ACTIVE at the coordinator.
+//! Every pair stays at or beyond r_s in the vehicles' ground truth over the whole flight, and
+//! each ends as it should: the swap flown, the far goals refused and counted, the formation
+//! flying again after the churn.
 
 #[path = "common/stack.rs"]
 mod stack;
 use stack::*;
 
 /// Sends operator goals (from system 255) to every daemon at 10 Hz of simulated time until
-/// `done` holds; `goal(id, sim_t)` gives each UAV's goal, `None` for none.
+/// `done` holds; `goal(id, sim_t)` gives each UAV's goal, `None` for none. Returns how many
+/// goals it sent.
 async fn operate(
     s: &Stack,
     op: &mut UdpSwarm,
     goal: impl Fn(u8, f64) -> Option<Vec3>,
     what: &str,
     done: impl Fn(&Stack) -> bool,
-) {
+) -> u64 {
+    let mut sent = 0;
     let v = Vec3::from(s.fleet.barrier.velocity);
     let r = timeout(LONG, async {
         let mut tick = tokio::time::interval(std::time::Duration::from_millis(20));
@@ -32,12 +36,13 @@ async fn operate(
                 if let Some(p) = goal(id, t) {
                     let m = SwarmMsg::Goal {
                         uav_id: id,
-                        from_system_id: s.fleet.swarm.operator_system_id,
+                        from_system_id: op.identity().system_id,
                         time_boot_ms: (t * 1000.0) as u32,
                         pos_enu_m: p,
                         vel_enu_mps: v,
                     };
                     op.send(&m).await.expect("operator send");
+                    sent += 1;
                 }
             }
         }
@@ -48,34 +53,31 @@ async fn operate(
         "timed out: {what} (sim {:.1} s)",
         s.sitl.sim_time()
     );
+    sent
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_operator_swapping_uavs_1_and_3_across_2_and_far_goals_keep_r_s() {
-    let s = Stack::start(CLEAN).await;
-    let all: [u8; 3] = [1, 2, 3];
-    s.formation_flying(&all).await;
-    let mut op = UdpSwarm::bind(
+/// A ground station's socket sending as `system_id` to every daemon.
+async fn operator(s: &Stack, system_id: u8) -> UdpSwarm {
+    UdpSwarm::bind(
         "127.0.0.1:0".parse().unwrap(),
         s.fleet.uav.iter().map(|u| u.swarm_addr).collect(),
         Identity {
-            system_id: s.fleet.swarm.operator_system_id,
+            system_id,
             component_id: 190,
         },
         None,
     )
     .await
-    .unwrap();
-    // 1. UAV 1 sent 1,000 m off for 2 s: refused, it flies on in formation.
-    let t0 = s.sitl.sim_time();
-    let far = |id: u8, _t: f64| (id == 1).then(|| Vec3::new(0.0, 1000.0, 4.0));
-    operate(&s, &mut op, far, "far goals for 2 s", |s| {
-        s.sitl.sim_time() >= t0 + 2.0
-    })
-    .await;
-    let err = s.goal_err(1);
-    assert!(err < 0.5, "UAV 1 kept its coordinator goal: {err:.2} m off");
-    // 2. Swap: UAV 1 to where UAV 3 is and back, both moving on with the barrier.
+    .unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_operator_swapping_uavs_1_and_3_across_2_keeps_r_s() {
+    let s = Stack::start(CLEAN).await;
+    let all: [u8; 3] = [1, 2, 3];
+    s.formation_flying(&all).await;
+    let mut op = operator(&s, s.fleet.swarm.operator_system_id).await;
+    // Swap: UAV 1 to where UAV 3 is and back, both moving on with the barrier.
     let (p1, p3, t_swap) = (s.pos(1), s.pos(3), s.sitl.sim_time());
     assert!(
         (s.pos(2).y - p1.y) * (p3.y - s.pos(2).y) > 0.0,
@@ -127,5 +129,67 @@ async fn goal_churn_from_a_member_toggling_standby_and_active_keeps_r_s() {
     eprintln!("churn: {changes} control changes, closest pair {m:.3} m at sim {t:.1} s");
     assert!(m >= s.r_s(), "churn: {m:.3} m < r_s at sim {t:.1} s");
     s.formation_flying(&all).await;
+    s.shutdown().await;
+}
+
+/// Goals 1,000 m away for UAV 1 for 3 s of simulated time, from the operator (refused by the
+/// daemon's core: outside the region plus the operator's margin) and from the coordinator's
+/// system id (this rig's transports have no sender allowlist, so they reach the core too, which
+/// refuses them as outside the region). UAV 1 flies on in formation, and the refusals in its
+/// published counters are exactly the goals sent.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn far_goals_from_the_operator_and_the_coordinators_id_are_refused_and_counted() {
+    let s = Stack::start(CLEAN).await;
+    let all: [u8; 3] = [1, 2, 3];
+    s.formation_flying(&all).await;
+    s.reset_min();
+    let zero = aviary::swarm::Counters::default();
+    until(LONG, "UAV 1's counters", || s.counters(1).is_some()).await;
+    let before = s.counters(1).unwrap_or(zero);
+    let mut op = operator(&s, s.fleet.swarm.operator_system_id).await;
+    let mut spoof = operator(&s, s.fleet.swarm.coordinator_system_id).await;
+    let (t0, y0) = (s.sitl.sim_time(), s.pos(1).y);
+    let far = |id: u8, _t: f64| (id == 1).then(|| Vec3::new(0.0, 1000.0, 4.0));
+    // 10 Hz each for 3 s: about 30 of each kind.
+    let (a, b) = tokio::join!(
+        operate(&s, &mut op, far, "operator far goals", |s| s
+            .sitl
+            .sim_time()
+            >= t0 + 3.0),
+        operate(&s, &mut spoof, far, "coordinator-id far goals", |s| {
+            s.sitl.sim_time() >= t0 + 3.0
+        })
+    );
+    let sent = a + b;
+    assert!(a >= 10 && b >= 10, "sent {a} and {b}");
+    // It did not go: it flies on along the track (the far goals were 1,000 m across it) and
+    // on its coordinator goal once the next one has reached the tap.
+    let dy = (s.pos(1).y - y0).abs();
+    assert!(dy < 0.5, "UAV 1 moved {dy:.2} m across the track");
+    until(LONG, "UAV 1 on its coordinator goal", || {
+        s.goal_err(1) < 0.5
+    })
+    .await;
+    until(
+        LONG,
+        "the far goals counted in UAV 1's published counters",
+        || {
+            let c = s.counters(1).unwrap_or(zero);
+            c.refused >= before.refused + sent
+        },
+    )
+    .await;
+    let c = s.counters(1).unwrap_or(zero);
+    assert_eq!(
+        c.refused - before.refused,
+        sent,
+        "every far goal refused, nothing else"
+    );
+    let (m, t) = s.min_pair();
+    eprintln!(
+        "far goals: {sent} sent, {} refused; closest pair {m:.3} m at sim {t:.1} s",
+        c.refused - before.refused
+    );
+    assert!(m >= s.r_s(), "far goals: {m:.3} m < r_s at sim {t:.1} s");
     s.shutdown().await;
 }

@@ -75,7 +75,12 @@ pub struct Lossy<T: SwarmTransport> {
     /// Goal churn at the coordinator: while set, this UAV's heartbeats say STANDBY and ACTIVE in
     /// turn, at most one change per second of simulated time (see [`Stack::start_churn`]).
     pub churn: Option<Churn>,
+    /// The last counters the daemon published (its SYS_STATUS / Counters message).
+    pub counters: CountersTap,
 }
+
+/// The last counters a daemon sent.
+pub type CountersTap = Arc<Mutex<Option<aviary::swarm::Counters>>>;
 
 /// Shared switch of the churn: when it started, and the last change (wall time).
 pub type Churn = Arc<Mutex<Option<(Instant, bool)>>>;
@@ -84,6 +89,9 @@ impl<T: SwarmTransport> SwarmTransport for Lossy<T> {
     async fn send(&mut self, msg: &SwarmMsg) -> Result<(), TransportError> {
         if self.loss > 0.0 && self.rng.random::<f64>() < self.loss {
             return Ok(());
+        }
+        if let SwarmMsg::Counters { counters, .. } = msg {
+            *self.counters.lock().unwrap() = Some(*counters);
         }
         if let (
             Some(c),
@@ -172,6 +180,7 @@ pub struct Stack {
     pub fleet: FleetConfig,
     pub daemons: Vec<Option<Task<Result<(), aviary::uav::run::RunError>>>>,
     pub taps: Vec<GoalTap>,
+    pub counter_taps: Vec<CountersTap>,
     pub coord: Option<
         Task<Result<aviary::coordinator::run::RunReport, aviary::coordinator::run::RunError>>,
     >,
@@ -280,6 +289,7 @@ impl Stack {
             fleet,
             daemons: Vec::new(),
             taps: Vec::new(),
+            counter_taps: Vec::new(),
             coord: None,
             min_pair: Arc::new(Mutex::new((f64::INFINITY, 0.0))),
             min_whole: Arc::new(Mutex::new((f64::INFINITY, 0.0))),
@@ -299,6 +309,8 @@ impl Stack {
             peers.push(coordinator);
             sw.set_peers(peers);
             let tap = GoalTap::default();
+            let counters = CountersTap::default();
+            stack.counter_taps.push(counters.clone());
             stack.taps.push(tap.clone());
             let t = Lossy {
                 inner: sw,
@@ -307,6 +319,7 @@ impl Stack {
                 uav_id: id,
                 tap,
                 churn: (o.churn == Some(id)).then(|| stack.churn.clone()),
+                counters: counters.clone(),
             };
             let cancel = CancellationToken::new();
             let (c, f) = (cancel.clone(), stack.fleet.clone());
@@ -401,6 +414,11 @@ impl Stack {
     /// Ends it: the heartbeats are the daemon's own again.
     pub fn stop_churn(&self) {
         *self.churn.lock().unwrap() = None;
+    }
+
+    /// The last counters daemon `id` published.
+    pub fn counters(&self, id: u8) -> Option<aviary::swarm::Counters> {
+        *self.counter_taps[id as usize - 1].lock().unwrap()
     }
 
     pub fn pos(&self, id: u8) -> Vec3 {
