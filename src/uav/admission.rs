@@ -36,7 +36,7 @@
 //!
 //! And goal *jumps* are bounded by [`GoalRamp`]: the point the UAV follows moves with the goal's
 //! velocity plus at most [`GOAL_RAMP_SPEED_MPS`] towards it, with a burst allowance of
-//! [`GOAL_JUMP_M`].
+//! [`GOAL_JUMP_M`], and only while the UAV is within [`GOAL_LEASH_M`] of it.
 
 use crate::control::{Goal, Limits};
 use crate::cvt::barrier::BarrierSpec;
