@@ -368,7 +368,11 @@ fn missing_or_unknown(msg: &str) -> Option<String> {
 fn line_of(text: &str, byte: usize) -> usize {
     // On bytes: an offset inside a multi-byte character must not panic a str slice.
     let end = byte.min(text.len());
-    text.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 pub mod validate;
