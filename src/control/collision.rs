@@ -38,21 +38,10 @@ pub fn collision_term(
     other_pos_enu_m: &Vec3,
     other_vel_enu_mps: &Vec3,
 ) -> Vec3 {
-    let p_ij = other_pos_enu_m - own_pos_enu_m;
-    let d = p_ij.norm();
+    let (dir, d) = pair_direction(own_pos_enu_m, other_pos_enu_m);
     if d >= BRAKING_RANGE_FACTOR * r_d_m {
         return Vec3::zeros();
     }
-    // Coincident vehicles: push along a fixed axis rather than divide by zero. Deterministic, and
-    // the peer computes the opposite direction only if its id ordering differs, so break the tie by
-    // position ordering.
-    let dir = if d > 1e-9 {
-        p_ij / d
-    } else if own_pos_enu_m.x <= other_pos_enu_m.x {
-        Vec3::x()
-    } else {
-        -Vec3::x()
-    };
     let v_ij = other_vel_enu_mps - own_vel_enu_mps;
     let brake = braking_term(
         r_s_m,
@@ -100,12 +89,20 @@ pub fn braking_term(
     other_pos_enu_m: &Vec3,
     other_vel_enu_mps: &Vec3,
 ) -> Vec3 {
-    let p_ij = other_pos_enu_m - own_pos_enu_m;
-    let d = p_ij.norm();
+    let (dir, d) = pair_direction(own_pos_enu_m, other_pos_enu_m);
     if d >= BRAKING_RANGE_FACTOR * r_d_m {
         return Vec3::zeros();
     }
-    // Coincident: the same fixed axis as collision_term.
+    let v_ij = other_vel_enu_mps - own_vel_enu_mps;
+    -dir * braking_magnitude(d, -v_ij.dot(&dir), r_s_m, max_mps2)
+}
+
+/// The unit vector from us to the other vehicle and the distance. Coincident vehicles get a
+/// fixed axis rather than a division by zero: deterministic, and opposite for the two of them
+/// (the tie is broken by position ordering).
+fn pair_direction(own_pos_enu_m: &Vec3, other_pos_enu_m: &Vec3) -> (Vec3, f64) {
+    let p_ij = other_pos_enu_m - own_pos_enu_m;
+    let d = p_ij.norm();
     let dir = if d > 1e-9 {
         p_ij / d
     } else if own_pos_enu_m.x <= other_pos_enu_m.x {
@@ -113,8 +110,7 @@ pub fn braking_term(
     } else {
         -Vec3::x()
     };
-    let v_ij = other_vel_enu_mps - own_vel_enu_mps;
-    -dir * braking_magnitude(d, -v_ij.dot(&dir), r_s_m, max_mps2)
+    (dir, d)
 }
 
 /// The braking term acts on neighbours within this many times `r_d`.
