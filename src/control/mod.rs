@@ -174,7 +174,8 @@ pub fn compute(
         obstacles,
     );
 
-    let safety = collision + shell + pigeon.accel_enu_mps2;
+    let obstacle = shell + pigeon.accel_enu_mps2;
+    let safety = collision + obstacle;
     let safety = if is_finite(&safety) {
         safety
     } else {
@@ -193,7 +194,15 @@ pub fn compute(
     // add there, no more). A pair that is not closing has no braking demand: a formation at rest
     // is unaffected. (Found by the closed-loop goal-sequence proptest, `uav/core`: three UAVs
     // sent to one point with a fourth crossing them head-on came to 0.964 m.)
-    let formation = yield_to(&formation, &braking, &safety);
+    // Not while an obstacle or building pushes against the brake: a UAV between a neighbour and a
+    // wall must not be pinned to the wall (the formation term is what pulls it back into the
+    // gap); the neighbour brakes for the whole closing speed on its side. (With the yield there,
+    // case 2, seed 16, put a UAV 0.28 m into a building.)
+    let formation = if obstacle.dot(&braking) < 0.0 {
+        formation
+    } else {
+        yield_to(&formation, &braking, &safety)
+    };
     let (mixed, share) = limits::mix(&safety, &formation, limits);
     let limited = limits::limit_speed(&mixed, &own.vel_enu_mps, input.dt_s, limits);
     let accel = limits::clamp_accel(&limited, limits);
