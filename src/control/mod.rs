@@ -194,11 +194,12 @@ pub fn compute(
     // add there, no more). A pair that is not closing has no braking demand: a formation at rest
     // is unaffected. (Found by the closed-loop goal-sequence proptest, `uav/core`: three UAVs
     // sent to one point with a fourth crossing them head-on came to 0.964 m.)
-    // Not while an obstacle or building pushes against the brake: a UAV between a neighbour and a
-    // wall must not be pinned to the wall (the formation term is what pulls it back into the
-    // gap); the neighbour brakes for the whole closing speed on its side. (With the yield there,
-    // case 2, seed 16, put a UAV 0.28 m into a building.)
-    let formation = if obstacle.dot(&braking) < 0.0 {
+    // Not while any obstacle or building term acts: a UAV between a neighbour and a wall must not
+    // be pinned to the wall (the formation term is what pulls it back into the gap), and near
+    // obstacles the law is the one the case and Monte-Carlo tests measured; the neighbour brakes
+    // for the whole closing speed on its side. (With the yield there, case 2 seed 16 put a UAV
+    // 0.28 m into a building, and a case-2 flight through the stack touched one, -0.04 m.)
+    let formation = if obstacle.norm_squared() > 0.0 {
         formation
     } else {
         yield_to(&formation, &braking, &safety)
