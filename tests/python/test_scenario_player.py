@@ -596,18 +596,23 @@ def test_the_operator_goal_override_takes_the_uav_out_of_the_row_and_back(head_o
     before = [p for t, *p in uav2 if t_at - 3.0 <= t <= t_at]
     assert all(abs(z - 5.0) < 0.3 for _, _, z in before), before[-1]
     assert min(math.dist(p, goal(t)) for t, *p in uav2 if t_at - 3.0 <= t <= t_at) > 3.0
-    # During: 4.5 m across and 4 m up, it closes in (the formation law's slow mode, ~1.4 s) and
-    # then follows the override goal as it moves on at 1 m/s.
+    # During: 4.5 m across and 4 m up, it closes in and then follows the override goal as it
+    # moves on at 1 m/s. The jump is ramped (2 m/s, and the ramp waits while the UAV is 2 m
+    # behind it: admission.rs, GOAL_LEASH_M), so the closing takes 3-4 s, and the last half
+    # metre decays in the formation law's slow mode (~1.4 s): within 0.4 m from 6 s on, 0.2 m
+    # in the last second (a CI run: 0.53 m at 5 s, 0.26 m at 6 s; on this machine 0.37 m at 3 s).
     def err(t1, t2):
         return [math.dist(p, goal(t)) for t, *p in uav2 if t1 <= t <= t2]
-    settle, tight = err(t_at + 5.0, t_until), err(t_until - 2.0, t_until)
-    assert len(settle) > 25 and max(settle) < 0.4 and max(tight) < 0.2, (max(settle), max(tight))
+    settle, tight = err(t_at + 6.0, t_until), err(t_until - 1.0, t_until)
+    curve = [(round(t - t_at, 1), round(math.dist(p, goal(t)), 3), [round(c, 2) for c in p])
+             for t, *p in uav2 if t_at <= t <= t_until and round((t - t_at) * 10) % 5 == 0]
+    assert len(settle) > 15 and max(settle) < 0.4 and max(tight) < 0.2, (max(settle), max(tight), curve)
     # The daemon follows it while fresher than goal_stale_s (1 s), carried on with its velocity...
     assert max(err(t_until + 0.3, t_until + 0.7)) < 0.2
     # ... then the coordinator's goals win again.
     assert min(err(t_until + 3.0, t_until + 3.5)) > 1.0
     print(f"uav 2 under the operator's override: within {max(settle):.3f} m of the override goal from "
-          f"5 s on, {max(tight):.3f} m in the last 2 s")
+          f"6 s on, {max(tight):.3f} m in the last second")
     # The others stayed in the row, at the formation's height.
     for uid in (1, 3, 4):
         zs = [z for t, _, _, z in traj[uid] if t_at <= t <= t_until]
