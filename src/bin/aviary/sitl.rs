@@ -70,6 +70,8 @@ pub struct SitlArgs {
 /// Children, stopped in reverse order of start; dropped children are killed (kill_on_drop).
 struct Stack {
     children: Vec<(String, Child)>,
+    /// Each child's log, by name.
+    logs: Vec<(String, PathBuf)>,
 }
 
 impl Stack {
@@ -92,14 +94,23 @@ impl Stack {
         }
         let child = cmd.spawn().with_context(|| format!("starting {name}"))?;
         self.children.push((name.to_string(), child));
+        self.logs.push((name.to_string(), log.to_path_buf()));
         Ok(())
     }
 
-    /// The first child that has exited, if any.
-    fn exited(&mut self) -> Option<(String, std::process::ExitStatus)> {
-        self.children
+    /// The first child that has exited, if any, with its log.
+    fn exited(&mut self) -> Option<(String, std::process::ExitStatus, PathBuf)> {
+        let (name, status) = self
+            .children
             .iter_mut()
-            .find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), s)))
+            .find_map(|(n, c)| c.try_wait().ok().flatten().map(|s| (n.clone(), s)))?;
+        let log = self
+            .logs
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, p)| p.clone())
+            .unwrap_or_default();
+        Some((name, status, log))
     }
 
     /// SIGTERM to the daemons and the coordinator first, and wait: the daemons leave their
@@ -134,14 +145,70 @@ impl Stack {
     }
 }
 
-/// `n` distinct free UDP ports on 127.0.0.1: all sockets stay bound until every port is chosen
-/// (a socket dropped at once could hand the same port out twice), then are released for the
-/// processes to bind.
-fn free_udp_addrs(n: usize) -> anyhow::Result<Vec<SocketAddr>> {
-    let socks: Vec<UdpSocket> = (0..n)
-        .map(|_| UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port"))
-        .collect::<Result<_, _>>()?;
-    socks.iter().map(|s| Ok(s.local_addr()?)).collect()
+/// `n` distinct free UDP ports on 127.0.0.1, each held by a bound probe socket until the
+/// process that will own it is about to start ([`PortProbes::release`]).
+///
+/// The ports come from below the kernel's ephemeral range (`ip_local_port_range`) where it
+/// leaves room: a port handed from a released probe to a child that binds it a moment later
+/// could otherwise be taken in between by anything on the machine binding port 0 (parallel
+/// tests do, by the hundred), and the child then failed to start (a `uav 3 exited early`
+/// seen once in a test run). Below that range only a program choosing the same fixed port in
+/// the same few milliseconds can take it.
+struct PortProbes {
+    held: Vec<(SocketAddr, Option<UdpSocket>)>,
+}
+
+impl PortProbes {
+    fn bind(n: usize) -> anyhow::Result<PortProbes> {
+        let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+            .ok()
+            .and_then(|t| t.split_whitespace().next()?.parse::<u16>().ok())
+            .unwrap_or(32768);
+        const FIXED_FROM: u16 = 20000;
+        let mut held = Vec::with_capacity(n);
+        if low > FIXED_FROM + 2048 {
+            // Start at a random port, then walk on: a taken port is skipped.
+            let span = low - FIXED_FROM;
+            let mut port = FIXED_FROM + rand::random_range(0..span);
+            for _ in 0..span {
+                if held.len() == n {
+                    break;
+                }
+                if let Ok(s) = UdpSocket::bind(("127.0.0.1", port)) {
+                    held.push((s.local_addr()?, Some(s)));
+                }
+                port = if port + 1 >= low { FIXED_FROM } else { port + 1 };
+            }
+        }
+        // A machine with no room below its ephemeral range: the kernel's choice.
+        while held.len() < n {
+            let s = UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port")?;
+            held.push((s.local_addr()?, Some(s)));
+        }
+        Ok(PortProbes { held })
+    }
+
+    fn addrs(&self) -> Vec<SocketAddr> {
+        self.held.iter().map(|(a, _)| *a).collect()
+    }
+
+    /// Frees `addr` for the process about to bind it.
+    fn release(&mut self, addr: SocketAddr) {
+        if let Some((_, s)) = self.held.iter_mut().find(|(a, _)| *a == addr) {
+            s.take();
+        }
+    }
+}
+
+/// The last lines of a child's log, for an error that says why it stopped.
+fn log_tail(path: &Path, lines: usize) -> String {
+    match std::fs::read_to_string(path) {
+        Ok(text) => {
+            let all: Vec<&str> = text.lines().collect();
+            all[all.len().saturating_sub(lines)..].join("\n")
+        }
+        Err(e) => format!("({} unreadable: {e})", path.display()),
+    }
 }
 
 fn sibling(name: &str, env: &str) -> anyhow::Result<PathBuf> {
@@ -207,6 +274,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     });
     let mut stack = Stack {
         children: Vec::new(),
+        logs: Vec::new(),
     };
     let result = async {
         // 1. The mock autopilots, on ephemeral ports; they print `vehicle I udp ADDR` then `ready`.
@@ -281,7 +349,8 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             .collect::<Result<_, _>>()?;
 
         // 2. The fleet file, kept for the user.
-        let mut free = free_udp_addrs(n + 1)?;
+        let mut probes = PortProbes::bind(n + 1)?;
+        let mut free = probes.addrs();
         let coordinator = free.pop().expect("n + 1 ports");
         let addrs = SitlAddrs {
             autopilots,
@@ -326,6 +395,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         .args(["--tlog", tlogs.join("coordinator.tlog").to_str().unwrap()])
         .args(&swarm_fault_args)
         .stdout(Stdio::null());
+        probes.release(addrs.coordinator);
         stack.spawn("coordinator", cmd, &logs.join("coordinator.log"))?;
         for id in 1..=n {
             let mut cmd = Command::new(&me);
@@ -344,6 +414,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             .args(&swarm_fault_args)
             .arg(format!("--clock-offset-s={}", clock_offsets[id - 1]))
             .stdout(Stdio::null());
+            probes.release(addrs.daemons[id - 1]);
             stack.spawn(
                 &format!("uav {id}"),
                 cmd,
@@ -370,9 +441,13 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             }
             let el = t0.elapsed();
             pb.set_position((el.as_secs_f64() * k) as u64);
-            if let Some((name, status)) = stack.exited() {
+            if let Some((name, status, log)) = stack.exited() {
                 pb.finish_and_clear();
-                bail!("{name} exited early ({status}); see {}", logs.display());
+                bail!(
+                    "{name} exited early ({status}); the end of {}:\n{}",
+                    log.display(),
+                    log_tail(&log, 20)
+                );
             }
             if el >= wall {
                 break;
