@@ -177,7 +177,11 @@ impl PortProbes {
                 if let Ok(s) = UdpSocket::bind(("127.0.0.1", port)) {
                     held.push((s.local_addr()?, Some(s)));
                 }
-                port = if port + 1 >= low { FIXED_FROM } else { port + 1 };
+                port = if port + 1 >= low {
+                    FIXED_FROM
+                } else {
+                    port + 1
+                };
             }
         }
         // A machine with no room below its ephemeral range: the kernel's choice.
