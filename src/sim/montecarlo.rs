@@ -2,7 +2,7 @@
 
 use super::metrics::Summary;
 use super::run::simulate;
-use crate::world::scenario::Scenario;
+use crate::world::scenario::{NoiseSpec, Scenario};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -47,6 +47,8 @@ pub struct MonteCarlo {
     pub n_uavs: usize,
     pub runs: usize,
     pub first_seed: u64,
+    /// The imperfections every run flew with (the scenario's `[noise]`, or the flags').
+    pub noise: NoiseSpec,
     /// Fraction of runs that passed, in [0, 1].
     pub success_rate: f64,
     #[serde(with = "crate::sim::metrics::inf_as_null")]
@@ -89,6 +91,7 @@ pub fn run_many(
         n_uavs: scn.n_uavs(),
         runs,
         first_seed,
+        noise: scn.file.noise,
         success_rate: if runs == 0 {
             0.0
         } else {

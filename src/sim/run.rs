@@ -1,6 +1,7 @@
 //! One simulated flight: the coordinator's planner, every UAV's control law and double-integrator
 //! dynamics (Eq. 1-2), stepped on simulated time only.
 
+use super::faults::{gaussian, Gusts, Links};
 use super::grid::FleetGrid;
 use super::metrics::{summarize, Summary};
 use super::trajectory::{Sample, Trajectory};
@@ -8,6 +9,7 @@ use crate::control::{self, AvoidanceMemory, ControlInput, Goal, ObstacleView, Ua
 use crate::cvt::barrier::Barrier;
 use crate::cvt::planner::FormationPlanner;
 use crate::geom::Vec3;
+use crate::uav::core::delay_margin_m;
 use crate::world::obstacle_view;
 use crate::world::scenario::Scenario;
 use rand::rngs::StdRng;
@@ -106,13 +108,6 @@ pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Result<Vec<Vec3>, La
     Ok(out)
 }
 
-fn gaussian(rng: &mut StdRng) -> f64 {
-    // Box-Muller; u1 in (0, 1] keeps the log finite.
-    let u1 = 1.0 - rng.random::<f64>();
-    let u2 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
 /// Flies the scenario with this seed. The scenario must have passed validation (as every
 /// [`Scenario::parse`] does): its launch pad then always has room. `progress` is called with the fraction done after every
 /// sample. Deterministic: the same scenario and seed give the same flight.
@@ -144,10 +139,24 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let range = 2.0 * f.control.detection_range_m + f.control.shell_range_m;
     let sigma = f.noise.position_sigma_m;
     let tau = f.noise.actuator_tau_s;
+    // Link delays and gusts, where the scenario asks for them (none: the exact states, and
+    // the very draws of a scenario without them).
+    let mut links = Links::new(&f.noise, h, n);
+    let mut gusts = Gusts::new(&f.noise, h, n, seed);
+    let delay_params = links.as_ref().map(|l| {
+        let margin_m = delay_margin_m(l.own_lead_s(), &f.limits);
+        let mut p = f.control;
+        p.safety_range_m += margin_m;
+        p.detection_range_m += margin_m;
+        p
+    });
+    let params = delay_params.as_ref().unwrap_or(&f.control);
+    let act_lead_s = links.as_ref().map_or(0.0, |l| l.autopilot_latency_s());
     let n_buildings = scn.buildings.len() as u32;
 
     // Every buffer of the loop, allocated once.
     let mut measured: Vec<UavState> = Vec::with_capacity(n);
+    let mut measured_own: Vec<UavState> = Vec::with_capacity(n);
     let mut measured_pos: Vec<Vec3> = Vec::with_capacity(n);
     let mut cmds: Vec<Vec3> = vec![Vec3::zeros(); n];
     let mut neighbours: Vec<UavState> = Vec::with_capacity(n);
@@ -172,23 +181,41 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     for k in 0..steps {
         for s in 0..sub {
             let t = k as f64 * dt + s as f64 * h;
-            // What each UAV measures: its own and its neighbours' states, with noise.
+            // What each UAV measures: its own and its neighbours' states, with noise; behind a
+            // delay, as old as the links make them and carried on to when the setpoint acts.
+            if let Some(l) = links.as_mut() {
+                l.record(&pos, &vel);
+            }
             measured.clear();
-            measured.extend((0..n).map(|i| UavState {
-                pos_enu_m: pos[i]
-                    + if sigma > 0.0 {
-                        Vec3::from_fn(|_, _| sigma * gaussian(&mut noise_rng))
-                    } else {
-                        Vec3::zeros()
-                    },
-                vel_enu_mps: vel[i],
-            }));
+            measured_own.clear();
+            for i in 0..n {
+                let e = if sigma > 0.0 {
+                    Vec3::from_fn(|_, _| sigma * gaussian(&mut noise_rng))
+                } else {
+                    Vec3::zeros()
+                };
+                let noisy = |s: UavState| UavState {
+                    pos_enu_m: s.pos_enu_m + e,
+                    vel_enu_mps: s.vel_enu_mps,
+                };
+                match links.as_mut() {
+                    None => measured.push(noisy(UavState {
+                        pos_enu_m: pos[i],
+                        vel_enu_mps: vel[i],
+                    })),
+                    Some(l) => {
+                        measured.push(l.neighbour_at_act(noisy(l.neighbour_state(i))));
+                        let fix = noisy(l.own_fix(i));
+                        measured_own.push(l.own_at_act(i, t, fix));
+                    }
+                }
+            }
             measured_pos.clear();
             measured_pos.extend(measured.iter().map(|m| m.pos_enu_m));
             grid.build(&measured_pos, range, t, &scn.buildings, &scn.obstacles);
             let barrier_vel = planner.barrier().velocity_enu_mps();
             for i in 0..n {
-                let own = measured[i];
+                let own = measured_own.get(i).copied().unwrap_or(measured[i]);
                 // The grid's candidates come ascending, so the law sums its neighbours and
                 // obstacles in the order the all-pairs scan gave them.
                 grid.neighbour_candidates(i, &mut candidates);
@@ -205,7 +232,14 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
                         None => &scn.buildings[kk as usize],
                         Some(o) => &scn.obstacles[o as usize],
                     };
-                    views.extend(obstacle_view(kk, n_buildings, ob, &own.pos_enu_m, t, range));
+                    views.extend(obstacle_view(
+                        kk,
+                        n_buildings,
+                        ob,
+                        &own.pos_enu_m,
+                        t + act_lead_s,
+                        range,
+                    ));
                 }
                 let input = ControlInput {
                     own,
@@ -215,9 +249,15 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
                     barrier_vel_enu_mps: barrier_vel,
                     dt_s: h,
                 };
-                cmds[i] =
-                    control::compute(&f.control, &f.limits, &mut memory[i], &input).accel_enu_mps2;
+                let cmd =
+                    control::compute(params, &f.limits, &mut memory[i], &input).accel_enu_mps2;
+                // What acts at the vehicle now: the command sent one link delay ago.
+                cmds[i] = match links.as_mut() {
+                    None => cmd,
+                    Some(l) => l.send(i, t, cmd),
+                };
             }
+            let gust = gusts.as_mut().map(|g| g.step());
             for i in 0..n {
                 // First-order actuator lag (exact discretisation), then exact double integration.
                 acc[i] = if tau > 0.0 {
@@ -225,8 +265,12 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
                 } else {
                     cmds[i]
                 };
-                pos[i] += vel[i] * h + acc[i] * (0.5 * h * h);
-                vel[i] += acc[i] * h;
+                let a = match gust {
+                    None => acc[i],
+                    Some(g) => acc[i] + g[i],
+                };
+                pos[i] += vel[i] * h + a * (0.5 * h * h);
+                vel[i] += a * h;
             }
         }
         let t = (k + 1) as f64 * dt;

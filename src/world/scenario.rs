@@ -113,8 +113,9 @@ impl Default for FormationSpec {
     }
 }
 
-/// `[noise]`: imperfections for Monte-Carlo runs.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+/// `[noise]`: imperfections for Monte-Carlo runs (`aviary sim` only; `aviary sitl` has real
+/// links and its own fault flags).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NoiseSpec {
     /// Standard deviation of the position each UAV measures (its own and its neighbours'), m,
@@ -123,6 +124,33 @@ pub struct NoiseSpec {
     /// Time constant of a first-order lag between the commanded and the actual acceleration, s,
     /// [0, 5]. Default 0 (none).
     pub actuator_tau_s: f64,
+    /// Delay of the autopilot link each way, s, [0, 0.25] (the daemon holds past a 0.6 s round
+    /// trip), rounded to the control period: the own fix is this old when it arrives, a
+    /// setpoint acts this long after it is sent. The controller predicts across it as the
+    /// daemon does. Default 0.
+    pub autopilot_latency_s: f64,
+    /// Age of a neighbour's state when it is used, s, [0, 0.5] (the daemon's largest stamped
+    /// age), rounded to the control period. Default 0.
+    pub swarm_latency_s: f64,
+    /// Wind gusts: standard deviation of a disturbing acceleration on each vehicle, per axis,
+    /// m/s^2, [0, 5]. Independent per UAV. Default 0 (still air).
+    pub gust_sigma_mps2: f64,
+    /// Correlation time of the gusts (a first-order Gauss-Markov process), s, (0, 600].
+    /// Default 2.
+    pub gust_tau_s: f64,
+}
+
+impl Default for NoiseSpec {
+    fn default() -> Self {
+        NoiseSpec {
+            position_sigma_m: 0.0,
+            actuator_tau_s: 0.0,
+            autopilot_latency_s: 0.0,
+            swarm_latency_s: 0.0,
+            gust_sigma_mps2: 0.0,
+            gust_tau_s: 2.0,
+        }
+    }
 }
 
 /// `[checks]`: what a passing flight must show.
@@ -247,6 +275,23 @@ impl Scenario {
             buildings,
             obstacles,
         })
+    }
+
+    /// Replaces `[noise]` (the `aviary sim` flags that override it), validated like the file:
+    /// an out-of-range value names its key, with the file it overrides.
+    pub fn set_noise(&mut self, noise: NoiseSpec) -> Result<(), ScenarioError> {
+        let mut file = self.file.clone();
+        file.noise = noise;
+        validate(&file).map_err(|(key, msg)| ScenarioError::Invalid {
+            path: PathBuf::from(format!(
+                "{} (its [noise] overridden on the command line)",
+                self.source.display()
+            )),
+            key,
+            msg,
+        })?;
+        self.file = file;
+        Ok(())
     }
 
     /// The scenario's name: its file stem.

@@ -4,7 +4,7 @@ use anyhow::Context;
 use aviary::sim::montecarlo::run_many;
 use aviary::sim::output::{write_flight, write_json};
 use aviary::sim::simulate;
-use aviary::world::scenario::Scenario;
+use aviary::world::scenario::{NoiseSpec, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -26,6 +26,42 @@ pub struct SimArgs {
     /// Skip the plots (faster).
     #[arg(long)]
     pub no_plots: bool,
+    /// Overrides `[noise] position_sigma_m`: position measurement noise, m.
+    #[arg(long)]
+    pub position_sigma_m: Option<f64>,
+    /// Overrides `[noise] actuator_tau_s`: first-order actuator lag, s.
+    #[arg(long)]
+    pub actuator_tau_s: Option<f64>,
+    /// Overrides `[noise] autopilot_latency_s`: autopilot link delay each way, ms.
+    #[arg(long)]
+    pub autopilot_latency_ms: Option<f64>,
+    /// Overrides `[noise] swarm_latency_s`: age of the neighbours' states, ms.
+    #[arg(long)]
+    pub swarm_latency_ms: Option<f64>,
+    /// Overrides `[noise] gust_sigma_mps2`: wind gusts, m/s^2 per axis.
+    #[arg(long)]
+    pub gust_mps2: Option<f64>,
+    /// Overrides `[noise] gust_tau_s`: the gusts' correlation time, s.
+    #[arg(long)]
+    pub gust_tau_s: Option<f64>,
+}
+
+impl SimArgs {
+    /// The scenario's `[noise]` with the flags given on top.
+    fn noise(&self, mut n: NoiseSpec) -> NoiseSpec {
+        let set = |dst: &mut f64, v: Option<f64>, scale: f64| {
+            if let Some(v) = v {
+                *dst = v * scale;
+            }
+        };
+        set(&mut n.position_sigma_m, self.position_sigma_m, 1.0);
+        set(&mut n.actuator_tau_s, self.actuator_tau_s, 1.0);
+        set(&mut n.autopilot_latency_s, self.autopilot_latency_ms, 1e-3);
+        set(&mut n.swarm_latency_s, self.swarm_latency_ms, 1e-3);
+        set(&mut n.gust_sigma_mps2, self.gust_mps2, 1.0);
+        set(&mut n.gust_tau_s, self.gust_tau_s, 1.0);
+        n
+    }
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -45,7 +81,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let scn = Scenario::load(&args.scenario)?;
+    let mut scn = Scenario::load(&args.scenario)?;
+    scn.set_noise(args.noise(scn.file.noise))?;
     let seed = args.seed.unwrap_or(scn.file.seed);
     let started = Instant::now();
     if let Some(runs) = args.runs {
@@ -73,6 +110,19 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             mc.worst_final_formation_rms_m,
             mc.wall_time_s
         );
+        if mc.noise != NoiseSpec::default() {
+            let n = &mc.noise;
+            println!(
+                "  flown with: position noise {} m, actuator lag {} s, autopilot link {} ms each way, \
+                 neighbour states {} ms old, gusts {} m/s^2 (tau {} s)",
+                n.position_sigma_m,
+                n.actuator_tau_s,
+                n.autopilot_latency_s * 1e3,
+                n.swarm_latency_s * 1e3,
+                n.gust_sigma_mps2,
+                n.gust_tau_s
+            );
+        }
         for r in mc.results.iter().filter(|r| !r.passed) {
             println!("  seed {}: {}", r.seed, r.failures.join("; "));
         }

@@ -123,6 +123,22 @@ pub(crate) fn validate(f: &ScenarioFile) -> Check {
     let n = &f.noise;
     in_range(n.position_sigma_m, 0.0, 10.0, "noise.position_sigma_m", "m")?;
     in_range(n.actuator_tau_s, 0.0, 5.0, "noise.actuator_tau_s", "s")?;
+    in_range(
+        n.autopilot_latency_s,
+        0.0,
+        0.25,
+        "noise.autopilot_latency_s",
+        "s",
+    )?;
+    in_range(n.swarm_latency_s, 0.0, 0.5, "noise.swarm_latency_s", "s")?;
+    in_range(
+        n.gust_sigma_mps2,
+        0.0,
+        5.0,
+        "noise.gust_sigma_mps2",
+        "m/s^2",
+    )?;
+    in_range_open(n.gust_tau_s, 0.0, 600.0, "noise.gust_tau_s", "s")?;
     in_range_open(
         f.checks.formation_rms_max_m,
         0.0,
