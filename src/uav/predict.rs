@@ -9,6 +9,15 @@
 //! the accelerations already sent but not yet seen in the fix will do (each acts at the
 //! vehicle `uplink_s` after it was sent). A zero-velocity hold's acceleration is unknown (the
 //! autopilot brakes on its own): it counts as none.
+//!
+//! What the commands do not explain (wind, a vehicle that does not quite reach its setpoint)
+//! is estimated from the fixes themselves: the velocity change over the last
+//! [`DISTURBANCE_WINDOW_S`] of fixes less the commands acting in that time, per second
+//! ([`Predictor::on_fix`]). Without it a steady wind doubled the formation's offset behind an
+//! autopilot link of 100 ms each way: the prediction assumed the commanded acceleration
+//! (which, in a steady wind, only cancels the wind) moved the vehicle, and the formation law
+//! backed off from the compensation (`aviary sim` with gusts: final RMS 0.97 m against
+//! 0.25 m).
 
 use crate::control::UavState;
 use crate::geom::Vec3;
@@ -17,14 +26,83 @@ use std::collections::VecDeque;
 /// Seconds of sent commands kept (longer than any lead the daemon acts on).
 pub const HISTORY_S: f64 = 3.0;
 
-/// The commands sent, with their send times.
+/// The span of fixes the disturbance is estimated over, s: long enough that velocity noise
+/// (0.05 m/s) makes 0.07 m/s^2 and an actuator's lag (which the window also sees as a
+/// disturbance, one that changes with every command) averages out, short enough to follow a
+/// gust. With 0.5 s a 0.1 s actuator lag behind a 100 ms link brought case 2's closest pair
+/// from 1.37 m to 1.20 m over 20 runs; with 1 s it is 1.35 m.
+pub const DISTURBANCE_WINDOW_S: f64 = 1.0;
+
+/// The largest disturbance the prediction takes into account, m/s^2: more is not wind but a
+/// vehicle doing something else (a failsafe, a pilot), which the prediction must not chase.
+pub const DISTURBANCE_MAX_MPS2: f64 = 2.0;
+
+/// The commands sent, with their send times, and the disturbance the fixes show.
 #[derive(Debug, Clone, Default)]
 pub struct Predictor {
     /// (sent at, commanded acceleration; None for a zero-velocity hold).
     sent: VecDeque<(f64, Option<Vec3>)>,
+    /// Recent fixes: (measured at, velocity).
+    fixes: VecDeque<(f64, Vec3)>,
+    /// Acceleration the commands do not explain, m/s^2 (zero until a window of fixes is in).
+    disturbance_mps2: Vec3,
 }
 
 impl Predictor {
+    /// A fix measured at `meas_s` arrived, with the uplink delay as now known: updates the
+    /// disturbance estimate. A window that spans a hold (whose braking is the autopilot's own)
+    /// or a jump back in time resets it to none.
+    pub fn on_fix(&mut self, meas_s: f64, vel_enu_mps: Vec3, uplink_s: f64) {
+        if !meas_s.is_finite() || !vel_enu_mps.iter().all(|c| c.is_finite()) {
+            return;
+        }
+        if self.fixes.back().is_some_and(|(t, _)| *t >= meas_s) {
+            if self.fixes.back().is_some_and(|(t, _)| *t > meas_s) {
+                self.fixes.clear();
+                self.disturbance_mps2 = Vec3::zeros();
+            }
+            return;
+        }
+        self.fixes.push_back((meas_s, vel_enu_mps));
+        // Keep the newest fix at least a window old, and nothing older.
+        while self.fixes.len() > 2 && self.fixes[1].0 <= meas_s - DISTURBANCE_WINDOW_S {
+            self.fixes.pop_front();
+        }
+        let (t0, v0) = self.fixes[0];
+        let span = meas_s - t0;
+        if span < 0.5 * DISTURBANCE_WINDOW_S {
+            return;
+        }
+        // Only while our commands drove the vehicle for the whole window: before the first
+        // one acts (the autopilot's own take-off) or across a hold (its own braking), what the
+        // vehicle does is the autopilot's, not a disturbance.
+        let covered = self
+            .sent
+            .iter()
+            .any(|(t, a)| a.is_some() && *t + uplink_s <= t0);
+        let holding = self
+            .sent
+            .iter()
+            .any(|(t, a)| a.is_none() && *t + uplink_s > t0 - 0.1 && *t + uplink_s < meas_s);
+        if !covered || holding {
+            self.disturbance_mps2 = Vec3::zeros();
+            return;
+        }
+        let (dv, _) = self.commanded(t0, meas_s, uplink_s);
+        let d = (vel_enu_mps - v0 - dv) / span;
+        let n = d.norm();
+        self.disturbance_mps2 = if n > DISTURBANCE_MAX_MPS2 {
+            d * (DISTURBANCE_MAX_MPS2 / n)
+        } else {
+            d
+        };
+    }
+
+    /// The acceleration the fixes show beyond the commands, m/s^2.
+    pub fn disturbance_mps2(&self) -> Vec3 {
+        self.disturbance_mps2
+    }
+
     /// A setpoint went out at `t_s`.
     pub fn on_sent(&mut self, t_s: f64, accel_enu_mps2: Option<Vec3>) {
         while self.sent.front().is_some_and(|(t, _)| *t < t_s - HISTORY_S) {
@@ -53,28 +131,36 @@ impl Predictor {
         if !(span > 0.0) || !span.is_finite() {
             return state;
         }
+        let (dv, dp) = self.commanded(meas_s, t_s, uplink_s);
+        let d = self.disturbance_mps2;
+        UavState {
+            pos_enu_m: state.pos_enu_m + state.vel_enu_mps * span + dp + d * (0.5 * span * span),
+            vel_enu_mps: state.vel_enu_mps + dv + d * span,
+        }
+    }
+
+    /// What the commands acting at the vehicle between `from_s` and `to_s` add to its
+    /// velocity and (seen at `to_s`) to its position.
+    fn commanded(&self, from_s: f64, to_s: f64, uplink_s: f64) -> (Vec3, Vec3) {
         // Piecewise-constant acceleration: breakpoints where a command starts acting.
         let mut cuts: Vec<f64> = self
             .sent
             .iter()
             .map(|(t, _)| t + uplink_s)
-            .filter(|c| *c > meas_s && *c < t_s)
+            .filter(|c| *c > from_s && *c < to_s)
             .collect();
-        cuts.push(t_s);
+        cuts.push(to_s);
         let mut dv = Vec3::zeros();
         let mut dp = Vec3::zeros();
-        let mut from = meas_s;
+        let mut from = from_s;
         for to in cuts {
             let a = self.acting(from, uplink_s);
-            // Exact for constant a on [from, to], seen from t_s.
+            // Exact for constant a on [from, to], seen from to_s.
             dv += a * (to - from);
-            dp += a * 0.5 * ((t_s - from).powi(2) - (t_s - to).powi(2));
+            dp += a * 0.5 * ((to_s - from).powi(2) - (to_s - to).powi(2));
             from = to;
         }
-        UavState {
-            pos_enu_m: state.pos_enu_m + state.vel_enu_mps * span + dp,
-            vel_enu_mps: state.vel_enu_mps + dv,
-        }
+        (dv, dp)
     }
 }
 
@@ -144,6 +230,100 @@ mod tests {
         // The truth at t + up needs only commands sent by t, all known when predicting: the
         // prediction is exact up to rounding.
         assert!(worst < 1e-6, "worst {worst}");
+    }
+
+    /// A delayed double integrator in a steady wind: the disturbance is found within a
+    /// window, and the prediction is exact again.
+    #[test]
+    fn a_steady_wind_is_estimated_from_the_fixes() {
+        let (up, dt, wind) = (0.1, 0.02, Vec3::new(0.3, -0.2, 0.1));
+        let mut p = Predictor::default();
+        let (mut x, mut v) = (Vec3::zeros(), Vec3::zeros());
+        let mut cmds: Vec<(f64, Vec3)> = Vec::new();
+        for k in 0..200 {
+            let t = k as f64 * dt;
+            // The fix measured now (no downlink delay here: the uplink is what matters).
+            p.on_fix(t, v, up);
+            if k > 60 {
+                assert!(
+                    (p.disturbance_mps2() - wind).norm() < 1e-9,
+                    "{k}: {:?}",
+                    p.disturbance_mps2()
+                );
+                let pred = p.state_at(
+                    t,
+                    UavState {
+                        pos_enu_m: x,
+                        vel_enu_mps: v,
+                    },
+                    t + up,
+                    up,
+                );
+                // Truth at t + up: the commands already sent (their acting times are known).
+                let (mut tx, mut tv) = (x, v);
+                let mut tt = t;
+                for _ in 0..5 {
+                    let a = cmds
+                        .iter()
+                        .rev()
+                        .find(|(c, _)| c + up <= tt + 1e-9)
+                        .map_or(Vec3::zeros(), |c| c.1)
+                        + wind;
+                    tx += tv * dt + a * (0.5 * dt * dt);
+                    tv += a * dt;
+                    tt += dt;
+                }
+                assert!(
+                    (pred.pos_enu_m - tx).norm() < 1e-9 && (pred.vel_enu_mps - tv).norm() < 1e-9
+                );
+            }
+            let a_cmd = Vec3::new((t * 3.0).sin(), 0.5, -(t * 2.0).cos());
+            p.on_sent(t, Some(a_cmd));
+            cmds.push((t, a_cmd));
+            let acting = cmds
+                .iter()
+                .rev()
+                .find(|(c, _)| c + up <= t + 1e-9)
+                .map_or(Vec3::zeros(), |c| c.1);
+            let a = acting + wind;
+            x += v * dt + a * (0.5 * dt * dt);
+            v += a * dt;
+        }
+    }
+
+    #[test]
+    fn the_disturbance_is_bounded_and_forgotten_across_a_hold_or_a_time_jump() {
+        let mut p = Predictor::default();
+        // Nothing sent yet: whatever the vehicle does is the autopilot's.
+        for k in 0..40 {
+            p.on_fix(k as f64 * 0.02, Vec3::new(k as f64 * 0.05, 0.0, 0.0), 0.0);
+        }
+        assert_eq!(p.disturbance_mps2(), Vec3::zeros());
+        let mut p = Predictor::default();
+        p.on_sent(-1.0, Some(Vec3::zeros()));
+        // A vehicle slowing at 9 m/s^2 against a zero command: bounded to the largest believed.
+        for k in 0..40 {
+            p.on_fix(
+                k as f64 * 0.02,
+                Vec3::new(10.0 - 9.0 * k as f64 * 0.02, 0.0, 0.0),
+                0.0,
+            );
+        }
+        assert!((p.disturbance_mps2().norm() - DISTURBANCE_MAX_MPS2).abs() < 1e-9);
+        // A hold in the window: none.
+        p.on_sent(0.7, None);
+        p.on_fix(0.8, Vec3::new(2.8, 0.0, 0.0), 0.0);
+        assert_eq!(p.disturbance_mps2(), Vec3::zeros());
+        // A fix from the past (a restarted autopilot clock): none, and the window restarts.
+        let mut q = Predictor::default();
+        q.on_sent(-1.0, Some(Vec3::zeros()));
+        for k in 0..40 {
+            q.on_fix(k as f64 * 0.02, Vec3::new(k as f64 * 0.01, 0.0, 0.0), 0.0);
+        }
+        assert!(q.disturbance_mps2().x > 0.4);
+        q.on_fix(0.1, Vec3::zeros(), 0.0);
+        assert_eq!(q.disturbance_mps2(), Vec3::zeros());
+        assert_eq!(q.fixes.len(), 0);
     }
 
     #[test]

@@ -83,6 +83,7 @@ pub(super) async fn control_task(
                         }
                         None => autopilot_clock.measured_at(t_s, fix.autopilot_time_s),
                     };
+                    predictor.on_fix(measured_s, fix.vel_enu_mps, 0.5 * rtt_s.unwrap_or(0.0));
                     core.on_own_state(measured_s, UavState {
                         pos_enu_m: fix.pos_enu_m,
                         vel_enu_mps: fix.vel_enu_mps,
