@@ -1,8 +1,11 @@
 //! 100 seeded Monte-Carlo runs of every case (random start positions): all of them pass, and so
-//! do 100 runs of cases 2 and 3 with a noisy position estimate and an actuator lag. The worst
+//! do 100 runs of cases 2 and 3 with a noisy position estimate and an actuator lag. With rough
+//! conditions on top (100 ms links and gusts, `ROUGH`) 20 runs each keep every pair at r_s or
+//! more and touch nothing; the 1,000-run version is `scripts/montecarlo_rough.sh`. The worst
 //! figures are printed for the README (`cargo test --test montecarlo -- --nocapture`).
 
-use aviary::sim::montecarlo::run_many;
+use aviary::sim::montecarlo::{run_many, MonteCarlo};
+use aviary::world::scenario::NoiseSpec;
 use aviary::world::scenario::Scenario;
 use std::path::Path;
 
@@ -17,6 +20,19 @@ fn load(name: &str) -> Scenario {
 
 fn hundred_of(name: &str, scn: &Scenario) {
     let mc = run_many(scn, 100, 1, &|_| {});
+    print_worst(name, &mc);
+    let failed: Vec<_> = mc
+        .results
+        .iter()
+        .filter(|r| !r.passed)
+        .map(|r| (r.seed, r.failures.clone()))
+        .collect();
+    assert!(failed.is_empty(), "{name}: failed runs: {failed:?}");
+    assert_eq!(mc.success_rate, 1.0);
+    assert!(mc.worst_min_pair_distance_m >= scn.file.control.safety_range_m);
+}
+
+fn print_worst(name: &str, mc: &MonteCarlo) {
     println!(
         "{name}: success_rate {:.2}, worst pair {:.3} m, worst to UAV 1 {:.3} m, \
          worst obstacle clearance {:.3} m, worst building clearance {:.3} m, worst final RMS {:.3} m",
@@ -27,15 +43,6 @@ fn hundred_of(name: &str, scn: &Scenario) {
         mc.worst_min_building_clearance_m,
         mc.worst_final_formation_rms_m
     );
-    let failed: Vec<_> = mc
-        .results
-        .iter()
-        .filter(|r| !r.passed)
-        .map(|r| (r.seed, r.failures.clone()))
-        .collect();
-    assert!(failed.is_empty(), "{name}: failed runs: {failed:?}");
-    assert_eq!(mc.success_rate, 1.0);
-    assert!(mc.worst_min_pair_distance_m >= scn.file.control.safety_range_m);
 }
 
 fn hundred(name: &str) {
@@ -78,4 +85,62 @@ fn case2_noisy_hundred_runs() {
 #[test]
 fn case3_noisy_hundred_runs() {
     hundred_noisy("case3.toml");
+}
+
+/// The rough conditions of `scripts/montecarlo_rough.sh`: 5 cm position noise, a 0.1 s actuator
+/// lag, 100 ms each way on the autopilot link, neighbours' states 100 ms old, and gusts of
+/// 0.2 m/s^2 per axis (2 s correlation), independent per UAV.
+const ROUGH: NoiseSpec = NoiseSpec {
+    position_sigma_m: 0.05,
+    actuator_tau_s: 0.1,
+    autopilot_latency_s: 0.1,
+    swarm_latency_s: 0.1,
+    gust_sigma_mps2: 0.2,
+    gust_tau_s: 2.0,
+};
+
+/// Separation and contact hold in every run. The formation's final RMS is printed, not
+/// asserted: a gust the formation law has no integral against moves a UAV `g / K_p` off its
+/// goal (0.2 m/s^2 / 3 s^-2 = 7 cm per axis), and some runs end above the 0.25 m check.
+fn twenty_rough(name: &str) {
+    let mut scn = load(name);
+    scn.set_noise(ROUGH).unwrap();
+    let mc = run_many(&scn, 20, 1, &|_| {});
+    let label = format!("{name} (rough)");
+    print_worst(&label, &mc);
+    let passed = mc.results.iter().filter(|r| r.passed).count();
+    println!("{label}: {passed}/20 passed every check");
+    let r_s = scn.file.control.safety_range_m;
+    for r in &mc.results {
+        assert!(
+            r.min_pair_distance_m >= r_s,
+            "{label} seed {}: {r:?}",
+            r.seed
+        );
+        assert!(
+            r.min_obstacle_clearance_m > 0.0,
+            "{label} seed {}: {r:?}",
+            r.seed
+        );
+        assert!(
+            r.min_building_clearance_m > 0.0,
+            "{label} seed {}: {r:?}",
+            r.seed
+        );
+        let only_rms = r
+            .failures
+            .iter()
+            .all(|f| f.starts_with("final formation RMS"));
+        assert!(only_rms, "{label} seed {}: {:?}", r.seed, r.failures);
+    }
+}
+
+#[test]
+fn case2_rough_twenty_runs() {
+    twenty_rough("case2.toml");
+}
+
+#[test]
+fn case3_rough_twenty_runs() {
+    twenty_rough("case3.toml");
 }
