@@ -2,7 +2,7 @@
 //! final summary from the mock's ground truth and the coordinator's goals. The processes
 //! themselves are started by the binary; this part is pure and tested.
 
-use crate::fleet::config::{FleetSection, Rates, SwarmSection, Timeouts};
+use crate::fleet::config::{FleetSection, Rates, SwarmSection, Timeouts, TransportKind};
 use crate::fleet::{FleetConfig, PositionSource, ShutdownAction, StartupMode, UavConfig};
 use crate::geom::Vec3;
 use crate::sim::{summarize, Summary, Trajectory};
@@ -103,6 +103,22 @@ pub fn derive_fleet(
             })
             .collect(),
     }
+}
+
+/// The group `aviary sitl --swarm-transport multicast` flies on (with a free port).
+pub const LOOPBACK_MULTICAST_GROUP: std::net::Ipv4Addr = std::net::Ipv4Addr::new(239, 255, 77, 1);
+/// The broadcast address of loopback, for `--swarm-transport broadcast`.
+pub const LOOPBACK_BROADCAST: std::net::Ipv4Addr = std::net::Ipv4Addr::new(127, 255, 255, 255);
+
+/// Sets a fleet on loopback to `kind`: multicast on [`LOOPBACK_MULTICAST_GROUP`] or broadcast on
+/// [`LOOPBACK_BROADCAST`], at `port`; unicast leaves it as derived.
+pub fn set_loopback_transport(fleet: &mut FleetConfig, kind: TransportKind, port: u16) {
+    fleet.swarm.transport = kind;
+    fleet.swarm.group_addr = match kind {
+        TransportKind::Unicast => None,
+        TransportKind::Multicast => Some((LOOPBACK_MULTICAST_GROUP, port).into()),
+        TransportKind::Broadcast => Some((LOOPBACK_BROADCAST, port).into()),
+    };
 }
 
 /// sitl_mock's spawn file (`id,x,y,z`, fleet ENU) for these start positions.

@@ -4,8 +4,9 @@
 //! swarm messages (States and daemon Heartbeats go to the core, timestamped with the scaled
 //! clock), the goal timer
 //! (`rates.goal_hz` per scaled second: a goal to each UAV present, sent to that UAV's
-//! `swarm_addr` only) and the heartbeat timer (`rates.heartbeat_hz`, MAV_TYPE_GCS, to every
-//! UAV). A second task logs the swarm counters (totals per drop reason) every 10 s of wall time
+//! `swarm_addr` only, or on a multicast/broadcast group all of them packed into as few
+//! datagrams as fit, see [`UdpSwarm::send_addressed`]) and the heartbeat timer
+//! (`rates.heartbeat_hz`, MAV_TYPE_GCS, to every UAV or once to the group). A second task logs the swarm counters (totals per drop reason) every 10 s of wall time
 //! when they changed. Both live in one `TaskTracker` and stop when the caller's token is
 //! cancelled (the CLI cancels it on SIGINT/SIGTERM).
 //!
@@ -13,16 +14,17 @@
 //! only when due, so they cannot starve receive), the transport yields every `RECV_BUDGET`
 //! datagrams and the loop every `RECV_BUDGET` messages, so a flood only delays a goal tick by
 //! one budget's worth of work. In an unsigned fleet the socket accepts each UAV only from its
-//! `swarm_addr` (see [`SenderAllowlist`]) and warns at start that the fleet is unsigned.
+//! `swarm_addr` (see [`crate::swarm::SenderAllowlist`]) and warns at start that the fleet is
+//! unsigned (set up in [`fleet_udp`], as the daemon's).
 
 use super::core::Coordinator;
 use crate::clock::ScaledClock;
 use crate::fleet::FleetConfig;
 use crate::swarm::stats::{CountersLog, SwarmStats, COUNTERS_LOG_EVERY};
 use crate::swarm::udp::RECV_BUDGET;
+use crate::swarm::fleet_udp::{self, FleetSwarmError, Member};
 use crate::swarm::{
-    Counters, Identity, SenderAllowlist, SwarmMsg, SwarmStatsSnapshot, SwarmTransport,
-    TransportError, UdpSwarm,
+    Counters, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError, UdpSwarm,
 };
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
@@ -80,6 +82,9 @@ pub enum RunError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// The fleet's `swarm.group_addr` cannot be used on this host.
+    #[error("swarm.group_addr: cannot use the group on this host: {0}")]
+    Group(crate::swarm::group::GroupError),
     #[error("time scale must be finite and > 0, got {0}")]
     TimeScale(f64),
     #[error("coordinator task failed: {0}")]
@@ -120,31 +125,19 @@ pub async fn run(
         }
         None => None,
     };
-    let addr = cfg.swarm.coordinator_addr;
-    let peers: Vec<SocketAddr> = cfg.uav.iter().map(|u| u.swarm_addr).collect();
-    let mut swarm = UdpSwarm::bind(
-        addr,
-        peers,
-        Identity::coordinator(cfg.swarm.coordinator_system_id),
-        cfg.signing_key(),
-    )
-    .await
-    .map_err(|source| RunError::Swarm { addr, source })?;
+    let mut swarm = fleet_udp::bind(&cfg, Member::Coordinator)
+        .await
+        .map_err(|e| match e {
+            FleetSwarmError::Bind { addr, source } => RunError::Swarm { addr, source },
+            FleetSwarmError::Group(g) => RunError::Group(g),
+            FleetSwarmError::UnknownUav(_) => unreachable!("the coordinator is no UAV"),
+        })?;
     if let Some(sink) = opts.tlog.clone() {
         swarm.set_tlog(sink);
     }
     if let Some(f) = opts.swarm_faults {
         swarm.set_faults(f, opts.seed ^ 0xC00D);
         tracing::warn!(faults = ?f, "injecting swarm faults on receive (test run)");
-    }
-    if cfg.signing_key().is_none() {
-        swarm.set_allowlist(SenderAllowlist::for_fleet(&cfg));
-        tracing::warn!(
-            operator_system_id = cfg.swarm.operator_system_id,
-            "unsigned fleet (no fleet.signing_key_hex): swarm frames are accepted only from \
-             their senders' configured addresses, but anyone on the network can send from \
-             them, and the operator is accepted from any address"
-        );
     }
     let local = swarm.local_addr();
     tracing::info!(%local, uavs = cfg.uav.len(), signed = cfg.signing_key().is_some(),
@@ -280,6 +273,7 @@ async fn coordinator_loop(
         source,
     };
     let mut received_in_a_row = 0u32;
+    let mut batch: Vec<(SwarmMsg, SocketAddr)> = Vec::with_capacity(cfg.uav.len());
     let mut fleet = FleetStatus::default();
     let mut fleet_timer = interval(COUNTERS_LOG_EVERY);
     fleet_timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
@@ -298,6 +292,7 @@ async fn coordinator_loop(
                 let t_barrier = core.t_barrier();
                 // The mission clock: the barrier time (0 before it starts).
                 let time_boot_ms = (t_barrier.unwrap_or(0.0).max(0.0) * 1000.0) as u32;
+                batch.clear();
                 for (id, g) in goals {
                     let msg = SwarmMsg::Goal {
                         uav_id: id,
@@ -307,10 +302,7 @@ async fn coordinator_loop(
                         vel_enu_mps: g.vel_enu_mps,
                     };
                     if let Some(&to) = addrs.get(&id) {
-                        // Failures are logged and counted by the transport.
-                        if swarm.send_to(&msg, to).await.is_ok() {
-                            goals_sent += 1;
-                        }
+                        batch.push((msg, to));
                     }
                     if let (Some((path, w)), Some(t)) = (&mut csv, t_barrier) {
                         let (p, v) = (g.pos_enu_m, g.vel_enu_mps);
@@ -320,6 +312,8 @@ async fn coordinator_loop(
                         }
                     }
                 }
+                // Failures are logged and counted by the transport.
+                goals_sent += swarm.send_addressed(&batch).await as u64;
             }
             _ = hb_timer.tick() => {
                 let me = cfg.swarm.coordinator_system_id;

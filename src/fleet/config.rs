@@ -69,8 +69,10 @@ pub struct FleetSection {
     pub sign_autopilot_links: bool,
 }
 
-/// `[swarm]`: where swarm traffic goes. Every daemon sends its state to every other daemon and to
-/// the coordinator; the coordinator sends goals to each daemon.
+/// `[swarm]`: where swarm traffic goes and how. With `transport = "unicast"` every daemon sends
+/// its state to every other daemon and to the coordinator, and the coordinator each goal to its
+/// daemon; with `multicast` or `broadcast` every endpoint sends each message once, to
+/// `group_addr`, and hears the group beside its own address.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SwarmSection {
@@ -106,6 +108,45 @@ pub struct SwarmSection {
     /// Default 15 (an operator lifts a UAV out of the formation by 5-10 m).
     #[serde(default = "default_operator_goal_margin")]
     pub operator_goal_margin_m: f64,
+    /// How swarm traffic travels: `unicast` (one datagram per peer: N-1 per state, for networks
+    /// that carry neither multicast nor broadcast), `multicast` or `broadcast` (one datagram
+    /// per message to `group_addr`, heard by every member). Default `unicast` (as before this
+    /// key: a fleet file without it flies as it did).
+    #[serde(default)]
+    pub transport: TransportKind,
+    /// The group every member sends to and listens on, with `transport = "multicast"` (an IPv4
+    /// multicast address, e.g. "239.255.77.1:14650"; 239.0.0.0/8 is the site-local scope) or
+    /// `"broadcast"` (the limited broadcast 255.255.255.255 or the subnet's directed broadcast,
+    /// e.g. "10.0.0.255:14650"); port 1..=65535. Sent out of, and joined on, the interface
+    /// holding each endpoint's own address (`swarm_addr`, `coordinator_addr`), which is also the
+    /// source address receivers check in an unsigned fleet. Required with multicast and
+    /// broadcast, refused with unicast. Default none.
+    #[serde(default)]
+    pub group_addr: Option<SocketAddr>,
+}
+
+/// `swarm.transport`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TransportKind {
+    /// One datagram per peer, to each member's own address.
+    #[default]
+    Unicast,
+    /// One datagram per message to an IPv4 multicast group (TTL 1: one network, no router).
+    Multicast,
+    /// One datagram per message to a broadcast address (radio networks without multicast).
+    Broadcast,
+}
+
+impl TransportKind {
+    /// The key's value as written in a fleet file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TransportKind::Unicast => "unicast",
+            TransportKind::Multicast => "multicast",
+            TransportKind::Broadcast => "broadcast",
+        }
+    }
 }
 
 impl SwarmSection {
@@ -119,6 +160,8 @@ impl SwarmSection {
             obstacle_radius_max_m: default_obstacle_radius_max(),
             goal_margin_m: default_goal_margin(),
             operator_goal_margin_m: default_operator_goal_margin(),
+            transport: TransportKind::Unicast,
+            group_addr: None,
         }
     }
 }
@@ -363,6 +406,14 @@ impl FleetConfig {
     /// The UAV with this id.
     pub fn uav(&self, id: u8) -> Option<&UavConfig> {
         self.uav.iter().find(|u| u.id == id)
+    }
+
+    /// The group to send to and listen on, with its kind (`None`: unicast).
+    pub fn group(&self) -> Option<(TransportKind, SocketAddr)> {
+        match self.swarm.transport {
+            TransportKind::Unicast => None,
+            kind => self.swarm.group_addr.map(|g| (kind, g)),
+        }
     }
 
     /// The signing key, when configured.

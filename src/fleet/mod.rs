@@ -2,4 +2,6 @@
 
 pub mod config;
 
-pub use config::{FleetConfig, FleetError, PositionSource, ShutdownAction, StartupMode, UavConfig};
+pub use config::{
+    FleetConfig, FleetError, PositionSource, ShutdownAction, StartupMode, TransportKind, UavConfig,
+};

@@ -2,7 +2,10 @@
 //! format (encode/decode on byte slices, signing) and the narrow transport trait sockets and
 //! in-memory channels implement.
 
+pub mod allowlist;
 pub mod faults;
+pub mod fleet_udp;
+pub mod group;
 pub mod mem;
 pub mod msg;
 pub mod stats;
@@ -12,5 +15,6 @@ pub mod wire;
 pub use mem::{channel_pair, MemHub, MemSwarm};
 pub use msg::{Counters, StatusText, SwarmMsg, SwarmTransport, TransportError};
 pub use stats::{CountersLog, DropLog, SwarmStats, SwarmStatsSnapshot};
-pub use udp::{SenderAllowlist, UdpSwarm};
+pub use allowlist::SenderAllowlist;
+pub use udp::UdpSwarm;
 pub use wire::{Datagram, DropReason, Header, Identity, SigningClock, SwarmCodec};

@@ -1,5 +1,6 @@
-//! Counters of one swarm endpoint: messages received (valid), datagrams sent, send errors, and
-//! dropped datagrams per reason. Atomic, so a handle can be read from another task while the
+//! Counters of one swarm endpoint: messages received (valid), datagrams sent, send errors,
+//! dropped datagrams per reason, the traffic in and out (datagrams, bytes) and what a group
+//! transport hears that is not for it (its own datagrams looped back, goals for other UAVs). Atomic, so a handle can be read from another task while the
 //! transport is busy. Also the two log throttles: [`DropLog`] (per-reason token bucket for drop
 //! lines) and [`CountersLog`] (the periodic info line of the totals).
 
@@ -22,6 +23,11 @@ pub struct SwarmStats {
     sent: AtomicU64,
     send_errors: AtomicU64,
     dropped: [AtomicU64; DropReason::ALL.len()],
+    datagrams_in: AtomicU64,
+    bytes_in: AtomicU64,
+    bytes_out: AtomicU64,
+    own_echoes: AtomicU64,
+    others_goals: AtomicU64,
 }
 
 /// A copy of the counters at one moment.
@@ -35,6 +41,17 @@ pub struct SwarmStatsSnapshot {
     pub send_errors: u64,
     /// Dropped datagrams (one per datagram, under its first reason), by [`DropReason::index`].
     pub dropped: [u64; DropReason::ALL.len()],
+    /// Datagrams read from the sockets (every one, before decoding; own echoes excluded).
+    pub datagrams_in: u64,
+    /// Their bytes (UDP payload).
+    pub bytes_in: u64,
+    /// Bytes of the datagrams sent (UDP payload).
+    pub bytes_out: u64,
+    /// Own datagrams a multicast or broadcast group delivered back to us: ignored, not drops.
+    pub own_echoes: u64,
+    /// Goals for other UAVs heard on the group by a UAV: ignored, not drops or refusals (each
+    /// goal addresses its UAV; on a group everyone hears all of them).
+    pub others_goals: u64,
 }
 
 impl SwarmStatsSnapshot {
@@ -128,6 +145,8 @@ impl CountersLog {
             sent = s.sent,
             send_errors = s.send_errors,
             dropped = s.dropped_total(),
+            own_echoes = s.own_echoes,
+            others_goals = s.others_goals,
             by_reason = %s.dropped_by_reason(),
             "swarm counters"
         );
@@ -145,8 +164,24 @@ impl SwarmStats {
         self.received.fetch_add(1, Ordering::Relaxed);
     }
 
-    pub fn add_sent(&self) {
+    /// One datagram of `bytes` sent.
+    pub fn add_sent(&self, bytes: usize) {
         self.sent.fetch_add(1, Ordering::Relaxed);
+        self.bytes_out.fetch_add(bytes as u64, Ordering::Relaxed);
+    }
+
+    /// One datagram of `bytes` read.
+    pub fn add_datagram_in(&self, bytes: usize) {
+        self.datagrams_in.fetch_add(1, Ordering::Relaxed);
+        self.bytes_in.fetch_add(bytes as u64, Ordering::Relaxed);
+    }
+
+    pub fn add_own_echo(&self) {
+        self.own_echoes.fetch_add(1, Ordering::Relaxed);
+    }
+
+    pub fn add_others_goal(&self) {
+        self.others_goals.fetch_add(1, Ordering::Relaxed);
     }
 
     pub fn add_send_error(&self) {
@@ -168,6 +203,11 @@ impl SwarmStats {
             sent: self.sent.load(Ordering::Relaxed),
             send_errors: self.send_errors.load(Ordering::Relaxed),
             dropped,
+            datagrams_in: self.datagrams_in.load(Ordering::Relaxed),
+            bytes_in: self.bytes_in.load(Ordering::Relaxed),
+            bytes_out: self.bytes_out.load(Ordering::Relaxed),
+            own_echoes: self.own_echoes.load(Ordering::Relaxed),
+            others_goals: self.others_goals.load(Ordering::Relaxed),
         }
     }
 }
@@ -180,14 +220,16 @@ mod tests {
     fn counts_per_reason() {
         let s = SwarmStats::new();
         s.add_received();
-        s.add_sent();
-        s.add_sent();
+        s.add_sent(40);
+        s.add_sent(60);
         s.add_send_error();
+        s.add_datagram_in(7);
         s.add_dropped(DropReason::Replay);
         s.add_dropped(DropReason::Replay);
         s.add_dropped(DropReason::Malformed);
         let snap = s.snapshot();
         assert_eq!((snap.received, snap.sent, snap.send_errors), (1, 2, 1));
+        assert_eq!((snap.bytes_out, snap.datagrams_in, snap.bytes_in), (100, 1, 7));
         assert_eq!(snap.dropped(DropReason::Replay), 2);
         assert_eq!(snap.dropped(DropReason::BadSignature), 0);
         assert_eq!(snap.dropped_total(), 3);

@@ -1,5 +1,9 @@
-//! [`SwarmTransport`] over one UDP socket: MAVLink 2 datagrams (see [`super::wire`]) to a fixed
-//! list of peers, signed when the fleet has a key.
+//! [`SwarmTransport`] over UDP: MAVLink 2 datagrams (see [`super::wire`]), signed when the fleet
+//! has a key, either to a fixed list of peers (unicast: one datagram per peer) or, once
+//! [`UdpSwarm::join_group`] is called, once to a multicast or broadcast group (see
+//! [`super::group`]) that the endpoint also hears beside its own address. On a group the
+//! endpoint ignores its own datagrams looped back (by their source, its own address) and, as a
+//! UAV, goals addressed to other UAVs; both are counted apart, neither is a drop.
 //!
 //! Hostile traffic: every datagram is decoded whole and counts at most one drop (see
 //! [`super::wire`]); drops are logged through a per-reason token bucket ([`DropLog`]); after
@@ -9,12 +13,14 @@
 //! configured address ([`DropReason::SenderAddress`]). Only accepted frames are recorded to a
 //! .tlog on the receive side (every frame sent is recorded).
 
+pub use super::allowlist::SenderAllowlist;
 use super::faults::{FaultStage, NetFaults};
+use super::group::{Group, GroupError};
 use super::msg::{SwarmMsg, SwarmTransport, TransportError};
 use super::stats::{DropLog, SwarmStats, SwarmStatsSnapshot};
-use super::wire::{DropReason, Header, Identity, SwarmCodec};
-use crate::fleet::FleetConfig;
-use std::collections::{HashMap, HashSet, VecDeque};
+use super::wire::{DropReason, Header, Identity, SwarmCodec, COMP_ONBOARD_COMPUTER};
+use crate::fleet::config::TransportKind;
+use std::collections::{HashSet, VecDeque};
 use std::io::ErrorKind;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -23,67 +29,9 @@ use tokio::net::UdpSocket;
 /// Datagrams read before the receiver yields to the runtime once (bounded work per wake-up).
 pub const RECV_BUDGET: u32 = 64;
 
-/// Who may send from where, for fleets without a signing key (a key authenticates senders by
-/// itself). A frame from a system with a fixed address must come from it; a system allowed
-/// anywhere (the operator) may send from any address; any other system is refused.
-///
-/// Address match: the IP and the port; a configured unspecified IP (0.0.0.0, ::) matches any IP
-/// and a configured port 0 (bound at run time, unknown here) any port. IPv4-mapped IPv6 source
-/// addresses are compared as IPv4.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct SenderAllowlist {
-    fixed: HashMap<u8, SocketAddr>,
-    anywhere: HashSet<u8>,
-}
-
-impl SenderAllowlist {
-    /// An empty list (refuses everybody).
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// `system_id` may send from `addr` only.
-    pub fn fixed(mut self, system_id: u8, addr: SocketAddr) -> Self {
-        self.anywhere.remove(&system_id);
-        self.fixed.insert(system_id, addr);
-        self
-    }
-
-    /// `system_id` may send from any address.
-    pub fn anywhere(mut self, system_id: u8) -> Self {
-        self.fixed.remove(&system_id);
-        self.anywhere.insert(system_id);
-        self
-    }
-
-    /// A fleet's senders: each UAV at its `swarm_addr`, the coordinator at `coordinator_addr`,
-    /// the operator (`operator_system_id`, no configured address) anywhere.
-    pub fn for_fleet(fleet: &FleetConfig) -> Self {
-        let mut l = SenderAllowlist::new();
-        for u in &fleet.uav {
-            l = l.fixed(u.id, u.swarm_addr);
-        }
-        l.fixed(
-            fleet.swarm.coordinator_system_id,
-            fleet.swarm.coordinator_addr,
-        )
-        .anywhere(fleet.swarm.operator_system_id)
-    }
-
-    /// May `system_id` send from `from`?
-    pub fn permits(&self, system_id: u8, from: SocketAddr) -> bool {
-        if self.anywhere.contains(&system_id) {
-            return true;
-        }
-        let Some(want) = self.fixed.get(&system_id) else {
-            return false;
-        };
-        let ip_ok =
-            want.ip().is_unspecified() || want.ip().to_canonical() == from.ip().to_canonical();
-        let port_ok = want.port() == 0 || want.port() == from.port();
-        ip_ok && port_ok
-    }
-}
+/// Largest datagram [`UdpSwarm::send_addressed`] packs frames into on a group, bytes: under
+/// the 1,280-byte IPv6 minimum MTU less the IP and UDP headers, so no mesh radio fragments it.
+pub const MAX_BATCH_BYTES: usize = 1_200;
 
 /// A swarm endpoint on a UDP socket. `recv` and `recv_with_header` are cancel-safe (the awaits
 /// are the socket's `recv_from` and a yield between whole datagrams; frames after the first
@@ -93,6 +41,10 @@ pub struct UdpSwarm {
     socket: UdpSocket,
     local: SocketAddr,
     peers: Vec<SocketAddr>,
+    /// The multicast or broadcast group, once joined: sends go there instead of to `peers`.
+    group: Option<Group>,
+    /// The group socket's receive buffer (the own socket's is `buf`).
+    group_buf: Vec<u8>,
     /// Peers whose last send failed (warned once per failure streak).
     failing: HashSet<SocketAddr>,
     codec: SwarmCodec,
@@ -124,6 +76,8 @@ impl UdpSwarm {
             socket,
             local,
             peers,
+            group: None,
+            group_buf: Vec::new(),
             failing: HashSet::new(),
             codec: SwarmCodec::new(identity, signing_key),
             stats: Arc::new(SwarmStats::new()),
@@ -135,6 +89,25 @@ impl UdpSwarm {
             drop_log: DropLog::new(),
             tlog: None,
         })
+    }
+
+    /// Sends to `group` (multicast or broadcast) from now on, and hears it beside the own
+    /// address: every message goes out once, whatever the number of peers.
+    pub fn join_group(
+        &mut self,
+        kind: TransportKind,
+        group: SocketAddr,
+    ) -> Result<(), GroupError> {
+        let g = Group::open(kind, group, self.local, &self.socket)?;
+        tracing::info!(local = %self.local, %group, transport = kind.as_str(), "swarm group joined");
+        self.group = Some(g);
+        self.group_buf = vec![0u8; 65_536];
+        Ok(())
+    }
+
+    /// The group sends go to, when one was joined.
+    pub fn group_addr(&self) -> Option<SocketAddr> {
+        self.group.as_ref().map(Group::dest)
     }
 
     /// Records every datagram this transport sends and every frame it accepts to a .tlog.
@@ -169,7 +142,7 @@ impl UdpSwarm {
         self.codec.identity()
     }
 
-    /// The peers `send` goes to.
+    /// The peers `send` goes to (without a group).
     pub fn peers(&self) -> &[SocketAddr] {
         &self.peers
     }
@@ -209,7 +182,7 @@ impl UdpSwarm {
                 if let Some(t) = &self.tlog {
                     t.record(frame);
                 }
-                self.stats.add_sent();
+                self.stats.add_sent(frame.len());
                 if self.failing.remove(&peer) {
                     tracing::info!(%peer, "swarm peer reachable again");
                 }
@@ -226,6 +199,62 @@ impl UdpSwarm {
                 }
                 Err(e)
             }
+        }
+    }
+
+    /// Sends messages each meant for one address (the coordinator's goals, each to its UAV's
+    /// `swarm_addr`). Without a group, one datagram per message to its address; on a group the
+    /// frames are packed into as few datagrams as fit [`MAX_BATCH_BYTES`] (each goal addresses
+    /// its UAV, so everyone may hear all of them). Returns how many messages went out (a
+    /// failure is logged and counted, and does not stop the others).
+    pub async fn send_addressed(&mut self, msgs: &[(SwarmMsg, SocketAddr)]) -> usize {
+        let Some(dest) = self.group_addr() else {
+            let mut sent = 0;
+            for (m, to) in msgs {
+                sent += usize::from(self.send_to(m, *to).await.is_ok());
+            }
+            return sent;
+        };
+        let mut sent = 0;
+        let mut batch = Vec::with_capacity(MAX_BATCH_BYTES);
+        // Where each frame of the batch lies (the .tlog records frames, not datagrams).
+        let mut frames: Vec<std::ops::Range<usize>> = Vec::new();
+        for (m, _) in msgs {
+            let frame = self.codec.encode(m);
+            if !batch.is_empty() && batch.len() + frame.len() > MAX_BATCH_BYTES {
+                sent += self.send_batch(&batch, &frames, dest).await;
+                batch.clear();
+                frames.clear();
+            }
+            frames.push(batch.len()..batch.len() + frame.len());
+            batch.extend_from_slice(&frame);
+        }
+        if !batch.is_empty() {
+            sent += self.send_batch(&batch, &frames, dest).await;
+        }
+        sent
+    }
+
+    /// One datagram of whole frames; returns how many frames went out (all or none).
+    async fn send_batch(
+        &mut self,
+        batch: &[u8],
+        frames: &[std::ops::Range<usize>],
+        dest: SocketAddr,
+    ) -> usize {
+        // The .tlog gets each frame apart, not the datagram.
+        let tlog = self.tlog.take();
+        let ok = self.send_frame(batch, dest).await.is_ok();
+        if let (Some(t), true) = (&tlog, ok) {
+            for f in frames {
+                t.record(&batch[f.clone()]);
+            }
+        }
+        self.tlog = tlog;
+        if ok {
+            frames.len()
+        } else {
+            0
         }
     }
 
@@ -253,12 +282,17 @@ impl UdpSwarm {
                 tokio::task::yield_now().await;
             }
             let next_due = self.faults.as_ref().and_then(|f| f.next_due());
-            let received = match next_due {
-                Some(due) => tokio::select! {
-                    r = self.socket.recv_from(&mut self.buf) => r,
+            let (received, via_group) = match (next_due, &self.group) {
+                (Some(due), None) => tokio::select! {
+                    r = self.socket.recv_from(&mut self.buf) => (r, false),
                     _ = tokio::time::sleep_until(due) => continue,
                 },
-                None => self.socket.recv_from(&mut self.buf).await,
+                (None, None) => (self.socket.recv_from(&mut self.buf).await, false),
+                (due, Some(g)) => tokio::select! {
+                    r = self.socket.recv_from(&mut self.buf) => (r, false),
+                    r = g.socket.recv_from(&mut self.group_buf) => (r, true),
+                    _ = sleep_until_some(due) => continue,
+                },
             };
             let (n, from) = match received {
                 Ok(r) => r,
@@ -275,22 +309,53 @@ impl UdpSwarm {
                 Err(e) => return Err(TransportError::Io(e)),
             };
             self.since_yield += 1;
+            if via_group && from == self.local {
+                // Our own datagram, looped back by the group (multicast loop, broadcast).
+                self.stats.add_own_echo();
+                continue;
+            }
+            self.stats.add_datagram_in(n);
             if self.faults.as_mut().is_some_and(|f| f.lose()) {
                 continue;
             }
-            self.on_datagram(n, from);
+            self.on_datagram(n, from, via_group);
         }
     }
 
-    fn on_datagram(&mut self, n: usize, from: SocketAddr) {
-        let datagram = &self.buf[..n];
+    fn on_datagram(&mut self, n: usize, from: SocketAddr, via_group: bool) {
+        let datagram = if via_group {
+            &self.group_buf[..n]
+        } else {
+            &self.buf[..n]
+        };
+        let me = self.codec.identity();
+        // A UAV on a group hears every UAV's goals: those for others are not for its core.
+        let others_goal = |m: &SwarmMsg| {
+            via_group
+                && me.component_id == COMP_ONBOARD_COMPUTER
+                && matches!(m, SwarmMsg::Goal { uav_id, .. } if *uav_id != me.system_id)
+        };
         let mut d = self.codec.decode(datagram);
         for a in d.accepted.drain(..) {
+            // On a group our own frames come back only from our own address (skipped before
+            // decoding): a valid frame in our name from elsewhere is someone else's, a replay
+            // or a second endpoint with our id.
+            if via_group
+                && a.header.system_id == me.system_id
+                && a.header.component_id == me.component_id
+            {
+                d.dropped.get_or_insert(DropReason::SenderAddress);
+                continue;
+            }
             if let Some(allow) = &self.allowlist {
                 if !allow.permits(a.header.system_id, from) {
                     d.dropped.get_or_insert(DropReason::SenderAddress);
                     continue;
                 }
+            }
+            if others_goal(&a.msg) {
+                self.stats.add_others_goal();
+                continue;
             }
             if let Some(t) = &self.tlog {
                 t.record(&datagram[a.frame.clone()]);
@@ -307,11 +372,24 @@ impl UdpSwarm {
     }
 }
 
+/// Sleeps until `due`, or forever without one (a `select!` branch that may not fire).
+async fn sleep_until_some(due: Option<tokio::time::Instant>) {
+    match due {
+        Some(d) => tokio::time::sleep_until(d).await,
+        None => std::future::pending().await,
+    }
+}
+
 impl SwarmTransport for UdpSwarm {
-    /// Sends to every peer; a failing peer is logged and counted and does not stop the others.
-    /// Returns Ok once every peer was tried (UDP is best effort; see [`UdpSwarm::stats`]).
+    /// Sends once to the group when one was joined, else to every peer; a failing peer is
+    /// logged and counted and does not stop the others. Returns Ok once every peer was tried
+    /// (UDP is best effort; see [`UdpSwarm::stats`]).
     async fn send(&mut self, msg: &SwarmMsg) -> Result<(), TransportError> {
         let frame = self.codec.encode(msg);
+        if let Some(dest) = self.group_addr() {
+            let _ = self.send_frame(&frame, dest).await;
+            return Ok(());
+        }
         let peers = self.peers.clone();
         for peer in peers {
             let _ = self.send_frame(&frame, peer).await;
@@ -331,10 +409,6 @@ impl SwarmTransport for UdpSwarm {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn a(s: &str) -> SocketAddr {
-        s.parse().unwrap()
-    }
 
     #[tokio::test]
     async fn receive_yields_after_its_budget_of_datagrams() {
@@ -379,29 +453,5 @@ mod tests {
             chunks.len() >= (queued / RECV_BUDGET as u64) as usize,
             "{chunks:?}"
         );
-    }
-
-    #[test]
-    fn allowlist_matches_ip_and_port_unspecified_ip_any() {
-        let l = SenderAllowlist::new()
-            .fixed(1, a("127.0.0.1:5001"))
-            .fixed(2, a("0.0.0.0:5002"))
-            .fixed(3, a("127.0.0.1:0"))
-            .fixed(250, a("[::]:6000"))
-            .anywhere(255);
-        assert!(l.permits(1, a("127.0.0.1:5001")));
-        assert!(l.permits(1, a("[::ffff:127.0.0.1]:5001")), "v4-mapped");
-        assert!(!l.permits(1, a("127.0.0.1:5002")), "port");
-        assert!(!l.permits(1, a("127.0.0.2:5001")), "ip");
-        assert!(l.permits(2, a("10.1.2.3:5002")));
-        assert!(!l.permits(2, a("10.1.2.3:5003")));
-        assert!(l.permits(3, a("127.0.0.1:40000")), "port 0: any port");
-        assert!(!l.permits(3, a("127.0.0.9:40000")));
-        assert!(l.permits(250, a("192.168.1.9:6000")));
-        assert!(l.permits(255, a("8.8.8.8:1")));
-        assert!(!l.permits(77, a("127.0.0.1:5001")), "unknown system");
-        // Re-declaring moves a system between the kinds.
-        let l = l.anywhere(1).fixed(255, a("127.0.0.1:1"));
-        assert!(l.permits(1, a("1.1.1.1:1")) && !l.permits(255, a("1.1.1.1:1")));
     }
 }

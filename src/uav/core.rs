@@ -38,6 +38,7 @@ use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::{
     self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
 };
+use crate::control::collision::BRAKING_RANGE_FACTOR;
 use crate::fleet::config::Timeouts;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
@@ -161,6 +162,8 @@ pub struct UavCore {
     live: LiveObstacles,
     ramp: GoalRamp,
     drops: Drops,
+    /// The neighbours handed to the control law this tick (reused: no allocation per tick).
+    near: Vec<UavState>,
 }
 
 impl UavCore {
@@ -180,6 +183,7 @@ impl UavCore {
             live: LiveObstacles::default(),
             ramp: GoalRamp::default(),
             drops: Drops::default(),
+            near: Vec::with_capacity(256),
             cfg,
         }
     }
@@ -450,7 +454,6 @@ impl UavCore {
                 target
             }
         };
-        let neighbours = self.neighbours.states_at(now_s, &own.pos_enu_m);
         // What the delay can hide: across the lead the prediction spans, a neighbour (or the
         // vehicle itself) accelerating at the limit ends up to a t^2 / 2 from where it was
         // predicted. The safety and detection ranges grow by that much.
@@ -459,6 +462,14 @@ impl UavCore {
         params.safety_range_m += margin_m;
         params.detection_range_m += margin_m;
         let p = &params;
+        // Only the neighbours the law can react to: its collision and braking terms are zero
+        // from `BRAKING_RANGE_FACTOR r_d` on, so the sums are the same without the others.
+        self.neighbours.states_within_into(
+            now_s,
+            &own.pos_enu_m,
+            BRAKING_RANGE_FACTOR * p.detection_range_m,
+            &mut self.near,
+        );
         let range = 2.0 * p.detection_range_m + p.shell_range_m;
         // Buildings and scripted obstacles on the mission clock (as in the scenario); live
         // obstacles on our own clock (their reports are timed by it).
@@ -481,7 +492,7 @@ impl UavCore {
         let input = ControlInput {
             own,
             goal,
-            neighbours: &neighbours,
+            neighbours: &self.near,
             obstacles: &views,
             barrier_vel_enu_mps: barrier_vel,
             dt_s: self.cfg.dt_s,

@@ -9,10 +9,14 @@
 //!   stretch from its last heard position to where its velocity could have carried it within
 //!   `neighbour_stale_s`, so each tick it stands at the point of that stretch closest to us (the
 //!   worst case). Heard again, it is live at once.
+//!
+//! Sized for a full MAVLink network: one slot per system id (256), so a state is stored in
+//! O(1) and a tick allocates nothing; [`Neighbours::states_within_into`] hands the control law
+//! only the vehicles within the range it reacts to (the braking term's `2 r_d`), in the same
+//! order as the whole list, so the law sums the same numbers as without the filter.
 
 use crate::control::UavState;
 use crate::geom::{is_finite, Vec3};
-use std::collections::BTreeMap;
 
 /// What changed among the neighbours (the runtime logs these).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,13 +36,21 @@ struct Lost {
     since_s: f64,
 }
 
-/// Live and lost neighbours.
+/// What a system id's slot holds.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Empty,
+    /// Its last state and when it was heard.
+    Live(UavState, f64),
+    Lost(Lost),
+}
+
+/// Live and lost neighbours, one slot per MAVLink system id.
 #[derive(Debug, Clone)]
 pub struct Neighbours {
     stale_s: f64,
     keep_s: f64,
-    live: BTreeMap<u8, (UavState, f64)>,
-    lost: BTreeMap<u8, Lost>,
+    slots: Box<[Slot; 256]>,
 }
 
 impl Neighbours {
@@ -47,8 +59,7 @@ impl Neighbours {
         Neighbours {
             stale_s,
             keep_s,
-            live: BTreeMap::new(),
-            lost: BTreeMap::new(),
+            slots: Box::new([Slot::Empty; 256]),
         }
     }
 
@@ -57,70 +68,107 @@ impl Neighbours {
         if !is_finite(&state.pos_enu_m) || !is_finite(&state.vel_enu_mps) {
             return None;
         }
-        self.live.insert(uav_id, (state, now_s));
-        self.lost
-            .remove(&uav_id)
-            .map(|_| NeighbourEvent::Back { uav_id })
+        let slot = &mut self.slots[uav_id as usize];
+        let was_lost = matches!(slot, Slot::Lost(_));
+        *slot = Slot::Live(state, now_s);
+        was_lost.then_some(NeighbourEvent::Back { uav_id })
     }
 
     /// Moves neighbours silent for `stale_s` to the lost ones and forgets lost ones after
-    /// `keep_s`.
+    /// `keep_s`. Events in id order, the losses before the forgettings.
     pub fn prune(&mut self, now_s: f64) -> Vec<NeighbourEvent> {
-        let mut events = Vec::new();
-        let stale: Vec<u8> = self
-            .live
-            .iter()
-            .filter(|(_, (_, heard))| now_s - heard > self.stale_s)
-            .map(|(id, _)| *id)
-            .collect();
-        for id in stale {
-            let (s, heard) = self.live.remove(&id).expect("listed above");
-            self.lost.insert(
-                id,
-                Lost {
-                    from_enu_m: s.pos_enu_m,
-                    to_enu_m: s.pos_enu_m + s.vel_enu_mps * self.stale_s,
-                    since_s: heard,
-                },
-            );
-            events.push(NeighbourEvent::Lost {
-                uav_id: id,
-                last_enu_m: s.pos_enu_m,
-            });
-        }
-        let keep_s = self.keep_s;
-        self.lost.retain(|&id, l| {
-            let keep = now_s - l.since_s <= keep_s;
-            if !keep {
-                events.push(NeighbourEvent::Forgotten { uav_id: id });
+        let mut lost = Vec::new();
+        let mut forgotten = Vec::new();
+        for (id, slot) in self.slots.iter_mut().enumerate() {
+            let uav_id = id as u8;
+            match *slot {
+                Slot::Live(s, heard) if now_s - heard > self.stale_s => {
+                    *slot = Slot::Lost(Lost {
+                        from_enu_m: s.pos_enu_m,
+                        to_enu_m: s.pos_enu_m + s.vel_enu_mps * self.stale_s,
+                        since_s: heard,
+                    });
+                    lost.push(NeighbourEvent::Lost {
+                        uav_id,
+                        last_enu_m: s.pos_enu_m,
+                    });
+                    // Silent past keep_s already (a long gap between ticks): gone at once.
+                    if now_s - heard > self.keep_s {
+                        *slot = Slot::Empty;
+                        forgotten.push(NeighbourEvent::Forgotten { uav_id });
+                    }
+                }
+                Slot::Lost(l) if now_s - l.since_s > self.keep_s => {
+                    *slot = Slot::Empty;
+                    forgotten.push(NeighbourEvent::Forgotten { uav_id });
+                }
+                _ => {}
             }
-            keep
-        });
-        events
+        }
+        lost.extend(forgotten);
+        lost
     }
 
     /// What the collision term avoids at `now_s`, seen from `own_enu_m`: live neighbours carried
-    /// on to now, lost ones static at their closest possible point.
+    /// on to now, lost ones static at their closest possible point (live ones first, each in id
+    /// order).
     pub fn states_at(&self, now_s: f64, own_enu_m: &Vec3) -> Vec<UavState> {
-        let live = self.live.values().map(|(s, heard)| UavState {
-            pos_enu_m: s.pos_enu_m + s.vel_enu_mps * (now_s - heard).clamp(0.0, self.stale_s),
-            vel_enu_mps: s.vel_enu_mps,
-        });
-        let lost = self.lost.values().map(|l| UavState {
-            pos_enu_m: closest_on_segment(&l.from_enu_m, &l.to_enu_m, own_enu_m),
-            vel_enu_mps: Vec3::zeros(),
-        });
-        live.chain(lost).collect()
+        let mut out = Vec::new();
+        self.states_within_into(now_s, own_enu_m, f64::INFINITY, &mut out);
+        out
+    }
+
+    /// [`Neighbours::states_at`], only those within `range_m` of `own_enu_m` (inclusive), into
+    /// `out` (cleared first; no allocation once it holds 256). A vehicle farther than the range
+    /// the control law reacts to adds nothing to its sums, so leaving it out changes nothing
+    /// but the work.
+    pub fn states_within_into(
+        &self,
+        now_s: f64,
+        own_enu_m: &Vec3,
+        range_m: f64,
+        out: &mut Vec<UavState>,
+    ) {
+        out.clear();
+        let range2 = range_m * range_m;
+        let near = |s: &UavState| (s.pos_enu_m - own_enu_m).norm_squared() <= range2;
+        for slot in self.slots.iter() {
+            if let Slot::Live(s, heard) = slot {
+                let s = UavState {
+                    pos_enu_m: s.pos_enu_m
+                        + s.vel_enu_mps * (now_s - heard).clamp(0.0, self.stale_s),
+                    vel_enu_mps: s.vel_enu_mps,
+                };
+                if near(&s) {
+                    out.push(s);
+                }
+            }
+        }
+        for slot in self.slots.iter() {
+            if let Slot::Lost(l) = slot {
+                let s = UavState {
+                    pos_enu_m: closest_on_segment(&l.from_enu_m, &l.to_enu_m, own_enu_m),
+                    vel_enu_mps: Vec3::zeros(),
+                };
+                if near(&s) {
+                    out.push(s);
+                }
+            }
+        }
     }
 
     /// Ids of the live neighbours.
     pub fn live_ids(&self) -> Vec<u8> {
-        self.live.keys().copied().collect()
+        self.ids(|s| matches!(s, Slot::Live(..)))
     }
 
     /// Ids of the lost neighbours still avoided.
     pub fn lost_ids(&self) -> Vec<u8> {
-        self.lost.keys().copied().collect()
+        self.ids(|s| matches!(s, Slot::Lost(_)))
+    }
+
+    fn ids(&self, f: impl Fn(&Slot) -> bool) -> Vec<u8> {
+        (0..=255u8).filter(|&i| f(&self.slots[i as usize])).collect()
     }
 }
 

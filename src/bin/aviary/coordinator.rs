@@ -44,6 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .into());
     }
     let cfg = FleetConfig::load(&args.config)?;
+    let config_path = args.config.clone();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -77,6 +78,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             Ok(_) => Ok(ExitCode::SUCCESS),
             Err(e @ RunError::GoalsCsv { .. }) | Err(e @ RunError::TimeScale(_)) => {
                 Err(BadInput(e.to_string()).into())
+            }
+            // The fleet file's group does not work on this host: the file's fault (exit 2).
+            Err(e @ RunError::Group(_)) => {
+                Err(BadInput(format!("{}: {e}", config_path.display())).into())
             }
             Err(e) => Err(e.into()),
         }

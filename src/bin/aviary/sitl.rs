@@ -5,7 +5,8 @@
 use anyhow::{bail, Context};
 use aviary::sim::output::write_flight;
 use aviary::sim::Trajectory;
-use aviary::sitl::{derive_fleet, spawn_file, summarize_sitl, SitlAddrs};
+use aviary::fleet::TransportKind;
+use aviary::sitl::{derive_fleet, set_loopback_transport, spawn_file, summarize_sitl, SitlAddrs};
 use aviary::world::scenario::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -44,6 +45,11 @@ pub struct SitlArgs {
     /// so every swarm and autopilot frame is signed and unsigned or forged ones are dropped.
     #[arg(long)]
     pub unsigned: bool,
+    /// How swarm traffic travels (the fleet file's `swarm.transport`): `unicast` (one datagram
+    /// per peer), `multicast` (once to a group on loopback, 239.255.77.1 on a free port) or
+    /// `broadcast` (once to 127.255.255.255 on a free port). Written into DIR/fleet.toml.
+    #[arg(long, default_value = "unicast", value_parser = ["unicast", "multicast", "broadcast"])]
+    pub swarm_transport: String,
     /// Fault: added one-way latency on every autopilot link, each direction, ms of simulated
     /// time (sitl_mock's --latency-ms).
     #[arg(long, default_value_t = 0.0, value_parser = crate::faults::non_negative_ms)]
@@ -142,6 +148,15 @@ fn free_udp_addrs(n: usize) -> anyhow::Result<Vec<SocketAddr>> {
         .map(|_| UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port"))
         .collect::<Result<_, _>>()?;
     socks.iter().map(|s| Ok(s.local_addr()?)).collect()
+}
+
+/// `--swarm-transport`'s value (clap allows only these three).
+fn transport_kind(v: &str) -> TransportKind {
+    match v {
+        "multicast" => TransportKind::Multicast,
+        "broadcast" => TransportKind::Broadcast,
+        _ => TransportKind::Unicast,
+    }
 }
 
 fn sibling(name: &str, env: &str) -> anyhow::Result<PathBuf> {
@@ -281,14 +296,16 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             .collect::<Result<_, _>>()?;
 
         // 2. The fleet file, kept for the user.
-        let mut free = free_udp_addrs(n + 1)?;
-        let coordinator = free.pop().expect("n + 1 ports");
+        let mut free = free_udp_addrs(n + 2)?;
+        let group_port = free.pop().expect("n + 2 ports").port();
+        let coordinator = free.pop().expect("n + 2 ports");
         let addrs = SitlAddrs {
             autopilots,
             coordinator,
             daemons: free,
         };
-        let fleet = derive_fleet(&scn, &addrs, key_hex.clone());
+        let mut fleet = derive_fleet(&scn, &addrs, key_hex.clone());
+        set_loopback_transport(&mut fleet, transport_kind(&args.swarm_transport), group_port);
         let fleet_path = out.join("fleet.toml");
         std::fs::write(&fleet_path, fleet.to_toml())
             .with_context(|| format!("writing {}", fleet_path.display()))?;

@@ -4,8 +4,7 @@ use crate::BadInput;
 use anyhow::Context;
 use aviary::clock::ScaledClock;
 use aviary::fleet::{FleetConfig, FleetError};
-use aviary::swarm::udp::{SenderAllowlist, UdpSwarm};
-use aviary::swarm::wire::Identity;
+use aviary::swarm::fleet_udp::{self, FleetSwarmError, Member};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tokio_util::sync::CancellationToken;
@@ -58,33 +57,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .build()
         .context("starting the tokio runtime")?;
     rt.block_on(async move {
-        // States go to every other daemon and to the coordinator.
-        let mut peers: Vec<_> = fleet
-            .uav
-            .iter()
-            .filter(|u| u.id != uav.id)
-            .map(|u| u.swarm_addr)
-            .collect();
-        peers.push(fleet.swarm.coordinator_addr);
-        let mut swarm = UdpSwarm::bind(
-            uav.swarm_addr,
-            peers,
-            Identity::uav(uav.id),
-            fleet.signing_key(),
-        )
-        .await
-        .with_context(|| format!("binding the swarm socket {}", uav.swarm_addr))?;
-        if fleet.signing_key().is_none() {
-            // Without a key only the source address says who sent a frame: each UAV from its
-            // swarm_addr, the coordinator from coordinator_addr, the operator from anywhere.
-            swarm.set_allowlist(SenderAllowlist::for_fleet(&fleet));
-            tracing::warn!(
-                operator_system_id = fleet.swarm.operator_system_id,
-                "unsigned fleet (no fleet.signing_key_hex): swarm frames are accepted only from \
-                 their senders' configured addresses, but anyone on the network can send from \
-                 them, and the operator's goals are accepted from any address"
-            );
-        }
+        // States go to every other daemon and to the coordinator, or once to the group.
+        let mut swarm = match fleet_udp::bind(&fleet, Member::Uav(uav.id)).await {
+            Ok(s) => s,
+            // The fleet file's group does not work on this host: the file's fault (exit 2).
+            Err(e @ FleetSwarmError::Group(_)) => {
+                return Err(BadInput(format!("{}: {e}", args.config.display())).into())
+            }
+            Err(e) => return Err(e).context("setting up the swarm endpoint"),
+        };
         let tlog = match &args.tlog {
             Some(path) => Some(aviary::tlog::open(path).map_err(|e| BadInput(format!("{e:#}")))?),
             None => None,

@@ -130,3 +130,54 @@ fn an_empty_key_is_named() {
     assert_eq!(key(&err("\n''= ''''''''")), "\"\"");
     assert_eq!(key(&err(&format!("''= 1\n{GOOD}"))), "\"\"");
 }
+
+#[test]
+fn the_swarm_transport_and_its_group() {
+    let with = |extra: &str| GOOD.replace("[swarm]\n", &format!("[swarm]\n{extra}\n"));
+    let c = FleetConfig::parse(GOOD, Path::new("fleet.toml")).unwrap();
+    assert_eq!(c.swarm.transport, TransportKind::Unicast, "the default");
+    assert_eq!(c.group(), None);
+    for (text, kind, group) in [
+        (
+            "transport = \"multicast\"\ngroup_addr = \"239.255.77.1:14650\"",
+            TransportKind::Multicast,
+            "239.255.77.1:14650",
+        ),
+        (
+            "transport = \"broadcast\"\ngroup_addr = \"10.0.0.255:14650\"",
+            TransportKind::Broadcast,
+            "10.0.0.255:14650",
+        ),
+        (
+            "transport = \"broadcast\"\ngroup_addr = \"255.255.255.255:14650\"",
+            TransportKind::Broadcast,
+            "255.255.255.255:14650",
+        ),
+    ] {
+        let c = FleetConfig::parse(&with(text), Path::new("fleet.toml")).expect(text);
+        assert_eq!(c.group(), Some((kind, group.parse().unwrap())), "{text}");
+        let again = FleetConfig::parse(&c.to_toml(), Path::new("again.toml")).unwrap();
+        assert_eq!(again, c);
+    }
+    for bad in [
+        "transport = \"multicast\"",
+        "transport = \"broadcast\"",
+        "group_addr = \"239.255.77.1:14650\"",
+        "transport = \"multicast\"\ngroup_addr = \"10.0.0.255:14650\"",
+        "transport = \"multicast\"\ngroup_addr = \"224.0.0.5:14650\"",
+        "transport = \"multicast\"\ngroup_addr = \"239.255.77.1:0\"",
+        "transport = \"multicast\"\ngroup_addr = \"[ff02::1]:14650\"",
+        "transport = \"broadcast\"\ngroup_addr = \"239.255.77.1:14650\"",
+        "transport = \"broadcast\"\ngroup_addr = \"0.0.0.0:14650\"",
+        "transport = \"broadcast\"\ngroup_addr = \"127.0.0.1:14650\"",
+        "transport = \"multicast\"\ngroup_addr = \"not an address\"",
+    ] {
+        let e = err(&with(bad));
+        assert_eq!(key(&e), "swarm.group_addr", "{bad}: {e}");
+        assert!(e.to_string().starts_with("fleet.toml: swarm.group_addr: "), "{e}");
+    }
+    assert_eq!(
+        key(&err(&with("transport = \"anycast\""))),
+        "swarm.transport"
+    );
+}

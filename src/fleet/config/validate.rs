@@ -244,6 +244,7 @@ fn validate_swarm(c: &FleetConfig) -> Check {
         "swarm.coordinator_addr",
         "must be a unicast address (not 0.0.0.0, [::], broadcast or multicast): every daemon sends its state there",
     )?;
+    validate_group(c)?;
     // The swarm-input bounds (see `uav::admission`): within the ±100 km the fleet frame holds.
     in_range_open(
         s.mission_radius_m,
@@ -267,4 +268,52 @@ fn validate_swarm(c: &FleetConfig) -> Check {
         "swarm.operator_goal_margin_m",
         "m",
     )
+}
+
+/// `swarm.transport` and `swarm.group_addr`: a group only with multicast or broadcast, of the
+/// right kind of address, and no member's own address.
+fn validate_group(c: &FleetConfig) -> Check {
+    use super::TransportKind;
+    let s = &c.swarm;
+    let key = "swarm.group_addr";
+    let Some(g) = s.group_addr else {
+        return need(
+            s.transport == TransportKind::Unicast,
+            key,
+            &format!(
+                "is required with swarm.transport = \"{}\": every member sends to it and listens on it",
+                s.transport.as_str()
+            ),
+        );
+    };
+    need(
+        s.transport != TransportKind::Unicast,
+        key,
+        "only with swarm.transport = \"multicast\" or \"broadcast\" (unicast sends to each member's own address)",
+    )?;
+    need(g.port() != 0, key, "port must be in 1..=65535: every member listens on it")?;
+    let std::net::IpAddr::V4(ip) = g.ip() else {
+        return Err((key.into(), "must be an IPv4 address (IPv6 has no broadcast, and IPv6 multicast is not supported yet)".into()));
+    };
+    match s.transport {
+        TransportKind::Multicast => need(
+            ip.is_multicast() && !(ip.octets()[..3] == [224, 0, 0]),
+            key,
+            "must be an IPv4 multicast address outside 224.0.0.0/24 (reserved for routing protocols), e.g. 239.255.77.1",
+        )?,
+        _ => need(
+            !ip.is_multicast() && !ip.is_unspecified(),
+            key,
+            "must be a broadcast address: 255.255.255.255 or the subnet's directed broadcast (e.g. 10.0.0.255), not multicast or 0.0.0.0",
+        )?,
+    }
+    let own = std::iter::once(s.coordinator_addr.ip()).chain(c.uav.iter().map(|u| u.swarm_addr.ip()));
+    for a in own {
+        need(
+            a != g.ip(),
+            key,
+            "is a member's own address (swarm_addr or coordinator_addr); a group address is none",
+        )?;
+    }
+    Ok(())
 }
