@@ -15,11 +15,13 @@ const TIME_SCALE: &str = "5";
 /// once would measure the machine, not the controller.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-fn sitl(case: &str, autopilot: &str) -> (Trajectory, Summary) {
-    sitl_with(case, autopilot, &[])
-}
-
-fn sitl_with(case: &str, autopilot: &str, extra: &[&str]) -> (Trajectory, Summary) {
+/// Flies `case` through `aviary sitl` with `extra` options: the trajectory, the summary and the
+/// fleet file the run wrote.
+fn sitl_with(
+    case: &str,
+    autopilot: &str,
+    extra: &[&str],
+) -> (Trajectory, Summary, aviary::fleet::FleetConfig) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_aviary"))
@@ -61,13 +63,14 @@ fn sitl_with(case: &str, autopilot: &str, extra: &[&str]) -> (Trajectory, Summar
         assert!(dir.path().join(f).is_file(), "{f} written");
     }
     // The fleet file kept for the user is a valid fleet file.
-    aviary::fleet::FleetConfig::load(&dir.path().join("fleet.toml")).expect("fleet.toml loads");
+    let fleet = aviary::fleet::FleetConfig::load(&dir.path().join("fleet.toml"))
+        .expect("fleet.toml loads");
     let text = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
     let traj = Trajectory::read_csv(text.as_bytes()).unwrap();
     let summary: Summary =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
             .unwrap();
-    (traj, summary)
+    (traj, summary, fleet)
 }
 
 fn tail(s: &str) -> String {
@@ -76,14 +79,20 @@ fn tail(s: &str) -> String {
 }
 
 fn check(case: &str, autopilot: &str) {
+    check_with(case, autopilot, &[]);
+}
+
+/// The checks of a clean flight on a flight with `extra` options; returns its fleet file.
+fn check_with(case: &str, autopilot: &str, extra: &[&str]) -> aviary::fleet::FleetConfig {
     let scn = load(case);
-    let (traj, summary) = sitl(case, autopilot);
+    let (traj, summary, fleet) = sitl_with(case, autopilot, extra);
     assert!(
         traj.samples.last().unwrap().t_s >= scn.file.duration_s,
         "flew the whole scenario"
     );
     check_csv_whole_flight(&scn, &traj, &summary);
     check_kinematics(&scn, &traj, case, autopilot);
+    fleet
 }
 
 /// Largest speeds and accelerations of every UAV over a trajectory: horizontal, up, down.
@@ -185,6 +194,16 @@ fn case2_px4() {
     check("case2.toml", "px4");
 }
 
+/// Case 2 with the swarm on a loopback multicast group: every state, heartbeat and goal goes
+/// out once to 239.255.77.1 (fleet.toml says so), and every check of the unicast flight holds.
+#[test]
+fn case2_px4_multicast() {
+    let fleet = check_with("case2.toml", "px4", &["--swarm-transport", "multicast"]);
+    assert_eq!(fleet.swarm.transport, aviary::fleet::TransportKind::Multicast);
+    let group = fleet.swarm.group_addr.expect("a group in fleet.toml");
+    assert_eq!(group.ip(), std::net::IpAddr::from(aviary::sitl::LOOPBACK_MULTICAST_GROUP));
+}
+
 #[test]
 fn case3_px4() {
     check("case3.toml", "px4");
@@ -196,7 +215,7 @@ fn case3_px4() {
 #[test]
 fn case2_px4_autopilot_links_200ms_and_30_percent_loss() {
     let scn = load("case2.toml");
-    let (traj, summary) = sitl_with(
+    let (traj, summary, _) = sitl_with(
         "case2.toml",
         "px4",
         &["--autopilot-latency-ms", "200", "--autopilot-drop", "0.3"],

@@ -254,4 +254,66 @@ mod tests {
         assert_eq!(n.states_at(2.5, &Vec3::zeros()).len(), 1);
         assert_eq!(n.on_state(4, 2.6, st([f64::NAN, 0.0, 0.0], [0.0; 3])), None);
     }
+
+    #[test]
+    fn the_table_takes_every_system_id() {
+        let mut n = Neighbours::new(1.0, 10.0);
+        for id in 0..=255u8 {
+            n.on_state(id, 0.0, st([id as f64, 0.0, 5.0], [0.0; 3]));
+        }
+        assert_eq!(n.live_ids().len(), 256);
+        assert_eq!(n.states_at(0.5, &Vec3::zeros()).len(), 256);
+        let mut near = Vec::new();
+        n.states_within_into(0.5, &Vec3::new(100.0, 0.0, 5.0), 4.0, &mut near);
+        let xs: Vec<f64> = near.iter().map(|s| s.pos_enu_m.x).collect();
+        assert_eq!(xs, vec![96.0, 97.0, 98.0, 99.0, 100.0, 101.0, 102.0, 103.0, 104.0]);
+    }
+
+    use crate::control::collision::BRAKING_RANGE_FACTOR;
+    use crate::control::{self, AvoidanceMemory, ControlInput, ControlParams, Goal, Limits};
+    use proptest::prelude::*;
+
+    fn v3(r: f64) -> impl Strategy<Value = Vec3> {
+        (-r..r, -r..r, -r..r).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+    }
+
+    proptest! {
+        /// The pre-filter changes no command: the control law with only the neighbours within
+        /// `BRAKING_RANGE_FACTOR r_d` gives bit for bit the command it gives with all of them,
+        /// live and lost, near and far.
+        #[test]
+        fn the_range_filter_leaves_the_command_unchanged(
+            others in proptest::collection::vec((any::<u8>(), v3(12.0), v3(6.0), 0.0..3.0f64), 0..60),
+            own_p in v3(4.0),
+            own_v in v3(4.0),
+            goal in v3(10.0),
+            now in 0.0..3.0f64,
+            r_d in 1.5..4.0f64,
+        ) {
+            let mut n = Neighbours::new(1.0, 10.0);
+            for (id, p, v, heard) in &others {
+                n.on_state(*id, *heard, st(p.as_slice().try_into().unwrap(), v.as_slice().try_into().unwrap()));
+            }
+            n.prune(now);
+            let params = ControlParams { detection_range_m: r_d, ..Default::default() };
+            let own = UavState { pos_enu_m: own_p, vel_enu_mps: own_v };
+            let all = n.states_at(now, &own.pos_enu_m);
+            let mut near = Vec::new();
+            n.states_within_into(now, &own.pos_enu_m, BRAKING_RANGE_FACTOR * r_d, &mut near);
+            prop_assert!(near.len() <= all.len());
+            let cmd = |ns: &[UavState]| {
+                let input = ControlInput {
+                    own,
+                    goal: Some(Goal { pos_enu_m: goal, vel_enu_mps: Vec3::zeros() }),
+                    neighbours: ns,
+                    obstacles: &[],
+                    barrier_vel_enu_mps: Vec3::zeros(),
+                    dt_s: 0.02,
+                };
+                control::compute(&params, &Limits::default(), &mut AvoidanceMemory::default(), &input)
+            };
+            let (a, b) = (cmd(&all), cmd(&near));
+            prop_assert_eq!(a.accel_enu_mps2, b.accel_enu_mps2);
+        }
+    }
 }
