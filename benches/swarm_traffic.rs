@@ -4,9 +4,10 @@
 //! its state at `state_hz` and a heartbeat with its counters at `heartbeat_hz`; the coordinator:
 //! a goal to every UAV at `goal_hz` through `send_addressed`, and its heartbeat and counters),
 //! all over real loopback UDP, for a few seconds each. Printed per UAV (mean over the UAVs):
-//! datagrams and bytes per second out and in (UDP payload; own echoes on a group not counted),
-//! and the share of the datagrams the protocol puts on the wire that the endpoints managed to
-//! send on this machine (below 100 % the host, not the network, was the limit).
+//! datagrams per second out and in as the protocol needs them (from the rates and the packed
+//! goals) beside what was measured here, and bytes per second out and in as measured (UDP
+//! payload; own echoes on a group not counted). Where measured falls short of needed, the one
+//! host running every endpoint was the limit, not the protocol.
 //!
 //! `cargo bench --bench swarm_traffic -- [--n 8,32,120,249] [--secs 5] [--transport unicast,multicast]`
 
@@ -14,7 +15,9 @@ use aviary::fleet::{FleetConfig, TransportKind};
 use aviary::geom::Vec3;
 use aviary::sitl::{derive_fleet, set_loopback_transport, SitlAddrs};
 use aviary::swarm::fleet_udp::{self, Member};
-use aviary::swarm::{Counters, Identity, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, UdpSwarm};
+use aviary::swarm::{
+    Counters, Identity, SwarmCodec, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, UdpSwarm,
+};
 use aviary::world::scenario::Scenario;
 use std::net::SocketAddr;
 use std::path::Path;
@@ -99,7 +102,9 @@ struct Row {
     out_bytes: f64,
     in_dgram: f64,
     in_bytes: f64,
-    achieved: f64,
+    need_out: f64,
+    need_in: f64,
+    need_coord: f64,
     coord_out_dgram: f64,
     coord_out_bytes: f64,
 }
@@ -170,19 +175,42 @@ async fn measure(n: usize, kind: TransportKind, secs: f64) -> Row {
     }
     let (c, _) = coord_task.await.unwrap();
     let per = |v: u64| v as f64 / n as f64 / wall;
-    // What the protocol puts out per UAV and second: a state (and 2 heartbeat-rate messages)
-    // once on a group, to each of the N peers (N - 1 UAVs and the coordinator) on unicast.
-    let copies = match kind {
-        TransportKind::Unicast => n as f64,
-        _ => 1.0,
+    // What the protocol needs per UAV and second, on any network: out, a state and the two
+    // heartbeat-rate messages once on a group, to each of the N peers (N - 1 UAVs and the
+    // coordinator) on unicast; in, the same from each of the N - 1 other UAVs plus the
+    // coordinator's datagrams (its goal to us on unicast; on a group all goals, packed).
+    let per_uav = state_hz + 2.0 * hb_hz;
+    let goal = SwarmMsg::Goal {
+        uav_id: 1,
+        from_system_id: 250,
+        time_boot_ms: 1,
+        pos_enu_m: Vec3::new(1.0, 2.0, 3.0),
+        vel_enu_mps: Vec3::new(0.0, 1.0, 0.0),
     };
-    let nominal = (state_hz + 2.0 * hb_hz) * copies;
+    let goal_len = SwarmCodec::new(Identity::coordinator(250), Some([0x42; 32]))
+        .encode(&goal)
+        .len();
+    let per_datagram = (aviary::swarm::udp::MAX_BATCH_BYTES / goal_len).max(1);
+    let (need_out, need_coord, coord_to_us) = match kind {
+        TransportKind::Unicast => (
+            per_uav * n as f64,
+            goal_hz * n as f64 + 2.0 * hb_hz * n as f64,
+            goal_hz + 2.0 * hb_hz,
+        ),
+        _ => {
+            let c = goal_hz * n.div_ceil(per_datagram) as f64 + 2.0 * hb_hz;
+            (per_uav, c, c)
+        }
+    };
+    let need_in = per_uav * (n - 1) as f64 + coord_to_us;
     Row {
         out_dgram: per(sum.sent),
         out_bytes: per(sum.bytes_out),
         in_dgram: per(sum.datagrams_in),
         in_bytes: per(sum.bytes_in),
-        achieved: per(sum.sent) / nominal,
+        need_out,
+        need_in,
+        need_coord,
         coord_out_dgram: c.sent as f64 / wall,
         coord_out_bytes: c.bytes_out as f64 / wall,
     }
@@ -222,20 +250,23 @@ fn main() {
         .enable_all()
         .build()
         .unwrap();
-    println!("| N | transport | out datagrams/s | out kB/s | in datagrams/s | in kB/s | sent of nominal | coordinator out datagrams/s | coordinator out kB/s |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("Per UAV, datagrams/s as the protocol needs them (measured here); kB/s measured.");
+    println!("| N | transport | out datagrams/s | out kB/s | in datagrams/s | in kB/s | coordinator out datagrams/s | coordinator out kB/s |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for &n in &ns {
         assert!((1..=249).contains(&n), "--n: 1..=249 UAVs per network");
         for &kind in &kinds {
             let r = rt.block_on(measure(n, kind, secs));
             println!(
-                "| {n} | {} | {:.1} | {:.1} | {:.0} | {:.1} | {:.0} % | {:.1} | {:.1} |",
+                "| {n} | {} | {:.0} ({:.0}) | {:.1} | {:.0} ({:.0}) | {:.1} | {:.0} ({:.0}) | {:.1} |",
                 kind.as_str(),
+                r.need_out,
                 r.out_dgram,
                 r.out_bytes / 1000.0,
+                r.need_in,
                 r.in_dgram,
                 r.in_bytes / 1000.0,
-                100.0 * r.achieved,
+                r.need_coord,
                 r.coord_out_dgram,
                 r.coord_out_bytes / 1000.0
             );
