@@ -73,7 +73,22 @@ async fn operator(s: &Stack, system_id: u8) -> UdpSwarm {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_operator_swapping_uavs_1_and_3_across_2_keeps_r_s() {
-    let s = Stack::start(CLEAN).await;
+    swap_1_and_3(CLEAN).await;
+}
+
+/// The same swap with the daemons and the coordinator on a loopback multicast group (the
+/// operator still sends to each daemon's own address, which a daemon on a group hears too).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_swap_on_a_multicast_group_keeps_r_s() {
+    swap_1_and_3(Opts {
+        transport: aviary::fleet::TransportKind::Multicast,
+        ..CLEAN
+    })
+    .await;
+}
+
+async fn swap_1_and_3(o: Opts) {
+    let s = Stack::start(o).await;
     let all: [u8; 3] = [1, 2, 3];
     s.formation_flying(&all).await;
     let mut op = operator(&s, s.fleet.swarm.operator_system_id).await;

@@ -6,6 +6,9 @@
 //! junk, unsigned, wrong-key and replayed frames sent to the group, each counted once at every
 //! endpoint. Every wait is bounded; no fixed sleeps.
 
+#[path = "common/stack.rs"]
+mod stack;
+
 use aviary::fleet::{FleetConfig, TransportKind};
 use aviary::geom::Vec3;
 use aviary::sitl::{derive_fleet, set_loopback_transport, SitlAddrs};
@@ -26,28 +29,6 @@ const N: usize = 4;
 const KEY_HEX: &str = "5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a";
 const LONG: Duration = Duration::from_secs(60);
 
-const SCENARIO: &str = r#"
-duration_s = 30.0
-dt_s = 0.1
-seed = 1
-
-[swarm]
-n_uavs = 4
-launch_center = [0.0, 0.0, 0.0]
-launch_spacing_m = 3.0
-
-[barrier]
-center = [0.0, 0.0, 4.0]
-size = [8.0, 8.0, 0.0]
-velocity = [0.5, 0.0, 0.0]
-start_s = 0.0
-
-[formation]
-initial_iters = 20
-
-[lloyd]
-samples_per_iter = 500
-"#;
 
 /// What one UAV endpoint saw.
 #[derive(Debug, Default)]
@@ -79,7 +60,12 @@ async fn fleet_and_endpoints(kind: TransportKind) -> (FleetConfig, Vec<UdpSwarm>
         let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
         eps.push(UdpSwarm::bind(lo, vec![], Identity::uav(id), key).await.unwrap());
     }
-    let scn = Scenario::parse(SCENARIO, Path::new("group.toml")).unwrap();
+    // The stack rig's scenario, with a UAV more and the barrier's clock running at once.
+    let text = stack::SCENARIO
+        .replace("n_uavs = 3", &format!("n_uavs = {N}"))
+        .replace("start_s = 8.0", "start_s = 0.0");
+    assert!(text.contains("n_uavs = 4") && text.contains("start_s = 0.0"));
+    let scn = Scenario::parse(&text, Path::new("group.toml")).unwrap();
     let addrs = SitlAddrs {
         autopilots: (0..N)
             .map(|i| format!("127.0.0.1:{}", 14540 + i).parse().unwrap())

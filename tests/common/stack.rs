@@ -203,6 +203,9 @@ pub struct Opts {
     pub barrier_start_s: Option<f64>,
     /// This UAV's heartbeats can be made to churn ([`Stack::start_churn`]).
     pub churn: Option<u8>,
+    /// How the swarm traffic travels: unicast, or a loopback multicast or broadcast group
+    /// (`aviary::sitl::set_loopback_transport`, on a free port).
+    pub transport: aviary::fleet::TransportKind,
 }
 
 pub const CLEAN: Opts = Opts {
@@ -211,6 +214,7 @@ pub const CLEAN: Opts = Opts {
     com_of_loss_t: None,
     barrier_start_s: None,
     churn: None,
+    transport: aviary::fleet::TransportKind::Unicast,
 };
 
 impl Stack {
@@ -284,6 +288,12 @@ impl Stack {
         if let Some(t) = o.barrier_start_s {
             fleet.barrier.start_s = t;
         }
+        let group_port = std::net::UdpSocket::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        aviary::sitl::set_loopback_transport(&mut fleet, o.transport, group_port);
         let mut stack = Stack {
             sitl,
             fleet,
@@ -308,6 +318,9 @@ impl Stack {
                 .collect();
             peers.push(coordinator);
             sw.set_peers(peers);
+            if let Some((kind, group)) = stack.fleet.group() {
+                sw.join_group(kind, group).unwrap();
+            }
             let tap = GoalTap::default();
             let counters = CountersTap::default();
             stack.counter_taps.push(counters.clone());
