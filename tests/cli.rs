@@ -284,6 +284,36 @@ fn fleet_files_that_killed_a_task_or_failed_later_are_refused() {
     }
 }
 
+/// A swarm group of the wrong kind is refused at load; one this host cannot use (a broadcast
+/// address of no local network) stops the daemon and the coordinator at start: exit 2 both,
+/// naming the file and `swarm.group_addr`.
+#[test]
+fn bad_swarm_groups_exit_2_naming_the_key() {
+    let with = |group: &str, kind: &str| {
+        FLEET.replace(
+            "coordinator_addr = \"127.0.0.1:15000\"",
+            &format!("coordinator_addr = \"127.0.0.1:15000\"\ntransport = \"{kind}\"\ngroup_addr = \"{group}\""),
+        )
+    };
+    for cmd in [
+        &["coordinator", "--config"][..],
+        &["uav", "--id", "1", "--config"][..],
+    ] {
+        expect_bad_bounded(
+            cmd,
+            "kind.toml",
+            &with("10.0.0.255:14650", "multicast"),
+            "swarm.group_addr",
+        );
+        expect_bad_bounded(
+            cmd,
+            "unusable.toml",
+            &with("10.9.9.255:14650", "broadcast"),
+            "swarm.group_addr",
+        );
+    }
+}
+
 /// `aviary preflight`: bad input is exit 2 with the file and key named; a vehicle that does not
 /// answer is a FAIL line and exit 1.
 #[test]
