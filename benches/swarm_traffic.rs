@@ -38,7 +38,11 @@ async fn endpoints(n: usize, kind: TransportKind) -> (FleetConfig, Vec<UdpSwarm>
     let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let mut uavs = Vec::new();
     for id in 1..=n as u8 {
-        uavs.push(UdpSwarm::bind(lo, vec![], Identity::uav(id), key).await.unwrap());
+        uavs.push(
+            UdpSwarm::bind(lo, vec![], Identity::uav(id), key)
+                .await
+                .unwrap(),
+        );
     }
     let mut coord = UdpSwarm::bind(lo, vec![], Identity::coordinator(250), key)
         .await
@@ -51,7 +55,11 @@ async fn endpoints(n: usize, kind: TransportKind) -> (FleetConfig, Vec<UdpSwarm>
         daemons: uavs.iter().map(|u| u.local_addr()).collect(),
     };
     let mut fleet = derive_fleet(&scenario(n), &addrs, Some("42".repeat(32)));
-    let port = std::net::UdpSocket::bind(lo).unwrap().local_addr().unwrap().port();
+    let port = std::net::UdpSocket::bind(lo)
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     set_loopback_transport(&mut fleet, kind, port);
     for (i, u) in uavs.iter_mut().enumerate() {
         fleet_udp::configure(u, &fleet, Member::Uav(i as u8 + 1)).unwrap();
@@ -226,7 +234,9 @@ fn arg<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.iter().any(|a| a == "--help" || a == "-h") {
-        println!("swarm_traffic [--n 8,32,120,249] [--secs 5] [--transport unicast,multicast,broadcast]");
+        println!(
+            "swarm_traffic [--n 8,32,120,249] [--secs 5] [--transport unicast,multicast,broadcast]"
+        );
         return;
     }
     let ns: Vec<usize> = arg(&args, "--n")

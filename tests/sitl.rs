@@ -63,8 +63,8 @@ fn sitl_with(
         assert!(dir.path().join(f).is_file(), "{f} written");
     }
     // The fleet file kept for the user is a valid fleet file.
-    let fleet = aviary::fleet::FleetConfig::load(&dir.path().join("fleet.toml"))
-        .expect("fleet.toml loads");
+    let fleet =
+        aviary::fleet::FleetConfig::load(&dir.path().join("fleet.toml")).expect("fleet.toml loads");
     let text = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
     let traj = Trajectory::read_csv(text.as_bytes()).unwrap();
     let summary: Summary =
@@ -199,9 +199,15 @@ fn case2_px4() {
 #[test]
 fn case2_px4_multicast() {
     let fleet = check_with("case2.toml", "px4", &["--swarm-transport", "multicast"]);
-    assert_eq!(fleet.swarm.transport, aviary::fleet::TransportKind::Multicast);
+    assert_eq!(
+        fleet.swarm.transport,
+        aviary::fleet::TransportKind::Multicast
+    );
     let group = fleet.swarm.group_addr.expect("a group in fleet.toml");
-    assert_eq!(group.ip(), std::net::IpAddr::from(aviary::sitl::LOOPBACK_MULTICAST_GROUP));
+    assert_eq!(
+        group.ip(),
+        std::net::IpAddr::from(aviary::sitl::LOOPBACK_MULTICAST_GROUP)
+    );
 }
 
 #[test]

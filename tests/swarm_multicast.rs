@@ -29,7 +29,6 @@ const N: usize = 4;
 const KEY_HEX: &str = "5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a5a";
 const LONG: Duration = Duration::from_secs(60);
 
-
 /// What one UAV endpoint saw.
 #[derive(Debug, Default)]
 struct Seen {
@@ -58,7 +57,11 @@ async fn fleet_and_endpoints(kind: TransportKind) -> (FleetConfig, Vec<UdpSwarm>
     let mut eps = Vec::new();
     for id in 1..=N as u8 {
         let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
-        eps.push(UdpSwarm::bind(lo, vec![], Identity::uav(id), key).await.unwrap());
+        eps.push(
+            UdpSwarm::bind(lo, vec![], Identity::uav(id), key)
+                .await
+                .unwrap(),
+        );
     }
     // The stack rig's scenario, with a UAV more and the barrier's clock running at once.
     let text = stack::SCENARIO
@@ -197,13 +200,16 @@ async fn fly_on_a_group(kind: TransportKind) {
         coord_stop.clone(),
     ));
 
-    until("every UAV hears the others, the coordinator and 20 goals of its own", || {
-        seen.iter().enumerate().all(|(i, s)| {
-            let s = s.lock().unwrap();
-            let others: BTreeSet<u8> = (1..=N as u8).filter(|&j| j != i as u8 + 1).collect();
-            s.states_from == others && s.goals_for_me >= 20 && s.coordinator_heartbeats >= 1
-        })
-    })
+    until(
+        "every UAV hears the others, the coordinator and 20 goals of its own",
+        || {
+            seen.iter().enumerate().all(|(i, s)| {
+                let s = s.lock().unwrap();
+                let others: BTreeSet<u8> = (1..=N as u8).filter(|&j| j != i as u8 + 1).collect();
+                s.states_from == others && s.goals_for_me >= 20 && s.coordinator_heartbeats >= 1
+            })
+        },
+    )
     .await;
     let forged = attack(group, uav2, kind).await;
     until("every UAV counted each forged datagram", || {
@@ -229,7 +235,12 @@ async fn fly_on_a_group(kind: TransportKind) {
             "uav {id}: {st:?}"
         );
         assert!(st.others_goals > 0, "uav {id} heard the others' goals");
-        assert_eq!(st.dropped_total(), forged, "uav {id}: {}", st.dropped_by_reason());
+        assert_eq!(
+            st.dropped_total(),
+            forged,
+            "uav {id}: {}",
+            st.dropped_by_reason()
+        );
         assert_eq!(st.dropped(DropReason::Malformed), 1);
         assert_eq!(st.dropped(DropReason::Unsigned), 1);
         assert_eq!(st.dropped(DropReason::BadSignature), 1);
@@ -243,7 +254,10 @@ async fn fly_on_a_group(kind: TransportKind) {
         assert_eq!(st.dropped(want), 1, "uav {id}: {}", st.dropped_by_reason());
     }
     let cs = report.stats;
-    eprintln!("{kind:?} coordinator: {cs:?}; goals sent {}", report.goals_sent);
+    eprintln!(
+        "{kind:?} coordinator: {cs:?}; goals sent {}",
+        report.goals_sent
+    );
     assert_eq!(cs.dropped_total(), forged, "{}", cs.dropped_by_reason());
     assert_eq!(cs.dropped(DropReason::Replay), 1);
     assert!(cs.own_echoes > 0 && cs.own_echoes <= cs.sent);
@@ -303,8 +317,15 @@ async fn an_unsigned_group_accepts_members_only_from_their_addresses() {
     })
     .await
     .expect("UAV 3's own state");
-    assert!(matches!(got, SwarmMsg::State { pos_enu_m, .. } if pos_enu_m == Vec3::new(1.0, 2.0, 3.0)));
+    assert!(
+        matches!(got, SwarmMsg::State { pos_enu_m, .. } if pos_enu_m == Vec3::new(1.0, 2.0, 3.0))
+    );
     let st = rx.stats();
-    assert_eq!(st.dropped(DropReason::SenderAddress), 1, "{}", st.dropped_by_reason());
+    assert_eq!(
+        st.dropped(DropReason::SenderAddress),
+        1,
+        "{}",
+        st.dropped_by_reason()
+    );
     assert_eq!(st.dropped_total(), 1);
 }

@@ -20,9 +20,9 @@
 use super::core::Coordinator;
 use crate::clock::ScaledClock;
 use crate::fleet::FleetConfig;
+use crate::swarm::fleet_udp::{self, FleetSwarmError, Member};
 use crate::swarm::stats::{CountersLog, SwarmStats, COUNTERS_LOG_EVERY};
 use crate::swarm::udp::RECV_BUDGET;
-use crate::swarm::fleet_udp::{self, FleetSwarmError, Member};
 use crate::swarm::{
     Counters, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError, UdpSwarm,
 };

@@ -58,18 +58,22 @@ impl Group {
         own: SocketAddr,
         own_socket: &UdpSocket,
     ) -> Result<Group, GroupError> {
-        let io = |what: &'static str| move |source| GroupError::Io { group, what, source };
+        let io = |what: &'static str| {
+            move |source| GroupError::Io {
+                group,
+                what,
+                source,
+            }
+        };
         let SocketAddr::V4(g) = group else {
             return Err(GroupError::NotIpv4 { group });
         };
         let IpAddr::V4(own_ip) = own.ip() else {
             return Err(GroupError::OwnNotIpv4 { group, own });
         };
-        let socket = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP))
-            .map_err(io("socket"))?;
-        socket
-            .set_reuse_address(true)
-            .map_err(io("SO_REUSEADDR"))?;
+        let socket =
+            Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP)).map_err(io("socket"))?;
+        socket.set_reuse_address(true).map_err(io("SO_REUSEADDR"))?;
         // Best effort: a smaller buffer still works, it only holds a shorter burst.
         let _ = socket.set_recv_buffer_size(GROUP_RECV_BUFFER);
         socket.set_nonblocking(true).map_err(io("non-blocking"))?;

@@ -12,9 +12,9 @@ pub mod stats;
 pub mod udp;
 pub mod wire;
 
+pub use allowlist::SenderAllowlist;
 pub use mem::{channel_pair, MemHub, MemSwarm};
 pub use msg::{Counters, StatusText, SwarmMsg, SwarmTransport, TransportError};
 pub use stats::{CountersLog, DropLog, SwarmStats, SwarmStatsSnapshot};
-pub use allowlist::SenderAllowlist;
 pub use udp::UdpSwarm;
 pub use wire::{Datagram, DropReason, Header, Identity, SigningClock, SwarmCodec};

@@ -229,7 +229,10 @@ mod tests {
         s.add_dropped(DropReason::Malformed);
         let snap = s.snapshot();
         assert_eq!((snap.received, snap.sent, snap.send_errors), (1, 2, 1));
-        assert_eq!((snap.bytes_out, snap.datagrams_in, snap.bytes_in), (100, 1, 7));
+        assert_eq!(
+            (snap.bytes_out, snap.datagrams_in, snap.bytes_in),
+            (100, 1, 7)
+        );
         assert_eq!(snap.dropped(DropReason::Replay), 2);
         assert_eq!(snap.dropped(DropReason::BadSignature), 0);
         assert_eq!(snap.dropped_total(), 3);

@@ -93,11 +93,7 @@ impl UdpSwarm {
 
     /// Sends to `group` (multicast or broadcast) from now on, and hears it beside the own
     /// address: every message goes out once, whatever the number of peers.
-    pub fn join_group(
-        &mut self,
-        kind: TransportKind,
-        group: SocketAddr,
-    ) -> Result<(), GroupError> {
+    pub fn join_group(&mut self, kind: TransportKind, group: SocketAddr) -> Result<(), GroupError> {
         let g = Group::open(kind, group, self.local, &self.socket)?;
         tracing::info!(local = %self.local, %group, transport = kind.as_str(), "swarm group joined");
         self.group = Some(g);

@@ -35,10 +35,10 @@
 use super::admission::{Admission, Drops, GoalRamp, GoalRole, Refusal};
 use super::live_obstacles::LiveObstacles;
 use super::neighbours::{NeighbourEvent, Neighbours};
+use crate::control::collision::BRAKING_RANGE_FACTOR;
 use crate::control::{
     self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
 };
-use crate::control::collision::BRAKING_RANGE_FACTOR;
 use crate::fleet::config::Timeouts;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};

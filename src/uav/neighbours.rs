@@ -168,7 +168,9 @@ impl Neighbours {
     }
 
     fn ids(&self, f: impl Fn(&Slot) -> bool) -> Vec<u8> {
-        (0..=255u8).filter(|&i| f(&self.slots[i as usize])).collect()
+        (0..=255u8)
+            .filter(|&i| f(&self.slots[i as usize]))
+            .collect()
     }
 }
 
@@ -266,7 +268,10 @@ mod tests {
         let mut near = Vec::new();
         n.states_within_into(0.5, &Vec3::new(100.0, 0.0, 5.0), 4.0, &mut near);
         let xs: Vec<f64> = near.iter().map(|s| s.pos_enu_m.x).collect();
-        assert_eq!(xs, vec![96.0, 97.0, 98.0, 99.0, 100.0, 101.0, 102.0, 103.0, 104.0]);
+        assert_eq!(
+            xs,
+            vec![96.0, 97.0, 98.0, 99.0, 100.0, 101.0, 102.0, 103.0, 104.0]
+        );
     }
 
     use crate::control::collision::BRAKING_RANGE_FACTOR;

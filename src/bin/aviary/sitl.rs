@@ -3,9 +3,9 @@
 //! mock's ground truth. Every child is stopped on success, failure and Ctrl-C alike.
 
 use anyhow::{bail, Context};
+use aviary::fleet::TransportKind;
 use aviary::sim::output::write_flight;
 use aviary::sim::Trajectory;
-use aviary::fleet::TransportKind;
 use aviary::sitl::{derive_fleet, set_loopback_transport, spawn_file, summarize_sitl, SitlAddrs};
 use aviary::world::scenario::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -305,7 +305,11 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             daemons: free,
         };
         let mut fleet = derive_fleet(&scn, &addrs, key_hex.clone());
-        set_loopback_transport(&mut fleet, transport_kind(&args.swarm_transport), group_port);
+        set_loopback_transport(
+            &mut fleet,
+            transport_kind(&args.swarm_transport),
+            group_port,
+        );
         let fleet_path = out.join("fleet.toml");
         std::fs::write(&fleet_path, fleet.to_toml())
             .with_context(|| format!("writing {}", fleet_path.display()))?;

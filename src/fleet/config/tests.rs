@@ -174,7 +174,10 @@ fn the_swarm_transport_and_its_group() {
     ] {
         let e = err(&with(bad));
         assert_eq!(key(&e), "swarm.group_addr", "{bad}: {e}");
-        assert!(e.to_string().starts_with("fleet.toml: swarm.group_addr: "), "{e}");
+        assert!(
+            e.to_string().starts_with("fleet.toml: swarm.group_addr: "),
+            "{e}"
+        );
     }
     assert_eq!(
         key(&err(&with("transport = \"anycast\""))),

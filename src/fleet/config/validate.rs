@@ -291,13 +291,17 @@ fn validate_group(c: &FleetConfig) -> Check {
         key,
         "only with swarm.transport = \"multicast\" or \"broadcast\" (unicast sends to each member's own address)",
     )?;
-    need(g.port() != 0, key, "port must be in 1..=65535: every member listens on it")?;
+    need(
+        g.port() != 0,
+        key,
+        "port must be in 1..=65535: every member listens on it",
+    )?;
     let std::net::IpAddr::V4(ip) = g.ip() else {
         return Err((key.into(), "must be an IPv4 address (IPv6 has no broadcast, and IPv6 multicast is not supported yet)".into()));
     };
     match s.transport {
         TransportKind::Multicast => need(
-            ip.is_multicast() && !(ip.octets()[..3] == [224, 0, 0]),
+            ip.is_multicast() && ip.octets()[..3] != [224, 0, 0],
             key,
             "must be an IPv4 multicast address outside 224.0.0.0/24 (reserved for routing protocols), e.g. 239.255.77.1",
         )?,
@@ -307,7 +311,8 @@ fn validate_group(c: &FleetConfig) -> Check {
             "must be a broadcast address: 255.255.255.255 or the subnet's directed broadcast (e.g. 10.0.0.255), not multicast or 0.0.0.0",
         )?,
     }
-    let own = std::iter::once(s.coordinator_addr.ip()).chain(c.uav.iter().map(|u| u.swarm_addr.ip()));
+    let own =
+        std::iter::once(s.coordinator_addr.ip()).chain(c.uav.iter().map(|u| u.swarm_addr.ip()));
     for a in own {
         need(
             a != g.ip(),
