@@ -33,6 +33,10 @@ pub(crate) struct Accum {
     pub(crate) energy_sum: f64,
     /// Finite samples seen.
     pub(crate) n: usize,
+    /// The bounding box (lower, upper corner) of the samples of the tracked generator's cell
+    /// (see [`Work::drawn_tracking`]); +inf / -inf when it got none or nothing was tracked.
+    pub(crate) tracked_lo: Vec3,
+    pub(crate) tracked_hi: Vec3,
 }
 
 impl Accum {
@@ -43,6 +47,8 @@ impl Accum {
         self.count.resize(n_gen, 0);
         self.energy_sum = 0.0;
         self.n = 0;
+        self.tracked_lo = Vec3::repeat(f64::INFINITY);
+        self.tracked_hi = Vec3::repeat(f64::NEG_INFINITY);
     }
 
     /// Mean squared distance to the nearest generator: 0 without samples, +inf when no sample
@@ -64,6 +70,9 @@ struct ChunkAcc {
     sums: Vec<[f64; 4]>,
     energy: f64,
     n: usize,
+    /// Bounding box of the tracked generator's samples in this chunk.
+    lo: [f64; 3],
+    hi: [f64; 3],
 }
 
 /// How the nearest generator is found and whether chunks run in parallel; every choice gives the
@@ -71,6 +80,9 @@ struct ChunkAcc {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Mode {
     Auto,
+    /// Scan every generator whatever their number: for a few hundred samples (one UAV's
+    /// distributed step) building the cell index costs more than it saves.
+    Scan,
     #[cfg(test)]
     Forced {
         cells: bool,
@@ -109,6 +121,8 @@ enum Source<'a> {
 struct Nearest<'a> {
     g: [&'a [f64]; 3],
     cells: Option<&'a CellIndex>,
+    /// Index among the finite generators whose samples' bounding box is kept.
+    tracked: Option<u32>,
 }
 
 impl Work {
@@ -129,6 +143,23 @@ impl Work {
         seed: u64,
         mode: Mode,
     ) -> &Accum {
+        self.drawn_tracking(generators, region, density, q, seed, mode, None)
+    }
+
+    /// [`Work::drawn`], also keeping the bounding box of the samples assigned to generator
+    /// `tracked` ([`Accum::tracked_lo`], [`Accum::tracked_hi`]): how far its cell reaches
+    /// within `region`, which the distributed planner sizes its sampling box by.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn drawn_tracking(
+        &mut self,
+        generators: &[Vec3],
+        region: &BoxRegion,
+        density: &Density,
+        q: usize,
+        seed: u64,
+        mode: Mode,
+        tracked: Option<usize>,
+    ) -> &Accum {
         let src = Source::Drawn {
             sampler: BlockSampler::new(density, region),
             q,
@@ -140,6 +171,7 @@ impl Work {
             src,
             q,
             mode,
+            tracked,
         )
     }
 
@@ -173,6 +205,7 @@ impl Work {
             Source::Given(samples),
             samples.len(),
             mode,
+            None,
         )
     }
 
@@ -183,6 +216,7 @@ impl Work {
         src: Source,
         q: usize,
         mode: Mode,
+        tracked: Option<usize>,
     ) -> &Accum {
         self.acc.reset(generators.len());
         for v in &mut self.g {
@@ -207,6 +241,7 @@ impl Work {
         }
         let (use_cells, parallel) = match mode {
             Mode::Auto => (n > BRUTE_FORCE_MAX_GENERATORS, q >= PARALLEL_SAMPLES),
+            Mode::Scan => (false, q >= PARALLEL_SAMPLES),
             #[cfg(test)]
             Mode::Forced { cells, parallel } => (cells, parallel),
         };
@@ -221,6 +256,9 @@ impl Work {
         let near = Nearest {
             g: [&self.g[0], &self.g[1], &self.g[2]],
             cells,
+            // Among the finite generators (a non-finite tracked one gets no samples).
+            tracked: tracked.and_then(|t| self.map.iter().position(|&i| i as usize == t))
+                .map(|k| k as u32),
         };
         let n_chunks = q.div_ceil(ASSIGN_CHUNK);
         self.chunks.resize_with(n_chunks, ChunkAcc::default);
@@ -229,6 +267,8 @@ impl Work {
             acc.sums.resize(n, [0.0; 4]);
             acc.energy = 0.0;
             acc.n = 0;
+            acc.lo = [f64::INFINITY; 3];
+            acc.hi = [f64::NEG_INFINITY; 3];
             chunk(&near, src, k, acc);
         };
         let chunks = &mut self.chunks[..n_chunks];
@@ -246,6 +286,10 @@ impl Work {
             }
             self.acc.energy_sum += c.energy;
             self.acc.n += c.n;
+            for a in 0..3 {
+                self.acc.tracked_lo[a] = self.acc.tracked_lo[a].min(c.lo[a]);
+                self.acc.tracked_hi[a] = self.acc.tracked_hi[a].max(c.hi[a]);
+            }
         }
         &self.acc
     }
@@ -325,6 +369,14 @@ fn block(near: &Nearest, full: [&[f64; BLOCK]; 3], m: usize, acc: &mut ChunkAcc)
         e[2] += s[2][k];
         e[3] += 1.0;
         acc.energy += best[k];
+    }
+    if let Some(t) = near.tracked {
+        for k in (0..m).filter(|&k| idx[k] == t) {
+            for a in 0..3 {
+                acc.lo[a] = acc.lo[a].min(s[a][k]);
+                acc.hi[a] = acc.hi[a].max(s[a][k]);
+            }
+        }
     }
     acc.n += m;
 }

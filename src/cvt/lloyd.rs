@@ -362,6 +362,20 @@ impl Lloyd {
         }
     }
 
+    /// Starts from the given generators (m, region frame) with their counters `j_i` (a warm
+    /// start from a state kept elsewhere, e.g. the daemons' generators). A counter of 0 is
+    /// taken as 1 (Table 1 counts from 1); missing counters are 1, extra ones are dropped.
+    pub fn with_counters(initial: Vec<Vec3>, counters: &[u64]) -> Self {
+        let counters = (0..initial.len())
+            .map(|i| counters.get(i).copied().unwrap_or(1).max(1))
+            .collect();
+        Lloyd {
+            generators: initial,
+            counters,
+            work: Work::default(),
+        }
+    }
+
     /// The generators (m, region frame), indexed as given.
     pub fn generators(&self) -> &[Vec3] {
         &self.generators
@@ -545,6 +559,30 @@ fn project(generators: &mut [Vec3], region: &BoxRegion) -> f64 {
     max_move
 }
 
+/// Table 1's update of one generator `g` with counter `j` from the sum and count of the samples
+/// of its cell, projected onto `region`: `None` (nothing changes) for an empty cell, else the
+/// distance moved. The centralised iteration runs it for every generator, the distributed
+/// planner (`cvt::distributed`) for its own only.
+pub(crate) fn update_one(
+    g: &mut Vec3,
+    j: &mut u64,
+    sum: Vec3,
+    count: u64,
+    region: &BoxRegion,
+    params: &LloydParams,
+) -> Option<f64> {
+    if count == 0 {
+        return None;
+    }
+    let u = sum / count as f64;
+    let (w_old, w_new) = params.weights(*j);
+    let x = region.clamp(&(*g * w_old + u * w_new));
+    let moved = (x - *g).norm();
+    *g = x;
+    *j = j.saturating_add(1);
+    Some(moved)
+}
+
 /// The generator update of Table 1 from an assignment's sums.
 fn update(
     generators: &mut [Vec3],
@@ -555,18 +593,11 @@ fn update(
     mut max_move: f64,
 ) -> StepStats {
     let mut empty_cells = 0;
-    for (i, g) in generators.iter_mut().enumerate() {
-        let n = acc.count[i];
-        if n == 0 {
-            empty_cells += 1;
-            continue;
+    for (i, (g, j)) in generators.iter_mut().zip(counters.iter_mut()).enumerate() {
+        match update_one(g, j, acc.sum[i], acc.count[i], region, params) {
+            Some(d) => max_move = max_move.max(d),
+            None => empty_cells += 1,
         }
-        let u = acc.sum[i] / n as f64;
-        let (w_old, w_new) = params.weights(counters[i]);
-        let x = region.clamp(&(*g * w_old + u * w_new));
-        max_move = max_move.max((x - *g).norm());
-        *g = x;
-        counters[i] = counters[i].saturating_add(1);
     }
     StepStats {
         max_move_m: max_move,

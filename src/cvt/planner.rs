@@ -60,6 +60,48 @@ impl FormationPlanner {
         planner
     }
 
+    /// Takes over from generators kept elsewhere (the daemons' distributed planners), without a
+    /// jump: generator i starts at `generators_enu_m[i]` mapped into the barrier's region (a
+    /// point inside it is kept exactly), with counter `counters[i]` (missing ones 1), and no
+    /// iteration runs until [`FormationPlanner::step`]. Only generators that coincide are moved
+    /// (one of two UAVs on one point must get another cell). The barrier is the one at the
+    /// current mission time.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_generators(
+        barrier: Barrier,
+        generators_enu_m: &[Vec3],
+        counters: &[u64],
+        params: LloydParams,
+        density: Density,
+        iters_per_step: usize,
+        seed: u64,
+    ) -> Self {
+        let region = barrier.region_local();
+        let origin = barrier.origin_enu_m();
+        let gens = generators_enu_m
+            .iter()
+            .map(|p| region.clamp(&(p - origin)))
+            .collect();
+        let mut planner = FormationPlanner {
+            barrier,
+            lloyd: Lloyd::with_counters(gens, counters),
+            params,
+            density,
+            iters_per_step,
+            rng: StdRng::seed_from_u64(seed),
+        };
+        let counters = planner.lloyd.counters().to_vec();
+        planner.jitter_duplicates();
+        // `jitter_duplicates` goes through `set_generators`, which keeps the counters.
+        debug_assert_eq!(planner.lloyd.counters(), &counters[..]);
+        planner
+    }
+
+    /// The Lloyd state: generator i (barrier-local) and its counter are UAV i's.
+    pub fn lloyd(&self) -> &Lloyd {
+        &self.lloyd
+    }
+
     fn jitter_duplicates(&mut self) {
         use rand::Rng;
         let region = self.barrier.region_local();
