@@ -9,6 +9,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario: String,
+    /// Who computed the goals: `"centralised"` or `"distributed"` (`[formation] mode`).
+    pub formation_mode: String,
     pub n_uavs: usize,
     pub duration_s: f64,
     pub seed: u64,
@@ -165,6 +167,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
     }
     Summary {
         scenario: scn.name(),
+        formation_mode: f.formation.scenario_mode().as_str().to_string(),
         n_uavs: traj.n_uavs,
         duration_s: last.map_or(0.0, |s| s.t_s),
         seed: f.seed,

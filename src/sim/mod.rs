@@ -5,6 +5,7 @@ pub mod grid;
 pub mod metrics;
 pub mod montecarlo;
 pub mod output;
+pub mod planning;
 pub mod run;
 pub mod trajectory;
 

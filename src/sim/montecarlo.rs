@@ -44,6 +44,8 @@ impl From<&Summary> for RunFigures {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MonteCarlo {
     pub scenario: String,
+    /// `"centralised"` or `"distributed"` (`[formation] mode`).
+    pub formation_mode: String,
     pub n_uavs: usize,
     pub runs: usize,
     pub first_seed: u64,
@@ -86,6 +88,7 @@ pub fn run_many(
     let passed = results.iter().filter(|r| r.passed).count();
     MonteCarlo {
         scenario: scn.name(),
+        formation_mode: scn.file.formation.scenario_mode().as_str().to_string(),
         n_uavs: scn.n_uavs(),
         runs,
         first_seed,

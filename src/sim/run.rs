@@ -1,12 +1,11 @@
-//! One simulated flight: the coordinator's planner, every UAV's control law and double-integrator
+//! One simulated flight: the formation's planner, every UAV's control law and double-integrator
 //! dynamics (Eq. 1-2), stepped on simulated time only.
 
 use super::grid::FleetGrid;
 use super::metrics::{summarize, Summary};
 use super::trajectory::{Sample, Trajectory};
 use crate::control::{self, AvoidanceMemory, ControlInput, Goal, ObstacleView, UavState};
-use crate::cvt::barrier::Barrier;
-use crate::cvt::planner::FormationPlanner;
+use super::planning::Planning;
 use crate::geom::Vec3;
 use crate::world::obstacle_view;
 use crate::world::scenario::Scenario;
@@ -128,15 +127,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let start = start_positions(scn, &mut rng).expect("a validated scenario has a launch pad");
     let mut noise_rng = StdRng::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15);
 
-    let mut planner = FormationPlanner::new(
-        Barrier::new(f.barrier),
-        &start,
-        f.lloyd,
-        f.formation.density,
-        f.formation.initial_iters,
-        f.formation.iters_per_step,
-        seed.wrapping_add(1),
-    );
+    let mut planner = Planning::new(scn, &start, seed.wrapping_add(1));
     let mut pos: Vec<Vec3> = start;
     let mut vel: Vec<Vec3> = vec![Vec3::zeros(); n];
     let mut acc: Vec<Vec3> = vec![Vec3::zeros(); n];
@@ -230,7 +221,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
             }
         }
         let t = (k + 1) as f64 * dt;
-        planner.step(t, &scn.buildings);
+        planner.step(t, &pos, &scn.buildings);
         planner.goals_into(&mut goals);
         traj.samples.push(record(t, &pos, &vel, &goals));
         progress((k + 1) as f64 / steps as f64);

@@ -3,6 +3,7 @@
 
 use crate::control::{ControlParams, Limits};
 use crate::cvt::barrier::BarrierSpec;
+use crate::cvt::distributed::{DistributedParams, FormationMode};
 use crate::cvt::{Density, LloydParams};
 use crate::geom::Vec3;
 use crate::world::{Obstacle, Shape};
@@ -101,6 +102,14 @@ pub struct FormationSpec {
     /// its sigma in [0, 100 km] and, on every axis where the barrier has an extent, at least
     /// 1/1000 of that extent (no point masses).
     pub density: Density,
+    /// Who computes the CVT: `"centralised"` (the coordinator's planner, every goal) or
+    /// `"distributed"` (every UAV moves its own generator from the generators of the UAVs
+    /// within `distributed.comm_range_m`). Default in scenario files `"centralised"`
+    /// ([`FormationSpec::scenario_mode`]); `"fallback"` is for fleets, not `aviary sim`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mode: Option<FormationMode>,
+    /// `[formation.distributed]`: the distributed planner's range, samples and ages.
+    pub distributed: DistributedParams,
 }
 
 impl Default for FormationSpec {
@@ -109,7 +118,16 @@ impl Default for FormationSpec {
             initial_iters: 200,
             iters_per_step: 1,
             density: Density::Uniform,
+            mode: None,
+            distributed: DistributedParams::default(),
         }
+    }
+}
+
+impl FormationSpec {
+    /// The mode a scenario flies: as written, `"centralised"` when not.
+    pub fn scenario_mode(&self) -> FormationMode {
+        self.mode.unwrap_or(FormationMode::Centralised)
     }
 }
 

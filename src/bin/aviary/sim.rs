@@ -3,6 +3,7 @@
 use anyhow::Context;
 use aviary::sim::montecarlo::run_many;
 use aviary::sim::output::{write_flight, write_json};
+use aviary::cvt::distributed::FormationMode;
 use aviary::sim::simulate;
 use aviary::world::scenario::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -26,6 +27,28 @@ pub struct SimArgs {
     /// Skip the plots (faster).
     #[arg(long)]
     pub no_plots: bool,
+    /// Who computes the formation, overriding the scenario's `[formation] mode` (default: the
+    /// scenario's, "centralised" when it has none): the coordinator's planner, or every UAV
+    /// its own generator from the generators of the UAVs within
+    /// `[formation.distributed] comm_range_m`.
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+}
+
+/// `--mode`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ModeArg {
+    Centralised,
+    Distributed,
+}
+
+impl From<ModeArg> for FormationMode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Centralised => FormationMode::Centralised,
+            ModeArg::Distributed => FormationMode::Distributed,
+        }
+    }
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -45,7 +68,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let scn = Scenario::load(&args.scenario)?;
+    let mut scn = Scenario::load(&args.scenario)?;
+    if let Some(m) = args.mode {
+        scn.file.formation.mode = Some(m.into());
+    }
     let seed = args.seed.unwrap_or(scn.file.seed);
     let started = Instant::now();
     if let Some(runs) = args.runs {
@@ -60,9 +86,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("creating {}", args.out.display()))?;
         write_json(&args.out.join("montecarlo.json"), &mc)?;
         println!(
-            "{}: {}/{} runs passed (success_rate {:.3}); worst pair {:.3} m, worst to UAV 1 {:.3} m, \
+            "{} ({}): {}/{} runs passed (success_rate {:.3}); worst pair {:.3} m, worst to UAV 1 {:.3} m, \
              worst obstacle clearance {:.3} m, worst building clearance {:.3} m, worst final RMS {:.3} m; {:.1} s",
             mc.scenario,
+            mc.formation_mode,
             mc.results.iter().filter(|r| r.passed).count(),
             mc.runs,
             mc.success_rate,
@@ -96,7 +123,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         &result.summary,
         !args.no_plots,
     )?;
-    Ok(report(&scn.name(), &result.summary, &files))
+    let label = format!("{} ({})", scn.name(), result.summary.formation_mode);
+    Ok(report(&label, &result.summary, &files))
 }
 
 /// Prints a flight's verdict, its figures, its failures and the files written; the exit code.

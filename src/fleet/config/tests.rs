@@ -130,3 +130,18 @@ fn an_empty_key_is_named() {
     assert_eq!(key(&err("\n''= ''''''''")), "\"\"");
     assert_eq!(key(&err(&format!("''= 1\n{GOOD}"))), "\"\"");
 }
+
+#[test]
+fn a_formation_mode_the_daemons_do_not_fly_is_refused() {
+    for mode in ["distributed", "fallback"] {
+        let e = err(&format!("{GOOD}\n[formation]\nmode = \"{mode}\"\n"));
+        assert_eq!(key(&e), "formation.mode", "{e}");
+    }
+    let c = FleetConfig::parse(
+        &format!("{GOOD}\n[formation]\nmode = \"centralised\"\n"),
+        Path::new("fleet.toml"),
+    )
+    .unwrap();
+    let again = FleetConfig::parse(&c.to_toml(), Path::new("again.toml")).unwrap();
+    assert_eq!(again, c);
+}

@@ -138,3 +138,33 @@ fn a_line_number_from_a_byte_offset_inside_a_character_does_not_panic() {
     assert_eq!(super::line_of(text, 100), 3);
     assert_eq!(super::line_of(text, 0), 1);
 }
+
+#[test]
+fn the_formation_mode_and_the_distributed_keys() {
+    let s = Scenario::parse(GOOD, Path::new("case.toml")).unwrap();
+    assert_eq!(s.file.formation.mode, None);
+    assert_eq!(s.file.formation.scenario_mode(), FormationMode::Centralised);
+    let text = format!(
+        "{GOOD}\n[formation]\nmode = \"distributed\"\n[formation.distributed]\ncomm_range_m = 30.0\n"
+    );
+    let s = Scenario::parse(&text, Path::new("case.toml")).unwrap();
+    assert_eq!(s.file.formation.scenario_mode(), FormationMode::Distributed);
+    assert_eq!(s.file.formation.distributed.comm_range_m, 30.0);
+    assert_eq!(s.file.formation.distributed.samples_per_step, 400);
+    let e = err(&format!("{GOOD}\n[formation]\nmode = \"fallback\"\n"));
+    assert_eq!(e.key(), "formation.mode", "{e}");
+    assert!(e.to_string().contains("coordinator"), "{e}");
+    assert_eq!(
+        err(&format!("{GOOD}\n[formation]\nmode = \"swarm\"\n")).key(),
+        "formation.mode"
+    );
+    for (k, v) in [
+        ("comm_range_m", "0.5"),
+        ("samples_per_step", "0"),
+        ("generator_max_age_s", "0.0"),
+        ("range_m", "3.0"),
+    ] {
+        let e = err(&format!("{GOOD}\n[formation.distributed]\n{k} = {v}\n"));
+        assert_eq!(e.key(), format!("formation.distributed.{k}"), "{e}");
+    }
+}

@@ -3,6 +3,7 @@
 //! never flown: `1e300` or a zero sigma used to fly and then fail (exit 1) or hang.
 
 use super::{BuildingSpec, FormationSpec, ObstacleSpec, ScenarioFile, ShapeKind};
+use crate::cvt::distributed::FormationMode;
 use crate::control::{ControlParams, Limits};
 use crate::cvt::barrier::BarrierSpec;
 use crate::cvt::density::DensityError;
@@ -120,6 +121,11 @@ pub(crate) fn validate(f: &ScenarioFile) -> Check {
         &f.buildings,
         &f.obstacles,
     )?;
+    need(
+        f.formation.mode != Some(FormationMode::Fallback),
+        "formation.mode",
+        "must be \"centralised\" or \"distributed\": \"fallback\" needs a coordinator that can fall silent (the stack's fleets)",
+    )?;
     let n = &f.noise;
     in_range(n.position_sigma_m, 0.0, 10.0, "noise.position_sigma_m", "m")?;
     in_range(n.actuator_tau_s, 0.0, 5.0, "noise.actuator_tau_s", "s")?;
@@ -179,6 +185,10 @@ pub(crate) fn validate_world(
         "formation.initial_iters",
         "must be <= 100000",
     )?;
+    formation
+        .distributed
+        .validate()
+        .map_err(|(key, why)| (format!("formation.distributed.{key}"), why.to_string()))?;
     for (i, bd) in buildings.iter().enumerate() {
         position3(&bd.min, &format!("buildings[{i}].min"))?;
         position3(&bd.max, &format!("buildings[{i}].max"))?;
