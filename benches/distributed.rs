@@ -145,7 +145,9 @@ fn kept_share(scn: &Scenario, start: &[Vec3]) -> String {
         .iter()
         .map(|p| {
             let mut p = p.clone();
-            p.iterate(&heard, &mut planner_rng(9, p.id())).samples_in_cell as f64 / q
+            p.iterate(&heard, &mut planner_rng(9, p.id()))
+                .samples_in_cell as f64
+                / q
         })
         .collect();
     let mean = shares.iter().sum::<f64>() / shares.len() as f64;

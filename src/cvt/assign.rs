@@ -34,7 +34,7 @@ pub(crate) struct Accum {
     /// Finite samples seen.
     pub(crate) n: usize,
     /// The bounding box (lower, upper corner) of the samples of the tracked generator's cell
-    /// (see [`Work::drawn_tracking`]); +inf / -inf when it got none or nothing was tracked.
+    /// (see [`Work::drawn`]); +inf / -inf when it got none or nothing was tracked.
     pub(crate) tracked_lo: Vec3,
     pub(crate) tracked_hi: Vec3,
 }
@@ -133,24 +133,12 @@ impl Work {
     }
 
     /// Assigns `q` samples of `density` on `region` (drawn from streams seeded by `seed`) to the
-    /// nearest of `generators`, which must lie in the region (Lloyd projects them first).
-    pub(crate) fn drawn(
-        &mut self,
-        generators: &[Vec3],
-        region: &BoxRegion,
-        density: &Density,
-        q: usize,
-        seed: u64,
-        mode: Mode,
-    ) -> &Accum {
-        self.drawn_tracking(generators, region, density, q, seed, mode, None)
-    }
-
-    /// [`Work::drawn`], also keeping the bounding box of the samples assigned to generator
-    /// `tracked` ([`Accum::tracked_lo`], [`Accum::tracked_hi`]): how far its cell reaches
-    /// within `region`, which the distributed planner sizes its sampling box by.
+    /// nearest of `generators`, which must lie in the region (Lloyd projects them first). With
+    /// `tracked = Some(i)` it also keeps the bounding box of the samples assigned to generator
+    /// `i` ([`Accum::tracked_lo`], [`Accum::tracked_hi`]): how far its cell reaches within
+    /// `region`, which the distributed planner sizes its sampling box by.
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn drawn_tracking(
+    pub(crate) fn drawn(
         &mut self,
         generators: &[Vec3],
         region: &BoxRegion,
@@ -257,7 +245,8 @@ impl Work {
             g: [&self.g[0], &self.g[1], &self.g[2]],
             cells,
             // Among the finite generators (a non-finite tracked one gets no samples).
-            tracked: tracked.and_then(|t| self.map.iter().position(|&i| i as usize == t))
+            tracked: tracked
+                .and_then(|t| self.map.iter().position(|&i| i as usize == t))
                 .map(|k| k as u32),
         };
         let n_chunks = q.div_ceil(ASSIGN_CHUNK);

@@ -212,10 +212,11 @@ impl Barrier {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn spec() -> BarrierSpec {
+    /// A planar 6 x 12 m barrier at 5 m moving at 1 m/s from t = 0 (case 1's).
+    pub(crate) fn spec() -> BarrierSpec {
         BarrierSpec {
             center: [0.0, 0.0, 5.0],
             size: [6.0, 12.0, 0.0],

@@ -244,7 +244,7 @@ impl DistributedPlanner {
         self.gens.push(g);
         self.gens.extend(self.heard[own..].iter().map(|h| h.2));
 
-        let acc = self.work.drawn_tracking(
+        let acc = self.work.drawn(
             &self.gens,
             &sample_box,
             &self.cfg.density,

@@ -450,6 +450,7 @@ impl Lloyd {
             params.samples_per_iter,
             seed,
             Mode::Auto,
+            None,
         );
         update(
             &mut self.generators,

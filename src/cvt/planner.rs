@@ -32,22 +32,16 @@ impl FormationPlanner {
         iters_per_step: usize,
         seed: u64,
     ) -> Self {
-        let region = barrier.region_local();
-        let origin = barrier.origin_enu_m();
-        let gens = start_enu_m
-            .iter()
-            .map(|p| region.clamp(&(p - origin)))
-            .collect();
-        let mut planner = FormationPlanner {
+        let mut planner = Self::from_generators(
             barrier,
-            lloyd: Lloyd::new(gens),
+            start_enu_m,
+            &[],
             params,
             density,
             iters_per_step,
-            rng: StdRng::seed_from_u64(seed),
-        };
-        // Spread coincident starts (clamping can merge them) so every generator owns a cell.
-        planner.jitter_duplicates();
+            seed,
+        );
+        let region = planner.barrier.region_local();
         for _ in 0..if planner.lloyd.is_empty() {
             0
         } else {
@@ -90,10 +84,9 @@ impl FormationPlanner {
             iters_per_step,
             rng: StdRng::seed_from_u64(seed),
         };
-        let counters = planner.lloyd.counters().to_vec();
+        // Spread coincident starts (clamping can merge them) so every generator owns a cell;
+        // `set_generators` keeps the counters.
         planner.jitter_duplicates();
-        // `jitter_duplicates` goes through `set_generators`, which keeps the counters.
-        debug_assert_eq!(planner.lloyd.counters(), &counters[..]);
         planner
     }
 

@@ -3,9 +3,9 @@
 
 use super::grid::FleetGrid;
 use super::metrics::{summarize, Summary};
+use super::planning::Planning;
 use super::trajectory::{Sample, Trajectory};
 use crate::control::{self, AvoidanceMemory, ControlInput, Goal, ObstacleView, UavState};
-use super::planning::Planning;
 use crate::geom::Vec3;
 use crate::world::obstacle_view;
 use crate::world::scenario::Scenario;

@@ -1,9 +1,9 @@
 //! `aviary sim`: one flight or a Monte-Carlo batch of a scenario, headless.
 
 use anyhow::Context;
+use aviary::cvt::distributed::FormationMode;
 use aviary::sim::montecarlo::run_many;
 use aviary::sim::output::{write_flight, write_json};
-use aviary::cvt::distributed::FormationMode;
 use aviary::sim::simulate;
 use aviary::world::scenario::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};

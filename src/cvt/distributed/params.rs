@@ -50,7 +50,7 @@ pub struct DistributedParams {
     /// `comm_range_m / 2` from its generator). Default 50.
     pub comm_range_m: f64,
     /// Samples each UAV draws per step, 1..=100000, in a box around its generator sized to
-    /// its cell (about a quarter of them land in its cell in 2D, a tenth in 3D). Default 400
+    /// its cell (about 60 % of them land in its cell in 2D, a third in 3D). Default 400
     /// (see the README, "Distributed formation", for what fewer cost).
     pub samples_per_step: usize,
     /// A neighbour's generator older than this is ignored (its UAV counts as gone and its

@@ -8,14 +8,8 @@ use rand::Rng;
 
 fn spec(size: [f64; 3]) -> BarrierSpec {
     BarrierSpec {
-        center: [0.0, 0.0, 5.0],
         size,
-        velocity: [1.0, 0.0, 0.0],
-        start_s: 0.0,
-        margin_m: 1.5,
-        lookahead_m: 15.0,
-        resize_rate_mps: 1.0,
-        max_stretch: 3.0,
+        ..crate::cvt::barrier::tests::spec()
     }
 }
 
@@ -63,6 +57,7 @@ impl Fleet {
             .collect()
     }
 
+    /// Every planner iterates on the generators of the round before.
     fn round(&mut self) -> Vec<StepReport> {
         let heard: Vec<_> = (0..self.planners.len()).map(|i| self.heard(i)).collect();
         self.planners
@@ -73,8 +68,19 @@ impl Fleet {
             .collect()
     }
 
+    /// Every planner steps to `t_s` (the barrier moves) on the generators of the round before.
+    fn round_at(&mut self, t_s: f64) {
+        let heard: Vec<_> = (0..self.planners.len()).map(|i| self.heard(i)).collect();
+        for ((p, r), h) in self.planners.iter_mut().zip(&mut self.rngs).zip(&heard) {
+            p.step(t_s, h, &[], r);
+        }
+    }
+
     fn generators_local(&self) -> Vec<Vec3> {
-        self.planners.iter().map(|p| p.generator_local_m()).collect()
+        self.planners
+            .iter()
+            .map(|p| p.generator_local_m())
+            .collect()
     }
 }
 
@@ -84,17 +90,11 @@ fn uniform_samples(region: &BoxRegion, n: usize, seed: u64) -> Vec<Vec3> {
     out
 }
 
-fn random_starts(region: &BoxRegion, n: usize, seed: u64) -> Vec<Vec3> {
-    let mut rng = StdRng::seed_from_u64(seed);
-    (0..n)
-        .map(|_| {
-            region.min_m
-                + region.extent_m().component_mul(&Vec3::new(
-                    rng.random(),
-                    rng.random(),
-                    rng.random(),
-                ))
-        })
+/// `n` generators of a fleet on `size`'s barrier at t = 0, drawn uniformly (fleet ENU).
+fn starts_on(barrier: &Barrier, n: usize, seed: u64) -> Vec<Vec3> {
+    uniform_samples(&barrier.region_local(), n, seed)
+        .into_iter()
+        .map(|p| p + barrier.origin_enu_m())
         .collect()
 }
 
@@ -136,11 +136,19 @@ fn coincident_generators_part_by_id_and_ages_carry_them_with_the_barrier() {
     let mut a = DistributedPlanner::new(1, barrier, at, 1, cfg());
     let mut b = DistributedPlanner::new(2, barrier, at, 1, cfg());
     let ra = a.iterate(
-        &[NeighbourGenerator { id: 2, pos_enu_m: at, age_s: 0.0 }],
+        &[NeighbourGenerator {
+            id: 2,
+            pos_enu_m: at,
+            age_s: 0.0,
+        }],
         &mut planner_rng(1, 1),
     );
     let rb = b.iterate(
-        &[NeighbourGenerator { id: 1, pos_enu_m: at, age_s: 0.0 }],
+        &[NeighbourGenerator {
+            id: 1,
+            pos_enu_m: at,
+            age_s: 0.0,
+        }],
         &mut planner_rng(1, 2),
     );
     // Every sample ties: the lower id takes them all, the other waits a step.
@@ -160,7 +168,11 @@ fn coincident_generators_part_by_id_and_ages_carry_them_with_the_barrier() {
         age_s: 0.5,
     };
     c.iterate(&[old], &mut planner_rng(1, 1));
-    assert!(c.generator_local_m().x < -0.5, "{:?}", c.generator_local_m());
+    assert!(
+        c.generator_local_m().x < -0.5,
+        "{:?}",
+        c.generator_local_m()
+    );
     // Too old: ignored.
     let mut d = DistributedPlanner::new(1, moving, moving.origin_enu_m(), 1, cfg());
     let r = d.iterate(
@@ -173,12 +185,7 @@ fn coincident_generators_part_by_id_and_ages_carry_them_with_the_barrier() {
 #[test]
 fn the_sampling_box_shrinks_to_the_cell_and_stays_within_half_the_range() {
     let barrier = Barrier::new(spec([40.0, 40.0, 0.0]));
-    let region = barrier.region_local();
-    let starts: Vec<Vec3> = random_starts(&region, 30, 5)
-        .into_iter()
-        .map(|p| p + barrier.origin_enu_m())
-        .collect();
-    let mut fleet = Fleet::new(barrier, &starts, cfg(), 3);
+    let mut fleet = Fleet::new(barrier, &starts_on(&barrier, 30, 5), cfg(), 3);
     for _ in 0..150 {
         fleet.round();
     }
@@ -204,13 +211,21 @@ fn energy(gens: &[Vec3], region: &BoxRegion) -> f64 {
 fn both_energies(size: [f64; 3], n: usize, iters: usize, seed: u64) -> (f64, f64) {
     let barrier = Barrier::new(spec(size));
     let region = barrier.region_local();
-    let starts = random_starts(&region, n, seed);
-    let mut central = Lloyd::new(starts.clone());
+    let starts_enu = starts_on(&barrier, n, seed);
+    let starts: Vec<Vec3> = starts_enu
+        .iter()
+        .map(|p| p - barrier.origin_enu_m())
+        .collect();
+    let mut central = Lloyd::new(starts);
     let mut rng = StdRng::seed_from_u64(seed);
     for _ in 0..iters {
-        central.step(&region, &Density::Uniform, &LloydParams::default(), &mut rng);
+        central.step(
+            &region,
+            &Density::Uniform,
+            &LloydParams::default(),
+            &mut rng,
+        );
     }
-    let starts_enu: Vec<Vec3> = starts.iter().map(|p| p + barrier.origin_enu_m()).collect();
     let mut fleet = Fleet::new(barrier, &starts_enu, cfg(), seed);
     for _ in 0..iters {
         fleet.round();
@@ -226,7 +241,10 @@ fn converges_on_a_static_region_to_the_centralised_energy() {
     for (size, n) in [([6.0, 12.0, 0.0], 8), ([10.0, 24.0, 6.0], 50)] {
         let (c, d) = both_energies(size, n, 300, 11);
         eprintln!("{n} generators in {size:?}: centralised {c:.4} m^2, distributed {d:.4} m^2");
-        assert!((d - c).abs() <= 0.05 * c, "centralised {c}, distributed {d}");
+        assert!(
+            (d - c).abs() <= 0.05 * c,
+            "centralised {c}, distributed {d}"
+        );
     }
 }
 
@@ -234,10 +252,7 @@ fn converges_on_a_static_region_to_the_centralised_energy() {
 fn a_lost_neighbour_is_shared_out_and_a_short_range_limits_the_cells() {
     let barrier = Barrier::new(spec([6.0, 12.0, 0.0]));
     let region = barrier.region_local();
-    let starts: Vec<Vec3> = random_starts(&region, 8, 2)
-        .into_iter()
-        .map(|p| p + barrier.origin_enu_m())
-        .collect();
+    let starts = starts_on(&barrier, 8, 2);
     let mut fleet = Fleet::new(barrier, &starts, cfg(), 2);
     for _ in 0..200 {
         fleet.round();
@@ -251,8 +266,16 @@ fn a_lost_neighbour_is_shared_out_and_a_short_range_limits_the_cells() {
     let seven = fleet.generators_local();
     let mut reference = Lloyd::new(seven.clone());
     let mut rng = StdRng::seed_from_u64(5);
-    reference.run(&region, &Density::Uniform, &LloydParams::default(), &mut rng);
-    let (e, e_ref) = (energy(&seven, &region), energy(reference.generators(), &region));
+    reference.run(
+        &region,
+        &Density::Uniform,
+        &LloydParams::default(),
+        &mut rng,
+    );
+    let (e, e_ref) = (
+        energy(&seven, &region),
+        energy(reference.generators(), &region),
+    );
     assert!((e - e_ref).abs() <= 0.05 * e_ref, "{e} vs {e_ref}");
 
     // With a 2 m range nobody hears enough to spread over 6 x 12 m: the cells are the
@@ -338,7 +361,11 @@ fn a_generator_beyond_the_box_cannot_own_a_point_of_it() {
     // Brute force over a grid of box points agrees.
     let mut rng = StdRng::seed_from_u64(4);
     for _ in 0..2000 {
-        let other = Vec3::new(rng.random_range(-4.0..4.0), rng.random_range(-4.0..4.0), 0.0);
+        let other = Vec3::new(
+            rng.random_range(-4.0..4.0),
+            rng.random_range(-4.0..4.0),
+            0.0,
+        );
         let some = (0..=40).any(|i| {
             (0..=40).any(|k| {
                 let q = Vec3::new(-1.0 + i as f64 * 0.05, -1.0 + k as f64 * 0.05, 0.0);
@@ -348,5 +375,70 @@ fn a_generator_beyond_the_box_cannot_own_a_point_of_it() {
         if some {
             assert!(can_own_a_point_of(&b, o, other), "{other:?}");
         }
+    }
+}
+
+#[test]
+fn hand_over_and_back_without_a_jump() {
+    use crate::cvt::planner::FormationPlanner;
+    // The coordinator deploys 8 UAVs and flies 5 s; the daemons take over from its goals and
+    // fly 5 s more on their own; a coordinator takes back over from their generators.
+    let barrier = Barrier::new(spec([6.0, 12.0, 0.0]));
+    let starts = starts_on(&barrier, 8, 8);
+    let lloyd = LloydParams::default();
+    let mut coordinator =
+        FormationPlanner::new(barrier, &starts, lloyd, Density::Uniform, 200, 1, 1);
+    for k in 1..=50 {
+        coordinator.step(k as f64 * 0.1, &[]);
+    }
+    // The daemons' barrier: stepped on the goals' mission clock, the coordinator's.
+    let barrier = *coordinator.barrier();
+    let goals = coordinator.goals();
+    let mut fleet = Fleet::new(barrier, &[], cfg(), 1);
+    fleet.planners = goals
+        .iter()
+        .enumerate()
+        .map(|(i, g)| DistributedPlanner::from_goal(i as u32 + 1, barrier, g, 100, cfg()))
+        .collect();
+    fleet.rngs = (0..8).map(|i| planner_rng(1, i + 1)).collect();
+    // No jump at the hand-over, and the first distributed step moves each goal by one
+    // Lloyd update of a converged formation.
+    for (p, g) in fleet.planners.iter().zip(&goals) {
+        assert_eq!(p.goal(), *g);
+    }
+    let mut largest = 0.0f64;
+    for k in 51..=100 {
+        let before: Vec<Vec3> = fleet
+            .planners
+            .iter()
+            .map(|p| p.goal().pos_enu_m + p.goal().vel_enu_mps * 0.1)
+            .collect();
+        fleet.round_at(k as f64 * 0.1);
+        for (p, b) in fleet.planners.iter().zip(before) {
+            largest = largest.max((p.goal().pos_enu_m - b).norm());
+        }
+    }
+    assert!(
+        largest < 0.3,
+        "largest goal change in a step beyond the barrier's motion: {largest} m"
+    );
+    let gens: Vec<Vec3> = fleet.planners.iter().map(|p| p.generator_enu_m()).collect();
+    let counters: Vec<u64> = fleet.planners.iter().map(|p| p.counter()).collect();
+    let back = FormationPlanner::from_generators(
+        *fleet.planners[0].barrier(),
+        &gens,
+        &counters,
+        lloyd,
+        Density::Uniform,
+        1,
+        2,
+    );
+    assert_eq!(back.lloyd().counters(), &counters[..]);
+    for (g, p) in back.goals().iter().zip(&gens) {
+        assert!(
+            (g.pos_enu_m - p).norm() < 1e-9,
+            "{:?} vs {p:?}",
+            g.pos_enu_m
+        );
     }
 }

@@ -242,6 +242,7 @@ fn all_assignment_modes_agree_bit_for_bit() {
                 100_000,
                 5,
                 Mode::Forced { cells, parallel },
+                None,
             )
             .clone()
     };

@@ -3,8 +3,8 @@
 //! actually fly with, and the world by the scenario rules. The error is (key, reason).
 
 use super::FleetConfig;
-use crate::link::LinkAddress;
 use crate::cvt::distributed::FormationMode;
+use crate::link::LinkAddress;
 use crate::world::scenario::validate::{in_range, in_range_open, need, validate_world, Check};
 use std::net::SocketAddr;
 

@@ -3,10 +3,10 @@
 //! never flown: `1e300` or a zero sigma used to fly and then fail (exit 1) or hang.
 
 use super::{BuildingSpec, FormationSpec, ObstacleSpec, ScenarioFile, ShapeKind};
-use crate::cvt::distributed::FormationMode;
 use crate::control::{ControlParams, Limits};
 use crate::cvt::barrier::BarrierSpec;
 use crate::cvt::density::DensityError;
+use crate::cvt::distributed::FormationMode;
 use crate::cvt::LloydParams;
 use crate::geom::Vec3;
 
