@@ -32,22 +32,16 @@ impl FormationPlanner {
         iters_per_step: usize,
         seed: u64,
     ) -> Self {
-        let region = barrier.region_local();
-        let origin = barrier.origin_enu_m();
-        let gens = start_enu_m
-            .iter()
-            .map(|p| region.clamp(&(p - origin)))
-            .collect();
-        let mut planner = FormationPlanner {
+        let mut planner = Self::from_generators(
             barrier,
-            lloyd: Lloyd::new(gens),
+            start_enu_m,
+            &[],
             params,
             density,
             iters_per_step,
-            rng: StdRng::seed_from_u64(seed),
-        };
-        // Spread coincident starts (clamping can merge them) so every generator owns a cell.
-        planner.jitter_duplicates();
+            seed,
+        );
+        let region = planner.barrier.region_local();
         for _ in 0..if planner.lloyd.is_empty() {
             0
         } else {
@@ -58,6 +52,47 @@ impl FormationPlanner {
                 .step(&region, &planner.density, &planner.params, &mut planner.rng);
         }
         planner
+    }
+
+    /// Takes over from generators kept elsewhere (the daemons' distributed planners), without a
+    /// jump: generator i starts at `generators_enu_m[i]` mapped into the barrier's region (a
+    /// point inside it is kept exactly), with counter `counters[i]` (missing ones 1), and no
+    /// iteration runs until [`FormationPlanner::step`]. Only generators that coincide are moved
+    /// (one of two UAVs on one point must get another cell). The barrier is the one at the
+    /// current mission time.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_generators(
+        barrier: Barrier,
+        generators_enu_m: &[Vec3],
+        counters: &[u64],
+        params: LloydParams,
+        density: Density,
+        iters_per_step: usize,
+        seed: u64,
+    ) -> Self {
+        let region = barrier.region_local();
+        let origin = barrier.origin_enu_m();
+        let gens = generators_enu_m
+            .iter()
+            .map(|p| region.clamp(&(p - origin)))
+            .collect();
+        let mut planner = FormationPlanner {
+            barrier,
+            lloyd: Lloyd::with_counters(gens, counters),
+            params,
+            density,
+            iters_per_step,
+            rng: StdRng::seed_from_u64(seed),
+        };
+        // Spread coincident starts (clamping can merge them) so every generator owns a cell;
+        // `set_generators` keeps the counters.
+        planner.jitter_duplicates();
+        planner
+    }
+
+    /// The Lloyd state: generator i (barrier-local) and its counter are UAV i's.
+    pub fn lloyd(&self) -> &Lloyd {
+        &self.lloyd
     }
 
     fn jitter_duplicates(&mut self) {

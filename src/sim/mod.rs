@@ -6,6 +6,7 @@ pub mod grid;
 pub mod metrics;
 pub mod montecarlo;
 pub mod output;
+pub mod planning;
 pub mod run;
 pub mod trajectory;
 

@@ -1,6 +1,7 @@
 //! `aviary sim`: one flight or a Monte-Carlo batch of a scenario, headless.
 
 use anyhow::Context;
+use aviary::cvt::distributed::FormationMode;
 use aviary::sim::montecarlo::run_many;
 use aviary::sim::output::{write_flight, write_json};
 use aviary::sim::simulate;
@@ -44,6 +45,12 @@ pub struct SimArgs {
     /// Overrides `[noise] gust_tau_s`: the gusts' correlation time, s.
     #[arg(long)]
     pub gust_tau_s: Option<f64>,
+    /// Who computes the formation, overriding the scenario's `[formation] mode` (default: the
+    /// scenario's, "centralised" when it has none): the coordinator's planner, or every UAV
+    /// its own generator from the generators of the UAVs within
+    /// `[formation.distributed] comm_range_m`.
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
 }
 
 impl SimArgs {
@@ -61,6 +68,22 @@ impl SimArgs {
         set(&mut n.gust_sigma_mps2, self.gust_mps2, 1.0);
         set(&mut n.gust_tau_s, self.gust_tau_s, 1.0);
         n
+    }
+}
+
+/// `--mode`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ModeArg {
+    Centralised,
+    Distributed,
+}
+
+impl From<ModeArg> for FormationMode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Centralised => FormationMode::Centralised,
+            ModeArg::Distributed => FormationMode::Distributed,
+        }
     }
 }
 
@@ -83,6 +106,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     }
     let mut scn = Scenario::load(&args.scenario)?;
     scn.set_noise(args.noise(scn.file.noise))?;
+    if let Some(m) = args.mode {
+        scn.file.formation.mode = Some(m.into());
+    }
     let seed = args.seed.unwrap_or(scn.file.seed);
     let started = Instant::now();
     if let Some(runs) = args.runs {
@@ -97,9 +123,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("creating {}", args.out.display()))?;
         write_json(&args.out.join("montecarlo.json"), &mc)?;
         println!(
-            "{}: {}/{} runs passed (success_rate {:.3}); worst pair {:.3} m, worst to UAV 1 {:.3} m, \
+            "{} ({}): {}/{} runs passed (success_rate {:.3}); worst pair {:.3} m, worst to UAV 1 {:.3} m, \
              worst obstacle clearance {:.3} m, worst building clearance {:.3} m, worst final RMS {:.3} m; {:.1} s",
             mc.scenario,
+            mc.formation_mode,
             mc.results.iter().filter(|r| r.passed).count(),
             mc.runs,
             mc.success_rate,
@@ -146,7 +173,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         &result.summary,
         !args.no_plots,
     )?;
-    Ok(report(&scn.name(), &result.summary, &files))
+    let label = format!("{} ({})", scn.name(), result.summary.formation_mode);
+    Ok(report(&label, &result.summary, &files))
 }
 
 /// Prints a flight's verdict, its figures, its failures and the files written; the exit code.

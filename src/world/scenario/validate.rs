@@ -6,6 +6,7 @@ use super::{BuildingSpec, FormationSpec, ObstacleSpec, ScenarioFile, ShapeKind};
 use crate::control::{ControlParams, Limits};
 use crate::cvt::barrier::BarrierSpec;
 use crate::cvt::density::DensityError;
+use crate::cvt::distributed::FormationMode;
 use crate::cvt::LloydParams;
 use crate::geom::Vec3;
 
@@ -120,6 +121,11 @@ pub(crate) fn validate(f: &ScenarioFile) -> Check {
         &f.buildings,
         &f.obstacles,
     )?;
+    need(
+        f.formation.mode != Some(FormationMode::Fallback),
+        "formation.mode",
+        "must be \"centralised\" or \"distributed\": \"fallback\" needs a coordinator that can fall silent (the stack's fleets)",
+    )?;
     let n = &f.noise;
     in_range(n.position_sigma_m, 0.0, 10.0, "noise.position_sigma_m", "m")?;
     in_range(n.actuator_tau_s, 0.0, 5.0, "noise.actuator_tau_s", "s")?;
@@ -195,6 +201,10 @@ pub(crate) fn validate_world(
         "formation.initial_iters",
         "must be <= 100000",
     )?;
+    formation
+        .distributed
+        .validate()
+        .map_err(|(key, why)| (format!("formation.distributed.{key}"), why.to_string()))?;
     for (i, bd) in buildings.iter().enumerate() {
         position3(&bd.min, &format!("buildings[{i}].min"))?;
         position3(&bd.max, &format!("buildings[{i}].max"))?;
