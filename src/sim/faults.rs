@@ -179,7 +179,7 @@ impl Gusts {
         })
     }
 
-    /// Advances every gust by one control period and returns UAV `i`'s, m/s^2.
+    /// Advances every gust by one control period and returns them all, by UAV index, m/s^2.
     pub fn step(&mut self) -> &[Vec3] {
         for g in &mut self.now_mps2 {
             let kick = Vec3::from_fn(|_, _| gaussian(&mut self.rng));
