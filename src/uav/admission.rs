@@ -36,7 +36,8 @@
 //!
 //! And goal *jumps* are bounded by [`GoalRamp`]: the point the UAV follows moves with the goal's
 //! velocity plus at most [`GOAL_RAMP_SPEED_MPS`] towards it, with a burst allowance of
-//! [`GOAL_JUMP_M`], and only while the UAV is within [`GOAL_LEASH_M`] of it.
+//! [`GOAL_JUMP_M`], and only while the UAV is within [`GOAL_LEASH_M`] of it; the ramp's velocity
+//! fades out over [`GOAL_RAMP_TAPER_M`] before either end.
 
 use crate::control::{Goal, Limits};
 use crate::cvt::barrier::BarrierSpec;
@@ -68,6 +69,13 @@ pub const GOAL_RAMP_SPEED_MPS: f64 = 2.0;
 /// braking range, and came to 0.18 m (the goal-sequence proptest, `uav/core`). A ramp the UAV
 /// keeps up with (the burst, then 2 m/s) stays well within it and is unaffected.
 pub const GOAL_LEASH_M: f64 = 2.0;
+
+/// The ramp's fed-forward velocity fades out linearly over this much of the way left to the
+/// goal, and of the leash left before the point would wait, m. It is zero where the ramp ends or
+/// waits, so reaching the goal or the leash changes the followed velocity gradually: a ramp that
+/// switched its 2 m/s on and off stepped the formation term by `kv` x 2 m/s (10 m/s^2 before the
+/// limits) for single ticks, ramp and catch-up alternating tick by tick at either boundary.
+pub const GOAL_RAMP_TAPER_M: f64 = 0.5;
 
 /// Why a swarm message was not taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -408,7 +416,8 @@ impl Admission {
 /// velocity. A goal stream that moves as the barrier and the CVT do is followed exactly; a jump
 /// (a spoofed goal inside the region, a redeployment, an operator's override and its end) is
 /// followed through a ramp whose velocity is fed forward, so the UAV flies it at that speed
-/// instead of stepping. Times are the caller's.
+/// instead of stepping; the fed-forward part fades out over [`GOAL_RAMP_TAPER_M`] before the
+/// goal and before the leash, so neither end steps the command. Times are the caller's.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct GoalRamp {
     /// The followed point and its time.
@@ -468,9 +477,14 @@ impl GoalRamp {
             let dir = e / d;
             let step = self.budget_m;
             self.budget_m = 0.0;
+            let pos_enu_m = carried + dir * step;
+            let left_m = d - step;
+            let slack_m = GOAL_LEASH_M - (pos_enu_m - own).norm();
+            let fade = (left_m / GOAL_RAMP_TAPER_M).clamp(0.0, 1.0)
+                * (slack_m / GOAL_RAMP_TAPER_M).clamp(0.0, 1.0);
             Goal {
-                pos_enu_m: carried + dir * step,
-                vel_enu_mps: target.vel_enu_mps + dir * GOAL_RAMP_SPEED_MPS,
+                pos_enu_m,
+                vel_enu_mps: target.vel_enu_mps + dir * (GOAL_RAMP_SPEED_MPS * fade),
             }
         };
         self.point = Some((out.pos_enu_m, now_s));

@@ -382,3 +382,73 @@ fn the_ramp_waits_for_a_uav_that_falls_behind() {
         "{on:?}"
     );
 }
+
+/// Step times 3-20 ms apart, as fresh fixes and the floor tick interleave in the daemon.
+fn irregular_times(n: usize) -> Vec<f64> {
+    let mut t = 0.0;
+    (0..n)
+        .map(|k| {
+            t += [0.02, 0.004, 0.016, 0.003, 0.011][k % 5];
+            t
+        })
+        .collect()
+}
+
+#[test]
+fn the_fed_forward_velocity_fades_out_where_the_ramp_ends() {
+    // A 5 m jump followed by a UAV on the point, steps at irregular times: after the first (the
+    // jump itself) the followed velocity never changes by more than the taper allows per step
+    // (2 m/s x 2 x 20 ms / 0.5 m = 0.16 m/s), through the ramp and its end. A ramp that switched
+    // its 2 m/s off at the goal stepped it by 2 m/s there.
+    let z = Vec3::zeros();
+    let far = P + v(0.0, 5.0, 0.0);
+    let mut r = GoalRamp::default();
+    r.set(0.0, P);
+    let mut own = P;
+    let mut prev = r.follow(0.0, g(far, z), own);
+    assert_eq!(prev.vel_enu_mps, v(0.0, 2.0, 0.0));
+    let mut arrived = false;
+    for t in irregular_times(400) {
+        own = prev.pos_enu_m;
+        let out = r.follow(t, g(far, z), own);
+        let dv = (out.vel_enu_mps - prev.vel_enu_mps).norm();
+        assert!(
+            dv <= 0.16 + 1e-9,
+            "t {t}: the followed velocity stepped by {dv} m/s ({prev:?} -> {out:?})"
+        );
+        arrived |= out == g(far, z);
+        prev = out;
+    }
+    assert!(arrived, "the ramp reached the goal: {prev:?}");
+}
+
+#[test]
+fn the_fed_forward_velocity_fades_out_where_the_ramp_waits() {
+    // A UAV held back (at P, then creeping at 0.3 m/s behind a 2 m/s point): the point runs out
+    // to the leash and waits; the followed velocity fades to the goal's own on the way, with no
+    // step of the ramp's 2 m/s on and off at the leash.
+    let z = Vec3::zeros();
+    let far = P + v(0.0, 10.0, 0.0);
+    for creep_mps in [0.0, 0.3] {
+        let mut r = GoalRamp::default();
+        r.set(0.0, P);
+        let mut prev = r.follow(0.0, g(far, z), P);
+        let mut waited = false;
+        for t in irregular_times(300) {
+            let own = P + v(0.0, creep_mps * t, 0.0);
+            let out = r.follow(t, g(far, z), own);
+            let dv = (out.vel_enu_mps - prev.vel_enu_mps).norm();
+            assert!(
+                dv <= 0.16 + 1e-9,
+                "creep {creep_mps}, t {t}: stepped by {dv} m/s ({prev:?} -> {out:?})"
+            );
+            // At the leash: the fed-forward part mostly faded.
+            waited |= (out.pos_enu_m - own).norm() > GOAL_LEASH_M - 0.05 && out.vel_enu_mps.y < 0.5;
+            prev = out;
+        }
+        assert!(
+            waited,
+            "creep {creep_mps}: the point reached the leash: {prev:?}"
+        );
+    }
+}
