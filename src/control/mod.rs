@@ -225,9 +225,24 @@ pub fn compute(
     }
 }
 
+/// The braking demand from which the formation yields to the brake in full, m/s^2. Below it
+/// the formation yields in proportion (`|must| / YIELD_FULL_MPS2`). A demand is zero for a pair
+/// that is not closing, and a pair in formation (a few metres apart, closing at mm/s) has one of
+/// a few 1e-4 m/s^2: yielding in full there removed the whole formation pull towards such a
+/// neighbour while the pair closed and restored it while it separated, so the command switched
+/// by up to the formation term tick by tick (2-5 m/s^2 in a 4-UAV flight) and the UAV sat off
+/// its goal. A demand this small is far inside the limits: 0.05 m/s^2 is a closing speed of
+/// sqrt(0.1 gap) (0.32 m/s at 1 m before `r_s`), and a noisy relative velocity (0.1 m/s at
+/// 2.6 m before `r_s`, 0.002 m/s^2) moves the command by 4 % of the pull. What the proportional
+/// yield costs (`uav/core/goal_sequence_tests.rs`): the row swapped end for end across its middle
+/// UAV came to 1.45 m instead of 2.85 m (the full yield froze every approach within `2 r_d`), and
+/// 20,000 random goal sequences still keep `r_s`.
+pub const YIELD_FULL_MPS2: f64 = 0.05;
+
 /// `formation` with its component along `must`'s direction raised so that `safety + formation`
 /// keeps at least `|must|` there, or does not oppose it at all when the other safety terms
-/// already do (unchanged when `must` is zero).
+/// already do; in part for a demand below [`YIELD_FULL_MPS2`] (unchanged when `must` is zero),
+/// so the result is continuous in `must`.
 fn yield_to(formation: &Vec3, must: &Vec3, safety: &Vec3) -> Vec3 {
     let n = must.norm();
     if !(n > 1e-9) || !is_finite(must) {
@@ -238,7 +253,8 @@ fn yield_to(formation: &Vec3, must: &Vec3, safety: &Vec3) -> Vec3 {
     let floor = (n - safety.dot(&u)).min(0.0);
     let along = formation.dot(&u);
     if along < floor {
-        formation + u * (floor - along)
+        let share = (n / YIELD_FULL_MPS2).min(1.0);
+        formation + u * ((floor - along) * share)
     } else {
         *formation
     }

@@ -165,3 +165,57 @@ fn no_goal_means_avoidance_only() {
         Vec3::zeros()
     );
 }
+
+/// A pair in formation 3.6 m apart, the goal 0.6 m beyond the neighbour's side: the command
+/// for relative velocities across closing and separating, mm/s apart.
+fn pair_command(closing_mps: f64) -> Command {
+    let params = ControlParams::default();
+    let limits = Limits::default();
+    let mut mem = AvoidanceMemory::default();
+    let own = UavState {
+        pos_enu_m: Vec3::zeros(),
+        vel_enu_mps: Vec3::new(1.0, 0.0, 0.0),
+    };
+    let other = UavState {
+        pos_enu_m: Vec3::new(0.0, 3.6, 0.0),
+        vel_enu_mps: Vec3::new(1.0, -closing_mps, 0.0),
+    };
+    let input = ControlInput {
+        own,
+        goal: Some(Goal {
+            pos_enu_m: Vec3::new(0.3, 0.6, 0.0),
+            vel_enu_mps: Vec3::new(1.0, 0.0, 0.0),
+        }),
+        neighbours: &[other],
+        obstacles: &[],
+        barrier_vel_enu_mps: Vec3::new(1.0, 0.0, 0.0),
+        dt_s: 0.02,
+    };
+    compute(&params, &limits, &mut mem, &input)
+}
+
+#[test]
+fn the_formation_yields_to_a_barely_closing_neighbour_only_in_proportion() {
+    // The relative velocity swept through zero in 1 mm/s steps: the command changes by no more
+    // than a few mm/s^2 from step to step (it switched by the whole 1.8 m/s^2 pull towards the
+    // neighbour when the yield was all or nothing).
+    let cmds: Vec<Command> = (-50..=50).map(|k| pair_command(k as f64 * 1e-3)).collect();
+    assert!(
+        cmds[0].accel_enu_mps2.y > 1.5,
+        "separating: the full pull: {:?}",
+        cmds[0]
+    );
+    for w in cmds.windows(2) {
+        let d = (w[1].accel_enu_mps2 - w[0].accel_enu_mps2).norm();
+        assert!(
+            d < 0.01,
+            "the command stepped by {d} m/s^2: {:?} -> {:?}",
+            w[0],
+            w[1]
+        );
+    }
+    // A real demand still wins: closing at 1.5 m/s (0.43 m/s^2 to stop before r_s), the
+    // command does not pull towards the neighbour at all, and brakes.
+    let c = pair_command(1.5);
+    assert!(c.accel_enu_mps2.y <= -0.4, "{c:?}");
+}

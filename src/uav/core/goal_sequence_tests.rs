@@ -303,7 +303,8 @@ fn at(x: f64, y: f64) -> Vec3 {
 /// The proptest's first shrunk failure: UAVs 2-4 all sent to (0, -6) while UAV 1 moves up to
 /// (0, 2), through them, for 0.3 s (then 3 s more). The formation term, given the budget the
 /// braking left, pointed back at a closing neighbour: 0.964 m. With the formation yielding to the
-/// braking demand (`control::compute`) and the ramp leashed to the UAV, 1.95 m.
+/// braking demand (`control::compute`) and the ramp leashed to the UAV, 1.95 m; 1.45 m since
+/// the yield is in proportion to small demands (`control::YIELD_FULL_MPS2`).
 #[test]
 fn three_sent_to_one_point_and_one_crossing_them_keep_r_s() {
     let starts = [at(0.0, 0.0), at(-2.5, 2.5), at(0.0, 2.5), at(2.5, -2.5)];
