@@ -3,7 +3,9 @@
 //! of every case with the distributed formation (every UAV its own generator; the 100-run
 //! figures come from `aviary sim --mode distributed --runs 100`). With rough conditions on top
 //! (100 ms links and gusts, `ROUGH`) 20 runs of cases 2 and 3 keep every pair at r_s or more and
-//! touch nothing; the 1,000-run version is `scripts/montecarlo_rough.sh`. The worst figures are
+//! touch nothing; the 1,000-run version is `scripts/montecarlo_rough.sh`. With goal churn (two
+//! UAVs' goals exchanged every 10 s, followed through the daemon's goal ramp) 20 runs of cases 2
+//! and 3 keep r_s and touch nothing, and the exchanges are really flown. The worst figures are
 //! printed for the README (`cargo test --test montecarlo -- --nocapture`).
 
 use aviary::cvt::distributed::FormationMode;
@@ -127,6 +129,7 @@ const ROUGH: NoiseSpec = NoiseSpec {
     swarm_latency_s: 0.1,
     gust_sigma_mps2: 0.2,
     gust_tau_s: 2.0,
+    goal_swap_interval_s: 0.0,
 };
 
 /// Separation and contact hold in every run. The formation's final RMS is printed, not
@@ -173,4 +176,66 @@ fn case2_rough_twenty_runs() {
 #[test]
 fn case3_rough_twenty_runs() {
     twenty_rough("case3.toml");
+}
+
+/// Goal churn: every 10 s from the barrier's start two UAVs' goals are exchanged (often across
+/// the formation, through the UAVs between them), every UAV following its goal through the
+/// daemon's ramp. Every pair keeps r_s and nothing is touched in all 20 runs; and the churn is
+/// real: the recorded goals jump metres at the exchanges, and the UAVs fly to them.
+fn twenty_churned(name: &str) {
+    let mut scn = load(name);
+    let mut noise = scn.file.noise;
+    noise.goal_swap_interval_s = 10.0;
+    scn.set_noise(noise).unwrap();
+    let mc = run_many(&scn, 20, 1, &|_| {});
+    let label = format!("{name} (goal churn)");
+    print_worst(&label, &mc);
+    let passed = mc.results.iter().filter(|r| r.passed).count();
+    println!("{label}: {passed}/20 passed every check");
+    let r_s = scn.file.control.safety_range_m;
+    for r in &mc.results {
+        assert!(
+            r.min_pair_distance_m >= r_s,
+            "{label} seed {}: {r:?}",
+            r.seed
+        );
+        assert!(
+            r.min_obstacle_clearance_m > 0.0,
+            "{label} seed {}: {r:?}",
+            r.seed
+        );
+        assert!(
+            r.min_building_clearance_m > 0.0,
+            "{label} seed {}: {r:?}",
+            r.seed
+        );
+    }
+    // One flight looked at closely: the goals of exchanged UAVs jump by metres, and by the end
+    // every UAV sits on its (exchanged) goal.
+    let flight = aviary::sim::simulate(&scn, 1, &mut |_| {});
+    let goals = |k: usize| flight.traj.samples[k].goal_enu_m.clone().unwrap();
+    let jumps = (1..flight.traj.samples.len())
+        .filter(|&k| {
+            goals(k)
+                .iter()
+                .zip(goals(k - 1))
+                .any(|(a, b)| (a - b).norm() > 2.0)
+        })
+        .count();
+    assert!(jumps >= 5, "{label}: only {jumps} goal exchanges seen");
+    assert!(
+        flight.summary.final_formation_rms_m <= scn.file.checks.formation_rms_max_m,
+        "{label}: the UAVs did not reach their exchanged goals: {:?}",
+        flight.summary
+    );
+}
+
+#[test]
+fn case2_goal_churn_twenty_runs() {
+    twenty_churned("case2.toml");
+}
+
+#[test]
+fn case3_goal_churn_twenty_runs() {
+    twenty_churned("case3.toml");
 }

@@ -1,6 +1,7 @@
 //! Headless simulator and metrics: the same control code the daemons run, on double-integrator
 //! dynamics (Eq. 1-2).
 
+pub mod churn;
 pub mod faults;
 pub mod grid;
 pub mod metrics;

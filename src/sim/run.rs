@@ -1,6 +1,7 @@
 //! One simulated flight: the formation's planner, every UAV's control law and double-integrator
 //! dynamics (Eq. 1-2), stepped on simulated time only.
 
+use super::churn::GoalChurn;
 use super::faults::{gaussian, Gusts, Links};
 use super::grid::FleetGrid;
 use super::metrics::{summarize, Summary};
@@ -134,6 +135,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     // the very draws of a scenario without them).
     let mut links = Links::new(&f.noise, h, n);
     let mut gusts = Gusts::new(&f.noise, h, n, seed);
+    let mut churn = GoalChurn::new(&f.noise, f.barrier.start_s, f.duration_s, n, seed);
     let delay_params = links.as_ref().map(|l| {
         let margin_m = delay_margin_m(l.own_lead_s(), &f.limits);
         let mut p = f.control;
@@ -159,7 +161,12 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
         n_uavs: n,
         samples: Vec::with_capacity(steps + 1),
     };
-    let mut goals: Vec<Goal> = planner.goals();
+    let mut planned: Vec<Goal> = planner.goals();
+    // The goals the UAVs are to reach: the planner's, or with churn the planner's exchanged.
+    let mut goals: Vec<Goal> = planned.clone();
+    if let Some(c) = churn.as_mut() {
+        c.targets_into(0.0, &planned, &mut goals);
+    }
     // The recorded samples are the output: they are the only allocations per step.
     let record = |t: f64, pos: &[Vec3], vel: &[Vec3], goals: &[Goal]| Sample {
         t_s: t,
@@ -232,9 +239,13 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
                         range,
                     ));
                 }
+                let goal = match churn.as_mut() {
+                    None => goals[i],
+                    Some(c) => c.follow(i, t, goals[i], own.pos_enu_m),
+                };
                 let input = ControlInput {
                     own,
-                    goal: Some(goals[i]),
+                    goal: Some(goal),
                     neighbours: &neighbours,
                     obstacles: &views,
                     barrier_vel_enu_mps: barrier_vel,
@@ -266,7 +277,11 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
         }
         let t = (k + 1) as f64 * dt;
         planner.step(t, &pos, &scn.buildings);
-        planner.goals_into(&mut goals);
+        planner.goals_into(&mut planned);
+        match churn.as_mut() {
+            None => std::mem::swap(&mut goals, &mut planned),
+            Some(c) => c.targets_into(t, &planned, &mut goals),
+        }
         traj.samples.push(record(t, &pos, &vel, &goals));
         progress((k + 1) as f64 / steps as f64);
     }

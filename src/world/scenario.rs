@@ -156,6 +156,12 @@ pub struct NoiseSpec {
     /// Correlation time of the gusts (a first-order Gauss-Markov process), s, (0, 600].
     /// Default 2.
     pub gust_tau_s: f64,
+    /// Goal churn: every this many seconds from the barrier's start (until 30 s before the
+    /// end), the goals of two UAVs drawn at random are exchanged, and every UAV follows its goal
+    /// through the daemon's goal ramp (a 1 m burst, then 2 m/s, leashed to the UAV), as
+    /// `aviary uav` does; s, 0 (none) or [1, 3600]. Default 0 (the planner's goals straight to
+    /// the control law).
+    pub goal_swap_interval_s: f64,
 }
 
 impl Default for NoiseSpec {
@@ -167,6 +173,7 @@ impl Default for NoiseSpec {
             swarm_latency_s: 0.0,
             gust_sigma_mps2: 0.0,
             gust_tau_s: 2.0,
+            goal_swap_interval_s: 0.0,
         }
     }
 }

@@ -45,6 +45,10 @@ pub struct SimArgs {
     /// Overrides `[noise] gust_tau_s`: the gusts' correlation time, s.
     #[arg(long)]
     pub gust_tau_s: Option<f64>,
+    /// Overrides `[noise] goal_swap_interval_s`: every S seconds two UAVs' goals are
+    /// exchanged (goal churn), followed through the daemon's goal ramp.
+    #[arg(long, value_name = "S")]
+    pub goal_swap_interval_s: Option<f64>,
     /// Who computes the formation, overriding the scenario's `[formation] mode` (default: the
     /// scenario's, "centralised" when it has none): the coordinator's planner, or every UAV
     /// its own generator from the generators of the UAVs within
@@ -67,6 +71,7 @@ impl SimArgs {
         set(&mut n.swarm_latency_s, self.swarm_latency_ms, 1e-3);
         set(&mut n.gust_sigma_mps2, self.gust_mps2, 1.0);
         set(&mut n.gust_tau_s, self.gust_tau_s, 1.0);
+        set(&mut n.goal_swap_interval_s, self.goal_swap_interval_s, 1.0);
         n
     }
 }
@@ -141,13 +146,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             let n = &mc.noise;
             println!(
                 "  flown with: position noise {} m, actuator lag {} s, autopilot link {} ms each way, \
-                 neighbour states {} ms old, gusts {} m/s^2 (tau {} s)",
+                 neighbour states {} ms old, gusts {} m/s^2 (tau {} s), goals exchanged every {} s",
                 n.position_sigma_m,
                 n.actuator_tau_s,
                 n.autopilot_latency_s * 1e3,
                 n.swarm_latency_s * 1e3,
                 n.gust_sigma_mps2,
-                n.gust_tau_s
+                n.gust_tau_s,
+                n.goal_swap_interval_s
             );
         }
         for r in mc.results.iter().filter(|r| !r.passed) {

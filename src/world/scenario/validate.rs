@@ -145,6 +145,15 @@ pub(crate) fn validate(f: &ScenarioFile) -> Check {
         "m/s^2",
     )?;
     in_range_open(n.gust_tau_s, 0.0, 600.0, "noise.gust_tau_s", "s")?;
+    if n.goal_swap_interval_s != 0.0 {
+        in_range(
+            n.goal_swap_interval_s,
+            1.0,
+            3600.0,
+            "noise.goal_swap_interval_s",
+            "s (or 0 for none)",
+        )?;
+    }
     in_range_open(
         f.checks.formation_rms_max_m,
         0.0,
