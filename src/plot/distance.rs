@@ -1,5 +1,8 @@
 //! The distance plot (the paper's Fig. 5B): distance from UAV 1 to every other UAV over time,
-//! the minimum over all pairs, the safety radius `r_s` and the snapshot times.
+//! the minimum over all pairs, the safety radius `r_s` and the snapshot times. Past
+//! [`style::KEY_UAV_LIMIT`] UAVs a line per UAV is a smear: the plot shows instead the spread of
+//! every UAV's distance to its nearest neighbour over time (the median and the 25-75 % and
+//! 5-95 % bands), with the minimum over all pairs on top.
 
 use super::scene::{fmt_time, Scene, MAX_POINTS_PER_UAV};
 use super::style::{self, KeyItem, GRID};
@@ -14,10 +17,29 @@ const KEY_W: u32 = 250;
 const TITLE_H: u32 = 56;
 const MIN_RED: RGBColor = RGBColor(200, 20, 20);
 
+/// Fractions of the UAVs the bands of a large fleet's plot span: (low, high) of the outer and
+/// inner band; the line is the median.
+const OUTER_BAND: (f64, f64) = (0.05, 0.95);
+const INNER_BAND: (f64, f64) = (0.25, 0.75);
+const OUTER_FILL: RGBColor = RGBColor(198, 219, 239);
+const INNER_FILL: RGBColor = RGBColor(107, 174, 214);
+const MEDIAN: RGBColor = RGBColor(8, 81, 156);
+
+/// The spread of the nearest-neighbour distances at one time, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Spread {
+    t_s: f64,
+    outer: (f64, f64),
+    inner: (f64, f64),
+    median: f64,
+}
+
 pub struct DistancePlot<'s, 'a> {
     scene: &'s Scene<'a>,
-    /// Per UAV k >= 2 (index k - 2): (t, |p_k - p_1|), decimated.
+    /// Per UAV k >= 2 (index k - 2): (t, |p_k - p_1|), decimated; empty for a large fleet.
     from_first: Vec<Vec<(f64, f64)>>,
+    /// A large fleet's nearest-neighbour spread, decimated; empty for a small one.
+    spread: Vec<Spread>,
     /// (t, min over all pairs), decimated keeping each window's minimum.
     min_pair: Vec<(f64, f64)>,
     /// The overall minimum (t, d).
@@ -25,17 +47,49 @@ pub struct DistancePlot<'s, 'a> {
     y_max: f64,
 }
 
-fn min_pair_distance(p: &[Vec3]) -> Option<f64> {
-    let mut best: Option<f64> = None;
-    for i in 0..p.len() {
-        for j in i + 1..p.len() {
-            let d = (p[i] - p[j]).norm();
-            if d.is_finite() && best.is_none_or(|b| d < b) {
-                best = Some(d);
+/// Every UAV's distance to its nearest neighbour (infinite alone; non-finite positions are
+/// left out and get infinity), by a sweep along x: sorted by x, each UAV looks left and right
+/// only while the x gap is below the best distance it has, so a formation costs O(N log N)
+/// rather than the N^2 / 2 pairs (2,000 samples of 1,000 UAVs: 1e9 pairs).
+fn nearest_neighbour_distances(p: &[Vec3], out: &mut Vec<f64>) {
+    out.clear();
+    out.resize(p.len(), f64::INFINITY);
+    let mut order: Vec<usize> = (0..p.len())
+        .filter(|&i| p[i].iter().all(|c| c.is_finite()))
+        .collect();
+    order.sort_by(|&a, &b| p[a].x.total_cmp(&p[b].x));
+    for (k, &i) in order.iter().enumerate() {
+        let mut best = f64::INFINITY;
+        for &j in &order[k + 1..] {
+            if p[j].x - p[i].x >= best {
+                break;
             }
+            best = best.min((p[j] - p[i]).norm());
         }
+        for &j in order[..k].iter().rev() {
+            if p[i].x - p[j].x >= best {
+                break;
+            }
+            best = best.min((p[j] - p[i]).norm());
+        }
+        out[i] = best;
     }
-    best
+}
+
+/// The smallest distance between two UAVs, if there are two with finite positions.
+fn min_pair_distance(p: &[Vec3], scratch: &mut Vec<f64>) -> Option<f64> {
+    nearest_neighbour_distances(p, scratch);
+    scratch
+        .iter()
+        .copied()
+        .filter(|d| d.is_finite())
+        .min_by(f64::total_cmp)
+}
+
+/// The value below which a fraction `q` of the sorted `xs` lies (nearest rank).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let k = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[k.min(sorted.len() - 1)]
 }
 
 impl<'s, 'a> DistancePlot<'s, 'a> {
@@ -43,7 +97,10 @@ impl<'s, 'a> DistancePlot<'s, 'a> {
         let samples = &scene.input.traj.samples;
         let n = scene.n_uavs;
         let stride = samples.len().div_ceil(MAX_POINTS_PER_UAV).max(1);
-        let mut from_first = vec![Vec::new(); n.saturating_sub(1)];
+        let large = n > style::KEY_UAV_LIMIT;
+        let mut from_first = vec![Vec::new(); if large { 0 } else { n.saturating_sub(1) }];
+        let mut spread = Vec::new();
+        let mut nn = Vec::new();
         for s in samples.iter().step_by(stride) {
             for (k, line) in from_first.iter_mut().enumerate() {
                 let d = (s.pos_enu_m[k + 1] - s.pos_enu_m[0]).norm();
@@ -51,12 +108,25 @@ impl<'s, 'a> DistancePlot<'s, 'a> {
                     line.push((s.t_s, d));
                 }
             }
+            if large {
+                nearest_neighbour_distances(&s.pos_enu_m, &mut nn);
+                nn.retain(|d| d.is_finite());
+                if !nn.is_empty() {
+                    nn.sort_by(f64::total_cmp);
+                    spread.push(Spread {
+                        t_s: s.t_s,
+                        outer: (quantile(&nn, OUTER_BAND.0), quantile(&nn, OUTER_BAND.1)),
+                        inner: (quantile(&nn, INNER_BAND.0), quantile(&nn, INNER_BAND.1)),
+                        median: quantile(&nn, 0.5),
+                    });
+                }
+            }
         }
         let mut min_pair = Vec::new();
         for window in samples.chunks(stride) {
             let best = window
                 .iter()
-                .filter_map(|s| min_pair_distance(&s.pos_enu_m).map(|d| (s.t_s, d)))
+                .filter_map(|s| min_pair_distance(&s.pos_enu_m, &mut nn).map(|d| (s.t_s, d)))
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             min_pair.extend(best);
         }
@@ -65,12 +135,14 @@ impl<'s, 'a> DistancePlot<'s, 'a> {
             .iter()
             .flatten()
             .map(|x| x.1)
+            .chain(spread.iter().map(|s| s.outer.1))
             .chain(min_pair.iter().map(|x| x.1))
             .fold(0.0f64, f64::max);
         let y_max = (d_max.max(scene.input.safety_radius_m) * 1.08).max(1.0);
         DistancePlot {
             scene,
             from_first,
+            spread,
             min_pair,
             global_min,
             y_max,
@@ -147,6 +219,31 @@ impl Figure for DistancePlot<'_, '_> {
                 .map_err(de)?;
         }
 
+        // A large fleet's bands: outer, inner, then the median line.
+        let bands: [(fn(&Spread) -> (f64, f64), RGBColor); 2] =
+            [(|s| s.outer, OUTER_FILL), (|s| s.inner, INNER_FILL)];
+        for (band, fill) in bands {
+            if self.spread.is_empty() {
+                break;
+            }
+            let outline: Vec<(f64, f64)> = self
+                .spread
+                .iter()
+                .map(|s| (s.t_s, band(s).1))
+                .chain(self.spread.iter().rev().map(|s| (s.t_s, band(s).0)))
+                .collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(outline, fill.filled())))
+                .map_err(de)?;
+        }
+        if !self.spread.is_empty() {
+            chart
+                .draw_series(LineSeries::new(
+                    self.spread.iter().map(|s| (s.t_s, s.median)),
+                    MEDIAN.stroke_width(2),
+                ))
+                .map_err(de)?;
+        }
         for (k, line) in self.from_first.iter().enumerate() {
             let c = style::uav_colour(k + 1, n);
             let width = if n > 10 { 1 } else { 2 };
@@ -189,17 +286,139 @@ impl Figure for DistancePlot<'_, '_> {
                 .map_err(de)?;
         }
 
-        let mut items = vec![
-            KeyItem::Line(BLACK.into(), 4, "min over all pairs"),
+        let mut items = vec![KeyItem::Line(BLACK.into(), 4, "min over all pairs")];
+        if !self.spread.is_empty() {
+            items.push(KeyItem::Line(MEDIAN.into(), 2, "nearest neighbour: median"));
+            items.push(KeyItem::Rect(
+                INNER_FILL.into(),
+                INNER_FILL.into(),
+                "25-75 % of UAVs",
+            ));
+            items.push(KeyItem::Rect(
+                OUTER_FILL.into(),
+                OUTER_FILL.into(),
+                "5-95 % of UAVs",
+            ));
+        }
+        items.extend([
             KeyItem::Dashed(MIN_RED.into(), 3, format!("r_s = {r_s:.2} m")),
             KeyItem::Dashed(RGBColor(120, 120, 120).into(), 1, "snapshot time".into()),
-        ];
+        ]);
         if let Some((t, d)) = self.global_min {
             items.push(KeyItem::Ring(BLACK.into(), "overall minimum:"));
             items.push(KeyItem::Note(format!("{d:.2} m at t = {t:.1} s")));
         }
         let key = key.margin(TITLE_H / 2, 10, 0, 10);
-        let header = if n > 1 { "d(UAV 1, UAV k)" } else { "UAVs" };
-        style::draw_key(&key, header, n, n > 1, &items)
+        let header = if self.spread.is_empty() && n > 1 {
+            "d(UAV 1, UAV k)"
+        } else if n > 1 {
+            "distance to the nearest UAV"
+        } else {
+            "UAVs"
+        };
+        // A large fleet's lines are not per UAV: no UAV swatches.
+        let swatches = if self.spread.is_empty() { n } else { 0 };
+        style::draw_key(&key, header, swatches, n > 1, &items)
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plot::tests::synthetic;
+    use crate::plot::PlotInput;
+    use proptest::prelude::*;
+
+    fn brute(p: &[Vec3]) -> Vec<f64> {
+        (0..p.len())
+            .map(|i| {
+                (0..p.len())
+                    .filter(|&j| j != i)
+                    .map(|j| (p[i] - p[j]).norm())
+                    .filter(|d| d.is_finite())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .map(|d| if p.is_empty() { f64::INFINITY } else { d })
+            .collect()
+    }
+
+    proptest! {
+        /// The sweep finds every UAV's nearest neighbour exactly (duplicates, lines along x and
+        /// non-finite positions included).
+        #[test]
+        fn the_sweep_finds_the_nearest_neighbour_of_every_uav(
+            pts in proptest::collection::vec(
+                (-20i32..20, -5i32..5, 0i32..3, 0u8..20),
+                0..60,
+            ),
+        ) {
+            let p: Vec<Vec3> = pts
+                .iter()
+                .map(|&(x, y, z, k)| {
+                    if k == 0 {
+                        Vec3::new(f64::NAN, 0.0, 0.0)
+                    } else {
+                        Vec3::new(x as f64 * 0.5, y as f64 * 0.7, z as f64)
+                    }
+                })
+                .collect();
+            let mut got = Vec::new();
+            nearest_neighbour_distances(&p, &mut got);
+            let want: Vec<f64> = brute(&p)
+                .into_iter()
+                .zip(&p)
+                .map(|(d, q)| if q.x.is_finite() { d } else { f64::INFINITY })
+                .collect();
+            prop_assert_eq!(got, want);
+        }
+    }
+
+    fn plot_input(traj: &crate::sim::trajectory::Trajectory) -> PlotInput<'_> {
+        PlotInput {
+            traj,
+            buildings: &[],
+            obstacles: &[],
+            snapshot_times_s: &[],
+            three_d: false,
+            safety_radius_m: 1.0,
+            title: "t",
+        }
+    }
+
+    #[test]
+    fn a_small_fleet_has_a_line_per_uav_a_large_one_bands() {
+        let small = synthetic(KEY_SMALL, 10.0);
+        let input = plot_input(&small);
+        let scene = Scene::new(&input).unwrap();
+        let plot = DistancePlot::new(&scene);
+        assert_eq!(plot.from_first.len(), KEY_SMALL - 1);
+        assert!(plot.spread.is_empty());
+
+        let big = synthetic(style::KEY_UAV_LIMIT + 1, 10.0);
+        let input = plot_input(&big);
+        let scene = Scene::new(&input).unwrap();
+        let plot = DistancePlot::new(&scene);
+        assert!(plot.from_first.is_empty());
+        assert_eq!(plot.spread.len(), big.samples.len());
+        for (s, sample) in plot.spread.iter().zip(&big.samples) {
+            let mut nn = Vec::new();
+            nearest_neighbour_distances(&sample.pos_enu_m, &mut nn);
+            nn.sort_by(f64::total_cmp);
+            // Ordered bands within the range of the nearest-neighbour distances.
+            assert!(nn[0] <= s.outer.0 && s.outer.0 <= s.inner.0 && s.inner.0 <= s.median);
+            assert!(
+                s.median <= s.inner.1 && s.inner.1 <= s.outer.1 && s.outer.1 <= nn[nn.len() - 1]
+            );
+        }
+        // The minimum line is the minimum over all pairs.
+        let (_, d) = plot.global_min.unwrap();
+        let want = big
+            .samples
+            .iter()
+            .flat_map(|s| brute(&s.pos_enu_m))
+            .fold(f64::INFINITY, f64::min);
+        assert!((d - want).abs() < 1e-12, "{d} vs {want}");
+    }
+
+    const KEY_SMALL: usize = 8;
 }

@@ -96,8 +96,12 @@ pub enum KeyItem {
     Note(String),
 }
 
-/// Draws the key: a header, a swatch per UAV (in columns when the fleet is large), then the
-/// symbols of the figure.
+/// Up to this many UAVs the key has a swatch per UAV (in columns past a screenful); beyond, one
+/// colour strip from UAV 1 to UAV N, and the distance plot shows bands instead of a line per UAV.
+pub const KEY_UAV_LIMIT: usize = 20;
+
+/// Draws the key: a header, a swatch per UAV (in columns when the fleet is large; one colour strip
+/// past [`KEY_UAV_LIMIT`]), then the symbols of the figure.
 pub fn draw_key<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     header: &str,
@@ -117,6 +121,31 @@ pub fn draw_key<DB: DrawingBackend>(
     ))
     .map_err(de)?;
     y += row + 6;
+    if n_uavs > KEY_UAV_LIMIT {
+        // One strip of every UAV's colour, labelled with the first and the last id.
+        let (x0, x1) = (10, w - 20);
+        let span = (x1 - x0).max(1) as usize;
+        for px in 0..span {
+            let i = px * n_uavs / span;
+            let col = uav_colour(i, n_uavs);
+            area.draw(&PathElement::new(
+                vec![(x0 + px as i32, y), (x0 + px as i32, y + 14)],
+                col.stroke_width(1),
+            ))
+            .map_err(de)?;
+        }
+        let below = anchored(text(KEY_PX), HPos::Left, VPos::Top);
+        area.draw(&Text::new("UAV 1".to_string(), (x0, y + 18), below))
+            .map_err(de)?;
+        area.draw(&Text::new(
+            format!("UAV {n_uavs}"),
+            (x1, y + 18),
+            anchored(text(KEY_PX), HPos::Right, VPos::Top),
+        ))
+        .map_err(de)?;
+        y += 2 * row + 10;
+        return draw_items(area, y, row, &tl, items);
+    }
     let rows_free = ((h - y - row * (items.len() as i32 + 1) - 10) / row).max(1) as usize;
     let cols = n_uavs.div_ceil(rows_free).clamp(1, 6);
     let rows = n_uavs.div_ceil(cols);
@@ -144,6 +173,17 @@ pub fn draw_key<DB: DrawingBackend>(
             .map_err(de)?;
     }
     y += rows as i32 * row + row / 2;
+    draw_items(area, y, row, &tl, items)
+}
+
+/// The figure's own symbols, one per row from `y`.
+fn draw_items<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    mut y: i32,
+    row: i32,
+    tl: &TextStyle<'static>,
+    items: &[KeyItem],
+) -> Result<(), String> {
     for item in items {
         let yy = y + 8;
         let (x0, x1) = (10, 34);
