@@ -92,6 +92,40 @@ fn case4_fifty_uavs_through_a_city_block() {
     check_csv(&scn, &traj, &summary);
 }
 
+/// 1,000 UAVs from a launch grid into a 3D barrier: every pair at r_s or more from t = 0 (checked
+/// here over every sample, all pairs, apart from the simulator's own summary) and the formation
+/// converged at the end. Before the simulator flew its goals through the daemon's goal ramp, the
+/// climb brought two UAVs to 0.43 m.
+#[test]
+fn a_thousand_uavs_launch_and_converge() {
+    let scn = load("scale1000.toml");
+    let started = std::time::Instant::now();
+    let result = simulate(&scn, scn.file.seed, &mut |_| {});
+    let wall_s = started.elapsed().as_secs_f64();
+    let r_s = scn.file.control.safety_range_m;
+    let mut min_pair = f64::INFINITY;
+    for s in &result.traj.samples {
+        assert_eq!(s.pos_enu_m.len(), 1000);
+        for (i, p) in s.pos_enu_m.iter().enumerate() {
+            for q in &s.pos_enu_m[i + 1..] {
+                min_pair = min_pair.min((p - q).norm());
+            }
+        }
+    }
+    let sm = &result.summary;
+    eprintln!(
+        "1,000 UAVs: min pair {min_pair:.3} m, final RMS {:.3} m, {wall_s:.1} s wall for {} s",
+        sm.final_formation_rms_m, scn.file.duration_s
+    );
+    assert!(min_pair >= r_s, "two UAVs at {min_pair} m");
+    assert!((sm.min_pair_distance_m - min_pair).abs() < 1e-9, "{sm:?}");
+    assert!(
+        sm.final_formation_rms_m <= scn.file.checks.formation_rms_max_m,
+        "{sm:?}"
+    );
+    assert!(sm.passed, "{:?}", sm.failures);
+}
+
 #[test]
 fn the_same_seed_flies_the_same_flight() {
     let scn = load("case2.toml");

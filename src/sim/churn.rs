@@ -1,16 +1,14 @@
-//! Goal churn in the simulator: the goals of two UAVs exchanged at random times, each UAV
-//! following its goal through the daemon's own [`GoalRamp`]. Pure and seeded.
+//! Goal churn in the simulator: the goals of two UAVs exchanged at random times. Pure and
+//! seeded.
 //!
 //! What it stands for: a coordinator that re-assigns goals across the formation (a re-plan after
 //! a membership change, a restarted coordinator, an operator swapping two UAVs): the two UAVs
 //! cross the formation to each other's place, through the UAVs between them. The daemon bounds
-//! such jumps with its ramp (a 1 m burst, then 2 m/s, leashed to the UAV), and the collision and
-//! braking terms must keep every pair at `r_s` whatever the goals did. `aviary sim` flies the
-//! ramp only with churn on, so flights without it are the ones measured before it existed.
+//! such jumps with its ramp (a 1 m burst, then 2 m/s, leashed to the UAV; `aviary sim` flies
+//! every goal through it as the daemon does), and the collision and braking terms must keep every
+//! pair at `r_s` whatever the goals did.
 
 use crate::control::Goal;
-use crate::geom::Vec3;
-use crate::uav::admission::GoalRamp;
 use crate::world::scenario::NoiseSpec;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -19,7 +17,7 @@ use rand::{Rng, SeedableRng};
 /// new places before the final-formation check.
 pub const SETTLE_BEFORE_END_S: f64 = 30.0;
 
-/// The exchanges of one flight and every UAV's ramp.
+/// The exchanges of one flight.
 #[derive(Debug, Clone)]
 pub struct GoalChurn {
     interval_s: f64,
@@ -29,7 +27,6 @@ pub struct GoalChurn {
     end_s: f64,
     /// UAV i flies the planner's goal `perm[i]`.
     perm: Vec<usize>,
-    ramps: Vec<GoalRamp>,
     rng: StdRng,
     swaps: u32,
 }
@@ -53,7 +50,6 @@ impl GoalChurn {
             next_s: start_s + noise.goal_swap_interval_s,
             end_s: duration_s - SETTLE_BEFORE_END_S,
             perm: (0..n).collect(),
-            ramps: vec![GoalRamp::default(); n],
             rng: StdRng::seed_from_u64(seed ^ 0xBB67_AE85_84CA_A73B),
             swaps: 0,
         })
@@ -74,11 +70,6 @@ impl GoalChurn {
         targets.extend(self.perm.iter().map(|&k| planned[k]));
     }
 
-    /// The goal UAV `i` at `own_enu_m` follows at `t_s` towards `target`: through its ramp.
-    pub fn follow(&mut self, i: usize, t_s: f64, target: Goal, own_enu_m: Vec3) -> Goal {
-        self.ramps[i].follow(t_s, target, own_enu_m)
-    }
-
     /// Exchanges made so far.
     pub fn swaps(&self) -> u32 {
         self.swaps
@@ -88,6 +79,7 @@ impl GoalChurn {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::Vec3;
 
     fn noise(interval_s: f64) -> NoiseSpec {
         NoiseSpec {

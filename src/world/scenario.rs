@@ -157,10 +157,8 @@ pub struct NoiseSpec {
     /// Default 2.
     pub gust_tau_s: f64,
     /// Goal churn: every this many seconds from the barrier's start (until 30 s before the
-    /// end), the goals of two UAVs drawn at random are exchanged, and every UAV follows its goal
-    /// through the daemon's goal ramp (a 1 m burst, then 2 m/s, leashed to the UAV), as
-    /// `aviary uav` does; s, 0 (none) or [1, 3600]. Default 0 (the planner's goals straight to
-    /// the control law).
+    /// end), the goals of two UAVs drawn at random are exchanged (each UAV follows its goal
+    /// through the daemon's goal ramp, as always); s, 0 (none) or [1, 3600]. Default 0.
     pub goal_swap_interval_s: f64,
 }
 

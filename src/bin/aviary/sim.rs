@@ -46,7 +46,7 @@ pub struct SimArgs {
     #[arg(long)]
     pub gust_tau_s: Option<f64>,
     /// Overrides `[noise] goal_swap_interval_s`: every S seconds two UAVs' goals are
-    /// exchanged (goal churn), followed through the daemon's goal ramp.
+    /// exchanged (goal churn).
     #[arg(long, value_name = "S")]
     pub goal_swap_interval_s: Option<f64>,
     /// Who computes the formation, overriding the scenario's `[formation] mode` (default: the
