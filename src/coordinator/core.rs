@@ -18,11 +18,23 @@
 //!   states. A coordinator that hears a mission already under way (a restart) starts its barrier
 //!   clock at once at the latest mission time reported, so the formation carries on from where
 //!   it is instead of flying back to the start.
+//! - Take-over (`[formation] mode = "fallback"`): while it was silent the daemons flew their
+//!   own distributed CVT and published their generators (with the mission time each is for).
+//!   A coordinator that resumes a mission in this mode waits up to [`RESUME_GATHER_S`] for
+//!   every configured UAV, then starts its planner from the generators it heard, each carried
+//!   on with the barrier to the resumed mission time
+//!   ([`FormationPlanner::from_generators`], no redeployment), so its first goals are where
+//!   the daemons' generators are: no jump. A member whose generator it has not heard starts
+//!   at its position.
+//! - `[formation] mode = "distributed"`: the daemons compute the formation themselves; a
+//!   coordinator run against such a fleet only listens (no goals).
 //! - Goals go to the UAVs present only.
 
 use crate::control::Goal;
 use crate::cvt::barrier::Barrier;
+use crate::cvt::distributed::FormationMode;
 use crate::cvt::planner::FormationPlanner;
+use crate::uav::formation::HANDOVER_COUNTER;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
 use crate::world::Obstacle;
@@ -31,6 +43,19 @@ use std::collections::BTreeMap;
 /// Seconds after the first UAV is heard at which the barrier starts even if some configured
 /// UAVs are still silent.
 pub const START_WAIT_S: f64 = 10.0;
+
+/// Seconds after the first UAV is heard that a coordinator resuming a `fallback` mission waits
+/// for the rest before it takes over from the generators heard (ten state periods at the
+/// default 10 Hz: every live daemon is heard by then).
+pub const RESUME_GATHER_S: f64 = 1.0;
+
+/// A UAV's generator as heard: fleet ENU, the mission time it is for, and its arrival time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeardGenerator {
+    pub pos_enu_m: Vec3,
+    pub mission_s: f64,
+    pub heard_s: f64,
+}
 
 /// The last state of one UAV.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,6 +86,10 @@ pub struct Coordinator {
     /// Membership changed since the last tick.
     changed: bool,
     last_now_s: f64,
+    /// The generators the daemons publish (`distributed` / `fallback`), by UAV id.
+    generators: BTreeMap<u8, HeardGenerator>,
+    /// A distributed fleet was told once that this coordinator only listens.
+    told_listening: bool,
 }
 
 impl Coordinator {
@@ -84,7 +113,31 @@ impl Coordinator {
             barrier_start_s: None,
             changed: false,
             last_now_s: f64::NEG_INFINITY,
+            generators: BTreeMap::new(),
+            told_listening: false,
         }
+    }
+
+    /// A UAV's generator for mission time `mission_s` arrived at `now_s`. Returns false (and
+    /// ignores it) for a UAV id the fleet does not configure or a non-finite one.
+    pub fn on_generator(&mut self, uav_id: u8, pos_enu_m: Vec3, mission_s: f64, now_s: f64) -> bool {
+        if self.cfg.uav(uav_id).is_none() || !is_finite(&pos_enu_m) || !mission_s.is_finite() {
+            return false;
+        }
+        self.generators.insert(
+            uav_id,
+            HeardGenerator {
+                pos_enu_m,
+                mission_s,
+                heard_s: now_s,
+            },
+        );
+        true
+    }
+
+    /// The generators heard, by UAV id.
+    pub fn generators(&self) -> &BTreeMap<u8, HeardGenerator> {
+        &self.generators
     }
 
     /// A UAV's fleet-frame state arrived at `now_s`, with the mission clock its daemon reported
@@ -198,14 +251,24 @@ impl Coordinator {
                 i += 1;
             }
         }
-        let Some(planner) = &mut self.planner else {
+        let mode = self.cfg.formation_mode();
+        if mode == FormationMode::Distributed {
+            if !self.told_listening {
+                self.told_listening = true;
+                tracing::warn!(
+                    "formation.mode = \"distributed\": the daemons compute the formation; \
+                     this coordinator only listens and sends no goals"
+                );
+            }
             return Vec::new();
-        };
+        }
+        if self.planner.is_none() {
+            return Vec::new();
+        }
         if self.barrier_start_s.is_none() {
             let all = self.cfg.uav.iter().all(|u| self.members.contains(&u.id));
-            let waited = self
-                .first_heard_s
-                .is_some_and(|t0| now_s - t0 >= START_WAIT_S);
+            let waited_for = |s: f64| self.first_heard_s.is_some_and(|t0| now_s - t0 >= s);
+            let waited = waited_for(START_WAIT_S);
             // The latest mission time any member reports, run on to now.
             let resume_s = self
                 .members
@@ -214,7 +277,18 @@ impl Coordinator {
                 .filter(|t| t.mission_s > 0.0)
                 .map(|t| t.mission_s + (now_s - t.last_s).max(0.0))
                 .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
-            if resume_s.is_some() || all || waited {
+            // Under the fallback the daemons fly on while we were away: gather them first, so
+            // the planner takes over from every live daemon's generator at once.
+            let gathering =
+                mode == FormationMode::Fallback && !all && !waited_for(RESUME_GATHER_S);
+            if resume_s.is_some() && gathering {
+                return Vec::new();
+            }
+            let planner = self.planner.as_mut().expect("checked above");
+            if resume_s.is_some() && mode == FormationMode::Fallback {
+                let t_start = resume_s.expect("checked");
+                self.take_over(now_s, t_start);
+            } else if resume_s.is_some() || all || waited {
                 // A mission under way resumes at its time, a new one starts at 0. Either way the
                 // barrier goes to that time and each UAV's generator starts where the UAV is, so
                 // nobody crosses the formation to reach its cell.
@@ -246,6 +320,9 @@ impl Coordinator {
         let Some(t0) = self.barrier_start_s else {
             return Vec::new();
         };
+        let Some(planner) = &mut self.planner else {
+            return Vec::new();
+        };
         if self.changed {
             planner.redeploy(self.cfg.formation.initial_iters / 4);
             self.changed = false;
@@ -258,6 +335,47 @@ impl Coordinator {
             .collect::<BTreeMap<_, _>>()
             .into_iter()
             .collect()
+    }
+
+    /// Takes over a mission under way at mission time `t_start` (now `now_s`) from the
+    /// daemons' generators: each member's generator carried on with the barrier to `t_start`
+    /// (its position when none was heard), Lloyd's counters those of a long-running formation,
+    /// no redeployment.
+    fn take_over(&mut self, now_s: f64, t_start: f64) {
+        let f = &self.cfg.formation;
+        let mut barrier = Barrier::new(self.cfg.barrier);
+        barrier.step(t_start, &self.buildings);
+        let v = barrier.velocity_enu_mps();
+        let max_age = f.distributed.generator_max_age_s;
+        let mut from_generators = 0;
+        let at: Vec<Vec3> = self
+            .members
+            .iter()
+            .map(|id| match self.generators.get(id) {
+                Some(g) if now_s - g.heard_s <= max_age => {
+                    from_generators += 1;
+                    g.pos_enu_m + v * (t_start - g.mission_s).max(0.0)
+                }
+                _ => self.tracks[id].pos_enu_m,
+            })
+            .collect();
+        self.planner = Some(FormationPlanner::from_generators(
+            barrier,
+            &at,
+            &vec![HANDOVER_COUNTER; at.len()],
+            self.cfg.lloyd,
+            f.density,
+            f.iters_per_step,
+            self.seed,
+        ));
+        self.barrier_start_s = Some(now_s - t_start);
+        self.changed = false;
+        tracing::info!(
+            uavs = self.members.len(),
+            from_generators,
+            t_barrier = t_start,
+            "mission under way: took over from the daemons' generators"
+        );
     }
 
     /// The barrier clock at the last tick, once started.
@@ -288,5 +406,7 @@ impl Coordinator {
 
 #[cfg(test)]
 mod replan_tests;
+#[cfg(test)]
+mod takeover_tests;
 #[cfg(test)]
 mod tests;

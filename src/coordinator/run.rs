@@ -338,6 +338,12 @@ async fn coordinator_loop(
                             tracing::debug!(sysid = h.system_id, "state from a UAV not in the fleet ignored");
                         }
                     }
+                    Ok((h, SwarmMsg::Generator { uav_id, time_boot_ms, pos_enu_m })) if h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
+                        let mission_s = time_boot_ms as f64 / 1000.0;
+                        if !core.on_generator(uav_id, pos_enu_m, mission_s, clock.now_s()) {
+                            tracing::debug!(sysid = h.system_id, "generator from a UAV not in the fleet ignored");
+                        }
+                    }
                     Ok((h, SwarmMsg::Heartbeat { system_id, active, holding })) if h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
                         core.on_heartbeat(system_id, active);
                         fleet.on_holding(system_id, active && holding);

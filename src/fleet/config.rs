@@ -36,7 +36,9 @@ pub struct FleetConfig {
     /// Lloyd constants, as in scenario files.
     #[serde(default)]
     pub lloyd: LloydParams,
-    /// How the coordinator runs Lloyd, as in scenario files.
+    /// How the coordinator runs Lloyd, as in scenario files; `mode` takes `centralised`,
+    /// `distributed` or `fallback` here (default `fallback`, see
+    /// [`FleetConfig::formation_mode`]).
     #[serde(default)]
     pub formation: FormationSpec,
     /// Buildings (fleet ENU), known to every daemon and the coordinator.
@@ -376,6 +378,15 @@ pub enum FleetError {
 }
 
 impl FleetConfig {
+    /// The formation mode this fleet flies: `[formation] mode` as written, `fallback` when
+    /// left out (the coordinator leads; the daemons carry the formation on through its
+    /// silence instead of holding).
+    pub fn formation_mode(&self) -> crate::cvt::distributed::FormationMode {
+        self.formation
+            .mode
+            .unwrap_or(crate::cvt::distributed::FormationMode::Fallback)
+    }
+
     /// Reads and validates a fleet file.
     pub fn load(path: &Path) -> Result<FleetConfig, FleetError> {
         let text = std::fs::read_to_string(path).map_err(|source| FleetError::Io {

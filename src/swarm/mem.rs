@@ -113,6 +113,15 @@ impl SwarmTransport for MemSwarm {
                 system_id: header.system_id,
                 counters,
             },
+            SwarmMsg::Generator {
+                time_boot_ms,
+                pos_enu_m,
+                ..
+            } => SwarmMsg::Generator {
+                uav_id: header.system_id,
+                time_boot_ms,
+                pos_enu_m,
+            },
             SwarmMsg::Goal {
                 uav_id,
                 time_boot_ms,

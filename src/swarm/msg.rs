@@ -28,6 +28,17 @@ pub enum SwarmMsg {
         pos_enu_m: Vec3,
         vel_enu_mps: Vec3,
     },
+    /// A UAV's CVT generator (the point its cell is built around, fleet ENU) for the mission
+    /// time `time_boot_ms` (ms of barrier time): what the distributed Lloyd of the other UAVs
+    /// (and a coordinator taking over) is computed from. Sent at `rates.state_hz` by daemons
+    /// whose fleet flies `distributed` or `fallback`. On the wire: POSITION_TARGET_LOCAL_NED
+    /// from (sysid = uav id, MAV_COMP_ID_ONBOARD_COMPUTER), MAV_FRAME_LOCAL_NED = fleet NED,
+    /// position-only type mask; `uav_id` = sender system id.
+    Generator {
+        uav_id: u8,
+        time_boot_ms: u32,
+        pos_enu_m: Vec3,
+    },
     /// A dynamic obstacle seen by someone. On the wire: OBSTACLE_DISTANCE_3D (ardupilotmega),
     /// obstacle id, fleet-frame position; the radius travels in `min_distance`.
     Obstacle {

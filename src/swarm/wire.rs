@@ -4,6 +4,7 @@
 //! | --- | --- | --- | --- |
 //! | `State` | LOCAL_POSITION_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED; `uav_id` = sender system id; `time_boot_ms` = the daemon's mission clock |
 //! | `Goal` | SET_POSITION_TARGET_LOCAL_NED | coordinator (or operator) | target (uav id, 191), MAV_FRAME_LOCAL_NED = fleet NED, type_mask 0x0DC0 (position + velocity); from the coordinator `time_boot_ms` = mission clock (ms since the barrier started) |
+//! | `Generator` | POSITION_TARGET_LOCAL_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED, MAV_FRAME_LOCAL_NED, type_mask 0x0DF8 (position only); `uav_id` = sender system id; `time_boot_ms` = the mission time the generator is for |
 //! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone (unsigned fleets: a fleet member from its address, or the operator; see `UdpSwarm::set_allowlist`) | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`) |
 //! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control), CRITICAL (in control, holding for a failsafe) or STANDBY |
 //! | `Status` | STATUSTEXT | anyone | severity and text; `id` 0, `chunk_seq` 0 (one line per frame) |
@@ -40,7 +41,7 @@ use mavframe::{Decoder, Encoder, Signer, Verifier};
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavDistanceSensor, MavFrame, MavMessage, MavModeFlag, MavSeverity, MavState,
     MavType, PositionTargetTypemask, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
-    OBSTACLE_DISTANCE_3D_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    OBSTACLE_DISTANCE_3D_DATA, POSITION_TARGET_LOCAL_NED_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
     SYS_STATUS_DATA,
 };
 use std::ops::Range;
@@ -59,6 +60,9 @@ pub const COMP_ONBOARD_COMPUTER: u8 = 191;
 pub const COMP_MISSIONPLANNER: u8 = 190;
 /// Goals carry position and velocity; acceleration, yaw and yaw rate are ignored.
 pub const GOAL_TYPE_MASK: u16 = 0x0DC0;
+/// Generators carry a position only: velocity, acceleration, yaw and yaw rate are ignored (a
+/// generator rides with the barrier, whose velocity every UAV knows).
+pub const GENERATOR_TYPE_MASK: u16 = 0x0DF8;
 
 /// Failed frame starts the decoder resynchronises after, per datagram.
 pub const MAX_RESYNC: usize = 16;
@@ -222,6 +226,29 @@ impl SwarmCodec {
                     type_mask: PositionTargetTypemask::from_bits_truncate(GOAL_TYPE_MASK),
                     target_system: uav_id,
                     target_component: COMP_ONBOARD_COMPUTER,
+                    coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                })
+            }
+            SwarmMsg::Generator {
+                time_boot_ms,
+                pos_enu_m,
+                ..
+            } => {
+                let p = enu_to_ned(pos_enu_m);
+                MavMessage::POSITION_TARGET_LOCAL_NED(POSITION_TARGET_LOCAL_NED_DATA {
+                    time_boot_ms,
+                    x: p.x as f32,
+                    y: p.y as f32,
+                    z: p.z as f32,
+                    vx: 0.0,
+                    vy: 0.0,
+                    vz: 0.0,
+                    afx: 0.0,
+                    afy: 0.0,
+                    afz: 0.0,
+                    yaw: 0.0,
+                    yaw_rate: 0.0,
+                    type_mask: PositionTargetTypemask::from_bits_truncate(GENERATOR_TYPE_MASK),
                     coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
                 })
             }
@@ -390,6 +417,25 @@ pub fn from_mavlink(header: Header, mav: &MavMessage) -> Result<SwarmMsg, DropRe
                 vel_enu_mps: vec_ned(d.vx, d.vy, d.vz),
             })
         }
+        MavMessage::POSITION_TARGET_LOCAL_NED(d) => {
+            // Only a daemon publishes a generator, in the fleet frame, position only (the
+            // position bits 0..=2 clear, the velocity bits 3..=5 set): an autopilot's
+            // POSITION_TARGET_LOCAL_NED echoes its own setpoint in its EKF frame.
+            let mask = d.type_mask.bits();
+            if header.component_id != COMP_ONBOARD_COMPUTER
+                || d.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED
+                || mask & 0x07 != 0
+                || mask & 0x38 != 0x38
+            {
+                return Err(DropReason::Unsupported);
+            }
+            finite(&[d.x, d.y, d.z])?;
+            Ok(SwarmMsg::Generator {
+                uav_id: header.system_id,
+                time_boot_ms: d.time_boot_ms,
+                pos_enu_m: vec_ned(d.x, d.y, d.z),
+            })
+        }
         MavMessage::OBSTACLE_DISTANCE_3D(d) => {
             if d.frame != MavFrame::MAV_FRAME_LOCAL_NED {
                 return Err(DropReason::Unsupported);
@@ -432,5 +478,7 @@ pub fn from_mavlink(header: Header, mav: &MavMessage) -> Result<SwarmMsg, DropRe
     }
 }
 
+#[cfg(test)]
+mod generator_tests;
 #[cfg(test)]
 mod tests;

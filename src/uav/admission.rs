@@ -7,6 +7,7 @@
 //! Roles (system ids from the fleet file):
 //! - `State`: from a configured UAV other than ourselves.
 //! - `Goal`: addressed to us, from `swarm.coordinator_system_id` or `swarm.operator_system_id`.
+//! - `Generator`: from a configured UAV other than ourselves.
 //! - `Obstacle`: from the operator, the coordinator or any configured UAV (when the sender is
 //!   known: [`SwarmMsg::Obstacle`] does not carry it yet, see [`Admission::obstacle`]).
 //! - `Heartbeat`, `Status`, `Counters`: from a configured UAV other than ourselves, or the
@@ -30,6 +31,9 @@
 //!   coordinator's generators are clamped into the barrier's region, so its goals are always
 //!   inside; the margin only covers rounding. Their velocity is the barrier's (or zero before it
 //!   moves) within [`GOAL_VEL_MARGIN_MPS`].
+//! - Generators: as coordinator goals (a UAV's generator lies in the barrier's region, as the
+//!   coordinator's do): inside the largest box at the generator's own mission time grown by
+//!   `swarm.goal_margin_m`.
 //! - Operator goals: within `swarm.operator_goal_margin_m` (15 m) of that box at our own mission
 //!   clock (an operator lifts a UAV out of the row by 5-10 m, `tests/python/scenarios/head_on.toml`);
 //!   velocity within the speed bounds.
@@ -398,10 +402,28 @@ impl Admission {
         }
     }
 
+    /// UAV `uav_id`'s CVT generator for mission time `gen_mission_s`: from a member other than
+    /// us, inside the barrier's largest box at that time grown by `swarm.goal_margin_m`.
+    pub fn generator(&self, uav_id: u8, gen_mission_s: f64, pos: &Vec3) -> Result<(), Refusal> {
+        if uav_id == self.uav_id || !self.is_member(uav_id) {
+            return Err(self.foreign(uav_id));
+        }
+        if !is_finite(pos) || !gen_mission_s.is_finite() {
+            return Err(Refusal::NonFinite);
+        }
+        self.position(pos)?;
+        let (lo, hi) = self.barrier_box(gen_mission_s, self.goal_margin_m);
+        if (0..3).all(|k| pos[k] >= lo[k] && pos[k] <= hi[k]) {
+            Ok(())
+        } else {
+            Err(Refusal::GoalOutsideRegion)
+        }
+    }
+
     /// The sender a message names itself (None for obstacles, which do not carry it).
     pub fn sender_of(msg: &SwarmMsg) -> Option<u8> {
         match *msg {
-            SwarmMsg::State { uav_id, .. } => Some(uav_id),
+            SwarmMsg::State { uav_id, .. } | SwarmMsg::Generator { uav_id, .. } => Some(uav_id),
             SwarmMsg::Goal { from_system_id, .. } => Some(from_system_id),
             SwarmMsg::Heartbeat { system_id, .. }
             | SwarmMsg::Status { system_id, .. }

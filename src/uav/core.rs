@@ -31,11 +31,25 @@
 //!   its own clock for up to `goal_hold_after_s` after the last goal (it stops while the
 //!   formation holds). Scripted obstacles of the fleet file move on this clock, as in the
 //!   scenario, and the daemon publishes it in its State so a restarted coordinator resumes.
+//!   In `distributed` and `fallback` modes it never stops (the barrier keeps its speed).
+//! - formation modes (`[formation] mode`, see [`Formation`]): `centralised` follows the
+//!   coordinator as above. `fallback` follows it while its goals are fresh; when they go stale
+//!   (`goal_stale_s`) the daemon starts its own distributed planner at the goal it follows and
+//!   flies its generator ([`GoalSource::Distributed`]) on the mission clock, with the
+//!   neighbours' generators, until the coordinator's goals are fresh again. `distributed`
+//!   takes no coordinator goal: the mission clock starts once the daemon is engaged and has
+//!   heard every other member (or one of them reports a mission under way, or
+//!   [`START_WAIT_S`] after the first was heard), at the largest mission time heard; from then
+//!   on it follows the largest mission time the members report (carried on by its age), so
+//!   the daemons agree on the barrier. The generator starts at the UAV's position.
 
 use super::admission::{Admission, Drops, GoalRamp, GoalRole, Refusal};
+use super::formation::{Formation, FormationConfig, HANDOVER_COUNTER};
 use super::live_obstacles::LiveObstacles;
 use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::collision::BRAKING_RANGE_FACTOR;
+use crate::coordinator::core::START_WAIT_S;
+use crate::cvt::distributed::{DistributedConfig, FormationMode};
 use crate::control::{
     self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
 };
@@ -62,6 +76,8 @@ pub struct CoreConfig {
     /// Which swarm data is taken: the fleet's members and roles (goals from the coordinator's
     /// system id, override ones from the operator's) and the physical bounds.
     pub admission: Admission,
+    /// Who computes the formation, and what the daemon's own share needs.
+    pub formation: FormationConfig,
 }
 
 impl CoreConfig {
@@ -87,6 +103,17 @@ impl CoreConfig {
                 fleet.swarm.goal_margin_m,
                 fleet.swarm.operator_goal_margin_m,
             ),
+            formation: FormationConfig {
+                mode: fleet.formation_mode(),
+                distributed: DistributedConfig {
+                    lloyd: fleet.lloyd,
+                    density: fleet.formation.density,
+                    params: fleet.formation.distributed,
+                },
+                barrier: fleet.barrier,
+                step_hz: fleet.rates.goal_hz,
+                seed: u64::from(uav_id),
+            },
         }
     }
 }
@@ -100,6 +127,9 @@ pub enum GoalSource {
     Extrapolated,
     /// An operator's goal (fresher than `goal_stale_s`), overriding the coordinator's.
     Override,
+    /// The daemon's own distributed planner's generator (`distributed` mode, or `fallback`
+    /// while the coordinator's goals are stale).
+    Distributed,
     /// Holding at a point (goal lost, or the engage point before any goal).
     Hold,
     /// No goal: avoidance only.
@@ -164,6 +194,16 @@ pub struct UavCore {
     drops: Drops,
     /// The neighbours handed to the control law this tick (reused: no allocation per tick).
     near: Vec<UavState>,
+    formation: Formation,
+    /// The link driver engaged (the vehicle follows our setpoints or is about to).
+    engaged: bool,
+    /// Members heard (a State or a Generator), by system id, and when the first was.
+    heard: Box<[bool; 256]>,
+    first_heard_s: Option<f64>,
+    /// The largest mission time a member reported, and when it was heard.
+    peer_mission: Option<(f64, f64)>,
+    /// This tick's formation target before the ramp, and its source.
+    target: Option<(Goal, GoalSource)>,
 }
 
 impl UavCore {
@@ -184,6 +224,12 @@ impl UavCore {
             ramp: GoalRamp::default(),
             drops: Drops::default(),
             near: Vec::with_capacity(256),
+            formation: Formation::new(cfg.formation, cfg.uav_id),
+            engaged: false,
+            heard: Box::new([false; 256]),
+            first_heard_s: None,
+            peer_mission: None,
+            target: None,
             cfg,
         }
     }
@@ -207,8 +253,95 @@ impl UavCore {
 
     /// Hold at `p` until a goal arrives (the point the driver engaged with).
     pub fn set_hold(&mut self, p_enu_m: Vec3) {
+        self.engaged = true;
         if is_finite(&p_enu_m) {
             self.hold = Some(p_enu_m);
+        }
+    }
+
+    /// The formation share (generators heard, the planner while it runs).
+    pub fn formation(&self) -> &Formation {
+        &self.formation
+    }
+
+    /// This tick's formation target before the goal ramp (the coordinator's goal carried on,
+    /// the operator's, the daemon's own generator, or the hold point) and where it came from.
+    pub fn target(&self) -> Option<(Goal, GoalSource)> {
+        self.target
+    }
+
+    /// The generator this daemon publishes at `now_s` and the mission time it is for: its
+    /// planner's while it plans; in `fallback` mode while the coordinator leads, the
+    /// coordinator's goal carried on with its velocity. None in `centralised` mode, before any
+    /// goal and while holding.
+    pub fn generator(&self, now_s: f64) -> Option<(Vec3, f64)> {
+        let t = self.mission_s(now_s);
+        if self.formation.mode() == FormationMode::Centralised || self.mission.is_none() {
+            return None;
+        }
+        if let Some(p) = self.formation.generator_enu_m(t) {
+            return Some((p, t));
+        }
+        match self.goal {
+            Some((g, heard)) if now_s - heard <= self.cfg.timeouts.goal_stale_s => {
+                Some((g.pos_enu_m + g.vel_enu_mps * (now_s - heard).max(0.0), t))
+            }
+            _ => None,
+        }
+    }
+
+    /// A member was heard at `now_s` reporting mission time `mission_s` (0: none yet).
+    fn heard_member(&mut self, id: u8, mission_s: f64, now_s: f64) {
+        self.heard[id as usize] = true;
+        self.first_heard_s.get_or_insert(now_s);
+        if mission_s > 0.0 && mission_s > self.peer_mission_s(now_s) {
+            self.peer_mission = Some((mission_s, now_s));
+        }
+    }
+
+    /// The largest mission time a member reported, carried on to `now_s` (0: none).
+    fn peer_mission_s(&self, now_s: f64) -> f64 {
+        self.peer_mission
+            .map_or(0.0, |(m, heard)| m + (now_s - heard).max(0.0))
+    }
+
+    /// True while the coordinator's goals are fresh at `now_s`.
+    fn coordinator_fresh(&self, now_s: f64) -> bool {
+        self.goal
+            .is_some_and(|(_, heard)| now_s - heard <= self.cfg.timeouts.goal_stale_s)
+    }
+
+    /// The mission clock without a coordinator: started (`distributed` mode) once engaged and
+    /// every other member was heard, or a member reports a mission under way, or
+    /// [`START_WAIT_S`] after the first was heard; then (both modes, while no fresh coordinator
+    /// goal sets it) moved on to the largest mission time a member reports.
+    fn run_mission_clock(&mut self, now_s: f64) {
+        let mode = self.formation.mode();
+        if mode == FormationMode::Centralised {
+            return;
+        }
+        let peer = self.peer_mission_s(now_s);
+        if self.mission.is_none() {
+            if mode != FormationMode::Distributed || !self.engaged {
+                return;
+            }
+            let me = self.cfg.uav_id;
+            let all = self
+                .cfg
+                .admission
+                .members
+                .iter()
+                .all(|&id| id == me || self.heard[id as usize]);
+            let waited = self
+                .first_heard_s
+                .is_some_and(|t0| now_s - t0 >= START_WAIT_S);
+            if all || waited || peer > 0.0 {
+                self.mission = Some((peer, now_s));
+            }
+            return;
+        }
+        if !self.coordinator_fresh(now_s) && peer > self.mission_s(now_s) {
+            self.mission = Some((peer, now_s));
         }
     }
 
@@ -249,6 +382,7 @@ impl UavCore {
                 vel_enu_mps,
             } => {
                 self.cfg.admission.state(uav_id, &pos_enu_m, &vel_enu_mps)?;
+                self.heard_member(uav_id, time_boot_ms as f64 / 1000.0, now_s);
                 let s = UavState {
                     pos_enu_m,
                     vel_enu_mps,
@@ -281,6 +415,12 @@ impl UavCore {
                     },
                     now_s,
                 ));
+                if role == GoalRole::Coordinator
+                    && self.formation.mode() == FormationMode::Distributed
+                {
+                    // A distributed fleet has no coordinator: its goals are not taken.
+                    return Err(Refusal::WrongRole);
+                }
                 match role {
                     GoalRole::Coordinator => {
                         self.goal = g;
@@ -289,6 +429,20 @@ impl UavCore {
                     GoalRole::Operator => self.override_goal = g,
                 }
                 self.hold = None;
+                Ok(())
+            }
+            SwarmMsg::Generator {
+                uav_id,
+                time_boot_ms,
+                pos_enu_m,
+            } => {
+                let gen_mission_s = time_boot_ms as f64 / 1000.0;
+                self.cfg
+                    .admission
+                    .generator(uav_id, gen_mission_s, &pos_enu_m)?;
+                self.heard_member(uav_id, gen_mission_s, now_s);
+                self.formation
+                    .on_generator(uav_id, gen_mission_s, pos_enu_m, now_s);
                 Ok(())
             }
             SwarmMsg::Obstacle {
@@ -334,9 +488,13 @@ impl UavCore {
     }
 
     pub fn mission_s(&self, now_s: f64) -> f64 {
-        self.mission.map_or(0.0, |(m, heard)| {
-            m + (now_s - heard).clamp(0.0, self.cfg.timeouts.goal_hold_after_s)
-        })
+        let run_on_s = match self.formation.mode() {
+            FormationMode::Centralised => self.cfg.timeouts.goal_hold_after_s,
+            // The daemons carry the formation on themselves: the barrier never stops.
+            FormationMode::Distributed | FormationMode::Fallback => f64::INFINITY,
+        };
+        self.mission
+            .map_or(0.0, |(m, heard)| m + (now_s - heard).clamp(0.0, run_on_s))
     }
 
     /// What changed among the neighbours since the last call (for the log).
@@ -376,6 +534,37 @@ impl UavCore {
                     }),
                     GoalSource::Override,
                 );
+            }
+        }
+        match self.formation.mode() {
+            FormationMode::Centralised => {}
+            FormationMode::Fallback => {
+                if self.coordinator_fresh(now_s) {
+                    // The coordinator leads (again): it took over from our generators.
+                    self.formation.stop();
+                } else if let Some((g, heard)) = self.goal {
+                    let t_m = self.mission_s(now_s);
+                    if !self.formation.is_planning() {
+                        // Hand-over without a jump: the planner starts where the UAV's goal
+                        // is (the ramp's point when it follows one).
+                        let carried = g.pos_enu_m + g.vel_enu_mps * (now_s - heard).max(0.0);
+                        let at = self.ramp.point().unwrap_or(carried);
+                        self.formation
+                            .start(t_m, at, HANDOVER_COUNTER, &self.cfg.buildings);
+                    }
+                    let goal = self.formation.goal(t_m, now_s, &self.cfg.buildings);
+                    return (goal, GoalSource::Distributed);
+                }
+            }
+            FormationMode::Distributed => {
+                if self.mission.is_some() {
+                    let t_m = self.mission_s(now_s);
+                    if !self.formation.is_planning() {
+                        self.formation.start(t_m, own_pos, 1, &self.cfg.buildings);
+                    }
+                    let goal = self.formation.goal(t_m, now_s, &self.cfg.buildings);
+                    return (goal, GoalSource::Distributed);
+                }
             }
         }
         match self.goal {
@@ -438,13 +627,23 @@ impl UavCore {
             });
         // From here on everything is carried on to when the setpoint acts.
         let now_s = act_s;
+        self.run_mission_clock(now_s);
+        if self.mission.is_some() {
+            let t_m = self.mission_s(now_s);
+            self.formation.track(t_m, &self.cfg.buildings);
+        }
         let (target, source) = self.goal_at(now_s, own.pos_enu_m);
+        self.target = target.map(|g| (g, source));
         // Goals from the swarm are followed through the ramp (from where the UAV held, or is,
         // when it starts); hold points are where the UAV is or engaged, taken as they are.
         let goal = match (source, target) {
-            (GoalSource::Fresh | GoalSource::Extrapolated | GoalSource::Override, Some(g)) => {
-                Some(self.ramp.follow(now_s, g, own.pos_enu_m))
-            }
+            (
+                GoalSource::Fresh
+                | GoalSource::Extrapolated
+                | GoalSource::Override
+                | GoalSource::Distributed,
+                Some(g),
+            ) => Some(self.ramp.follow(now_s, g, own.pos_enu_m)),
             (GoalSource::Hold, Some(g)) => {
                 self.ramp.set(now_s, g.pos_enu_m);
                 Some(g)
@@ -484,9 +683,10 @@ impl UavCore {
         views.extend(obstacle_views(&own.pos_enu_m, now_s, &[], &live, range));
         // The flight direction when hovering: the goal's own velocity, not the ramp's.
         let barrier_vel = match source {
-            GoalSource::Fresh | GoalSource::Extrapolated | GoalSource::Override => {
-                target.map_or(Vec3::zeros(), |g| g.vel_enu_mps)
-            }
+            GoalSource::Fresh
+            | GoalSource::Extrapolated
+            | GoalSource::Override
+            | GoalSource::Distributed => target.map_or(Vec3::zeros(), |g| g.vel_enu_mps),
             _ => Vec3::zeros(),
         };
         let input = ControlInput {
@@ -509,6 +709,8 @@ impl UavCore {
     }
 }
 
+#[cfg(test)]
+mod fallback_tests;
 #[cfg(test)]
 mod goal_sequence_tests;
 #[cfg(test)]

@@ -131,6 +131,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
     // Only the latest command matters: a watch, not a queue of stale ones.
     let (sp_tx, sp_rx) = watch::channel(None);
     let (state_tx, state_rx) = watch::channel(None);
+    let (generator_tx, generator_rx) = watch::channel(None);
     let (status_tx, status_rx) = watch::channel(ControlStatus::default());
     let (counters_tx, counters_rx) = watch::channel(ControlCounters::default());
     let (link_drops_tx, link_drops_rx) = watch::channel(0u64);
@@ -159,6 +160,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         fleet.rates.heartbeat_hz,
         SwarmInputs {
             own: state_rx,
+            generator: generator_rx,
             status: status_rx,
             counters: counters_rx,
             link_drops: link_drops_rx,
@@ -176,6 +178,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         state_tx,
         ControlOutputs {
             status: status_tx,
+            generator: generator_tx,
             counters: counters_tx,
         },
         cancel.child_token(),

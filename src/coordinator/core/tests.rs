@@ -3,7 +3,7 @@
 use super::*;
 use std::path::Path;
 
-fn fleet(extra: &str) -> FleetConfig {
+pub(super) fn fleet(extra: &str) -> FleetConfig {
     let text = format!(
         r#"
 [fleet]
@@ -44,7 +44,7 @@ swarm_addr = "127.0.0.1:15103"
     FleetConfig::parse(&text, Path::new("test.toml")).expect("valid fleet")
 }
 
-fn start(id: u8) -> Vec3 {
+pub(super) fn start(id: u8) -> Vec3 {
     Vec3::new(-2.0, id as f64 * 1.5 - 3.0, 5.0)
 }
 

@@ -186,16 +186,28 @@ fn the_swarm_transport_and_its_group() {
 }
 
 #[test]
-fn a_formation_mode_the_daemons_do_not_fly_is_refused() {
-    for mode in ["distributed", "fallback"] {
-        let e = err(&format!("{GOOD}\n[formation]\nmode = \"{mode}\"\n"));
-        assert_eq!(key(&e), "formation.mode", "{e}");
+fn every_formation_mode_flies_and_fallback_is_the_default() {
+    use crate::cvt::distributed::FormationMode;
+    let c = FleetConfig::parse(GOOD, Path::new("fleet.toml")).unwrap();
+    assert_eq!(c.formation_mode(), FormationMode::Fallback);
+    for (text, mode) in [
+        ("centralised", FormationMode::Centralised),
+        ("distributed", FormationMode::Distributed),
+        ("fallback", FormationMode::Fallback),
+    ] {
+        let c = FleetConfig::parse(
+            &format!("{GOOD}\n[formation]\nmode = \"{text}\"\n"),
+            Path::new("fleet.toml"),
+        )
+        .unwrap();
+        assert_eq!(c.formation_mode(), mode);
+        let again = FleetConfig::parse(&c.to_toml(), Path::new("again.toml")).unwrap();
+        assert_eq!(again, c);
     }
-    let c = FleetConfig::parse(
-        &format!("{GOOD}\n[formation]\nmode = \"centralised\"\n"),
-        Path::new("fleet.toml"),
-    )
-    .unwrap();
-    let again = FleetConfig::parse(&c.to_toml(), Path::new("again.toml")).unwrap();
-    assert_eq!(again, c);
+    let e = err(&format!("{GOOD}\n[formation]\nmode = \"gossip\"\n"));
+    assert!(key(&e).starts_with("formation"), "{e}");
+    let e = err(&format!(
+        "{GOOD}\n[formation.distributed]\ngenerator_max_age_s = 0.0\n"
+    ));
+    assert_eq!(key(&e), "formation.distributed.generator_max_age_s", "{e}");
 }

@@ -3,7 +3,6 @@
 //! actually fly with, and the world by the scenario rules. The error is (key, reason).
 
 use super::FleetConfig;
-use crate::cvt::distributed::FormationMode;
 use crate::link::LinkAddress;
 use crate::world::scenario::validate::{in_range, in_range_open, need, validate_world, Check};
 use std::net::SocketAddr;
@@ -129,13 +128,8 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
             in_range_open(a, 0.0, 1000.0, &k("takeoff_alt_m"), "m")?;
         }
     }
-    // The daemons and the coordinator do not run the distributed planner yet: a mode they
-    // would not fly is refused, not ignored.
-    need(
-        c.formation.mode.is_none_or(|m| m == FormationMode::Centralised),
-        "formation.mode",
-        "must be \"centralised\" (or left out): the daemons and the coordinator do not fly \"distributed\" or \"fallback\" yet (aviary sim flies \"distributed\")",
-    )?;
+    // Every `formation.mode` flies in a fleet (fallback when left out); the distributed
+    // parameters are checked with the world below.
     // The world and barrier follow the scenario rules.
     validate_world(
         &c.barrier,

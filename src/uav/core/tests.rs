@@ -21,6 +21,7 @@ pub(super) fn core() -> UavCore {
         buildings: Vec::new(),
         obstacles: Vec::new(),
         admission: admission(),
+        formation: super::FormationConfig::centralised(admission().barrier),
     })
 }
 

@@ -198,6 +198,11 @@ pub(super) async fn control_task(
                     Mode::Control(GoalSource::Override) => {
                         warn!(goal = "override", "following the operator's goal")
                     }
+                    Mode::Control(GoalSource::Distributed) => warn!(
+                        goal = "distributed",
+                        mission_s = core.mission_s(now),
+                        "flying the distributed formation (own generator)"
+                    ),
                     Mode::Control(GoalSource::Hold) => {
                         info!(goal = "hold", "holding position (no goal)")
                     }
@@ -230,6 +235,7 @@ pub(super) async fn control_task(
             } else {
                 None
             });
+            out.generator.send_replace(core.generator(now));
             setpoints.send_replace(Some(cmd));
         }
     }

@@ -1,4 +1,5 @@
-//! The daemon's swarm task: sends our State, Heartbeat and Counters on their timers and a
+//! The daemon's swarm task: sends our State (and our CVT generator beside it, when the
+//! fleet's formation mode has the daemons publish one), Heartbeat and Counters on their timers and a
 //! Heartbeat plus a Status line at once when the control status changes; hands what it
 //! receives to the control task.
 
@@ -58,12 +59,17 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
             }
             _ = state_tick.tick() => {
                 let s = *input.own.borrow();
+                let g = *input.generator.borrow();
                 [s.map(|(s, mission_s)| SwarmMsg::State {
                     uav_id: id,
-                    time_boot_ms: (mission_s.max(0.0) * 1000.0) as u32,
+                    time_boot_ms: mission_ms(mission_s),
                     pos_enu_m: s.pos_enu_m,
                     vel_enu_mps: s.vel_enu_mps,
-                }), None]
+                }), g.map(|(p, mission_s)| SwarmMsg::Generator {
+                    uav_id: id,
+                    time_boot_ms: mission_ms(mission_s),
+                    pos_enu_m: p,
+                })]
             }
             _ = hb_tick.tick() => {
                 let c = input.report(id, transport.stats(), &mut reported);
@@ -116,6 +122,11 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
     }
 }
 
+/// A mission time as the wire's `time_boot_ms`.
+fn mission_ms(mission_s: f64) -> u32 {
+    (mission_s.max(0.0) * 1000.0) as u32
+}
+
 /// Our heartbeat for a control status.
 fn heartbeat(id: u8, s: &ControlStatus) -> SwarmMsg {
     SwarmMsg::Heartbeat {
@@ -128,6 +139,9 @@ fn heartbeat(id: u8, s: &ControlStatus) -> SwarmMsg {
 /// What the swarm task reads from the other two tasks.
 pub(super) struct SwarmInputs {
     pub own: watch::Receiver<Option<(UavState, f64)>>,
+    /// Our CVT generator (fleet ENU) and the mission time it is for, when we publish one
+    /// (`distributed` and `fallback` modes): sent with every State.
+    pub generator: watch::Receiver<Option<(crate::geom::Vec3, f64)>>,
     pub status: watch::Receiver<ControlStatus>,
     pub counters: watch::Receiver<ControlCounters>,
     pub link_drops: watch::Receiver<u64>,
@@ -159,5 +173,6 @@ impl SwarmInputs {
 /// What the control task publishes besides its state.
 pub(super) struct ControlOutputs {
     pub status: watch::Sender<ControlStatus>,
+    pub generator: watch::Sender<Option<(crate::geom::Vec3, f64)>>,
     pub counters: watch::Sender<ControlCounters>,
 }
