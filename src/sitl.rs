@@ -49,6 +49,72 @@ impl Faults {
     }
 }
 
+/// How the coordinator took part in an `aviary sitl` run (`--no-coordinator`,
+/// `--kill-coordinator-at`), as recorded in summary.json.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CoordinatorRun {
+    /// No coordinator process: the daemons flew `distributed`.
+    pub no_coordinator: bool,
+    /// `--kill-coordinator-at`: the mission time (s) asked for the SIGKILL.
+    pub kill_at_mission_s: Option<f64>,
+    /// The mission time the coordinator's goals had reached when it was killed, s.
+    pub killed_at_mission_s: Option<f64>,
+    /// The largest jump of any UAV's flown goal (the daemons' records) around the hand-over
+    /// ([`HANDOVER_WINDOW_S`] about the kill), or over the whole mission without a
+    /// coordinator, m: the step beyond the goal's own velocity between two control steps.
+    pub largest_goal_jump_m: Option<f64>,
+    /// Which UAV, and when (mission s).
+    pub largest_goal_jump_uav: Option<usize>,
+    pub largest_goal_jump_t_s: Option<f64>,
+}
+
+/// The window about the kill the hand-over's goal jump is measured in, mission s: from 1 s
+/// before (the last fresh goals) to 10 s after (the switch comes `goal_stale_s` after the
+/// last goal).
+pub const HANDOVER_WINDOW_S: (f64, f64) = (-1.0, 10.0);
+
+/// The largest jump of any UAV's goal in a goals CSV (`t,id,x,y,z,vx,vy,vz`; rows of each UAV
+/// in time order) between mission times `from_s` and `to_s`: each row against the previous one
+/// of the same UAV carried on with its velocity. `(jump m, uav id, t)`; None without two rows
+/// of one UAV in the window. Rows that do not parse are skipped.
+pub fn largest_goal_jump(csv: &str, from_s: f64, to_s: f64) -> Option<(f64, usize, f64)> {
+    let mut last: std::collections::BTreeMap<usize, (f64, Vec3, Vec3)> = Default::default();
+    let mut best: Option<(f64, usize, f64)> = None;
+    for line in csv.lines().skip(1) {
+        let f: Vec<f64> = line
+            .split(',')
+            .filter_map(|x| x.trim().parse().ok())
+            .collect();
+        if f.len() != 8 || f.iter().any(|x| !x.is_finite()) || f[1] < 1.0 {
+            continue;
+        }
+        let (t, id) = (f[0], f[1] as usize);
+        if t < from_s || t > to_s {
+            continue;
+        }
+        let (p, v) = (Vec3::new(f[2], f[3], f[4]), Vec3::new(f[5], f[6], f[7]));
+        if let Some((t0, p0, v0)) = last.get(&id) {
+            if t >= *t0 {
+                let jump = (p - (p0 + v0 * (t - t0))).norm();
+                if best.is_none_or(|b| jump > b.0) {
+                    best = Some((jump, id, t));
+                }
+            }
+        }
+        last.insert(id, (t, p, v));
+    }
+    best
+}
+
+/// The last mission time in a goals CSV (its `t` column), if any row parses.
+pub fn last_goal_time_s(csv: &str) -> Option<f64> {
+    csv.lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').next()?.trim().parse::<f64>().ok())
+        .filter(|t| t.is_finite())
+        .reduce(f64::max)
+}
+
 /// The addresses one run uses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SitlAddrs {
@@ -322,6 +388,24 @@ mod tests {
         assert!(s.pos_enu_m[2].x.is_nan());
         assert!(s.pos_enu_m[3].x.is_nan());
         assert!(final_goals("t,id,x,y,z,vx,vy,vz\n", 4).is_none());
+    }
+
+    #[test]
+    fn the_largest_goal_jump_is_beyond_each_goals_own_motion() {
+        // UAV 1 rides on at 1 m/s (no jump); UAV 2 jumps 0.3 m at t 2.0, and 2 m at 9 (outside
+        // the window).
+        let csv = "t,id,x,y,z,vx,vy,vz\n\
+                   1.0,1,1,0,5,1,0,0\n1.0,2,1,3,5,1,0,0\n\
+                   1.5,1,1.5,0,5,1,0,0\n1.5,2,1.5,3,5,1,0,0\n\
+                   2.0,1,2,0,5,1,0,0\n2.0,2,2,3.3,5,1,0,0\nbad\n\
+                   9.0,2,11,3.3,5,1,0,0\n";
+        let (j, id, t) = largest_goal_jump(csv, 0.0, 5.0).unwrap();
+        assert!((j - 0.3).abs() < 1e-9 && id == 2 && t == 2.0, "{j} {id} {t}");
+        let (j, _, t) = largest_goal_jump(csv, 0.0, 10.0).unwrap();
+        assert!((j - 2.0).abs() < 1e-9 && t == 9.0);
+        assert!(largest_goal_jump(csv, 3.0, 5.0).is_none());
+        assert_eq!(last_goal_time_s(csv), Some(9.0));
+        assert_eq!(last_goal_time_s("t,id\n"), None);
     }
 
     #[test]

@@ -16,12 +16,17 @@
 mod stack;
 use stack::*;
 
-/// 1. The coordinator is killed mid-flight: the daemons fly on along the extrapolated goals, then
-/// hold (goal_hold_after_s) apart; a new coordinator on the same address sends goals again and
+/// 1. The coordinator of a centralised fleet is killed mid-flight: the daemons fly on along the
+/// extrapolated goals, then hold (goal_hold_after_s) apart; a new coordinator on the same address sends goals again and
 /// the formation moves with the barrier again.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn coordinator_killed_and_restarted() {
-    let mut s = Stack::start(CLEAN).await;
+    // The centralised mode's failsafe (the fallback's is tests/fallback.rs).
+    let mut s = Stack::start(Opts {
+        mode: Some(aviary::cvt::distributed::FormationMode::Centralised),
+        ..CLEAN
+    })
+    .await;
     let all: [u8; 3] = [1, 2, 3];
     s.formation_flying(&all).await;
     s.reset_min();

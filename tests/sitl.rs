@@ -210,6 +210,46 @@ fn case2_px4_multicast() {
     );
 }
 
+/// Case 2 without a coordinator: the daemons compute the formation themselves
+/// (`formation.mode = "distributed"`), and every check of the coordinated flight holds.
+#[test]
+fn case2_px4_no_coordinator() {
+    let scn = load("case2.toml");
+    let (traj, summary, fleet) = sitl_with("case2.toml", "px4", &["--no-coordinator"]);
+    assert_eq!(
+        fleet.formation_mode(),
+        aviary::cvt::distributed::FormationMode::Distributed
+    );
+    assert_eq!(summary.formation_mode, "distributed");
+    let run = summary.coordinator.expect("recorded in summary.json");
+    assert!(run.no_coordinator && run.killed_at_mission_s.is_none());
+    eprintln!("case2 --no-coordinator: {run:?}");
+    check_csv_whole_flight(&scn, &traj, &summary);
+    check_kinematics(&scn, &traj, "case2.toml", "px4");
+}
+
+/// Case 2 with the coordinator SIGKILLed 30 s into the mission: under the fallback the
+/// daemons carry the formation on with their own CVT (no hold: the barrier keeps its speed),
+/// the flight passes, and no UAV's goal jumps by 0.5 m or more at the hand-over.
+#[test]
+fn case2_px4_coordinator_killed_at_30_s() {
+    let scn = load("case2.toml");
+    let (traj, summary, fleet) =
+        sitl_with("case2.toml", "px4", &["--kill-coordinator-at", "30"]);
+    assert_eq!(
+        fleet.formation_mode(),
+        aviary::cvt::distributed::FormationMode::Fallback
+    );
+    let run = summary.coordinator.expect("recorded in summary.json");
+    eprintln!("case2 --kill-coordinator-at 30: {run:?}");
+    let killed = run.killed_at_mission_s.expect("killed");
+    assert!((30.0..32.0).contains(&killed), "killed at mission {killed} s");
+    let jump = run.largest_goal_jump_m.expect("goals around the hand-over");
+    assert!(jump < 0.5, "largest goal jump at the hand-over {jump:.3} m");
+    check_csv_whole_flight(&scn, &traj, &summary);
+    check_kinematics(&scn, &traj, "case2.toml", "px4");
+}
+
 #[test]
 fn case3_px4() {
     check("case3.toml", "px4");

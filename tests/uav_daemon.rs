@@ -60,6 +60,10 @@ goal_hold_after_s = 3.0
 center = [0.0, 0.0, 4.0]
 size = [6.0, 12.0, 0.0]
 
+# The goal-loss failsafe here is the centralised one (tests/fallback.rs flies the fallback).
+[formation]
+mode = "centralised"
+
 [[uav]]
 id = 1
 link = "udpout:127.0.0.1:{port}"

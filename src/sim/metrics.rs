@@ -59,6 +59,10 @@ pub struct Summary {
     /// the last goals, or left the formation), ids.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub formation_excluded_ids: Vec<usize>,
+    /// `aviary sitl` without a coordinator, or with it killed: what ran and the largest goal
+    /// jump at the hand-over.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coordinator: Option<crate::sitl::CoordinatorRun>,
 }
 
 /// Computes the summary of a flight of `scn`.
@@ -189,6 +193,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         mission_start_s: 0.0,
         faults: None,
         formation_excluded_ids: excluded,
+        coordinator: None,
     }
 }
 

@@ -40,6 +40,7 @@ use tokio_util::task::TaskTracker;
 use tracing::info;
 
 mod control_task;
+mod goal_log;
 mod link_task;
 mod loop_stats;
 mod status;
@@ -52,6 +53,11 @@ pub enum RunError {
     UnknownUav(u8),
     #[error(transparent)]
     Link(#[from] LinkError),
+    #[error("goals csv {path}: {source}")]
+    GoalsCsv {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// What the link task tells the control task.
@@ -95,11 +101,12 @@ pub async fn run<T: SwarmTransport + 'static>(
     transport: T,
     cancel: CancellationToken,
 ) -> Result<(), RunError> {
-    run_recorded(fleet, id, clock, transport, cancel, None).await
+    run_recorded(fleet, id, clock, transport, cancel, None, None).await
 }
 
 /// [`run`], recording the autopilot link's traffic to a .tlog (the swarm transport records its
-/// own, see `UdpSwarm::set_tlog`).
+/// own, see `UdpSwarm::set_tlog`) and, with `goals_csv`, the formation target of every control
+/// step once the mission clock runs (`t,id,x,y,z,vx,vy,vz`, `t` = mission time).
 pub async fn run_recorded<T: SwarmTransport + 'static>(
     fleet: &FleetConfig,
     id: u8,
@@ -107,11 +114,19 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
     transport: T,
     cancel: CancellationToken,
     tlog: Option<crate::tlog::TlogSink>,
+    goals_csv: Option<std::path::PathBuf>,
 ) -> Result<(), RunError> {
     let uav = fleet.uav(id).ok_or(RunError::UnknownUav(id))?;
     LinkAddress::parse(&uav.link)?;
     let driver_cfg = DriverConfig::from_fleet(fleet, id).ok_or(RunError::UnknownUav(id))?;
     let core = UavCore::new(CoreConfig::from_fleet(fleet, id));
+    let goal_log = match goals_csv {
+        Some(path) => Some(
+            goal_log::GoalLog::create(path.clone(), id)
+                .map_err(|source| RunError::GoalsCsv { path, source })?,
+        ),
+        None => None,
+    };
     let signing = if fleet.fleet.sign_autopilot_links {
         fleet.signing_key()
     } else {
@@ -179,6 +194,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         ControlOutputs {
             status: status_tx,
             generator: generator_tx,
+            goal_log,
             counters: counters_tx,
         },
         cancel.child_token(),

@@ -77,10 +77,15 @@ pub struct Lossy<T: SwarmTransport> {
     pub churn: Option<Churn>,
     /// The last counters the daemon published (its SYS_STATUS / Counters message).
     pub counters: CountersTap,
+    /// The last generator it published.
+    pub generator: GeneratorTap,
 }
 
 /// The last counters a daemon sent.
 pub type CountersTap = Arc<Mutex<Option<aviary::swarm::Counters>>>;
+
+/// The last CVT generator a daemon published: (wall time sent, position, mission ms).
+pub type GeneratorTap = Arc<Mutex<Option<(Instant, Vec3, u32)>>>;
 
 /// Shared switch of the churn: when it started, and the last change (wall time).
 pub type Churn = Arc<Mutex<Option<(Instant, bool)>>>;
@@ -92,6 +97,14 @@ impl<T: SwarmTransport> SwarmTransport for Lossy<T> {
         }
         if let SwarmMsg::Counters { counters, .. } = msg {
             *self.counters.lock().unwrap() = Some(*counters);
+        }
+        if let SwarmMsg::Generator {
+            pos_enu_m,
+            time_boot_ms,
+            ..
+        } = msg
+        {
+            *self.generator.lock().unwrap() = Some((Instant::now(), *pos_enu_m, *time_boot_ms));
         }
         if let (
             Some(c),
@@ -181,6 +194,7 @@ pub struct Stack {
     pub daemons: Vec<Option<Task<Result<(), aviary::uav::run::RunError>>>>,
     pub taps: Vec<GoalTap>,
     pub counter_taps: Vec<CountersTap>,
+    pub generator_taps: Vec<GeneratorTap>,
     pub coord: Option<
         Task<Result<aviary::coordinator::run::RunReport, aviary::coordinator::run::RunError>>,
     >,
@@ -206,6 +220,9 @@ pub struct Opts {
     /// How the swarm traffic travels: unicast, or a loopback multicast or broadcast group
     /// (`aviary::sitl::set_loopback_transport`, on a free port).
     pub transport: aviary::fleet::TransportKind,
+    /// `[formation] mode` of the fleet (None: the fleet default, fallback). A distributed
+    /// fleet starts no coordinator.
+    pub mode: Option<aviary::cvt::distributed::FormationMode>,
 }
 
 pub const CLEAN: Opts = Opts {
@@ -215,6 +232,7 @@ pub const CLEAN: Opts = Opts {
     barrier_start_s: None,
     churn: None,
     transport: aviary::fleet::TransportKind::Unicast,
+    mode: None,
 };
 
 impl Stack {
@@ -288,6 +306,7 @@ impl Stack {
         if let Some(t) = o.barrier_start_s {
             fleet.barrier.start_s = t;
         }
+        fleet.formation.mode = o.mode;
         let group_port = std::net::UdpSocket::bind("127.0.0.1:0")
             .unwrap()
             .local_addr()
@@ -300,6 +319,7 @@ impl Stack {
             daemons: Vec::new(),
             taps: Vec::new(),
             counter_taps: Vec::new(),
+            generator_taps: Vec::new(),
             coord: None,
             min_pair: Arc::new(Mutex::new((f64::INFINITY, 0.0))),
             min_whole: Arc::new(Mutex::new((f64::INFINITY, 0.0))),
@@ -324,6 +344,8 @@ impl Stack {
             let tap = GoalTap::default();
             let counters = CountersTap::default();
             stack.counter_taps.push(counters.clone());
+            let generator = GeneratorTap::default();
+            stack.generator_taps.push(generator.clone());
             stack.taps.push(tap.clone());
             let t = Lossy {
                 inner: sw,
@@ -333,6 +355,7 @@ impl Stack {
                 tap,
                 churn: (o.churn == Some(id)).then(|| stack.churn.clone()),
                 counters: counters.clone(),
+                generator,
             };
             let cancel = CancellationToken::new();
             let (c, f) = (cancel.clone(), stack.fleet.clone());
@@ -341,7 +364,9 @@ impl Stack {
             });
             stack.daemons.push(Some((cancel, h)));
         }
-        stack.start_coordinator().await;
+        if stack.fleet.formation_mode() != aviary::cvt::distributed::FormationMode::Distributed {
+            stack.start_coordinator().await;
+        }
         stack.spawn_monitor();
         stack
     }
@@ -453,6 +478,17 @@ impl Stack {
     /// The whole flight's minimum (asserted at shutdown: see the module doc).
     pub fn min_whole(&self) -> (f64, f64) {
         *self.min_whole.lock().unwrap()
+    }
+
+    /// UAV `id`'s last published generator carried on to now with the barrier (its goal while
+    /// it plans), with its age (sim s).
+    pub fn generator(&self, id: u8) -> Option<(Vec3, f64)> {
+        let v = Vec3::from(self.fleet.barrier.velocity);
+        let g = *self.generator_taps[id as usize - 1].lock().unwrap();
+        g.map(|(at, p, _)| {
+            let age = at.elapsed().as_secs_f64() * SCALE;
+            (p + v * age, age)
+        })
     }
 
     /// UAV `id`'s last received goal, extrapolated to now as the daemon does.

@@ -3,6 +3,7 @@
 //! mock's ground truth. Every child is stopped on success, failure and Ctrl-C alike.
 
 use anyhow::{bail, Context};
+use aviary::cvt::distributed::FormationMode;
 use aviary::fleet::TransportKind;
 use aviary::sim::output::write_flight;
 use aviary::sim::Trajectory;
@@ -71,6 +72,23 @@ pub struct SitlArgs {
     /// Fault: each daemon's clock is offset by a value drawn in [-S, S] s (seeded).
     #[arg(long, default_value_t = 0.0, value_parser = crate::faults::clock_offset_s)]
     pub clock_skew_s: f64,
+    /// Fly without a coordinator process: the fleet file says `formation.mode =
+    /// "distributed"` and the daemons compute the formation themselves. goals.csv is then
+    /// the daemons' flown goals (daemon_goals.csv).
+    #[arg(long, conflicts_with = "kill_coordinator_at")]
+    pub no_coordinator: bool,
+    /// SIGKILL the coordinator once its goals reach this mission time, s (> 0): the daemons
+    /// fly on under `formation.mode = "fallback"`. summary.json records when, and the largest
+    /// jump of any UAV's flown goal around the hand-over.
+    #[arg(long, value_name = "S", value_parser = positive_s)]
+    pub kill_coordinator_at: Option<f64>,
+}
+
+fn positive_s(v: &str) -> Result<f64, String> {
+    match v.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("{v}: must be a number of seconds > 0")),
+    }
 }
 
 /// Children, stopped in reverse order of start; dropped children are killed (kill_on_drop).
@@ -81,6 +99,19 @@ struct Stack {
 }
 
 impl Stack {
+    /// SIGKILL to the child `name` (no shutdown of its own), reaped and removed from the
+    /// children, so the stack does not count it as exited early.
+    async fn kill(&mut self, name: &str) -> anyhow::Result<()> {
+        let i = self
+            .children
+            .iter()
+            .position(|(n, _)| n == name)
+            .with_context(|| format!("no {name} to kill"))?;
+        let (_, mut c) = self.children.remove(i);
+        c.kill().await.with_context(|| format!("killing {name}"))?;
+        Ok(())
+    }
+
     fn spawn(&mut self, name: &str, mut cmd: Command, log: &Path) -> anyhow::Result<()> {
         let file =
             std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
@@ -211,6 +242,13 @@ impl PortProbes {
 }
 
 /// The last lines of a child's log, for an error that says why it stopped.
+/// The formation mode the run's fleet file flew, for summary.json.
+fn fleet_mode(path: &Path) -> String {
+    aviary::fleet::FleetConfig::load(path)
+        .map(|f| f.formation_mode().as_str().to_string())
+        .unwrap_or_else(|_| "unknown".into())
+}
+
 fn log_tail(path: &Path, lines: usize) -> String {
     match std::fs::read_to_string(path) {
         Ok(text) => {
@@ -295,6 +333,10 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         children: Vec::new(),
         logs: Vec::new(),
     };
+    let goals_path = out.join("goals.csv");
+    let _ = std::fs::remove_file(&goals_path);
+    let daemon_goals = out.join("daemon_goals");
+    let mut killed_at: Option<f64> = None;
     let result = async {
         // 1. The mock autopilots, on ephemeral ports; they print `vehicle I udp ADDR` then `ready`.
         let mut cmd = Command::new(sibling("sitl_mock", "SITL_MOCK_BIN")?);
@@ -379,6 +421,15 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             daemons: free,
         };
         let mut fleet = derive_fleet(&scn, &addrs, key_hex.clone());
+        // Without a coordinator the daemons fly distributed; with one, the scenario's
+        // centralised formation (when it says so) or the fleet default, the fallback.
+        fleet.formation.mode = Some(if args.no_coordinator {
+            FormationMode::Distributed
+        } else if scn.file.formation.mode == Some(FormationMode::Centralised) {
+            FormationMode::Centralised
+        } else {
+            FormationMode::Fallback
+        });
         set_loopback_transport(
             &mut fleet,
             transport_kind(&args.swarm_transport),
@@ -423,7 +474,11 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         .stdout(Stdio::null());
         probes.release(group_probe);
         probes.release(addrs.coordinator);
-        stack.spawn("coordinator", cmd, &logs.join("coordinator.log"))?;
+        if !args.no_coordinator {
+            stack.spawn("coordinator", cmd, &logs.join("coordinator.log"))?;
+        }
+        std::fs::create_dir_all(&daemon_goals)
+            .with_context(|| format!("creating {}", daemon_goals.display()))?;
         for id in 1..=n {
             let mut cmd = Command::new(&me);
             cmd.args([
@@ -440,6 +495,10 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             ])
             .args(&swarm_fault_args)
             .arg(format!("--clock-offset-s={}", clock_offsets[id - 1]))
+            .args([
+                "--goals-csv",
+                daemon_goals.join(format!("uav-{id}.csv")).to_str().unwrap(),
+            ])
             .stdout(Stdio::null());
             probes.release(addrs.daemons[id - 1]);
             stack.spawn(
@@ -476,16 +535,49 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
                     log_tail(&log, 20)
                 );
             }
+            if let (Some(at), None) = (args.kill_coordinator_at, killed_at) {
+                // The coordinator flushes its goals every second: its mission time is the
+                // last row's (so the kill comes at most a second late; the time is recorded).
+                let t = std::fs::read_to_string(&goals_path)
+                    .ok()
+                    .and_then(|c| aviary::sitl::last_goal_time_s(&c));
+                if let Some(t) = t.filter(|t| *t >= at) {
+                    stack.kill("coordinator").await?;
+                    tracing::warn!(mission_s = t, "coordinator killed (SIGKILL)");
+                    pb.println(format!("coordinator killed at mission time {t:.1} s"));
+                    killed_at = Some(t);
+                }
+            }
             if el >= wall {
                 break;
             }
         }
         pb.finish_and_clear();
-        anyhow::Ok(())
+        anyhow::Ok(killed_at)
     }
     .await;
     stack.stop().await;
-    result?;
+    let killed_at = result?;
+
+    // The daemons' flown goals, one file: what the formation flew without (or after) the
+    // coordinator.
+    let mut merged = String::from("t,id,x,y,z,vx,vy,vz\n");
+    for id in 1..=n {
+        let path = daemon_goals.join(format!("uav-{id}.csv"));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        for line in text.lines().skip(1) {
+            merged.push_str(line);
+            merged.push('\n');
+        }
+    }
+    let merged_path = out.join("daemon_goals.csv");
+    std::fs::write(&merged_path, &merged)
+        .with_context(|| format!("writing {}", merged_path.display()))?;
+    if args.no_coordinator {
+        std::fs::write(&goals_path, &merged)
+            .with_context(|| format!("writing {}", goals_path.display()))?;
+    }
 
     // 5. The same checks and plots as `aviary sim`, on the mock's ground truth.
     let text =
@@ -496,8 +588,14 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
     // while the stack shut down (vehicles braking into their hold) is not part of it.
     let flown_s = scn.file.duration_s + args.startup_s;
     traj.samples.retain(|s| s.t_s <= flown_s + 1e-9);
-    let goals_path = out.join("goals.csv");
-    let goals = std::fs::read_to_string(&goals_path)
+    // The final formation is the last one flown: the daemons' when the coordinator was not
+    // there at the end.
+    let final_from = if args.no_coordinator || killed_at.is_some() {
+        &merged_path
+    } else {
+        &goals_path
+    };
+    let goals = std::fs::read_to_string(final_from)
         .ok()
         .and_then(|t| aviary::sitl::final_goals(&t, n));
     // The scenario's obstacles move on the mission clock: checked and drawn on the mock's.
@@ -513,6 +611,32 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         clock_skew_s: args.clock_skew_s,
     };
     summary.faults = (!faults.is_none()).then_some(faults);
+    summary.formation_mode = fleet_mode(&out.join("fleet.toml"));
+    if args.no_coordinator || args.kill_coordinator_at.is_some() {
+        let (from, to) = match killed_at {
+            Some(t) => (
+                t + aviary::sitl::HANDOVER_WINDOW_S.0,
+                t + aviary::sitl::HANDOVER_WINDOW_S.1,
+            ),
+            // Without a coordinator: the whole flight once the barrier moves.
+            None => (scn.file.barrier.start_s, f64::INFINITY),
+        };
+        let jump = aviary::sitl::largest_goal_jump(&merged, from, to);
+        summary.coordinator = Some(aviary::sitl::CoordinatorRun {
+            no_coordinator: args.no_coordinator,
+            kill_at_mission_s: args.kill_coordinator_at,
+            killed_at_mission_s: killed_at,
+            largest_goal_jump_m: jump.map(|j| j.0),
+            largest_goal_jump_uav: jump.map(|j| j.1),
+            largest_goal_jump_t_s: jump.map(|j| j.2),
+        });
+        if args.kill_coordinator_at.is_some() && killed_at.is_none() {
+            summary.passed = false;
+            summary
+                .failures
+                .push("--kill-coordinator-at: the mission never reached that time".into());
+        }
+    }
     let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;
     Ok(crate::sim::report(
         &format!("{} sitl ({}, x{k})", scn.name(), args.autopilot),

@@ -27,6 +27,11 @@ pub struct Args {
     /// (8-byte big-endian microseconds before each frame; pymavlink's mavlogdump reads it).
     #[arg(long, value_name = "PATH")]
     pub tlog: Option<PathBuf>,
+    /// Write the formation target of every control step (the coordinator's goal carried on,
+    /// or this daemon's own generator in the distributed modes) to this CSV once the mission
+    /// clock runs: header `t,id,x,y,z,vx,vy,vz`, `t` the mission time (s), fleet ENU.
+    #[arg(long, value_name = "PATH")]
+    pub goals_csv: Option<PathBuf>,
     #[command(flatten)]
     pub faults: crate::faults::SwarmFaultArgs,
     /// Test only: this daemon's clock reads this many seconds more than the others'
@@ -92,6 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             swarm,
             cancel,
             sink,
+            args.goals_csv.clone(),
         )
         .await
         .context("uav daemon")?;

@@ -38,9 +38,10 @@ pub(super) async fn control_task(
     mut swarm: mpsc::Receiver<(f64, SwarmMsg)>,
     setpoints: watch::Sender<Option<SetpointCmd>>,
     own: watch::Sender<Option<(UavState, f64)>>,
-    out: ControlOutputs,
+    mut out: ControlOutputs,
     cancel: CancellationToken,
 ) {
+    let mut goal_log_flushed_s = 0.0f64;
     let period = clock.wall(1.0 / control_hz);
     // The floor: a step after FLOOR_PERIODS control periods without one. A little over one
     // period, so a fix stream at the control rate with ordinary jitter is followed fix for fix
@@ -68,6 +69,9 @@ pub(super) async fn control_task(
             biased;
             _ = cancel.cancelled() => {
                 loop_stats.log();
+                if let Some(l) = &mut out.goal_log {
+                    l.flush();
+                }
                 return;
             }
             Some(ev) = link.recv() => match ev {
@@ -236,6 +240,19 @@ pub(super) async fn control_task(
                 None
             });
             out.generator.send_replace(core.generator(now));
+            if let (Some(l), Some((g, src))) = (&mut out.goal_log, core.target()) {
+                let flown = matches!(
+                    src,
+                    GoalSource::Fresh | GoalSource::Extrapolated | GoalSource::Distributed
+                );
+                if flown && mission_s > 0.0 {
+                    l.write(mission_s, &g);
+                }
+                if now - goal_log_flushed_s >= 1.0 {
+                    goal_log_flushed_s = now;
+                    l.flush();
+                }
+            }
             setpoints.send_replace(Some(cmd));
         }
     }

@@ -174,5 +174,7 @@ impl SwarmInputs {
 pub(super) struct ControlOutputs {
     pub status: watch::Sender<ControlStatus>,
     pub generator: watch::Sender<Option<(crate::geom::Vec3, f64)>>,
+    /// The flown-goal record (`--goals-csv`).
+    pub goal_log: Option<super::goal_log::GoalLog>,
     pub counters: watch::Sender<ControlCounters>,
 }
