@@ -400,7 +400,10 @@ mod tests {
                    2.0,1,2,0,5,1,0,0\n2.0,2,2,3.3,5,1,0,0\nbad\n\
                    9.0,2,11,3.3,5,1,0,0\n";
         let (j, id, t) = largest_goal_jump(csv, 0.0, 5.0).unwrap();
-        assert!((j - 0.3).abs() < 1e-9 && id == 2 && t == 2.0, "{j} {id} {t}");
+        assert!(
+            (j - 0.3).abs() < 1e-9 && id == 2 && t == 2.0,
+            "{j} {id} {t}"
+        );
         let (j, _, t) = largest_goal_jump(csv, 0.0, 10.0).unwrap();
         assert!((j - 2.0).abs() < 1e-9 && t == 9.0);
         assert!(largest_goal_jump(csv, 3.0, 5.0).is_none());

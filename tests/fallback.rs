@@ -36,7 +36,10 @@ async fn coordinator_killed_and_restarted_under_the_fallback_hands_over_both_way
     for &i in &all {
         let (g, _) = s.generator(i).expect("a generator published");
         let (goal, _) = s.goal(i).unwrap();
-        assert!((g - goal).norm() < 0.2, "uav {i}: generator {g} vs goal {goal}");
+        assert!(
+            (g - goal).norm() < 0.2,
+            "uav {i}: generator {g} vs goal {goal}"
+        );
     }
     let x_kill: Vec<f64> = all.iter().map(|&i| s.pos(i).x).collect();
     // (Each daemon held at its take-off point before the first goal.)
@@ -72,30 +75,34 @@ async fn coordinator_killed_and_restarted_under_the_fallback_hands_over_both_way
     s.start_coordinator().await;
     let mut sent: Vec<Vec<(Instant, Vec3)>> = vec![Vec::new(); all.len()];
     let mut jumps: Vec<Option<f64>> = vec![None; all.len()];
-    until(LONG, "the new coordinator's first goal to every UAV", || {
-        for (k, &i) in all.iter().enumerate() {
-            if jumps[k].is_some() {
-                continue;
-            }
-            let tap = *s.generator_taps[k].lock().unwrap();
-            if let Some((at, p, _)) = tap {
-                if sent[k].last().is_none_or(|l| l.0 != at) {
-                    sent[k].push((at, p));
+    until(
+        LONG,
+        "the new coordinator's first goal to every UAV",
+        || {
+            for (k, &i) in all.iter().enumerate() {
+                if jumps[k].is_some() {
+                    continue;
+                }
+                let tap = *s.generator_taps[k].lock().unwrap();
+                if let Some((at, p, _)) = tap {
+                    if sent[k].last().is_none_or(|l| l.0 != at) {
+                        sent[k].push((at, p));
+                    }
+                }
+                let goal = *s.taps[k].lock().unwrap();
+                if let Some((got, gp, gv)) = goal.filter(|g| g.0 > restart) {
+                    // The daemon's own generator last published before that goal arrived,
+                    // carried on with the barrier to the goal's arrival.
+                    let (at, p) = *sent[k].iter().rev().find(|(at, _)| *at < got).unwrap();
+                    let dt = (got - at).as_secs_f64() * SCALE;
+                    let jump = (gp - (p + gv * dt)).norm();
+                    eprintln!("uav {i}: first new goal {jump:.3} m from its generator");
+                    jumps[k] = Some(jump);
                 }
             }
-            let goal = *s.taps[k].lock().unwrap();
-            if let Some((got, gp, gv)) = goal.filter(|g| g.0 > restart) {
-                // The daemon's own generator last published before that goal arrived,
-                // carried on with the barrier to the goal's arrival.
-                let (at, p) = *sent[k].iter().rev().find(|(at, _)| *at < got).unwrap();
-                let dt = (got - at).as_secs_f64() * SCALE;
-                let jump = (gp - (p + gv * dt)).norm();
-                eprintln!("uav {i}: first new goal {jump:.3} m from its generator");
-                jumps[k] = Some(jump);
-            }
-        }
-        jumps.iter().all(Option::is_some)
-    })
+            jumps.iter().all(Option::is_some)
+        },
+    )
     .await;
     let largest = jumps.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
     assert!(
@@ -122,9 +129,11 @@ async fn a_daemon_lost_in_a_distributed_fleet_the_others_spread_over_its_cell() 
     .await;
     assert!(s.coord.is_none(), "no coordinator in a distributed fleet");
     let all: [u8; 3] = [1, 2, 3];
-    until(LONG, "the distributed formation flies with the barrier", || {
-        flying_own_generators(&s, &all) && all.iter().all(|&i| s.pos(i).x > 1.5)
-    })
+    until(
+        LONG,
+        "the distributed formation flies with the barrier",
+        || flying_own_generators(&s, &all) && all.iter().all(|&i| s.pos(i).x > 1.5),
+    )
     .await;
     s.reset_min();
     let killed = all
@@ -161,6 +170,9 @@ async fn a_daemon_lost_in_a_distributed_fleet_the_others_spread_over_its_cell() 
         "distributed: daemon {killed} lost at sim {t_kill:.1} s; generator spacing of the two \
          left {before:.2} -> {after:.2} m; min pair {min_pair:.3} m at t {t_min:.1} s"
     );
-    assert!(min_pair >= s.r_s(), "min pair {min_pair} < r_s at t {t_min}");
+    assert!(
+        min_pair >= s.r_s(),
+        "min pair {min_pair} < r_s at t {t_min}"
+    );
     s.shutdown().await;
 }

@@ -234,8 +234,7 @@ fn case2_px4_no_coordinator() {
 #[test]
 fn case2_px4_coordinator_killed_at_30_s() {
     let scn = load("case2.toml");
-    let (traj, summary, fleet) =
-        sitl_with("case2.toml", "px4", &["--kill-coordinator-at", "30"]);
+    let (traj, summary, fleet) = sitl_with("case2.toml", "px4", &["--kill-coordinator-at", "30"]);
     assert_eq!(
         fleet.formation_mode(),
         aviary::cvt::distributed::FormationMode::Fallback
@@ -243,7 +242,10 @@ fn case2_px4_coordinator_killed_at_30_s() {
     let run = summary.coordinator.expect("recorded in summary.json");
     eprintln!("case2 --kill-coordinator-at 30: {run:?}");
     let killed = run.killed_at_mission_s.expect("killed");
-    assert!((30.0..32.0).contains(&killed), "killed at mission {killed} s");
+    assert!(
+        (30.0..32.0).contains(&killed),
+        "killed at mission {killed} s"
+    );
     let jump = run.largest_goal_jump_m.expect("goals around the hand-over");
     assert!(jump < 0.5, "largest goal jump at the hand-over {jump:.3} m");
     check_csv_whole_flight(&scn, &traj, &summary);

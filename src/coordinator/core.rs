@@ -34,9 +34,9 @@ use crate::control::Goal;
 use crate::cvt::barrier::Barrier;
 use crate::cvt::distributed::FormationMode;
 use crate::cvt::planner::FormationPlanner;
-use crate::uav::formation::HANDOVER_COUNTER;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
+use crate::uav::formation::HANDOVER_COUNTER;
 use crate::world::Obstacle;
 use std::collections::BTreeMap;
 
@@ -120,7 +120,13 @@ impl Coordinator {
 
     /// A UAV's generator for mission time `mission_s` arrived at `now_s`. Returns false (and
     /// ignores it) for a UAV id the fleet does not configure or a non-finite one.
-    pub fn on_generator(&mut self, uav_id: u8, pos_enu_m: Vec3, mission_s: f64, now_s: f64) -> bool {
+    pub fn on_generator(
+        &mut self,
+        uav_id: u8,
+        pos_enu_m: Vec3,
+        mission_s: f64,
+        now_s: f64,
+    ) -> bool {
         if self.cfg.uav(uav_id).is_none() || !is_finite(&pos_enu_m) || !mission_s.is_finite() {
             return false;
         }
@@ -279,8 +285,7 @@ impl Coordinator {
                 .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
             // Under the fallback the daemons fly on while we were away: gather them first, so
             // the planner takes over from every live daemon's generator at once.
-            let gathering =
-                mode == FormationMode::Fallback && !all && !waited_for(RESUME_GATHER_S);
+            let gathering = mode == FormationMode::Fallback && !all && !waited_for(RESUME_GATHER_S);
             if resume_s.is_some() && gathering {
                 return Vec::new();
             }

@@ -41,8 +41,8 @@ use mavframe::{Decoder, Encoder, Signer, Verifier};
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavDistanceSensor, MavFrame, MavMessage, MavModeFlag, MavSeverity, MavState,
     MavType, PositionTargetTypemask, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
-    OBSTACLE_DISTANCE_3D_DATA, POSITION_TARGET_LOCAL_NED_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
-    SYS_STATUS_DATA,
+    OBSTACLE_DISTANCE_3D_DATA, POSITION_TARGET_LOCAL_NED_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 use std::ops::Range;
 

@@ -48,11 +48,11 @@ use super::formation::{Formation, FormationConfig, HANDOVER_COUNTER};
 use super::live_obstacles::LiveObstacles;
 use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::collision::BRAKING_RANGE_FACTOR;
-use crate::coordinator::core::START_WAIT_S;
-use crate::cvt::distributed::{DistributedConfig, FormationMode};
 use crate::control::{
     self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
 };
+use crate::coordinator::core::START_WAIT_S;
+use crate::cvt::distributed::{DistributedConfig, FormationMode};
 use crate::fleet::config::Timeouts;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};

@@ -129,7 +129,9 @@ impl Generators {
 }
 
 fn age(h: &Heard, mission_now_s: f64, now_s: f64) -> f64 {
-    (mission_now_s - h.mission_s).max(now_s - h.heard_s).max(0.0)
+    (mission_now_s - h.mission_s)
+        .max(now_s - h.heard_s)
+        .max(0.0)
 }
 
 /// The daemon's formation share: generator table, barrier, planner.
@@ -171,7 +173,8 @@ impl Formation {
 
     /// A neighbour's generator (admitted by the core).
     pub fn on_generator(&mut self, id: u8, mission_s: f64, pos_enu_m: Vec3, now_s: f64) {
-        self.generators.on_generator(id, mission_s, pos_enu_m, now_s);
+        self.generators
+            .on_generator(id, mission_s, pos_enu_m, now_s);
     }
 
     /// Moves the barrier copy to mission time `t_s` (every tick while the mission clock runs,

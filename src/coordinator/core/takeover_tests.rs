@@ -25,7 +25,8 @@ fn flown() -> (Vec<(u8, Goal)>, f64, f64) {
         if t > 20.0 {
             for ((_, a), (_, b)) in goals.iter().zip(&next) {
                 let a: &Goal = a;
-                steady_step = steady_step.max((b.pos_enu_m - a.pos_enu_m - a.vel_enu_mps * 0.1).norm());
+                steady_step =
+                    steady_step.max((b.pos_enu_m - a.pos_enu_m - a.vel_enu_mps * 0.1).norm());
             }
         }
         goals = next;

@@ -64,11 +64,17 @@ fn bad_generator_frames_are_dropped_with_their_reason() {
     // Not finite.
     let mut d = good.clone();
     d.y = f32::NAN;
-    assert_eq!(verdict(&mut rx, &send(&mut tx, d)), Err(DropReason::NonFinite));
+    assert_eq!(
+        verdict(&mut rx, &send(&mut tx, d)),
+        Err(DropReason::NonFinite)
+    );
     // Another frame (an autopilot's body-frame setpoint echo).
     let mut d = good.clone();
     d.coordinate_frame = MavFrame::MAV_FRAME_BODY_FRD;
-    assert_eq!(verdict(&mut rx, &send(&mut tx, d)), Err(DropReason::Unsupported));
+    assert_eq!(
+        verdict(&mut rx, &send(&mut tx, d)),
+        Err(DropReason::Unsupported)
+    );
     // Position ignored, or a velocity target: not a generator.
     for mask in [0x0DFF_u16, 0x0DC0] {
         let mut d = good.clone();

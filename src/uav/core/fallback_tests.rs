@@ -146,7 +146,11 @@ fn fallback_hands_over_to_the_daemons_planner_without_a_jump_and_back() {
         let stale = now - 10.0 > c.cfg.timeouts.goal_stale_s;
         assert_eq!(
             src,
-            if stale { GoalSource::Distributed } else { GoalSource::Fresh },
+            if stale {
+                GoalSource::Distributed
+            } else {
+                GoalSource::Fresh
+            },
             "at {now}"
         );
         if stale && switched_at.is_none() {
@@ -168,7 +172,11 @@ fn fallback_hands_over_to_the_daemons_planner_without_a_jump_and_back() {
     let switched_at = switched_at.expect("switched to the distributed planner");
     assert!((switched_at - 11.05).abs() < 1e-9, "{switched_at}");
     // The mission clock ran on past goal_hold_after_s (5 s), unclamped: 20 s of silence.
-    assert!((c.mission_s(30.0) - 30.0).abs() < 1e-9, "{}", c.mission_s(30.0));
+    assert!(
+        (c.mission_s(30.0) - 30.0).abs() < 1e-9,
+        "{}",
+        c.mission_s(30.0)
+    );
     // Flying its own cell: the target stays near its cell of the 2 x 2 grid, riding on.
     assert!(
         (prev.pos_enu_m - cell(2, 30.0)).norm() < 1.0,
@@ -292,7 +300,11 @@ fn distributed_starts_its_clock_when_engaged_and_everyone_is_heard_then_follows_
     assert!(c.on_swarm(1.0, &state(3, 1_400)));
     on(&mut c, 1.2, Vec3::new(-1.5, 3.0, 5.0));
     c.step(1.2);
-    assert!((c.mission_s(1.2) - 1.6).abs() < 1e-9, "{}", c.mission_s(1.2));
+    assert!(
+        (c.mission_s(1.2) - 1.6).abs() < 1e-9,
+        "{}",
+        c.mission_s(1.2)
+    );
     // An earlier one does not move it back.
     assert!(c.on_swarm(1.3, &state(1, 500)));
     c.step(1.3);
