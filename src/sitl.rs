@@ -80,16 +80,9 @@ pub const HANDOVER_WINDOW_S: (f64, f64) = (-1.0, 10.0);
 pub fn largest_goal_jump(csv: &str, from_s: f64, to_s: f64) -> Option<(f64, usize, f64)> {
     let mut last: std::collections::BTreeMap<usize, (f64, Vec3, Vec3)> = Default::default();
     let mut best: Option<(f64, usize, f64)> = None;
-    for line in csv.lines().skip(1) {
-        let f: Vec<f64> = line
-            .split(',')
-            .filter_map(|x| x.trim().parse().ok())
-            .collect();
-        if f.len() != 8 || f.iter().any(|x| !x.is_finite()) || f[1] < 1.0 {
-            continue;
-        }
+    for f in goal_rows(csv) {
         let (t, id) = (f[0], f[1] as usize);
-        if t < from_s || t > to_s {
+        if t < from_s || t > to_s || f[1].fract() != 0.0 {
             continue;
         }
         let (p, v) = (Vec3::new(f[2], f[3], f[4]), Vec3::new(f[5], f[6], f[7]));
@@ -104,6 +97,18 @@ pub fn largest_goal_jump(csv: &str, from_s: f64, to_s: f64) -> Option<(f64, usiz
         last.insert(id, (t, p, v));
     }
     best
+}
+
+/// The rows of a goals CSV (`t,id,x,y,z,vx,vy,vz`, header skipped) that parse: eight finite
+/// numbers with an id of 1 or more.
+fn goal_rows(csv: &str) -> impl Iterator<Item = Vec<f64>> + '_ {
+    csv.lines().skip(1).filter_map(|line| {
+        let f: Vec<f64> = line
+            .split(',')
+            .filter_map(|x| x.trim().parse().ok())
+            .collect();
+        (f.len() == 8 && f.iter().all(|x| x.is_finite()) && f[1] >= 1.0).then_some(f)
+    })
 }
 
 /// The last mission time in a goals CSV (its `t` column), if any row parses.
@@ -211,14 +216,7 @@ pub fn last_goals(goals: &Trajectory) -> Option<(f64, Vec<Vec3>, Vec<Vec3>)> {
 pub fn final_goals(csv: &str, n_uavs: usize) -> Option<Trajectory> {
     let mut last: Vec<Option<(f64, Vec3, Vec3)>> = vec![None; n_uavs];
     let mut t_end = f64::NEG_INFINITY;
-    for line in csv.lines().skip(1) {
-        let f: Vec<f64> = line
-            .split(',')
-            .filter_map(|x| x.trim().parse().ok())
-            .collect();
-        if f.len() != 8 || f.iter().any(|x| !x.is_finite()) || f[1] < 1.0 {
-            continue;
-        }
+    for f in goal_rows(csv) {
         let id = f[1] as usize;
         if id > n_uavs || f[1].fract() != 0.0 {
             continue;

@@ -12,15 +12,7 @@ fn generator() -> SwarmMsg {
     }
 }
 
-/// The one message or drop reason of a one-frame datagram.
-fn verdict(rx: &mut SwarmCodec, bytes: &[u8]) -> Result<(Header, SwarmMsg), DropReason> {
-    let d = rx.decode(bytes);
-    match (d.accepted.as_slice(), d.dropped) {
-        ([a], None) => Ok((a.header, a.msg)),
-        ([], Some(r)) => Err(r),
-        _ => panic!("not one verdict: {d:?}"),
-    }
-}
+use super::tests::one as verdict;
 
 #[test]
 fn a_generator_round_trips_signed_and_unsigned_as_a_position_only_target() {

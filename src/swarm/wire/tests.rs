@@ -34,7 +34,7 @@ fn obstacle() -> SwarmMsg {
 }
 
 /// The verdict on a datagram of one frame: its message, or the reason it was dropped.
-fn one(codec: &mut SwarmCodec, bytes: &[u8]) -> Decoded {
+pub(super) fn one(codec: &mut SwarmCodec, bytes: &[u8]) -> Decoded {
     let d = codec.decode(bytes);
     match (d.accepted.as_slice(), d.dropped) {
         ([a], None) => {
