@@ -140,6 +140,10 @@ pub struct Formation {
     cfg: FormationConfig,
     uav_id: u8,
     barrier: Barrier,
+    /// The mission time the barrier copy was last moved to: it only moves forward (the
+    /// coordinator's goals set the mission clock back by a network delay now and then, and
+    /// `Barrier::step` moves the barrier by the time since its last step).
+    tracked_s: f64,
     planner: Option<DistributedPlanner>,
     /// Mission time of the planner's last step.
     stepped_s: f64,
@@ -152,6 +156,7 @@ impl Formation {
     pub fn new(cfg: FormationConfig, uav_id: u8) -> Self {
         Formation {
             barrier: Barrier::new(cfg.barrier),
+            tracked_s: f64::NEG_INFINITY,
             planner: None,
             stepped_s: 0.0,
             rng: planner_rng(cfg.seed, u32::from(uav_id)),
@@ -180,8 +185,9 @@ impl Formation {
     /// Moves the barrier copy to mission time `t_s` (every tick while the mission clock runs,
     /// so a hand-over starts from the barrier as the coordinator has it, narrowing included).
     pub fn track(&mut self, t_s: f64, buildings: &[Obstacle]) {
-        if self.planner.is_none() && t_s.is_finite() {
+        if self.planner.is_none() && t_s.is_finite() && t_s > self.tracked_s {
             self.barrier.step(t_s, buildings);
+            self.tracked_s = t_s;
         }
     }
 
@@ -213,6 +219,7 @@ impl Formation {
     pub fn stop(&mut self) {
         if let Some(p) = self.planner.take() {
             self.barrier = *p.barrier();
+            self.tracked_s = self.stepped_s;
         }
     }
 
@@ -223,6 +230,8 @@ impl Formation {
         let period = 1.0 / self.cfg.step_hz;
         let max_age = self.cfg.distributed.params.generator_max_age_s;
         let p = self.planner.as_mut()?;
+        // Forward only, as the barrier copy (see `tracked_s`).
+        let t_s = t_s.max(self.stepped_s);
         if t_s - self.stepped_s >= period * (1.0 - 1e-9) {
             self.generators
                 .collect_into(self.uav_id, t_s, now_s, max_age, &mut self.heard);
@@ -241,6 +250,11 @@ impl Formation {
         self.planner.as_ref().map(|p| {
             p.generator_enu_m() + p.barrier().velocity_enu_mps() * (t_s - self.stepped_s).max(0.0)
         })
+    }
+
+    /// The barrier copy (the planner's while it plans).
+    pub fn barrier(&self) -> &Barrier {
+        self.planner.as_ref().map_or(&self.barrier, |p| p.barrier())
     }
 
     /// The Table 1 counter of the planner, when planning.

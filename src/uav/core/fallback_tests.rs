@@ -321,3 +321,21 @@ fn a_daemon_restarted_mid_mission_joins_at_the_mission_time_it_hears() {
     assert_eq!(c.target().unwrap().1, GoalSource::Distributed);
     assert!((c.mission_s(0.0) - 21.0).abs() < 1e-9);
 }
+
+#[test]
+fn the_barrier_copy_does_not_drift_when_the_goals_set_the_clock_back() {
+    // Goals whose mission time lags our carried clock by 30 ms every other one (a network
+    // delay that varies): after 20 s the daemon's barrier is where the coordinator's is.
+    let mut c = core(FormationMode::Fallback);
+    for k in 0..=400 {
+        let now = k as f64 / 20.0;
+        let t_goal = if k % 2 == 0 { now } else { now - 0.03 };
+        assert!(c.on_swarm(now, &coordinator_goal(t_goal)));
+        on(&mut c, now, cell(2, now));
+        c.step(now);
+    }
+    let mut reference = crate::cvt::barrier::Barrier::new(barrier());
+    reference.step(20.0, &[]);
+    let drift = (c.formation().barrier().origin_enu_m() - reference.origin_enu_m()).norm();
+    assert!(drift < 0.05, "barrier copy {drift} m off");
+}
