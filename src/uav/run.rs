@@ -40,6 +40,7 @@ use tokio_util::task::TaskTracker;
 use tracing::info;
 
 mod control_task;
+mod goal_log;
 mod link_task;
 mod loop_stats;
 mod status;
@@ -52,6 +53,11 @@ pub enum RunError {
     UnknownUav(u8),
     #[error(transparent)]
     Link(#[from] LinkError),
+    #[error("goals csv {path}: {source}")]
+    GoalsCsv {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// What the link task tells the control task.
@@ -95,11 +101,12 @@ pub async fn run<T: SwarmTransport + 'static>(
     transport: T,
     cancel: CancellationToken,
 ) -> Result<(), RunError> {
-    run_recorded(fleet, id, clock, transport, cancel, None).await
+    run_recorded(fleet, id, clock, transport, cancel, None, None).await
 }
 
 /// [`run`], recording the autopilot link's traffic to a .tlog (the swarm transport records its
-/// own, see `UdpSwarm::set_tlog`).
+/// own, see `UdpSwarm::set_tlog`) and, with `goals_csv`, the formation target of every control
+/// step once the mission clock runs (`t,id,x,y,z,vx,vy,vz`, `t` = mission time).
 pub async fn run_recorded<T: SwarmTransport + 'static>(
     fleet: &FleetConfig,
     id: u8,
@@ -107,11 +114,19 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
     transport: T,
     cancel: CancellationToken,
     tlog: Option<crate::tlog::TlogSink>,
+    goals_csv: Option<std::path::PathBuf>,
 ) -> Result<(), RunError> {
     let uav = fleet.uav(id).ok_or(RunError::UnknownUav(id))?;
     LinkAddress::parse(&uav.link)?;
     let driver_cfg = DriverConfig::from_fleet(fleet, id).ok_or(RunError::UnknownUav(id))?;
     let core = UavCore::new(CoreConfig::from_fleet(fleet, id));
+    let goal_log = match goals_csv {
+        Some(path) => Some(
+            goal_log::GoalLog::create(path.clone(), id)
+                .map_err(|source| RunError::GoalsCsv { path, source })?,
+        ),
+        None => None,
+    };
     let signing = if fleet.fleet.sign_autopilot_links {
         fleet.signing_key()
     } else {
@@ -131,6 +146,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
     // Only the latest command matters: a watch, not a queue of stale ones.
     let (sp_tx, sp_rx) = watch::channel(None);
     let (state_tx, state_rx) = watch::channel(None);
+    let (generator_tx, generator_rx) = watch::channel(None);
     let (status_tx, status_rx) = watch::channel(ControlStatus::default());
     let (counters_tx, counters_rx) = watch::channel(ControlCounters::default());
     let (link_drops_tx, link_drops_rx) = watch::channel(0u64);
@@ -159,6 +175,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         fleet.rates.heartbeat_hz,
         SwarmInputs {
             own: state_rx,
+            generator: generator_rx,
             status: status_rx,
             counters: counters_rx,
             link_drops: link_drops_rx,
@@ -176,6 +193,8 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
         state_tx,
         ControlOutputs {
             status: status_tx,
+            generator: generator_tx,
+            goal_log,
             counters: counters_tx,
         },
         cancel.child_token(),
