@@ -176,6 +176,11 @@ pub fn delay_margin_m(lead_s: f64, limits: &crate::control::Limits) -> f64 {
     (0.5 * a * lead_s.max(0.0).powi(2)).clamp(0.0, MAX_DELAY_MARGIN_M)
 }
 
+/// The most a member's reported mission time may lead ours and still move our clock (modes
+/// without a coordinator), s: the members follow the largest one heard, so honest ones differ by
+/// a network delay (at most half a second), not by seconds.
+pub const MAX_PEER_MISSION_LEAD_S: f64 = 5.0;
+
 /// The daemon's pure core.
 #[derive(Debug, Clone)]
 pub struct UavCore {
@@ -290,10 +295,18 @@ impl UavCore {
         }
     }
 
-    /// A member was heard at `now_s` reporting mission time `mission_s` (0: none yet).
+    /// A member was heard at `now_s` reporting mission time `mission_s` (0: none yet). Once our
+    /// mission clock runs, a report more than [`MAX_PEER_MISSION_LEAD_S`] ahead of it does not
+    /// move it: honest members differ by a network delay, and one frame (forged from a member's
+    /// address in an unsigned fleet, or from a member gone wrong) must not move the barrier
+    /// ahead by an hour.
     fn heard_member(&mut self, id: u8, mission_s: f64, now_s: f64) {
         self.heard[id as usize] = true;
         self.first_heard_s.get_or_insert(now_s);
+        let running = self.mission.is_some() && self.formation.mode() != FormationMode::Centralised;
+        if running && mission_s > self.mission_s(now_s) + MAX_PEER_MISSION_LEAD_S {
+            return;
+        }
         if mission_s > 0.0 && mission_s > self.peer_mission_s(now_s) {
             self.peer_mission = Some((mission_s, now_s));
         }

@@ -312,6 +312,42 @@ fn distributed_starts_its_clock_when_engaged_and_everyone_is_heard_then_follows_
 }
 
 #[test]
+fn a_mission_time_far_ahead_of_ours_does_not_move_the_clock() {
+    let mut c = core(FormationMode::Distributed);
+    c.set_hold(Vec3::new(-1.5, 3.0, 5.0));
+    on(&mut c, 0.0, Vec3::new(-1.5, 3.0, 5.0));
+    for id in [1, 3, 4] {
+        assert!(c.on_swarm(0.0, &generator(id, 0.0)));
+    }
+    c.step(0.0);
+    assert_eq!(c.target().unwrap().1, GoalSource::Distributed);
+    // A State an hour ahead (its position plausible): the clock stays ours.
+    let far = SwarmMsg::State {
+        uav_id: 3,
+        time_boot_ms: 3_600_000,
+        pos_enu_m: cell(3, 0.0),
+        vel_enu_mps: Vec3::zeros(),
+    };
+    c.on_swarm(1.0, &far);
+    on(&mut c, 1.0, Vec3::new(-1.5, 3.0, 5.0));
+    c.step(1.0);
+    assert!(
+        (c.mission_s(1.0) - 1.0).abs() < 1e-9,
+        "{}",
+        c.mission_s(1.0)
+    );
+    // A lead within the bound still moves it (the members follow the largest).
+    assert!(c.on_swarm(2.0, &generator(4, 4.0)));
+    on(&mut c, 2.0, Vec3::new(-1.5, 3.0, 5.0));
+    c.step(2.0);
+    assert!(
+        (c.mission_s(2.0) - 4.0).abs() < 1e-9,
+        "{}",
+        c.mission_s(2.0)
+    );
+}
+
+#[test]
 fn a_daemon_restarted_mid_mission_joins_at_the_mission_time_it_hears() {
     let mut c = core(FormationMode::Distributed);
     c.set_hold(Vec3::new(20.0, 3.0, 5.0));
