@@ -132,15 +132,11 @@ const ROUGH: NoiseSpec = NoiseSpec {
     goal_swap_interval_s: 0.0,
 };
 
-/// Separation and contact hold in every run. The formation's final RMS is printed, not
-/// asserted: a gust the formation law has no integral against moves a UAV `g / K_p` off its
-/// goal (0.2 m/s^2 / 3 s^-2 = 7 cm per axis), and some runs end above the 0.25 m check.
-fn twenty_rough(name: &str) {
-    let mut scn = load(name);
-    scn.set_noise(ROUGH).unwrap();
-    let mc = run_many(&scn, 20, 1, &|_| {});
-    let label = format!("{name} (rough)");
-    print_worst(&label, &mc);
+/// Seeds 1-20 of `scn`: every pair at r_s or more and nothing touched in every run (the worst
+/// figures and the count passing every check printed under `label`).
+fn twenty_safe(label: &str, scn: &Scenario) -> MonteCarlo {
+    let mc = run_many(scn, 20, 1, &|_| {});
+    print_worst(label, &mc);
     let passed = mc.results.iter().filter(|r| r.passed).count();
     println!("{label}: {passed}/20 passed every check");
     let r_s = scn.file.control.safety_range_m;
@@ -160,6 +156,19 @@ fn twenty_rough(name: &str) {
             "{label} seed {}: {r:?}",
             r.seed
         );
+    }
+    mc
+}
+
+/// Separation and contact hold in every run. The formation's final RMS is printed, not
+/// asserted: a gust the formation law has no integral against moves a UAV `g / K_p` off its
+/// goal (0.2 m/s^2 / 3 s^-2 = 7 cm per axis), and some runs end above the 0.25 m check.
+fn twenty_rough(name: &str) {
+    let mut scn = load(name);
+    scn.set_noise(ROUGH).unwrap();
+    let label = format!("{name} (rough)");
+    let mc = twenty_safe(&label, &scn);
+    for r in &mc.results {
         let only_rms = r
             .failures
             .iter()
@@ -187,29 +196,7 @@ fn twenty_churned(name: &str) {
     let mut noise = scn.file.noise;
     noise.goal_swap_interval_s = 10.0;
     scn.set_noise(noise).unwrap();
-    let mc = run_many(&scn, 20, 1, &|_| {});
-    let label = format!("{name} (goal churn)");
-    print_worst(&label, &mc);
-    let passed = mc.results.iter().filter(|r| r.passed).count();
-    println!("{label}: {passed}/20 passed every check");
-    let r_s = scn.file.control.safety_range_m;
-    for r in &mc.results {
-        assert!(
-            r.min_pair_distance_m >= r_s,
-            "{label} seed {}: {r:?}",
-            r.seed
-        );
-        assert!(
-            r.min_obstacle_clearance_m > 0.0,
-            "{label} seed {}: {r:?}",
-            r.seed
-        );
-        assert!(
-            r.min_building_clearance_m > 0.0,
-            "{label} seed {}: {r:?}",
-            r.seed
-        );
-    }
+    twenty_safe(&format!("{name} (goal churn)"), &scn);
     // One flight looked at closely: the goals of exchanged UAVs jump by metres, and by the end
     // every UAV sits on its (exchanged) goal.
     let flight = aviary::sim::simulate(&scn, 1, &mut |_| {});
@@ -222,10 +209,10 @@ fn twenty_churned(name: &str) {
                 .any(|(a, b)| (a - b).norm() > 2.0)
         })
         .count();
-    assert!(jumps >= 5, "{label}: only {jumps} goal exchanges seen");
+    assert!(jumps >= 5, "{name}: only {jumps} goal exchanges seen");
     assert!(
         flight.summary.final_formation_rms_m <= scn.file.checks.formation_rms_max_m,
-        "{label}: the UAVs did not reach their exchanged goals: {:?}",
+        "{name}: the UAVs did not reach their exchanged goals: {:?}",
         flight.summary
     );
 }
