@@ -49,7 +49,9 @@ fn periods(latency_s: f64, h_s: f64) -> usize {
 impl Links {
     /// The links of `n` UAVs; `None` when the scenario has no delay (the simulator then takes
     /// the exact states, as it always did).
-    pub fn new(noise: &NoiseSpec, h_s: f64, n: usize) -> Option<Links> {
+    /// `lag_tau_s` is the autopilot lag the controller assumes (`Limits::accel_lag_tau_s`; its
+    /// predictions carry the commands on through it).
+    pub fn new(noise: &NoiseSpec, h_s: f64, n: usize, lag_tau_s: f64) -> Option<Links> {
         let ap_steps = periods(noise.autopilot_latency_s, h_s);
         let swarm_steps = periods(noise.swarm_latency_s, h_s);
         if ap_steps == 0 && swarm_steps == 0 {
@@ -61,7 +63,7 @@ impl Links {
             swarm_steps,
             history: VecDeque::with_capacity(ap_steps.max(swarm_steps) + 1),
             pending: vec![VecDeque::with_capacity(ap_steps + 1); n],
-            predictors: vec![Predictor::default(); n],
+            predictors: vec![Predictor::with_lag(lag_tau_s); n],
         })
     }
 
@@ -217,14 +219,14 @@ mod tests {
 
     #[test]
     fn no_delay_no_links() {
-        assert!(Links::new(&noise(0.0, 0.0), 0.02, 3).is_none());
+        assert!(Links::new(&noise(0.0, 0.0), 0.02, 3, 0.0).is_none());
         // Below half a period rounds to none too.
-        assert!(Links::new(&noise(0.009, 0.0), 0.02, 3).is_none());
+        assert!(Links::new(&noise(0.009, 0.0), 0.02, 3, 0.0).is_none());
     }
 
     #[test]
     fn the_fix_and_the_neighbour_states_are_as_old_as_the_latencies() {
-        let mut l = Links::new(&noise(0.1, 0.2), 0.02, 1).unwrap();
+        let mut l = Links::new(&noise(0.1, 0.2), 0.02, 1, 0.0).unwrap();
         assert!((l.autopilot_latency_s() - 0.1).abs() < 1e-12);
         for k in 0..20 {
             l.record(&[Vec3::new(k as f64, 0.0, 0.0)], &[Vec3::zeros()]);
@@ -241,7 +243,7 @@ mod tests {
 
     #[test]
     fn before_enough_history_the_oldest_state_stands_in() {
-        let mut l = Links::new(&noise(0.1, 0.0), 0.02, 1).unwrap();
+        let mut l = Links::new(&noise(0.1, 0.0), 0.02, 1, 0.0).unwrap();
         l.record(&[Vec3::new(3.0, 0.0, 0.0)], &[Vec3::zeros()]);
         l.record(&[Vec3::new(4.0, 0.0, 0.0)], &[Vec3::zeros()]);
         assert_eq!(l.own_fix(0).pos_enu_m.x, 3.0);
@@ -249,7 +251,7 @@ mod tests {
 
     #[test]
     fn a_command_acts_one_delay_after_it_is_sent() {
-        let mut l = Links::new(&noise(0.06, 0.0), 0.02, 1).unwrap();
+        let mut l = Links::new(&noise(0.06, 0.0), 0.02, 1, 0.0).unwrap();
         let acting: Vec<f64> = (0..6)
             .map(|k| {
                 l.send(0, k as f64 * 0.02, Vec3::new(k as f64 + 1.0, 0.0, 0.0))
@@ -261,7 +263,7 @@ mod tests {
 
     #[test]
     fn the_prediction_spans_both_ways_and_counts_the_commands_in_flight() {
-        let mut l = Links::new(&noise(0.1, 0.1), 0.02, 1).unwrap();
+        let mut l = Links::new(&noise(0.1, 0.1), 0.02, 1, 0.0).unwrap();
         // Nothing sent: the fix carried on with its velocity across 0.2 s.
         let p = l.own_at_act(0, 1.0, state(0.0));
         assert!((p.pos_enu_m.x - 0.2).abs() < 1e-9, "{p:?}");

@@ -134,7 +134,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let tau = f.noise.actuator_tau_s;
     // Link delays and gusts, where the scenario asks for them (none: the exact states, and
     // the very draws of a scenario without them).
-    let mut links = Links::new(&f.noise, h, n);
+    let mut links = Links::new(&f.noise, h, n, f.limits.accel_lag_tau_s);
     let mut gusts = Gusts::new(&f.noise, h, n, seed);
     let mut churn = GoalChurn::new(&f.noise, f.barrier.start_s, f.duration_s, n, seed);
     // Every UAV follows its goal through the daemon's own ramp (a 1 m burst, then 2 m/s,

@@ -239,6 +239,12 @@ impl UavCore {
         }
     }
 
+    /// The limits this UAV flies within (the autopilot's lag among them).
+    pub fn limits(&self) -> &Limits {
+        &self.cfg.limits
+    }
+
+    /// This UAV's system id.
     pub fn uav_id(&self) -> u8 {
         self.cfg.uav_id
     }

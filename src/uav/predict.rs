@@ -10,6 +10,13 @@
 //! vehicle `uplink_s` after it was sent). A zero-velocity hold's acceleration is unknown (the
 //! autopilot brakes on its own): it counts as none.
 //!
+//! The commands act through the autopilot's acceleration lag (`Limits::accel_lag_tau_s`, first
+//! order, as sitl_mock's dynamics and as the speed limiter assumes): a command is not reached at
+//! once, and after it drops the vehicle keeps accelerating for a while. Taken as instant, the
+//! prediction missed `a tau` of speed whenever the command changed: near the speed limit, where
+//! the limiter cuts the command, the vehicle behind a 200 ms link flew on to 5.15 m/s against
+//! 5 (`aviary sim` case 2; 5.24-5.36 m/s through `aviary sitl`).
+//!
 //! What the commands do not explain (wind, a vehicle that does not quite reach its setpoint)
 //! is estimated from the fixes themselves: the velocity change over the last
 //! [`DISTURBANCE_WINDOW_S`] of fixes less the commands acting in that time, per second
@@ -46,9 +53,42 @@ pub struct Predictor {
     fixes: VecDeque<(f64, Vec3)>,
     /// Acceleration the commands do not explain, m/s^2 (zero until a window of fixes is in).
     disturbance_mps2: Vec3,
+    /// The autopilot's first-order acceleration lag, s (0: commands act at once).
+    lag_tau_s: f64,
+}
+
+/// Below this lag, s, a command is taken to act at once (the exponentials would underflow).
+const MIN_LAG_S: f64 = 1e-4;
+
+/// A constant command `c` acting for `h` seconds through a first-order lag `tau` on an achieved
+/// acceleration that starts at `a0`: the achieved acceleration at the end, the velocity added
+/// and the position added as seen `seen_s` after the segment's start (`seen_s >= h`).
+/// `a(s) = c + (a0 - c) e^(-s / tau)`; the position seen at `seen_s` is `int_0^h a(s) (seen_s -
+/// s) ds`.
+fn lagged_segment(a0: Vec3, c: Vec3, h: f64, tau: f64, seen_s: f64) -> (Vec3, Vec3, Vec3) {
+    let e = (-h / tau).exp();
+    // int_0^h e^(-s/tau) ds and int_0^h s e^(-s/tau) ds.
+    let i0 = tau * (1.0 - e);
+    let i1 = tau * tau * (1.0 - e) - tau * h * e;
+    let d = a0 - c;
+    (
+        c + d * e,
+        c * h + d * i0,
+        c * (seen_s * h - 0.5 * h * h) + d * (seen_s * i0 - i1),
+    )
 }
 
 impl Predictor {
+    /// A predictor for an autopilot that reaches a commanded acceleration through a first-order
+    /// lag of `lag_tau_s` seconds (`Limits::accel_lag_tau_s`; 0 or not finite: at once, as
+    /// [`Predictor::default`]).
+    pub fn with_lag(lag_tau_s: f64) -> Self {
+        Predictor {
+            lag_tau_s: if lag_tau_s.is_finite() { lag_tau_s.max(0.0) } else { 0.0 },
+            ..Predictor::default()
+        }
+    }
+
     /// A fix measured at `meas_s` arrived, with the uplink delay as now known: updates the
     /// disturbance estimate. A window that spans a hold (whose braking is the autopilot's own)
     /// or a jump back in time resets it to none.
@@ -142,7 +182,51 @@ impl Predictor {
     /// What the commands acting at the vehicle between `from_s` and `to_s` add to its
     /// velocity and (seen at `to_s`) to its position.
     fn commanded(&self, from_s: f64, to_s: f64, uplink_s: f64) -> (Vec3, Vec3) {
-        // Piecewise-constant acceleration: breakpoints where a command starts acting.
+        if self.lag_tau_s < MIN_LAG_S {
+            return self.commanded_at_once(from_s, to_s, uplink_s);
+        }
+        let tau = self.lag_tau_s;
+        // The achieved acceleration is the lag's response to every command kept (the oldest
+        // is `HISTORY_S` back: what came before has decayed by e^-30), zero before the first.
+        let mut a = Vec3::zeros();
+        let mut dv = Vec3::zeros();
+        let mut dp = Vec3::zeros();
+        for (k, (sent_s, cmd)) in self.sent.iter().enumerate() {
+            let start = sent_s + uplink_s;
+            if start >= to_s {
+                break;
+            }
+            let end = self
+                .sent
+                .get(k + 1)
+                .map_or(f64::INFINITY, |(t, _)| t + uplink_s);
+            let c = cmd.unwrap_or_else(Vec3::zeros);
+            // Before `from_s` the command only moves the achieved acceleration on.
+            let mut s0 = start;
+            if s0 < from_s {
+                let h = end.min(from_s) - s0;
+                if h > 0.0 {
+                    a = lagged_segment(a, c, h, tau, h).0;
+                }
+                if end <= from_s {
+                    continue;
+                }
+                s0 = from_s;
+            }
+            let h = end.min(to_s) - s0;
+            if h > 0.0 {
+                let (a_end, v, p) = lagged_segment(a, c, h, tau, to_s - s0);
+                a = a_end;
+                dv += v;
+                dp += p;
+            }
+        }
+        (dv, dp)
+    }
+
+    /// [`Self::commanded`] for an autopilot without lag: piecewise-constant acceleration.
+    fn commanded_at_once(&self, from_s: f64, to_s: f64, uplink_s: f64) -> (Vec3, Vec3) {
+        // Breakpoints where a command starts acting.
         let mut cuts: Vec<f64> = self
             .sent
             .iter()
@@ -230,6 +314,65 @@ mod tests {
         // The truth at t + up needs only commands sent by t, all known when predicting: the
         // prediction is exact up to rounding.
         assert!(worst < 1e-6, "worst {worst}");
+    }
+
+    /// A vehicle that reaches its commands through a first-order lag, behind 200 ms each way:
+    /// the prediction with the lag matches its state when the next command acts (to the fine
+    /// integration's error); the one without it misses by the lag's share.
+    #[test]
+    fn it_recovers_the_state_of_a_lagging_vehicle() {
+        let (up, down, dt, tau) = (0.2, 0.2, 0.02, 0.1);
+        let worst = |mut p: Predictor| {
+            // Truth (t, x, v, achieved a), integrated in 200 sub-steps a period.
+            let mut hist: Vec<(f64, f64, f64, f64)> = vec![(0.0, 0.0, 0.0, 0.0)];
+            let mut cmds: Vec<(f64, f64)> = Vec::new();
+            let mut preds: Vec<(f64, f64, f64)> = Vec::new();
+            for k in 0..300 {
+                let t = k as f64 * dt;
+                let meas_t = (t - down).max(0.0);
+                let &(mt, mx, mv, _) = hist
+                    .iter()
+                    .rev()
+                    .find(|(ht, ..)| *ht <= meas_t + 1e-9)
+                    .unwrap();
+                let pred = p.state_at(mt, st(mx, mv), t + up, up);
+                preds.push((t + up, pred.pos_enu_m.x, pred.vel_enu_mps.x));
+                // Steps and a sine: the command changes a lot, as at the speed limit.
+                let a = if k % 50 < 25 { 4.0 } else { -3.0 } + (t * 3.0).sin();
+                p.on_sent(t, Some(Vec3::new(a, 0.0, 0.0)));
+                cmds.push((t, a));
+                let (_, mut x, mut v, mut acc) = *hist.last().unwrap();
+                let sub = 200;
+                let h = dt / sub as f64;
+                for j in 0..sub {
+                    let ts = t + j as f64 * h;
+                    let c = cmds
+                        .iter()
+                        .rev()
+                        .find(|(ct, _)| ct + up <= ts + 1e-9)
+                        .map_or(0.0, |c| c.1);
+                    // Exact over the sub-step for the lag; trapezoid for x and v.
+                    let acc1 = c + (acc - c) * (-h / tau).exp();
+                    x += v * h + (2.0 * acc + acc1) / 6.0 * h * h;
+                    v += 0.5 * (acc + acc1) * h;
+                    acc = acc1;
+                }
+                hist.push((t + dt, x, v, acc));
+            }
+            preds
+                .iter()
+                .filter(|(t, ..)| *t > 1.5)
+                .filter_map(|&(t, px, pv)| {
+                    let &(_, x, v, _) = hist.iter().find(|(ht, ..)| (*ht - t).abs() < 1e-9)?;
+                    Some((px - x).abs() + (pv - v).abs())
+                })
+                .fold(0.0f64, f64::max)
+        };
+        let with_lag = worst(Predictor::with_lag(tau));
+        let at_once = worst(Predictor::default());
+        assert!(with_lag < 1e-3, "with the lag: worst {with_lag}");
+        // Without it the speed alone misses by up to a tau: 7 m/s^2 x 0.1 s.
+        assert!(at_once > 0.3, "without the lag: worst {at_once}");
     }
 
     /// A delayed double integrator in a steady wind: the disturbance is found within a

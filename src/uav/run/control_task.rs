@@ -57,7 +57,7 @@ pub(super) async fn control_task(
     let mut drops_logged_s = 0.0f64;
     let mut drops_logged_total = 0u64;
     let mut autopilot_clock = AutopilotClock::default();
-    let mut predictor = Predictor::default();
+    let mut predictor = Predictor::with_lag(core.limits().accel_lag_tau_s);
     // The autopilot link's round trip (TIMESYNC), s; half of it is the uplink delay.
     let mut rtt_s: Option<f64> = None;
     loop {
