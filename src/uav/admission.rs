@@ -74,6 +74,16 @@ pub const GOAL_RAMP_SPEED_MPS: f64 = 2.0;
 /// keeps up with (the burst, then 2 m/s) stays well within it and is unaffected.
 pub const GOAL_LEASH_M: f64 = 2.0;
 
+/// However the goal moved, the followed point is never farther than this from the UAV, m: a UAV
+/// held back while its goal rode on (behind a pole whose pigeon field it could not leave for
+/// 6 s, case 2 through a 100 ms link with 30 % loss) fell 20 m behind a goal that moved only
+/// with the barrier, never jumping, so the ramp never engaged; the formation term then pulled
+/// with `kp` x 20 m, it sprinted at 4.7 m/s and could not brake for the building beyond (0.76 m
+/// inside it). Held at this distance, the pull is at most `kp` x 3 m and a freed UAV catches up
+/// through the ramp and its leash, at the ramp's speed. A UAV on its goal, or a few metres off
+/// it while avoiding, is not affected: the point is the goal while within this.
+pub const GOAL_CATCH_UP_M: f64 = GOAL_LEASH_M + GOAL_JUMP_M;
+
 /// The ramp's fed-forward velocity fades out linearly over this much of the way left to the
 /// goal, and of the leash left before the point would wait, m. It is zero where the ramp ends or
 /// waits, so reaching the goal or the leash changes the followed velocity gradually: a ramp that
@@ -508,6 +518,19 @@ impl GoalRamp {
                 pos_enu_m,
                 vel_enu_mps: target.vel_enu_mps + dir * (GOAL_RAMP_SPEED_MPS * fade),
             }
+        };
+        // Never farther than GOAL_CATCH_UP_M from the UAV: beyond it the point waits, at that
+        // distance towards where it was, riding with the goal's velocity (continuous at the
+        // boundary, where it is the same point).
+        let off = out.pos_enu_m - own;
+        let n = off.norm();
+        let out = if n > GOAL_CATCH_UP_M {
+            Goal {
+                pos_enu_m: own + off * (GOAL_CATCH_UP_M / n),
+                vel_enu_mps: target.vel_enu_mps,
+            }
+        } else {
+            out
         };
         self.point = Some((out.pos_enu_m, now_s));
         out

@@ -295,7 +295,8 @@ fn the_ramp_follows_a_goal_moving_with_the_barrier_and_the_cvt_exactly() {
         }
         let age = t - (k / 5 * 5) as f64 * 0.02;
         let target = g(last.pos_enu_m + vb * age, vb);
-        let out = r.follow(t, target, P);
+        // A UAV on its goal (0.3 m behind it).
+        let out = r.follow(t, target, target.pos_enu_m - v(0.3, 0.0, 0.0));
         assert!(
             (out.pos_enu_m - target.pos_enu_m).norm() < 1e-9 && out.vel_enu_mps == vb,
             "t {t}: {out:?} vs {target:?}"
@@ -332,7 +333,7 @@ fn a_jump_up_to_1_m_is_followed_at_once_a_larger_one_through_a_2_m_s_ramp() {
         ((prev - far).norm() - 0.04).abs() < 1e-9,
         "4 cm short at 4.48 s: {prev}"
     );
-    let out = r.follow(4.52, g(far, z), P);
+    let out = r.follow(4.52, g(far, z), prev);
     assert_eq!(out, g(far, z), "there: the goal itself, no ramp velocity");
     // A fresh ramp starts where the caller says.
     let mut r = GoalRamp::default();
@@ -380,6 +381,59 @@ fn the_ramp_waits_for_a_uav_that_falls_behind() {
     assert!(
         (on.pos_enu_m - at).norm() > 0.0 && on.vel_enu_mps.y > 0.0,
         "{on:?}"
+    );
+}
+
+#[test]
+fn a_uav_held_back_while_its_goal_rides_on_catches_up_at_the_ramp_speed() {
+    // The goal only moves with the barrier (1 m/s, no jump). The UAV is held at P for 20 s
+    // (behind a pole): the followed point stays GOAL_CATCH_UP_M ahead of it, moving smoothly,
+    // with the goal's velocity and no more.
+    let vb = v(1.0, 0.0, 0.0);
+    let goal = |t: f64| g(P + v(0.5, 0.0, 0.0) + vb * t, vb);
+    let mut r = GoalRamp::default();
+    let dt = 0.02;
+    let mut prev: Option<Vec3> = None;
+    for k in 0..1000 {
+        let t = k as f64 * dt;
+        let out = r.follow(t, goal(t), P);
+        let ahead = (out.pos_enu_m - P).norm();
+        assert!(ahead <= GOAL_CATCH_UP_M + 1e-9, "t {t}: {ahead} m ahead");
+        assert_eq!(out.vel_enu_mps, vb, "t {t}");
+        if let Some(p) = prev {
+            assert!((out.pos_enu_m - p).norm() <= 1.0 * dt + 1e-9, "t {t}: stepped");
+        }
+        prev = Some(out.pos_enu_m);
+    }
+    // Released 19.5 m behind its goal, the UAV flies the formation law (Table 2's gains, the
+    // acceleration limit, no speed limit): it catches up at no more than the goal's speed plus
+    // the ramp's, and ends on its goal.
+    let (kp, kv) = ([3.0; 3], [5.0; 3]);
+    let (mut pos, mut vel) = (P, Vec3::zeros());
+    let mut fastest = 0.0f64;
+    for k in 1000..4000 {
+        let t = k as f64 * dt;
+        let out = r.follow(t, goal(t), pos);
+        let a = crate::control::formation::formation_term(
+            &kp,
+            &kv,
+            &pos,
+            &vel,
+            &out.pos_enu_m,
+            &out.vel_enu_mps,
+        );
+        let a = if a.norm() > 5.0 { a * (5.0 / a.norm()) } else { a };
+        pos += vel * dt + a * (0.5 * dt * dt);
+        vel += a * dt;
+        fastest = fastest.max(vel.norm());
+    }
+    assert!(
+        fastest <= vb.norm() + GOAL_RAMP_SPEED_MPS + 0.1,
+        "caught up at {fastest} m/s"
+    );
+    assert!(
+        (pos - goal(3999.0 * dt).pos_enu_m).norm() < 0.05,
+        "on its goal at the end: {pos}"
     );
 }
 
