@@ -3,7 +3,8 @@
 //! loopback UDP): under the fallback (the fleet default) the coordinator is killed, the
 //! daemons carry the formation on with their own distributed CVT at the barrier's speed, and
 //! a restarted coordinator takes over from their generators without a jump; in a distributed
-//! fleet (no coordinator) a daemon is lost and the others' cells grow over its place. Every
+//! fleet (no coordinator), and in a fallback fleet whose coordinator is gone, a daemon is lost
+//! and the others' cells grow over its place. Every
 //! wait is a condition with a timeout; no fixed sleeps.
 
 #[path = "common/stack.rs"]
@@ -135,6 +136,34 @@ async fn a_daemon_lost_in_a_distributed_fleet_the_others_spread_over_its_cell() 
         || flying_own_generators(&s, &all) && all.iter().all(|&i| s.pos(i).x > 1.5),
     )
     .await;
+    lose_a_daemon(&mut s, &all, "distributed").await;
+    s.shutdown().await;
+}
+
+/// The fallback's distributed phase: the coordinator is gone and the daemons fly their own
+/// formation when one of them is lost too; the two left redeploy over its cell as in a
+/// distributed fleet.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_daemon_lost_after_the_coordinator_under_the_fallback_the_others_spread_over_its_cell() {
+    let mut s = Stack::start(CLEAN).await;
+    assert_eq!(s.fleet.formation_mode(), FormationMode::Fallback);
+    let all: [u8; 3] = [1, 2, 3];
+    s.formation_flying(&all).await;
+    s.stop_coordinator().await;
+    until(LONG, "every daemon flies its own generator", || {
+        all.iter().all(|&i| {
+            !log_lines(&[&format!("uav={i}"), "flying the distributed formation"]).is_empty()
+        }) && flying_own_generators(&s, &all)
+            && all.iter().all(|&i| s.pos(i).x > 1.5)
+    })
+    .await;
+    lose_a_daemon(&mut s, &all, "fallback").await;
+    s.shutdown().await;
+}
+
+/// Stops the daemon of the UAV farthest to +y of a formation flying its own generators, then
+/// waits for the two left to spread over its cell and fly past it, and checks r_s throughout.
+async fn lose_a_daemon(s: &mut Stack, all: &[u8], what: &str) {
     s.reset_min();
     let killed = all
         .iter()
@@ -146,7 +175,7 @@ async fn a_daemon_lost_in_a_distributed_fleet_the_others_spread_over_its_cell() 
         let g: Vec<Vec3> = others.iter().map(|&i| s.generator(i).unwrap().0).collect();
         (g[0].y - g[1].y).abs()
     };
-    let before = spacing(&s);
+    let before = spacing(s);
     s.stop_daemon(killed).await;
     let t_kill = s.sitl.sim_time();
     until(LONG, "the killed vehicle comes to rest", || {
@@ -157,22 +186,22 @@ async fn a_daemon_lost_in_a_distributed_fleet_the_others_spread_over_its_cell() 
     // Its generator ages out (generator_max_age_s): the two left share its cell, their
     // generators spread across the barrier's width, and they fly them.
     until(LONG, "the two spread over the lost UAV's cell", || {
-        spacing(&s) > before + 1.0 && flying_own_generators(&s, &others)
+        spacing(s) > before + 1.0 && flying_own_generators(s, &others)
     })
     .await;
-    let after = spacing(&s);
+    let after = spacing(s);
     until(LONG, "the two fly past the holding vehicle", || {
         others.iter().all(|&i| s.pos(i).x > hold.x + 6.0)
     })
     .await;
     let (min_pair, t_min) = s.min_pair();
     eprintln!(
-        "distributed: daemon {killed} lost at sim {t_kill:.1} s; generator spacing of the two \
+        "{what}: daemon {killed} lost at sim {t_kill:.1} s; generator spacing of the two \
          left {before:.2} -> {after:.2} m; min pair {min_pair:.3} m at t {t_min:.1} s"
     );
     assert!(
         min_pair >= s.r_s(),
         "min pair {min_pair} < r_s at t {t_min}"
     );
-    s.shutdown().await;
 }
+
