@@ -9,6 +9,8 @@ use crate::sim::{summarize, Summary, Trajectory};
 use crate::world::scenario::Scenario;
 use std::net::SocketAddr;
 
+pub mod timing;
+
 /// Home of the fleet (sitl_mock's default, PX4 SITL's Zurich home): lat, lon (deg), alt (m AMSL).
 pub const DEFAULT_HOME: (f64, f64, f64) = (47.397742, 8.545594, 488.0);
 

@@ -222,7 +222,9 @@ impl FleetStatus {
         // Only the totals matter here: a rate that moves alone is no news.
         let key = |m: &BTreeMap<u8, Counters>| {
             m.iter()
-                .map(|(i, c)| (*i, c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks))
+                .map(|(i, c)| {
+                    (*i, c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks, c.late_steps)
+                })
                 .collect::<Vec<_>>()
         };
         if key(&self.counters) == key(&self.logged) {
@@ -231,11 +233,14 @@ impl FleetStatus {
         let line: Vec<String> = self
             .counters
             .iter()
-            .filter(|(_, c)| c.swarm_dropped + c.link_dropped + c.refused + c.hold_ticks > 0)
+            .filter(|(_, c)| {
+                c.swarm_dropped + c.link_dropped + c.refused + c.hold_ticks + c.late_steps > 0
+            })
             .map(|(i, c)| {
                 format!(
-                    "{i}:swarm_dropped={},link_dropped={},refused={},hold_ticks={}",
-                    c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks
+                    "{i}:swarm_dropped={},link_dropped={},refused={},hold_ticks={},late_steps={},load={}",
+                    c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks, c.late_steps,
+                    c.load_permille
                 )
             })
             .collect();

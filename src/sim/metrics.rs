@@ -63,6 +63,10 @@ pub struct Summary {
     /// jump at the hand-over.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coordinator: Option<crate::sitl::CoordinatorRun>,
+    /// `aviary sitl`: how well every daemon kept its deadlines, and whether the run kept real
+    /// time (a verdict on the machine, apart from the flight's checks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timing: Option<crate::sitl::timing::StackTiming>,
 }
 
 /// Computes the summary of a flight of `scn`.
@@ -194,6 +198,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         faults: None,
         formation_excluded_ids: excluded,
         coordinator: None,
+        timing: None,
     }
 }
 

@@ -119,6 +119,11 @@ pub struct Counters {
     pub refused: u64,
     /// Control ticks spent in a failsafe hold.
     pub hold_ticks: u64,
+    /// Control steps that came late (more than 2 periods after the previous one).
+    pub late_steps: u64,
+    /// The share of its period the control loop spends computing a step, per mille (0-1000),
+    /// averaged over the last second or so: SYS_STATUS `load`, as autopilots report theirs.
+    pub load_permille: u16,
 }
 
 impl Counters {

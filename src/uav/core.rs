@@ -193,6 +193,9 @@ pub struct UavCore {
     mission: Option<(f64, f64)>,
     events: Vec<NeighbourEvent>,
     hold: Option<Vec3>,
+    /// Holding with avoidance on while the daemon's loop is overloaded: `Some(None)` until the
+    /// next step fixes the point (where the UAV is then), `Some(Some(p))` after.
+    overload_hold: Option<Option<Vec3>>,
     memory: AvoidanceMemory,
     live: LiveObstacles,
     ramp: GoalRamp,
@@ -224,6 +227,7 @@ impl UavCore {
             mission: None,
             events: Vec::new(),
             hold: None,
+            overload_hold: None,
             memory: AvoidanceMemory::default(),
             live: LiveObstacles::default(),
             ramp: GoalRamp::default(),
@@ -267,6 +271,18 @@ impl UavCore {
         self.engaged = true;
         if is_finite(&p_enu_m) {
             self.hold = Some(p_enu_m);
+        }
+    }
+
+    /// While `on`, the UAV holds where it is at the next step (zero velocity, the control law
+    /// and so avoidance on) whatever its goals say; the formation and the mission clock run on,
+    /// so it rejoins through the goal ramp when it is off again. For a daemon that cannot keep
+    /// its deadlines ([`crate::uav::deadline`]).
+    pub fn set_overload_hold(&mut self, on: bool) {
+        match (on, self.overload_hold) {
+            (true, None) => self.overload_hold = Some(None),
+            (false, _) => self.overload_hold = None,
+            _ => {}
         }
     }
 
@@ -652,6 +668,17 @@ impl UavCore {
             self.formation.track(t_m, &self.cfg.buildings);
         }
         let (target, source) = self.goal_at(now_s, own.pos_enu_m);
+        let (target, source) = match self.overload_hold.as_mut() {
+            Some(point) => {
+                let p = *point.get_or_insert(own.pos_enu_m);
+                let hold = Goal {
+                    pos_enu_m: p,
+                    vel_enu_mps: Vec3::zeros(),
+                };
+                (Some(hold), GoalSource::Hold)
+            }
+            None => (target, source),
+        };
         self.target = target.map(|g| (g, source));
         // Goals from the swarm are followed through the ramp (from where the UAV held, or is,
         // when it starts); hold points are where the UAV is or engaged, taken as they are.
@@ -732,5 +759,7 @@ impl UavCore {
 mod fallback_tests;
 #[cfg(test)]
 mod goal_sequence_tests;
+#[cfg(test)]
+mod overload_tests;
 #[cfg(test)]
 mod tests;

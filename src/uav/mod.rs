@@ -5,6 +5,7 @@
 pub mod admission;
 pub mod autopilot_clock;
 pub mod core;
+pub mod deadline;
 pub mod formation;
 pub mod live_obstacles;
 pub mod neighbours;

@@ -92,6 +92,21 @@ pub const MAX_LINK_RTT_S: f64 = 0.6;
 /// Scaled seconds the shutdown sequence may take before the daemon gives up and exits.
 pub const SHUTDOWN_TIMEOUT_S: f64 = 5.0;
 
+/// What a daemon records, and the faults a test injects into it, beside the fleet file.
+#[derive(Debug, Default)]
+pub struct DaemonOptions {
+    /// Record the autopilot link's traffic to this .tlog (the swarm transport records its own,
+    /// see `UdpSwarm::set_tlog`).
+    pub tlog: Option<crate::tlog::TlogSink>,
+    /// Write the formation target of every control step once the mission clock runs to this
+    /// CSV (`t,id,x,y,z,vx,vy,vz`, `t` = mission time).
+    pub goals_csv: Option<std::path::PathBuf>,
+    /// Fault injection (tests): after each step the control task waits this many scaled
+    /// seconds before it takes its next input, as a task starved by other work would. 0 (or no
+    /// channel): none.
+    pub control_stall_s: Option<watch::Receiver<f64>>,
+}
+
 /// Runs the daemon of UAV `id` until `cancel` is cancelled, then leaves the vehicle holding or
 /// landing (per `[[uav]].shutdown`) and returns.
 pub async fn run<T: SwarmTransport + 'static>(
@@ -101,21 +116,23 @@ pub async fn run<T: SwarmTransport + 'static>(
     transport: T,
     cancel: CancellationToken,
 ) -> Result<(), RunError> {
-    run_recorded(fleet, id, clock, transport, cancel, None, None).await
+    run_with(fleet, id, clock, transport, cancel, DaemonOptions::default()).await
 }
 
-/// [`run`], recording the autopilot link's traffic to a .tlog (the swarm transport records its
-/// own, see `UdpSwarm::set_tlog`) and, with `goals_csv`, the formation target of every control
-/// step once the mission clock runs (`t,id,x,y,z,vx,vy,vz`, `t` = mission time).
-pub async fn run_recorded<T: SwarmTransport + 'static>(
+/// [`run`] with what [`DaemonOptions`] records or injects.
+pub async fn run_with<T: SwarmTransport + 'static>(
     fleet: &FleetConfig,
     id: u8,
     clock: ScaledClock,
     transport: T,
     cancel: CancellationToken,
-    tlog: Option<crate::tlog::TlogSink>,
-    goals_csv: Option<std::path::PathBuf>,
+    opts: DaemonOptions,
 ) -> Result<(), RunError> {
+    let DaemonOptions {
+        tlog,
+        goals_csv,
+        control_stall_s,
+    } = opts;
     let uav = fleet.uav(id).ok_or(RunError::UnknownUav(id))?;
     LinkAddress::parse(&uav.link)?;
     let driver_cfg = DriverConfig::from_fleet(fleet, id).ok_or(RunError::UnknownUav(id))?;
@@ -196,6 +213,7 @@ pub async fn run_recorded<T: SwarmTransport + 'static>(
             generator: generator_tx,
             goal_log,
             counters: counters_tx,
+            stall_s: control_stall_s,
         },
         cancel.child_token(),
     ));

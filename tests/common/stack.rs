@@ -206,6 +206,8 @@ pub struct Stack {
     pub monitor: CancellationToken,
     /// The churn switch of [`Opts::churn`]'s UAV.
     pub churn: Churn,
+    /// The starved daemon's stall after each control step, scaled s (`Opts::stall`).
+    pub stall: Option<tokio::sync::watch::Sender<f64>>,
     pub _one: tokio::sync::MutexGuard<'static, ()>,
 }
 
@@ -223,6 +225,8 @@ pub struct Opts {
     /// `[formation] mode` of the fleet (None: the fleet default, fallback). A distributed
     /// fleet starts no coordinator.
     pub mode: Option<aviary::cvt::distributed::FormationMode>,
+    /// This UAV's control task can be starved ([`Stack::set_stall`]).
+    pub stall: Option<u8>,
 }
 
 pub const CLEAN: Opts = Opts {
@@ -233,6 +237,7 @@ pub const CLEAN: Opts = Opts {
     churn: None,
     transport: aviary::fleet::TransportKind::Unicast,
     mode: None,
+    stall: None,
 };
 
 impl Stack {
@@ -325,6 +330,7 @@ impl Stack {
             min_whole: Arc::new(Mutex::new((f64::INFINITY, 0.0))),
             monitor: CancellationToken::new(),
             churn: Churn::default(),
+            stall: None,
             _one: one,
         };
         for (i, mut sw) in swarms.into_iter().enumerate() {
@@ -359,8 +365,17 @@ impl Stack {
             };
             let cancel = CancellationToken::new();
             let (c, f) = (cancel.clone(), stack.fleet.clone());
+            let control_stall_s = (o.stall == Some(id)).then(|| {
+                let (tx, rx) = tokio::sync::watch::channel(0.0);
+                stack.stall = Some(tx);
+                rx
+            });
+            let opts = aviary::uav::run::DaemonOptions {
+                control_stall_s,
+                ..Default::default()
+            };
             let h = tokio::spawn(async move {
-                aviary::uav::run::run(&f, id, ScaledClock::new(SCALE), t, c).await
+                aviary::uav::run::run_with(&f, id, ScaledClock::new(SCALE), t, c, opts).await
             });
             stack.daemons.push(Some((cancel, h)));
         }
@@ -452,6 +467,12 @@ impl Stack {
     /// Ends it: the heartbeats are the daemon's own again.
     pub fn stop_churn(&self) {
         *self.churn.lock().unwrap() = None;
+    }
+
+    /// Starves the `Opts::stall` daemon's control task: after each step it waits `s` scaled
+    /// seconds (0: fed again).
+    pub fn set_stall(&self, s: f64) {
+        self.stall.as_ref().expect("Opts::stall").send_replace(s);
     }
 
     /// The last counters daemon `id` published.

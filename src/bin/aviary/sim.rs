@@ -201,6 +201,26 @@ pub fn report(label: &str, s: &aviary::sim::Summary, files: &[PathBuf]) -> ExitC
     for f in &s.failures {
         println!("  {f}");
     }
+    if let Some(t) = &s.timing {
+        if t.kept_real_time {
+            println!(
+                "  real time kept: no daemon overloaded (worst gap between steps {:.0} ms, late share {:.1} %)",
+                t.worst_gap_ms,
+                t.worst_late_share * 100.0
+            );
+        } else {
+            println!(
+                "  REAL TIME NOT KEPT: {} overload(s) over the daemons, worst gap between steps {:.0} ms{}:                  the machine could not run the stack at this time scale, so the figures are the machine's as much as the controller's",
+                t.overloads,
+                t.worst_gap_ms,
+                if t.missing.is_empty() {
+                    String::new()
+                } else {
+                    format!(", no timing from UAV(s) {:?}", t.missing)
+                }
+            );
+        }
+    }
     for f in files {
         println!("  wrote {}", f.display());
     }

@@ -637,6 +637,16 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
                 .push("--kill-coordinator-at: the mission never reached that time".into());
         }
     }
+    // How well every daemon kept its deadlines (their shutdown lines in logs/uav-N.log).
+    let logs: Vec<(u8, String)> = (1..=n)
+        .map(|id| {
+            let path = out.join("logs").join(format!("uav-{id}.log"));
+            (id as u8, std::fs::read_to_string(path).unwrap_or_default())
+        })
+        .collect();
+    summary.timing = Some(aviary::sitl::timing::stack_timing(
+        logs.iter().map(|(id, t)| (*id, t.as_str())),
+    ));
     let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;
     Ok(crate::sim::report(
         &format!("{} sitl ({}, x{k})", scn.name(), args.autopilot),

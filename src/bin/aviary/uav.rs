@@ -90,14 +90,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             on_signal.cancel();
         });
         let (sink, writer) = tlog.unzip();
-        aviary::uav::run::run_recorded(
+        aviary::uav::run::run_with(
             &fleet,
             uav.id,
             ScaledClock::with_offset(args.time_scale, args.clock_offset_s),
             swarm,
             cancel,
-            sink,
-            args.goals_csv.clone(),
+            aviary::uav::run::DaemonOptions {
+                tlog: sink,
+                goals_csv: args.goals_csv.clone(),
+                control_stall_s: None,
+            },
         )
         .await
         .context("uav daemon")?;

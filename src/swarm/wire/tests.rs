@@ -141,6 +141,8 @@ fn every_variant_round_trips_unsigned_and_signed() {
                     link_dropped: 7,
                     refused: 12,
                     hold_ticks: 3,
+                    late_steps: 9,
+                    load_permille: 431,
                 },
             },
         ] {
@@ -227,6 +229,8 @@ fn status_text_and_counters_on_the_wire() {
             link_dropped: 70_000,
             refused: 5,
             hold_ticks: 0,
+            late_steps: 80_000,
+            load_permille: 1_500,
         },
     }) else {
         panic!()
@@ -236,9 +240,11 @@ fn status_text_and_counters_on_the_wire() {
             d.errors_comm,
             d.drop_rate_comm,
             d.errors_count1,
-            d.errors_count2
+            d.errors_count2,
+            d.errors_count4,
+            d.load
         ),
-        (65_535, 2_500, 65_535, 5)
+        (65_535, 2_500, 65_535, 5, 65_535, 1_000)
     );
 }
 

@@ -52,14 +52,14 @@ fn admission() -> Admission {
     )
 }
 
-fn state(p: [f64; 3], v: [f64; 3]) -> UavState {
+pub(super) fn state(p: [f64; 3], v: [f64; 3]) -> UavState {
     UavState {
         pos_enu_m: Vec3::from(p),
         vel_enu_mps: Vec3::from(v),
     }
 }
 
-fn goal(uav_id: u8, p: [f64; 3], v: [f64; 3]) -> SwarmMsg {
+pub(super) fn goal(uav_id: u8, p: [f64; 3], v: [f64; 3]) -> SwarmMsg {
     SwarmMsg::Goal {
         uav_id,
         from_system_id: 250,
@@ -69,7 +69,7 @@ fn goal(uav_id: u8, p: [f64; 3], v: [f64; 3]) -> SwarmMsg {
     }
 }
 
-fn accel(d: Decision) -> (Vec3, Option<Goal>, GoalSource) {
+pub(super) fn accel(d: Decision) -> (Vec3, Option<Goal>, GoalSource) {
     match d {
         Decision::Accel {
             command,
@@ -406,7 +406,7 @@ fn the_own_fix_is_carried_on_to_the_tick_so_the_phase_does_not_matter() {
 
 // --- Swarm admission: the attacks found on the wire have no effect on the setpoint. ---
 
-fn nb(id: u8, p: [f64; 3], v: [f64; 3]) -> SwarmMsg {
+pub(super) fn nb(id: u8, p: [f64; 3], v: [f64; 3]) -> SwarmMsg {
     SwarmMsg::State {
         uav_id: id,
         time_boot_ms: 0,

@@ -1,6 +1,7 @@
 //! The daemon's control task: own fixes stamped with their measurement time, swarm messages
 //! admitted into the core, and one step of the core (an acceleration setpoint, or a zero-velocity
-//! one when it holds) on every fresh fix, with the control tick as the floor.
+//! one when it holds) on every fresh fix, with the control tick as the floor. It watches its own
+//! timeliness ([`crate::uav::deadline`]): overloaded, it holds with avoidance on and says so.
 
 use super::loop_stats::LoopStats;
 use super::swarm_task::ControlOutputs;
@@ -12,6 +13,7 @@ use crate::swarm::SwarmMsg;
 use crate::uav::admission::Refusal;
 use crate::uav::autopilot_clock::AutopilotClock;
 use crate::uav::core::{Decision, GoalSource, HoldReason, UavCore};
+use crate::uav::deadline::{DeadlineMonitor, Transition};
 use crate::uav::neighbours::NeighbourEvent;
 use crate::uav::predict::Predictor;
 use tokio::sync::{mpsc, watch};
@@ -60,6 +62,11 @@ pub(super) async fn control_task(
     let mut predictor = Predictor::with_lag(core.limits().accel_lag_tau_s);
     // The autopilot link's round trip (TIMESYNC), s; half of it is the uplink delay.
     let mut rtt_s: Option<f64> = None;
+    let mut deadlines = DeadlineMonitor::new(1.0 / control_hz);
+    // The longest any input taken since the last step waited in our queues, scaled s.
+    let mut input_wait_s = 0.0f64;
+    // The loop's busy share of its period (smoothed over ~50 steps).
+    let mut load = 0.0f64;
     loop {
         // A fresh fix and the tick both step the core: the setpoint goes out as soon as the
         // autopilot's estimate arrives, and the tick is the floor when telemetry is slower or
@@ -69,6 +76,14 @@ pub(super) async fn control_task(
             biased;
             _ = cancel.cancelled() => {
                 loop_stats.log();
+                info!(
+                    late_steps = deadlines.late_steps(),
+                    overloads = deadlines.overloads(),
+                    worst_gap_ms = format_args!("{:.1}", deadlines.worst_gap_s() * 1e3),
+                    worst_input_wait_ms = format_args!("{:.1}", deadlines.worst_input_wait_s() * 1e3),
+                    load_permille = (load * 1000.0).round() as u64,
+                    "control loop deadlines (scaled time)"
+                );
                 if let Some(l) = &mut out.goal_log {
                     l.flush();
                 }
@@ -76,6 +91,7 @@ pub(super) async fn control_task(
             }
             Some(ev) = link.recv() => match ev {
                 LinkEvent::Fix { t_s, fix, timesync } => {
+                    input_wait_s = input_wait_s.max(clock.now_s() - t_s);
                     let measured_s = match timesync {
                         // Measured, so a constant delay is seen (never after the arrival).
                         Some((offset_s, rtt)) => {
@@ -109,6 +125,7 @@ pub(super) async fn control_task(
                 }
             },
             Some((t_s, msg)) = swarm.recv() => {
+                input_wait_s = input_wait_s.max(clock.now_s() - t_s);
                 if let Err(reason) = core.admit(t_s, None, &msg) {
                     // Rate-limited: the 1st, 2nd, 4th, ... refusal of each reason (goals meant
                     // for other UAVs are routine and only counted).
@@ -126,6 +143,25 @@ pub(super) async fn control_task(
             tick.reset();
             loop_stats.on_tick(at);
             let now = clock.now_s();
+            match deadlines.on_step(now, std::mem::take(&mut input_wait_s)) {
+                Some(Transition::Entered(reason)) => {
+                    warn!(
+                        why = %reason.describe(),
+                        late_steps = deadlines.late_steps(),
+                        "overloaded: the loop cannot keep its deadlines; holding here with avoidance on"
+                    );
+                    core.set_overload_hold(true);
+                }
+                Some(Transition::Cleared { lasted_s }) => {
+                    info!(
+                        lasted_s = format_args!("{lasted_s:.1}"),
+                        worst_gap_ms = format_args!("{:.0}", deadlines.worst_gap_s() * 1e3),
+                        "overload over: deadlines kept again, rejoining the formation"
+                    );
+                    core.set_overload_hold(false);
+                }
+                None => {}
+            }
             if now - drops_logged_s >= DROPS_SUMMARY_S {
                 drops_logged_s = now;
                 let d = core.drops();
@@ -219,6 +255,7 @@ pub(super) async fn control_task(
             }
             let hold = match m {
                 Mode::Hold(r) => Some(r),
+                Mode::Control(_) if deadlines.overloaded() => Some("overloaded"),
                 Mode::Control(_) => None,
             };
             out.status.send_if_modified(|s| {
@@ -226,9 +263,12 @@ pub(super) async fn control_task(
                 s.hold = hold;
                 changed
             });
+            load += (at.elapsed().as_secs_f64() / period.as_secs_f64() - load) * 0.02;
             out.counters.send_modify(|c| {
                 c.refused = core.drops().total();
                 c.hold_ticks += u64::from(hold.is_some());
+                c.late_steps = deadlines.late_steps();
+                c.load_permille = (load * 1000.0).round().clamp(0.0, 1000.0) as u16;
             });
             // Published: our state as predicted for now (not the fix as it arrived, one
             // downlink delay old), while the fix is fresh.
@@ -254,6 +294,14 @@ pub(super) async fn control_task(
                 }
             }
             setpoints.send_replace(Some(cmd));
+            // Fault injection (tests): a starved task takes its next input this much later.
+            let stall_s = out.stall_s.as_ref().map_or(0.0, |s| *s.borrow());
+            if stall_s > 0.0 && stall_s.is_finite() {
+                tokio::select! {
+                    _ = cancel.cancelled() => {}
+                    _ = tokio::time::sleep(clock.wall(stall_s)) => {}
+                }
+            }
         }
     }
 }

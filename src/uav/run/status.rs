@@ -44,8 +44,12 @@ impl ControlStatus {
 pub(super) struct ControlCounters {
     /// Swarm messages the core refused.
     pub refused: u64,
-    /// Control ticks spent in a failsafe hold.
+    /// Control ticks spent in a failsafe hold (the overload hold among them).
     pub hold_ticks: u64,
+    /// Control steps that came late ([`crate::uav::deadline::LATE_PERIODS`]).
+    pub late_steps: u64,
+    /// The share of its period the loop spends computing a step, per mille.
+    pub load_permille: u16,
 }
 
 #[cfg(test)]

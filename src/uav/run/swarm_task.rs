@@ -164,6 +164,8 @@ impl SwarmInputs {
                 link_dropped: *self.link_drops.borrow(),
                 refused: c.refused,
                 hold_ticks: c.hold_ticks,
+                late_steps: c.late_steps,
+                load_permille: c.load_permille,
                 ..t
             },
         }
@@ -177,4 +179,7 @@ pub(super) struct ControlOutputs {
     /// The flown-goal record (`--goals-csv`).
     pub goal_log: Option<super::goal_log::GoalLog>,
     pub counters: watch::Sender<ControlCounters>,
+    /// Fault injection: the control task's stall after each step (scaled s), see
+    /// `DaemonOptions::control_stall_s`.
+    pub stall_s: Option<watch::Receiver<f64>>,
 }
