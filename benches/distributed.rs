@@ -41,8 +41,10 @@ fn with_mode(scn: &Scenario, mode: FormationMode) -> Scenario {
 /// of `goals` on `barrier`'s region.
 fn energy(scn: &Scenario, barrier: &Barrier, goals: &[Goal]) -> f64 {
     let region: BoxRegion = barrier.region_local();
-    let origin = barrier.origin_enu_m();
-    let local: Vec<Vec3> = goals.iter().map(|g| g.pos_enu_m - origin).collect();
+    let local: Vec<Vec3> = goals
+        .iter()
+        .map(|g| barrier.enu_to_local(&g.pos_enu_m))
+        .collect();
     let mut samples = Vec::new();
     scn.file.formation.density.sample(
         &region,

@@ -350,7 +350,6 @@ impl Coordinator {
         let f = &self.cfg.formation;
         let mut barrier = Barrier::new(self.cfg.barrier);
         barrier.step(t_start, &self.buildings);
-        let v = barrier.velocity_enu_mps();
         let max_age = f.distributed.generator_max_age_s;
         let mut from_generators = 0;
         let at: Vec<Vec3> = self
@@ -359,7 +358,7 @@ impl Coordinator {
             .map(|id| match self.generators.get(id) {
                 Some(g) if now_s - g.heard_s <= max_age => {
                     from_generators += 1;
-                    g.pos_enu_m + v * (t_start - g.mission_s).max(0.0)
+                    barrier.carry_enu(&g.pos_enu_m, (t_start - g.mission_s).max(0.0))
                 }
                 _ => self.tracks[id].pos_enu_m,
             })

@@ -1,27 +1,41 @@
-//! The moving barrier region Q: a box riding at the barrier velocity whose cross-section narrows to
-//! the free corridor between buildings as the swarm reaches them (formation change) and grows back
-//! once past (formation recovery).
+//! The moving barrier region Q: a box riding along the route whose cross-section narrows to
+//! the free corridor between buildings as the swarm reaches them (formation change), shifts
+//! sideways to a free street off the route's centre line, stops before a block it cannot pass,
+//! and grows back once past (formation recovery).
 //!
-//! The CVT runs in barrier-local coordinates: `world = origin + local`, where the origin moves
-//! with the barrier. The region in local coordinates is what Lloyd sees; a planar barrier has a
-//! zero z extent.
+//! The CVT runs in barrier-local coordinates, a path-aligned frame: `world = origin(t) +
+//! R(heading(t)) * local`, a rotation about z by the route's heading (ENU, counter-clockwise
+//! from east) and the route's centre as origin. Local x is along the path, y to its left. The
+//! region in local coordinates is what Lloyd sees; a planar barrier has a zero z extent. Code
+//! outside goes through [`Barrier::local_to_enu`], [`Barrier::enu_to_local`] and
+//! [`Barrier::velocity_of_local`], never adds the origin itself.
 
 use super::lloyd::BoxRegion;
+use super::route::{Pose, Route};
 use crate::geom::Vec3;
+use crate::world::obstacle::rotate_z;
 use crate::world::Obstacle;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+mod corridor;
+pub use corridor::BarrierStop;
 
 /// The barrier as a scenario describes it (`[barrier]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BarrierSpec {
-    /// Centre at t = 0, fleet ENU metres, each within +-100 km. Required.
-    pub center: [f64; 3],
-    /// Nominal size (length along x, width along y, height along z), metres; length and width in
-    /// [0.1, 10000], height 0 (planar) or in [0.1, 10000]. Required.
+    /// Centre at t = 0, fleet ENU metres, each within +-100 km. Required unless `[route]`
+    /// gives the waypoints (then it must not be given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center: Option<[f64; 3]>,
+    /// Nominal size (length along the path, width across it, height), metres; length and
+    /// width in [0.1, 10000], height 0 (planar) or in [0.1, 10000]. Required.
     pub size: [f64; 3],
-    /// Velocity, fleet ENU m/s: along x only, in [-50, 50] (beyond any multicopter). Default
-    /// [1, 0, 0] (the paper's 1 m/s in x).
+    /// Velocity, fleet ENU m/s, each component in [-50, 50] (beyond any multicopter): a one-leg
+    /// route from `center` in any direction (the formation's long axis along its horizontal
+    /// part; a vertical part climbs or descends). Default [1, 0, 0] (the paper's 1 m/s in x).
+    /// Not with `[route]` (its `speed_mps` replaces it).
     #[serde(default = "default_velocity")]
     pub velocity: [f64; 3],
     /// The barrier starts moving at this time, s, [0, 86400]. Default 0.
@@ -33,17 +47,28 @@ pub struct BarrierSpec {
     /// How far ahead of the barrier's front buildings start narrowing it, m, [0, 1000]. Default 15.
     #[serde(default = "default_lookahead")]
     pub lookahead_m: f64,
-    /// Largest speed of a barrier edge while narrowing or recovering, m/s, (0, 100]. Default 1.
+    /// Largest speed of a barrier edge while narrowing, shifting or recovering, m/s, (0, 100].
+    /// Default 1.
     #[serde(default = "default_resize_rate")]
     pub resize_rate_mps: f64,
     /// Largest factor by which the barrier lengthens to keep its area when it narrows, [1, 100].
     /// Default 3.
     #[serde(default = "default_max_stretch")]
     pub max_stretch: f64,
+    /// Narrowest free corridor the barrier flies through, m, [0.1, 10000] (the nominal width
+    /// when that is smaller): a narrower gap counts as blocked, and the barrier looks for a
+    /// wider one up to one nominal width beyond either side, or stops before the block.
+    /// Default 2 (two safety ranges r_s of Table 2: the UAVs pass in pairs, the wall margins
+    /// kept on top).
+    #[serde(default = "default_min_width")]
+    pub min_width_m: f64,
 }
 
+/// The default barrier velocity, fleet ENU m/s.
+pub const DEFAULT_VELOCITY_ENU_MPS: [f64; 3] = [1.0, 0.0, 0.0];
+
 fn default_velocity() -> [f64; 3] {
-    [1.0, 0.0, 0.0]
+    DEFAULT_VELOCITY_ENU_MPS
 }
 fn default_margin() -> f64 {
     1.5
@@ -57,30 +82,63 @@ fn default_resize_rate() -> f64 {
 fn default_max_stretch() -> f64 {
     3.0
 }
+fn default_min_width() -> f64 {
+    2.0
+}
 
-/// The barrier's state: where it is and how wide its corridor is now.
-#[derive(Debug, Clone, Copy, PartialEq)]
+impl BarrierSpec {
+    /// The one-leg route `center + velocity` describes (its defaults for what is not given).
+    pub fn one_leg_route(&self) -> Route {
+        Route::one_leg(
+            Vec3::from(self.center.unwrap_or_default()),
+            Vec3::from(self.velocity),
+        )
+    }
+}
+
+/// The barrier's state: where along its route it is and how wide its corridor is now.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Barrier {
     spec: BarrierSpec,
-    /// Current centre x, m.
-    center_x_m: f64,
-    /// Current y interval of the corridor, fleet ENU metres.
+    route: Arc<Route>,
+    /// Route time flown, s: the mission time since `start_s` less the time stopped.
+    route_s: f64,
+    /// The pose at `route_s` (velocity and yaw rate zero while stopped).
+    pose: Pose,
+    /// Current interval of the corridor across the path, barrier-local y, m.
     y_lo_m: f64,
     y_hi_m: f64,
     /// Time of the state, s.
     t_s: f64,
+    /// Why it is standing before a block, while it is.
+    stop: Option<BarrierStop>,
 }
 
 impl Barrier {
-    /// The barrier at t = 0, at its nominal size.
+    /// The barrier of `[barrier] center + velocity` (a one-leg route) at t = 0, nominal size.
     pub fn new(spec: BarrierSpec) -> Self {
+        let route = Arc::new(spec.one_leg_route());
+        Self::on_route(spec, route)
+    }
+
+    /// The barrier flying `route` at t = 0, at its nominal size (`spec.center` and `velocity`
+    /// are not used).
+    pub fn on_route(spec: BarrierSpec, route: Arc<Route>) -> Self {
         let [_, w, _] = spec.size;
+        let mut pose = route.pose_at(0.0);
+        if spec.start_s > 0.0 {
+            pose.vel_enu_mps = Vec3::zeros();
+            pose.yaw_rate_rps = 0.0;
+        }
         Barrier {
             spec,
-            center_x_m: spec.center[0],
-            y_lo_m: spec.center[1] - w / 2.0,
-            y_hi_m: spec.center[1] + w / 2.0,
+            route,
+            route_s: 0.0,
+            pose,
+            y_lo_m: -w / 2.0,
+            y_hi_m: w / 2.0,
             t_s: 0.0,
+            stop: None,
         }
     }
 
@@ -89,13 +147,35 @@ impl Barrier {
         &self.spec
     }
 
-    /// Barrier velocity at the current time, fleet ENU m/s.
+    /// The route it flies.
+    pub fn route(&self) -> &Arc<Route> {
+        &self.route
+    }
+
+    /// Velocity of the barrier's centre (the frame's origin) at the current time, fleet ENU m/s:
+    /// zero before `start_s`, while stopped and at the end of the route.
     pub fn velocity_enu_mps(&self) -> Vec3 {
-        if self.t_s >= self.spec.start_s {
-            Vec3::from(self.spec.velocity)
-        } else {
-            Vec3::zeros()
-        }
+        self.pose.vel_enu_mps
+    }
+
+    /// Heading of the frame's x axis, rad, ENU, counter-clockwise from east.
+    pub fn heading_rad(&self) -> f64 {
+        self.pose.heading_rad
+    }
+
+    /// Rate of the heading, rad/s (counter-clockwise positive).
+    pub fn yaw_rate_rps(&self) -> f64 {
+        self.pose.yaw_rate_rps
+    }
+
+    /// True once the barrier stands at the route's last waypoint.
+    pub fn ended(&self) -> bool {
+        self.pose.ended
+    }
+
+    /// Why the barrier stands before a block, while it does.
+    pub fn stop(&self) -> Option<&BarrierStop> {
+        self.stop.as_ref()
     }
 
     /// True when the barrier has no height: planar formation.
@@ -103,14 +183,54 @@ impl Barrier {
         self.spec.size[2] <= 0.0
     }
 
-    /// Origin of the barrier-local frame, fleet ENU metres: the current x centre, the nominal y
-    /// and z centre.
+    /// Origin of the barrier-local frame, fleet ENU metres: the route's centre now.
     pub fn origin_enu_m(&self) -> Vec3 {
-        Vec3::new(self.center_x_m, self.spec.center[1], self.spec.center[2])
+        self.pose.center_enu_m
     }
 
-    /// Current half length along x, m: the nominal one stretched by the narrowing, so the area
-    /// (and so the spacing of the formation) is kept.
+    /// A barrier-local point in the fleet frame, m.
+    pub fn local_to_enu(&self, local_m: &Vec3) -> Vec3 {
+        if self.pose.heading_rad == 0.0 {
+            return self.pose.center_enu_m + local_m;
+        }
+        self.pose.center_enu_m + rotate_z(local_m, self.pose.heading_rad)
+    }
+
+    /// A fleet-frame point in barrier-local coordinates, m.
+    pub fn enu_to_local(&self, p_enu_m: &Vec3) -> Vec3 {
+        let d = p_enu_m - self.pose.center_enu_m;
+        if self.pose.heading_rad == 0.0 {
+            return d;
+        }
+        rotate_z(&d, -self.pose.heading_rad)
+    }
+
+    /// Fleet-frame velocity of a point fixed in the barrier's frame, m/s: the centre's velocity
+    /// plus the rotation's `omega x r`.
+    pub fn velocity_of_local(&self, local_m: &Vec3) -> Vec3 {
+        let w = self.pose.yaw_rate_rps;
+        if w == 0.0 {
+            return self.pose.vel_enu_mps;
+        }
+        let r = rotate_z(local_m, self.pose.heading_rad);
+        self.pose.vel_enu_mps + Vec3::new(-w * r.y, w * r.x, 0.0)
+    }
+
+    /// Where a point fixed in the barrier's frame that was at `p_enu_m` `age_s` seconds ago is
+    /// now, fleet ENU m (the frame's motion taken as steady over the age; negative ages carry
+    /// it forward).
+    pub fn carry_enu(&self, p_enu_m: &Vec3, age_s: f64) -> Vec3 {
+        let w = self.pose.yaw_rate_rps;
+        let v = self.pose.vel_enu_mps;
+        if w == 0.0 {
+            return p_enu_m + v * age_s;
+        }
+        let o = self.pose.center_enu_m;
+        o + rotate_z(&(p_enu_m + v * age_s - o), w * age_s)
+    }
+
+    /// Current half length along the path, m: the nominal one stretched by the narrowing, so
+    /// the area (and so the spacing of the formation) is kept.
     pub fn half_length_m(&self) -> f64 {
         let nominal_w = self.spec.size[1];
         let w = (self.y_hi_m - self.y_lo_m).max(1e-6);
@@ -122,201 +242,97 @@ impl Barrier {
         self.y_hi_m - self.y_lo_m
     }
 
+    /// Current corridor across the path, barrier-local y (left positive), m.
+    pub fn corridor_local_m(&self) -> (f64, f64) {
+        (self.y_lo_m, self.y_hi_m)
+    }
+
     /// The region in barrier-local coordinates.
     pub fn region_local(&self) -> BoxRegion {
         let hx = self.half_length_m();
         let hz = self.spec.size[2] / 2.0;
-        let y0 = self.spec.center[1];
         BoxRegion::new(
-            Vec3::new(-hx, self.y_lo_m - y0, -hz),
-            Vec3::new(hx, self.y_hi_m - y0, hz),
+            Vec3::new(-hx, self.y_lo_m, -hz),
+            Vec3::new(hx, self.y_hi_m, hz),
         )
     }
 
-    /// The region in the fleet frame as (min, max).
-    pub fn region_enu_m(&self) -> (Vec3, Vec3) {
+    /// The region's eight corners in the fleet frame, m.
+    pub fn corners_enu_m(&self) -> [Vec3; 8] {
         let r = self.region_local();
-        let o = self.origin_enu_m();
-        (o + r.min_m, o + r.max_m)
+        std::array::from_fn(|i| {
+            let pick = |bit: usize, k: usize| if i & bit == 0 { r.min_m[k] } else { r.max_m[k] };
+            self.local_to_enu(&Vec3::new(pick(1, 0), pick(2, 1), pick(4, 2)))
+        })
     }
 
-    /// Advances the barrier to `t_s`: moves it and moves its edges towards the corridor that the
-    /// buildings ahead leave free. Returns the target corridor `(y_lo, y_hi)` it is heading for.
+    /// The fleet-frame bounding box of the region as (min, max) (the region itself when the
+    /// heading is 0).
+    pub fn region_enu_m(&self) -> (Vec3, Vec3) {
+        let c = self.corners_enu_m();
+        let lo = c.iter().fold(Vec3::repeat(f64::INFINITY), |a, p| a.inf(p));
+        let hi = c
+            .iter()
+            .fold(Vec3::repeat(f64::NEG_INFINITY), |a, p| a.sup(p));
+        (lo, hi)
+    }
+
+    /// Advances the barrier to `t_s`: moves it along its route unless that would take its
+    /// region into a building (it stands then, and says why when no gap is wide enough), and
+    /// moves its edges towards the corridor the buildings ahead leave free. Returns the target
+    /// corridor `(y_lo, y_hi)` (barrier-local) it is heading for.
     pub fn step(&mut self, t_s: f64, buildings: &[Obstacle]) -> (f64, f64) {
         let dt = (t_s - self.t_s).max(0.0);
         let moving_from = self.t_s.max(self.spec.start_s);
-        if t_s > moving_from {
-            self.center_x_m += self.spec.velocity[0] * (t_s - moving_from);
-        }
+        let fly = if t_s > moving_from {
+            t_s - moving_from
+        } else {
+            0.0
+        };
         self.t_s = t_s;
-        let (lo, hi) = self.target_corridor(buildings);
+        if fly > 0.0 {
+            let next = self.route.pose_at(self.route_s + fly);
+            match self.blocked_at(&next, buildings) {
+                None => {
+                    self.route_s += fly;
+                    self.pose = next;
+                    self.stop = None;
+                }
+                Some(id) => {
+                    self.pose.vel_enu_mps = Vec3::zeros();
+                    self.pose.yaw_rate_rps = 0.0;
+                    if self.stop.is_none() {
+                        self.stop = Some(BarrierStop {
+                            t_s,
+                            building_id: id,
+                            reason: String::new(),
+                        });
+                    }
+                }
+            }
+        } else if t_s >= self.spec.start_s && self.route_s == 0.0 && self.stop.is_none() {
+            // Started this very instant: fly from here on.
+            self.pose = self.route.pose_at(0.0);
+        }
+        let target = self.target_corridor(buildings);
+        if let Some(id) = self.stop.as_ref().map(|s| s.building_id) {
+            let reason = match target {
+                Some(_) => {
+                    format!("waiting for the corridor to clear building {id} (edges moving)")
+                }
+                None => self.no_gap_reason(id),
+            };
+            if let Some(stop) = &mut self.stop {
+                stop.reason = reason;
+            }
+        }
+        let (lo, hi) = target.unwrap_or((self.y_lo_m, self.y_hi_m));
         let max_move = self.spec.resize_rate_mps * dt;
         self.y_lo_m += (lo - self.y_lo_m).clamp(-max_move, max_move);
         self.y_hi_m += (hi - self.y_hi_m).clamp(-max_move, max_move);
         (lo, hi)
     }
-
-    /// The free y interval the barrier should have now: the nominal one, minus every building (with
-    /// margin) that overlaps the barrier's x extent stretched by the look-ahead and its z extent.
-    /// Of the free pieces the widest is taken (ties: nearest to the current centre). When the way is
-    /// fully blocked the current corridor is kept.
-    pub fn target_corridor(&self, buildings: &[Obstacle]) -> (f64, f64) {
-        let hx = self.half_length_m();
-        let x_lo = self.center_x_m - hx;
-        let x_hi = self.center_x_m + hx + self.spec.lookahead_m;
-        let (z_lo, z_hi) = (
-            self.spec.center[2] - self.spec.size[2] / 2.0,
-            self.spec.center[2] + self.spec.size[2] / 2.0,
-        );
-        let w = self.spec.size[1];
-        let nominal = (self.spec.center[1] - w / 2.0, self.spec.center[1] + w / 2.0);
-        let m = self.spec.margin_m;
-        let mut blocked: Vec<(f64, f64)> = buildings
-            .iter()
-            .map(|b| b.aabb_at(self.t_s))
-            .filter(|(mn, mx)| {
-                mn.x - m < x_hi && mx.x + m > x_lo && mn.z - m < z_hi && mx.z + m > z_lo
-            })
-            .map(|(mn, mx)| (mn.y - m, mx.y + m))
-            .filter(|(lo, hi)| *hi > nominal.0 && *lo < nominal.1)
-            .collect();
-        if blocked.is_empty() {
-            return nominal;
-        }
-        blocked.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut free = Vec::new();
-        let mut cursor = nominal.0;
-        for (lo, hi) in blocked {
-            if lo > cursor {
-                free.push((cursor, lo.min(nominal.1)));
-            }
-            cursor = cursor.max(hi);
-        }
-        if cursor < nominal.1 {
-            free.push((cursor, nominal.1));
-        }
-        let centre = (self.y_lo_m + self.y_hi_m) / 2.0;
-        free.into_iter()
-            .filter(|(lo, hi)| hi - lo > 1e-6)
-            .max_by(|a, b| {
-                let wa = a.1 - a.0;
-                let wb = b.1 - b.0;
-                wa.total_cmp(&wb).then_with(|| {
-                    let da = ((a.0 + a.1) / 2.0 - centre).abs();
-                    let db = ((b.0 + b.1) / 2.0 - centre).abs();
-                    db.total_cmp(&da)
-                })
-            })
-            .unwrap_or((self.y_lo_m, self.y_hi_m))
-    }
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
-    use super::*;
-
-    /// A planar 6 x 12 m barrier at 5 m moving at 1 m/s from t = 0 (case 1's).
-    pub(crate) fn spec() -> BarrierSpec {
-        BarrierSpec {
-            center: [0.0, 0.0, 5.0],
-            size: [6.0, 12.0, 0.0],
-            velocity: [1.0, 0.0, 0.0],
-            start_s: 0.0,
-            margin_m: 1.5,
-            lookahead_m: 15.0,
-            resize_rate_mps: 1.0,
-            max_stretch: 3.0,
-        }
-    }
-
-    fn gap_buildings() -> Vec<Obstacle> {
-        vec![
-            Obstacle::building(1, Vec3::new(30.0, 3.0, 0.0), Vec3::new(45.0, 20.0, 20.0)),
-            Obstacle::building(2, Vec3::new(30.0, -20.0, 0.0), Vec3::new(45.0, -3.0, 20.0)),
-        ]
-    }
-
-    #[test]
-    fn moves_at_its_velocity_and_keeps_nominal_size_in_the_open() {
-        let mut b = Barrier::new(spec());
-        for k in 1..=100 {
-            b.step(k as f64 * 0.1, &gap_buildings());
-        }
-        assert!((b.origin_enu_m().x - 10.0).abs() < 1e-9);
-        assert_eq!(b.width_m(), 12.0);
-        assert_eq!(b.half_length_m(), 3.0);
-        let r = b.region_local();
-        assert_eq!((r.min_m.z, r.max_m.z), (0.0, 0.0));
-    }
-
-    #[test]
-    fn narrows_through_the_gap_and_recovers_after() {
-        let mut b = Barrier::new(spec());
-        let mut min_width = f64::INFINITY;
-        let mut width_at_gap_entry = None;
-        let mut max_rate: f64 = 0.0;
-        let mut prev = b.width_m();
-        for k in 1..=1200 {
-            let t = k as f64 * 0.1;
-            b.step(t, &gap_buildings());
-            let (lo, hi) = b.region_enu_m();
-            // Once any part of the barrier is between the buildings, it lies inside the corridor.
-            if hi.x > 30.0 && lo.x < 45.0 {
-                assert!(
-                    hi.y <= 3.0 - 1.5 + 1e-9 && lo.y >= -3.0 + 1.5 - 1e-9,
-                    "t = {t}: {lo:?} {hi:?}"
-                );
-                width_at_gap_entry.get_or_insert(b.width_m());
-            }
-            min_width = min_width.min(b.width_m());
-            max_rate = max_rate.max((b.width_m() - prev).abs() / 0.1);
-            prev = b.width_m();
-        }
-        assert_eq!(width_at_gap_entry, Some(3.0));
-        assert!((min_width - 3.0).abs() < 1e-9);
-        // Area kept by stretching (capped at 3x).
-        assert!(max_rate <= 2.0 + 1e-9, "both edges at 1 m/s: {max_rate}");
-        // Recovered after passing.
-        assert_eq!(b.width_m(), 12.0);
-        assert_eq!(b.half_length_m(), 3.0);
-    }
-
-    #[test]
-    fn stretches_to_keep_area() {
-        let mut b = Barrier::new(spec());
-        b.y_lo_m = -3.0;
-        b.y_hi_m = 3.0;
-        assert!((b.half_length_m() - 6.0).abs() < 1e-12);
-        b.y_lo_m = -0.5;
-        b.y_hi_m = 0.5;
-        assert!(
-            (b.half_length_m() - 9.0).abs() < 1e-12,
-            "capped at max_stretch"
-        );
-    }
-
-    #[test]
-    fn picks_the_widest_free_piece_and_keeps_course_when_blocked() {
-        let b = Barrier::new(spec());
-        // A building covering y in [-6, -1] ahead: free pieces [-6,-7.5]=none... [1+1.5, 6] = [2.5, 6].
-        let one = vec![Obstacle::building(
-            1,
-            Vec3::new(5.0, -8.0, 0.0),
-            Vec3::new(8.0, -1.0, 20.0),
-        )];
-        assert_eq!(b.target_corridor(&one), (0.5, 6.0));
-        let wall = vec![Obstacle::building(
-            1,
-            Vec3::new(5.0, -30.0, 0.0),
-            Vec3::new(8.0, 30.0, 20.0),
-        )];
-        assert_eq!(b.target_corridor(&wall), (-6.0, 6.0));
-        // A low building under the barrier's height band does not narrow it.
-        let low = vec![Obstacle::building(
-            1,
-            Vec3::new(5.0, -30.0, 0.0),
-            Vec3::new(8.0, 30.0, 2.0),
-        )];
-        assert_eq!(b.target_corridor(&low), (-6.0, 6.0));
-    }
-}
+pub(crate) mod tests;

@@ -119,7 +119,7 @@ impl DistributedPlanner {
         cfg: DistributedConfig,
     ) -> Self {
         let region = barrier.region_local();
-        let generator_m = region.clamp(&(generator_enu_m - barrier.origin_enu_m()));
+        let generator_m = region.clamp(&barrier.enu_to_local(&generator_enu_m));
         let cap = box_cap_m(&cfg.params);
         DistributedPlanner {
             id,
@@ -163,7 +163,7 @@ impl DistributedPlanner {
     /// Its generator, fleet ENU m: what it publishes, and what a coordinator taking over
     /// starts from (`FormationPlanner::from_generators`).
     pub fn generator_enu_m(&self) -> Vec3 {
-        self.barrier.origin_enu_m() + self.generator_m
+        self.barrier.local_to_enu(&self.generator_m)
     }
 
     /// Its generator in the barrier's frame, m.
@@ -180,7 +180,7 @@ impl DistributedPlanner {
     pub fn goal(&self) -> Goal {
         Goal {
             pos_enu_m: self.generator_enu_m(),
-            vel_enu_mps: self.barrier.velocity_enu_mps(),
+            vel_enu_mps: self.barrier.velocity_of_local(&self.generator_m),
         }
     }
 
@@ -212,8 +212,6 @@ impl DistributedPlanner {
     ) -> StepReport {
         let seed: u64 = rng.random();
         let region = self.barrier.region_local();
-        let origin = self.barrier.origin_enu_m();
-        let vel = self.barrier.velocity_enu_mps();
         let g = region.clamp(&self.generator_m);
         let moved_in = (g - self.generator_m).norm();
         self.generator_m = g;
@@ -229,7 +227,8 @@ impl DistributedPlanner {
             if n.id == self.id || !(age <= max_age) || !is_finite(&n.pos_enu_m) {
                 continue;
             }
-            let p = region.clamp(&(n.pos_enu_m + vel * age - origin));
+            let b = &self.barrier;
+            let p = region.clamp(&b.enu_to_local(&b.carry_enu(&n.pos_enu_m, age)));
             if can_own_a_point_of(&sample_box, g, p) {
                 self.heard.push((n.id, age, p));
             }

@@ -11,6 +11,7 @@ pub mod index;
 pub mod lloyd;
 pub mod planner;
 pub mod rng;
+pub mod route;
 
 pub use density::{Density, DensityError};
 pub use index::{dist2, nearest_brute, GridIndex};

@@ -71,10 +71,9 @@ impl FormationPlanner {
         seed: u64,
     ) -> Self {
         let region = barrier.region_local();
-        let origin = barrier.origin_enu_m();
         let gens = generators_enu_m
             .iter()
-            .map(|p| region.clamp(&(p - origin)))
+            .map(|p| region.clamp(&barrier.enu_to_local(p)))
             .collect();
         let mut planner = FormationPlanner {
             barrier,
@@ -148,7 +147,7 @@ impl FormationPlanner {
     /// [`FormationPlanner::redeploy`] once the membership is settled.
     pub fn add_member(&mut self, pos_enu_m: Vec3) -> usize {
         let region = self.barrier.region_local();
-        let g = region.clamp(&(pos_enu_m - self.barrier.origin_enu_m()));
+        let g = region.clamp(&self.barrier.enu_to_local(&pos_enu_m));
         let i = self.lloyd.push(g);
         self.jitter_duplicates();
         i
@@ -168,10 +167,9 @@ impl FormationPlanner {
             "one position per generator"
         );
         let region = self.barrier.region_local();
-        let origin = self.barrier.origin_enu_m();
         let gens = positions_enu_m
             .iter()
-            .map(|p| region.clamp(&(p - origin)))
+            .map(|p| region.clamp(&self.barrier.enu_to_local(p)))
             .collect();
         self.lloyd.set_generators(gens);
         self.jitter_duplicates();
@@ -200,7 +198,9 @@ impl FormationPlanner {
         }
     }
 
-    /// Goal of every UAV (index i = UAV i+1), fleet ENU.
+    /// Goal of every UAV (index i = UAV i+1), fleet ENU: its generator in the fleet frame, moving
+    /// with the barrier's frame (the centre's velocity plus the turn's `omega x r`, so the
+    /// formation does not lag in a turn).
     pub fn goals(&self) -> Vec<Goal> {
         let mut out = Vec::with_capacity(self.len());
         self.goals_into(&mut out);
@@ -209,12 +209,11 @@ impl FormationPlanner {
 
     /// [`FormationPlanner::goals`] into a caller's buffer (cleared first).
     pub fn goals_into(&self, out: &mut Vec<Goal>) {
-        let origin = self.barrier.origin_enu_m();
-        let vel = self.barrier.velocity_enu_mps();
+        let b = &self.barrier;
         out.clear();
         out.extend(self.lloyd.generators().iter().map(|g| Goal {
-            pos_enu_m: origin + g,
-            vel_enu_mps: vel,
+            pos_enu_m: b.local_to_enu(g),
+            vel_enu_mps: b.velocity_of_local(g),
         }));
     }
 }

@@ -134,7 +134,9 @@ impl DriverConfig {
             vehicle_id: id,
             startup: u.startup,
             shutdown: u.shutdown,
-            takeoff_alt_m: u.takeoff_alt_m.unwrap_or(fleet.barrier.center[2].max(1.0)),
+            takeoff_alt_m: u
+                .takeoff_alt_m
+                .unwrap_or(fleet.barrier.center.unwrap_or_default()[2].max(1.0)),
             telemetry_hz: fleet.rates.telemetry_hz,
             heartbeat_hz: fleet.rates.heartbeat_hz,
             position_source: u.position_source,

@@ -199,18 +199,16 @@ impl PlanView<'_, '_> {
         let s = self.scene;
         let r = match o.shape {
             Shape::Sphere { radius_m } | Shape::Cylinder { radius_m, .. } => radius_m,
-            Shape::Box { half_extents_m } => half_extents_m.x.max(half_extents_m.y),
+            Shape::Box { half_extents_m, .. } => half_extents_m.x.max(half_extents_m.y),
         };
         let outline = |t: f64| -> Vec<(f64, f64)> {
             let c = o.center_at(t);
             match o.shape {
-                Shape::Box { half_extents_m: h } => vec![
-                    (c.x - h.x, c.y - h.y),
-                    (c.x + h.x, c.y - h.y),
-                    (c.x + h.x, c.y + h.y),
-                    (c.x - h.x, c.y + h.y),
-                    (c.x - h.x, c.y - h.y),
-                ],
+                // The turned rectangle, closed.
+                Shape::Box { .. } => {
+                    let q = o.outline_at(t);
+                    [q[0], q[1], q[2], q[3], q[0]].map(|p| (p.x, p.y)).to_vec()
+                }
                 _ => circle_pts(c.x, c.y, r, 48),
             }
         };

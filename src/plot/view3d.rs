@@ -58,21 +58,18 @@ impl<'s, 'a> View3d<'s, 'a> {
                 .collect()
         };
         match o.shape {
-            Shape::Box { half_extents_m: h } => {
-                let (a, b) = (c - h, c + h);
-                let v = |i: u8| -> P3 {
-                    let x = if i & 1 == 0 { a.x } else { b.x };
-                    let y = if i & 2 == 0 { a.y } else { b.y };
-                    let z = if i & 4 == 0 { a.z } else { b.z };
-                    (x, z, -y)
-                };
+            Shape::Box {
+                half_extents_m: h, ..
+            } => {
+                // The turned outline at the bottom and the top, and the vertical edges.
+                let q = o.outline_at(t);
+                let (z0, z1) = (c.z - h.z, c.z + h.z);
+                let v = |i: usize, z: f64| -> P3 { (q[i % 4].x, z, -q[i % 4].y) };
                 let mut edges = Vec::new();
-                for i in 0u8..8 {
-                    for bit in [1u8, 2, 4] {
-                        if i & bit == 0 {
-                            edges.push(vec![v(i), v(i | bit)]);
-                        }
-                    }
+                for i in 0..4 {
+                    edges.push(vec![v(i, z0), v(i + 1, z0)]);
+                    edges.push(vec![v(i, z1), v(i + 1, z1)]);
+                    edges.push(vec![v(i, z0), v(i, z1)]);
                 }
                 edges
             }

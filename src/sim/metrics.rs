@@ -2,6 +2,8 @@
 //! SITL flight goes through the same checks as a simulated one).
 
 use super::trajectory::Trajectory;
+use crate::cvt::barrier::BarrierStop;
+use crate::geom::Vec3;
 use crate::world::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
@@ -32,13 +34,14 @@ pub struct Summary {
     /// RMS distance of the UAVs to their CVT goals at the end, m (NaN without goals).
     #[serde(with = "crate::sim::metrics::inf_as_null")]
     pub final_formation_rms_m: f64,
-    /// Largest distance of a UAV from the formation height (the barrier's centre height), m.
+    /// Largest distance of a UAV from the formation height (the route's centre height where the
+    /// UAV is along it), m.
     pub max_height_deviation_m: f64,
     /// Largest height of a UAV above its own goal once deployed (passing over), m.
     pub max_above_goal_m: f64,
     /// Largest depth of a UAV below its own goal once deployed (passing under), m.
     pub max_below_goal_m: f64,
-    /// Every UAV ended past the far side of every building.
+    /// Every UAV ended past the far side of every building, along the route.
     pub past_buildings: bool,
     /// Safety range the pair distance is checked against, m.
     pub safety_range_m: f64,
@@ -52,6 +55,9 @@ pub struct Summary {
     /// time at which the coordinator started the barrier.
     #[serde(default)]
     pub mission_start_s: f64,
+    /// When the barrier first stood before a block, and why (absent when it never did).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub barrier_stopped: Option<BarrierStop>,
     /// The link faults `aviary sitl` injected (absent in `aviary sim` and fault-free runs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub faults: Option<crate::sitl::Faults>,
@@ -76,7 +82,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
     let mut min_obs = f64::INFINITY;
     let mut min_bld = f64::INFINITY;
     let mut max_dz: f64 = 0.0;
-    let z0 = f.barrier.center[2];
+    let route = &scn.route;
     let (mut above, mut below): (f64, f64) = (0.0, 0.0);
     // Deployed: the climb from the pad is over.
     let deployed_s = f.barrier.start_s + 15.0;
@@ -110,7 +116,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         // Height deviation counts once the swarm has climbed (after the first fifth of the flight).
         if s.t_s > 0.2 * f.duration_s {
             for q in p {
-                max_dz = max_dz.max((q.z - z0).abs());
+                max_dz = max_dz.max((q.z - route.height_at_along(route.along_m(q))).abs());
             }
         }
     }
@@ -134,12 +140,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
             (n > 0).then(|| (sum / n as f64).sqrt())
         })
         .unwrap_or(f64::NAN);
-    let far_x = scn
-        .buildings
-        .iter()
-        .map(|b| b.aabb_at(0.0).1.x)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let past = last.is_some_and(|s| s.pos_enu_m.iter().all(|p| p.x > far_x));
+    let past = last.is_some_and(|s| past_buildings(scn, &s.pos_enu_m));
 
     let mut failures = Vec::new();
     if !(min_pair >= r_s) {
@@ -191,10 +192,24 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         failures,
         wall_time_s: 0.0,
         mission_start_s: 0.0,
+        barrier_stopped: None,
         faults: None,
         formation_excluded_ids: excluded,
         coordinator: None,
     }
+}
+
+/// True when every position is past the far end of every building along the scenario's route
+/// (along +x: beyond the largest x of any building).
+pub fn past_buildings(scn: &Scenario, pos_enu_m: &[Vec3]) -> bool {
+    let r = &scn.route;
+    let far = scn
+        .buildings
+        .iter()
+        .flat_map(|b| b.outline_at(0.0))
+        .map(|c| r.along_m(&c))
+        .fold(f64::NEG_INFINITY, f64::max);
+    pos_enu_m.iter().all(|p| r.along_m(p) > far)
 }
 
 /// JSON has no infinity: a minimum over an empty set (no obstacles) is written as `null` and read

@@ -33,7 +33,7 @@ impl Planning {
             // Validation refuses `fallback` in scenarios; it would be the coordinator here.
             FormationMode::Centralised | FormationMode::Fallback => {
                 Planning::Centralised(FormationPlanner::new(
-                    Barrier::new(f.barrier),
+                    Barrier::on_route(f.barrier, scn.route.clone()),
                     start_enu_m,
                     f.lloyd,
                     f.formation.density,
@@ -104,11 +104,11 @@ impl DistributedFleet {
             density: f.formation.density,
             params: f.formation.distributed,
         };
-        let barrier = Barrier::new(f.barrier);
+        let barrier = Barrier::on_route(f.barrier, scn.route.clone());
         let planners: Vec<_> = start_enu_m
             .iter()
             .enumerate()
-            .map(|(i, p)| DistributedPlanner::new(i as u32 + 1, barrier, *p, 1, cfg))
+            .map(|(i, p)| DistributedPlanner::new(i as u32 + 1, barrier.clone(), *p, 1, cfg))
             .collect();
         let mut fleet = DistributedFleet {
             published_enu_m: planners.iter().map(|p| p.generator_enu_m()).collect(),

@@ -8,6 +8,7 @@ use super::metrics::{summarize, Summary};
 use super::planning::Planning;
 use super::trajectory::{Sample, Trajectory};
 use crate::control::{self, AvoidanceMemory, ControlInput, Goal, ObstacleView, UavState};
+use crate::cvt::barrier::BarrierStop;
 use crate::geom::Vec3;
 use crate::uav::admission::GoalRamp;
 use crate::uav::core::delay_margin_m;
@@ -181,6 +182,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
         goal_enu_m: Some(goals.iter().map(|g| g.pos_enu_m).collect()),
     };
     traj.samples.push(record(0.0, &pos, &vel, &goals));
+    let mut stopped: Option<BarrierStop> = None;
 
     for k in 0..steps {
         for s in 0..sub {
@@ -217,7 +219,6 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
             measured_pos.clear();
             measured_pos.extend(measured.iter().map(|m| m.pos_enu_m));
             grid.build(&measured_pos, range, t, &scn.buildings, &scn.obstacles);
-            let barrier_vel = planner.barrier().velocity_enu_mps();
             for i in 0..n {
                 let own = measured_own.get(i).copied().unwrap_or(measured[i]);
                 // The grid's candidates come ascending, so the law sums its neighbours and
@@ -251,7 +252,9 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
                     goal: Some(goal),
                     neighbours: &neighbours,
                     obstacles: &views,
-                    barrier_vel_enu_mps: barrier_vel,
+                    // The flight direction when hovering: the goal's own velocity (the barrier
+                    // frame's at the goal, turn included), as the daemon takes it.
+                    barrier_vel_enu_mps: goals[i].vel_enu_mps,
                     dt_s: h,
                 };
                 let cmd =
@@ -280,6 +283,15 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
         }
         let t = (k + 1) as f64 * dt;
         planner.step(t, &pos, &scn.buildings);
+        if let Some(s) = planner.barrier().stop() {
+            // The first stop, with its latest reason (waiting can turn into no gap).
+            if stopped
+                .as_ref()
+                .is_none_or(|r: &BarrierStop| r.t_s == s.t_s)
+            {
+                stopped = Some(s.clone());
+            }
+        }
         planner.goals_into(&mut planned);
         match churn.as_mut() {
             None => std::mem::swap(&mut goals, &mut planned),
@@ -290,5 +302,6 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     }
     let mut summary = summarize(scn, &traj);
     summary.seed = seed;
+    summary.barrier_stopped = stopped;
     SimResult { traj, summary }
 }

@@ -349,7 +349,7 @@ impl Admission {
         } else {
             0.0
         };
-        let c = Vec3::from(b.center) + Vec3::from(b.velocity) * moving;
+        let c = Vec3::from(b.center.unwrap_or_default()) + Vec3::from(b.velocity) * moving;
         let half = Vec3::new(
             b.size[0] / 2.0 * b.max_stretch.max(1.0),
             b.size[1] / 2.0,

@@ -203,11 +203,13 @@ impl Formation {
         self.track(t_s, buildings);
         let goal = Goal {
             pos_enu_m: at_enu_m,
-            vel_enu_mps: self.barrier.velocity_enu_mps(),
+            vel_enu_mps: self
+                .barrier
+                .velocity_of_local(&self.barrier.enu_to_local(&at_enu_m)),
         };
         self.planner = Some(DistributedPlanner::from_goal(
             u32::from(self.uav_id),
-            self.barrier,
+            self.barrier.clone(),
             &goal,
             counter,
             self.cfg.distributed,
@@ -218,7 +220,7 @@ impl Formation {
     /// The coordinator leads again: the planner stops (its barrier is kept as the copy).
     pub fn stop(&mut self) {
         if let Some(p) = self.planner.take() {
-            self.barrier = *p.barrier();
+            self.barrier = p.barrier().clone();
             self.tracked_s = self.stepped_s;
         }
     }
@@ -240,7 +242,9 @@ impl Formation {
         }
         let g = p.goal();
         Some(Goal {
-            pos_enu_m: g.pos_enu_m + g.vel_enu_mps * (t_s - self.stepped_s).max(0.0),
+            pos_enu_m: p
+                .barrier()
+                .carry_enu(&g.pos_enu_m, (t_s - self.stepped_s).max(0.0)),
             vel_enu_mps: g.vel_enu_mps,
         })
     }
@@ -248,7 +252,8 @@ impl Formation {
     /// The planner's generator ridden on to mission time `t_s`: what the daemon publishes.
     pub fn generator_enu_m(&self, t_s: f64) -> Option<Vec3> {
         self.planner.as_ref().map(|p| {
-            p.generator_enu_m() + p.barrier().velocity_enu_mps() * (t_s - self.stepped_s).max(0.0)
+            p.barrier()
+                .carry_enu(&p.generator_enu_m(), (t_s - self.stepped_s).max(0.0))
         })
     }
 

@@ -1,4 +1,5 @@
-//! Obstacle solids (spheres, vertical cylinders, axis-aligned boxes), their motion and clearance.
+//! Obstacle solids (spheres, vertical cylinders, boxes turned about their vertical axis), their
+//! motion and clearance.
 //!
 //! Clearance is the distance from a point to the obstacle's solid, negative inside: the same
 //! quantity docs/contracts.md defines for `min_obstacle_clearance_m` and `min_building_clearance_m`.
@@ -12,8 +13,9 @@ pub enum Shape {
     Sphere { radius_m: f64 },
     /// A vertical cylinder: axis through the centre, spanning `center.z +- height_m / 2`.
     Cylinder { radius_m: f64, height_m: f64 },
-    /// An axis-aligned box with these half extents around the centre (buildings).
-    Box { half_extents_m: Vec3 },
+    /// A box with these half extents around the centre (buildings), turned by `yaw_rad` about
+    /// its vertical centre line (counter-clockwise seen from above, ENU; 0: axis-aligned).
+    Box { half_extents_m: Vec3, yaw_rad: f64 },
 }
 
 /// One obstacle: a solid that is static or moves at a constant velocity from `start_s` on.
@@ -44,10 +46,17 @@ pub struct SurfacePoint {
 impl Obstacle {
     /// A static axis-aligned box from its min and max corners (a building).
     pub fn building(id: u32, min_enu_m: Vec3, max_enu_m: Vec3) -> Self {
+        Self::turned_building(id, min_enu_m, max_enu_m, 0.0)
+    }
+
+    /// A static box given by its min and max corners before turning, turned by `yaw_rad` about
+    /// its own vertical centre line, counter-clockwise seen from above (a building's `yaw_deg`).
+    pub fn turned_building(id: u32, min_enu_m: Vec3, max_enu_m: Vec3, yaw_rad: f64) -> Self {
         Obstacle {
             id,
             shape: Shape::Box {
                 half_extents_m: (max_enu_m - min_enu_m) / 2.0,
+                yaw_rad,
             },
             center0_enu_m: (min_enu_m + max_enu_m) / 2.0,
             vel_enu_mps: Vec3::zeros(),
@@ -89,9 +98,34 @@ impl Obstacle {
         let h = match self.shape {
             Shape::Sphere { radius_m } => Vec3::repeat(radius_m),
             Shape::Cylinder { radius_m, height_m } => Vec3::new(radius_m, radius_m, height_m / 2.0),
-            Shape::Box { half_extents_m } => half_extents_m,
+            Shape::Box {
+                half_extents_m: h,
+                yaw_rad,
+            } => {
+                let (s, co) = yaw_rad.sin_cos();
+                let (s, co) = (s.abs(), co.abs());
+                Vec3::new(co * h.x + s * h.y, s * h.x + co * h.y, h.z)
+            }
         };
         (c - h, c + h)
+    }
+
+    /// The four corners of the solid's horizontal outline at `t_s`, fleet ENU m (z: the
+    /// centre's), counter-clockwise: a box's own (turned) rectangle, the bounding square of a
+    /// sphere or cylinder. Its height range is `aabb_at`'s.
+    pub fn outline_at(&self, t_s: f64) -> [Vec3; 4] {
+        let c = self.center_at(t_s);
+        let (h, yaw) = match self.shape {
+            Shape::Sphere { radius_m } | Shape::Cylinder { radius_m, .. } => {
+                (Vec3::repeat(radius_m), 0.0)
+            }
+            Shape::Box {
+                half_extents_m,
+                yaw_rad,
+            } => (half_extents_m, yaw_rad),
+        };
+        [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .map(|(sx, sy)| c + rotate_z(&Vec3::new(sx * h.x, sy * h.y, 0.0), yaw))
     }
 
     /// Nearest surface point to `p_enu_m` at time `t_s`, with the signed clearance.
@@ -111,7 +145,22 @@ impl Obstacle {
             Shape::Cylinder { radius_m, height_m } => {
                 nearest_cylinder(&c, &d, radius_m, height_m / 2.0)
             }
-            Shape::Box { half_extents_m } => nearest_box(&c, &d, &half_extents_m),
+            Shape::Box {
+                half_extents_m,
+                yaw_rad,
+            } if yaw_rad == 0.0 => nearest_box(&c, &d, &half_extents_m),
+            Shape::Box {
+                half_extents_m,
+                yaw_rad,
+            } => {
+                // In the box's own frame, then turned back.
+                let s = nearest_box(&c, &rotate_z(&d, -yaw_rad), &half_extents_m);
+                SurfacePoint {
+                    point_enu_m: c + rotate_z(&(s.point_enu_m - c), yaw_rad),
+                    clearance_m: s.clearance_m,
+                    outward: rotate_z(&s.outward, yaw_rad),
+                }
+            }
         }
     }
 
@@ -119,6 +168,12 @@ impl Obstacle {
     pub fn clearance(&self, p_enu_m: &Vec3, t_s: f64) -> f64 {
         self.nearest(p_enu_m, t_s).clearance_m
     }
+}
+
+/// `v` turned by `yaw_rad` about z (counter-clockwise seen from above).
+pub fn rotate_z(v: &Vec3, yaw_rad: f64) -> Vec3 {
+    let (s, c) = yaw_rad.sin_cos();
+    Vec3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
 }
 
 fn nearest_cylinder(c: &Vec3, d: &Vec3, r: f64, hz: f64) -> SurfacePoint {
@@ -210,77 +265,4 @@ impl SignumOrOne for f64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn sphere(r: f64) -> Obstacle {
-        Obstacle {
-            id: 1,
-            shape: Shape::Sphere { radius_m: r },
-            center0_enu_m: Vec3::new(10.0, 0.0, 5.0),
-            vel_enu_mps: Vec3::new(0.1, 0.025, 0.0),
-            start_s: 42.0,
-        }
-    }
-
-    #[test]
-    fn moving_centre_starts_at_start_s() {
-        let o = sphere(1.0);
-        assert_eq!(o.center_at(0.0), o.center0_enu_m);
-        assert_eq!(o.center_at(42.0), o.center0_enu_m);
-        let c = o.center_at(52.0);
-        assert!((c - Vec3::new(11.0, 0.25, 5.0)).norm() < 1e-12);
-        assert_eq!(o.velocity_at(10.0), Vec3::zeros());
-    }
-
-    #[test]
-    fn sphere_clearance_outside_and_inside() {
-        let o = sphere(1.0);
-        let p = Vec3::new(13.0, 0.0, 5.0);
-        let s = o.nearest(&p, 0.0);
-        assert!((s.clearance_m - 2.0).abs() < 1e-12);
-        assert!((s.outward - Vec3::x()).norm() < 1e-12);
-        assert!((o.clearance(&Vec3::new(10.5, 0.0, 5.0), 0.0) + 0.5).abs() < 1e-12);
-    }
-
-    #[test]
-    fn cylinder_side_cap_and_rim() {
-        let o = Obstacle {
-            id: 1,
-            shape: Shape::Cylinder {
-                radius_m: 1.0,
-                height_m: 10.0,
-            },
-            center0_enu_m: Vec3::new(0.0, 0.0, 5.0),
-            vel_enu_mps: Vec3::zeros(),
-            start_s: 0.0,
-        };
-        // Beside the side.
-        assert!((o.clearance(&Vec3::new(3.0, 0.0, 5.0), 0.0) - 2.0).abs() < 1e-12);
-        // Above the top cap (top at z = 10).
-        assert!((o.clearance(&Vec3::new(0.5, 0.0, 12.0), 0.0) - 2.0).abs() < 1e-12);
-        // Diagonal from the rim (1, 0, 10).
-        let c = o.clearance(&Vec3::new(4.0, 0.0, 14.0), 0.0);
-        assert!((c - 5.0).abs() < 1e-12);
-        // Inside, nearer the side than the cap.
-        assert!((o.clearance(&Vec3::new(0.8, 0.0, 5.0), 0.0) + 0.2).abs() < 1e-12);
-        // Inside, nearer the bottom cap (z = 0).
-        let s = o.nearest(&Vec3::new(0.0, 0.0, 0.1), 0.0);
-        assert!((s.clearance_m + 0.1).abs() < 1e-12);
-        assert_eq!(s.outward, -Vec3::z());
-    }
-
-    #[test]
-    fn box_faces_edges_and_inside() {
-        let b = Obstacle::building(1, Vec3::new(30.0, 3.0, 0.0), Vec3::new(45.0, 20.0, 20.0));
-        // In the gap, 2 m south of the south face.
-        assert!((b.clearance(&Vec3::new(35.0, 1.0, 5.0), 0.0) - 2.0).abs() < 1e-12);
-        // Off the corner edge (30, 3): 3-4-5.
-        assert!((b.clearance(&Vec3::new(27.0, -1.0, 5.0), 0.0) - 5.0).abs() < 1e-12);
-        // Inside, 1 m from the west face.
-        let s = b.nearest(&Vec3::new(31.0, 10.0, 5.0), 0.0);
-        assert!((s.clearance_m + 1.0).abs() < 1e-12);
-        assert_eq!(s.outward, -Vec3::x());
-        assert_eq!(b.pigeon_radius_m(), 0.0);
-    }
-}
+mod tests;

@@ -4,11 +4,13 @@
 use crate::control::{ControlParams, Limits};
 use crate::cvt::barrier::BarrierSpec;
 use crate::cvt::distributed::{DistributedParams, FormationMode};
+use crate::cvt::route::{Route, RouteSpec};
 use crate::cvt::{Density, LloydParams};
 use crate::geom::Vec3;
 use crate::world::{Obstacle, Shape};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// A scenario file as written. Unknown keys anywhere are errors; every number has a physical
 /// range (in its doc, checked by [`validate`]).
@@ -27,6 +29,10 @@ pub struct ScenarioFile {
     pub swarm: SwarmSpec,
     /// The barrier region the formation is deployed in. Required.
     pub barrier: BarrierSpec,
+    /// The route the barrier's centre flies (replaces `[barrier] center` and `velocity`).
+    /// Default: the one-leg route of `[barrier] center + velocity`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub route: Option<RouteSpec>,
     /// Control gains; defaults from Table 2.
     #[serde(default)]
     pub control: ControlParams,
@@ -45,7 +51,7 @@ pub struct ScenarioFile {
     /// Pass/fail thresholds.
     #[serde(default)]
     pub checks: ChecksSpec,
-    /// Axis-aligned buildings.
+    /// Buildings: boxes, turned by `yaw_deg`.
     #[serde(default)]
     pub buildings: Vec<BuildingSpec>,
     /// Spheres and cylinders, static or moving.
@@ -195,14 +201,22 @@ impl Default for ChecksSpec {
     }
 }
 
-/// `[[buildings]]`: an axis-aligned box, fleet ENU metres.
+/// `[[buildings]]`: a box, fleet ENU metres, axis-aligned or turned about its vertical axis.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BuildingSpec {
-    /// Lower corner, m, each within +-100 km.
+    /// Lower corner before turning, m, each within +-100 km.
     pub min: [f64; 3],
-    /// Upper corner, m, each within +-100 km and above `min` on every axis.
+    /// Upper corner before turning, m, each within +-100 km and above `min` on every axis.
     pub max: [f64; 3],
+    /// Turn of the box about its own vertical centre line, deg, counter-clockwise seen from
+    /// above (ENU), [-360, 360]. Default 0 (axis-aligned).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub yaw_deg: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Obstacle shapes of `[[obstacles]]`.
@@ -241,6 +255,8 @@ pub struct Scenario {
     /// Where it was read from (for messages and plots).
     pub source: PathBuf,
     pub file: ScenarioFile,
+    /// The route the barrier flies, validated (`[route]`, or `[barrier] center + velocity`).
+    pub route: Arc<Route>,
     pub buildings: Vec<Obstacle>,
     pub obstacles: Vec<Obstacle>,
 }
@@ -289,12 +305,20 @@ impl Scenario {
             msg,
         };
         let file: ScenarioFile = deserialize_toml(text).map_err(|(k, m)| invalid(k, m))?;
+        if let Some((k, m)) = validate::route_keys_clash(text) {
+            return Err(invalid(k, m));
+        }
         validate(&file).map_err(|(k, m)| invalid(k, m))?;
+        let route = Arc::new(
+            validate::route_of(&file.barrier, file.route.as_ref())
+                .map_err(|(k, m)| invalid(k, m))?,
+        );
         let buildings = buildings_from_specs(&file.buildings);
         let obstacles = obstacles_from_specs(&file.obstacles);
         Ok(Scenario {
             source: path.to_path_buf(),
             file,
+            route,
             buildings,
             obstacles,
         })
@@ -340,7 +364,14 @@ pub fn buildings_from_specs(specs: &[BuildingSpec]) -> Vec<Obstacle> {
     specs
         .iter()
         .enumerate()
-        .map(|(i, b)| Obstacle::building(i as u32 + 1, Vec3::from(b.min), Vec3::from(b.max)))
+        .map(|(i, b)| {
+            Obstacle::turned_building(
+                i as u32 + 1,
+                Vec3::from(b.min),
+                Vec3::from(b.max),
+                b.yaw_deg.to_radians(),
+            )
+        })
         .collect()
 }
 

@@ -76,19 +76,11 @@ pub fn check_csv(scn: &Scenario, traj: &Trajectory, summary: &Summary) {
     assert!((summary.min_building_clearance_m - min_bld).abs() < 1e-3);
     assert_eq!(summary.n_uavs, traj.n_uavs);
     assert!((summary.duration_s - f.duration_s).abs() < 1e-6);
-    // Through the gap: everybody ends beyond the last building.
-    let far_x = scn
-        .buildings
-        .iter()
-        .map(|b| b.aabb_at(0.0).1.x)
-        .fold(f64::NEG_INFINITY, f64::max);
-    assert!(traj
-        .samples
-        .last()
-        .unwrap()
-        .pos_enu_m
-        .iter()
-        .all(|p| p.x > far_x));
+    // Through the gap: everybody ends beyond the last building along the route.
+    assert!(aviary::sim::metrics::past_buildings(
+        scn,
+        &traj.samples.last().unwrap().pos_enu_m
+    ));
     assert!(
         summary.final_formation_rms_m <= 0.25,
         "formation recovered: {}",

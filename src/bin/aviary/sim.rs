@@ -201,6 +201,9 @@ pub fn report(label: &str, s: &aviary::sim::Summary, files: &[PathBuf]) -> ExitC
     for f in &s.failures {
         println!("  {f}");
     }
+    if let Some(b) = &s.barrier_stopped {
+        println!("  barrier stopped at t = {:.1} s: {}", b.t_s, b.reason);
+    }
     for f in files {
         println!("  wrote {}", f.display());
     }

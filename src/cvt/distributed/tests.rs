@@ -35,7 +35,7 @@ impl Fleet {
             planners: start
                 .iter()
                 .enumerate()
-                .map(|(i, p)| DistributedPlanner::new(i as u32 + 1, barrier, *p, 1, cfg))
+                .map(|(i, p)| DistributedPlanner::new(i as u32 + 1, barrier.clone(), *p, 1, cfg))
                 .collect(),
             rngs: (0..start.len())
                 .map(|i| planner_rng(seed, i as u32 + 1))
@@ -133,7 +133,7 @@ fn the_update_is_table_1_on_the_cell_mean() {
 fn coincident_generators_part_by_id_and_ages_carry_them_with_the_barrier() {
     let barrier = Barrier::new(spec([6.0, 12.0, 0.0]));
     let at = Vec3::new(0.0, 0.0, 5.0);
-    let mut a = DistributedPlanner::new(1, barrier, at, 1, cfg());
+    let mut a = DistributedPlanner::new(1, barrier.clone(), at, 1, cfg());
     let mut b = DistributedPlanner::new(2, barrier, at, 1, cfg());
     let ra = a.iterate(
         &[NeighbourGenerator {
@@ -161,7 +161,7 @@ fn coincident_generators_part_by_id_and_ages_carry_them_with_the_barrier() {
     // at our own point 0.5 s ago, it is 0.5 m ahead of us, so we get the cell behind it.
     let mut moving = Barrier::new(spec([6.0, 12.0, 0.0]));
     moving.step(10.0, &[]);
-    let mut c = DistributedPlanner::new(1, moving, moving.origin_enu_m(), 1, cfg());
+    let mut c = DistributedPlanner::new(1, moving.clone(), moving.origin_enu_m(), 1, cfg());
     let old = NeighbourGenerator {
         id: 2,
         pos_enu_m: moving.origin_enu_m(),
@@ -174,7 +174,7 @@ fn coincident_generators_part_by_id_and_ages_carry_them_with_the_barrier() {
         c.generator_local_m()
     );
     // Too old: ignored.
-    let mut d = DistributedPlanner::new(1, moving, moving.origin_enu_m(), 1, cfg());
+    let mut d = DistributedPlanner::new(1, moving.clone(), moving.origin_enu_m(), 1, cfg());
     let r = d.iterate(
         &[NeighbourGenerator { age_s: 1.5, ..old }],
         &mut planner_rng(1, 1),
@@ -185,7 +185,7 @@ fn coincident_generators_part_by_id_and_ages_carry_them_with_the_barrier() {
 #[test]
 fn the_sampling_box_shrinks_to_the_cell_and_stays_within_half_the_range() {
     let barrier = Barrier::new(spec([40.0, 40.0, 0.0]));
-    let mut fleet = Fleet::new(barrier, &starts_on(&barrier, 30, 5), cfg(), 3);
+    let mut fleet = Fleet::new(barrier.clone(), &starts_on(&barrier, 30, 5), cfg(), 3);
     for _ in 0..150 {
         fleet.round();
     }
@@ -253,7 +253,7 @@ fn a_lost_neighbour_is_shared_out_and_a_short_range_limits_the_cells() {
     let barrier = Barrier::new(spec([6.0, 12.0, 0.0]));
     let region = barrier.region_local();
     let starts = starts_on(&barrier, 8, 2);
-    let mut fleet = Fleet::new(barrier, &starts, cfg(), 2);
+    let mut fleet = Fleet::new(barrier.clone(), &starts, cfg(), 2);
     for _ in 0..200 {
         fleet.round();
     }
@@ -392,13 +392,13 @@ fn hand_over_and_back_without_a_jump() {
         coordinator.step(k as f64 * 0.1, &[]);
     }
     // The daemons' barrier: stepped on the goals' mission clock, the coordinator's.
-    let barrier = *coordinator.barrier();
+    let barrier = coordinator.barrier().clone();
     let goals = coordinator.goals();
-    let mut fleet = Fleet::new(barrier, &[], cfg(), 1);
+    let mut fleet = Fleet::new(barrier.clone(), &[], cfg(), 1);
     fleet.planners = goals
         .iter()
         .enumerate()
-        .map(|(i, g)| DistributedPlanner::from_goal(i as u32 + 1, barrier, g, 100, cfg()))
+        .map(|(i, g)| DistributedPlanner::from_goal(i as u32 + 1, barrier.clone(), g, 100, cfg()))
         .collect();
     fleet.rngs = (0..8).map(|i| planner_rng(1, i + 1)).collect();
     // No jump at the hand-over, and the first distributed step moves each goal by one
@@ -425,7 +425,7 @@ fn hand_over_and_back_without_a_jump() {
     let gens: Vec<Vec3> = fleet.planners.iter().map(|p| p.generator_enu_m()).collect();
     let counters: Vec<u64> = fleet.planners.iter().map(|p| p.counter()).collect();
     let back = FormationPlanner::from_generators(
-        *fleet.planners[0].barrier(),
+        fleet.planners[0].barrier().clone(),
         &gens,
         &counters,
         lloyd,

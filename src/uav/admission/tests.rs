@@ -13,7 +13,7 @@ fn rules() -> Admission {
         255,
         &Limits::default(),
         BarrierSpec {
-            center: [0.0, 0.0, 5.0],
+            center: Some([0.0, 0.0, 5.0]),
             size: [6.0, 12.0, 0.0],
             velocity: [1.0, 0.0, 0.0],
             start_s: 5.0,
@@ -21,6 +21,7 @@ fn rules() -> Admission {
             lookahead_m: 15.0,
             resize_rate_mps: 1.0,
             max_stretch: 3.0,
+            min_width_m: 2.0,
         },
         10_000.0,
         10.0,

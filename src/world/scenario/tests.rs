@@ -44,7 +44,9 @@ fn good_file_loads_with_defaults() {
     assert_eq!(s.obstacles[0].start_s, 42.0);
     assert!(matches!(s.obstacles[1].shape, Shape::Cylinder { height_m, .. } if height_m == 10.0));
     assert_eq!(s.file.control, ControlParams::default());
+    // The default barrier velocity: 1 m/s along x.
     assert_eq!(s.file.barrier.velocity, [1.0, 0.0, 0.0]);
+    assert_eq!(s.route.pose_at(3.0).vel_enu_mps, Vec3::new(1.0, 0.0, 0.0));
     assert!(!s.is_3d());
     assert_eq!(s.name(), "case");
 }

@@ -7,6 +7,7 @@ use crate::control::{ControlParams, Limits};
 use crate::cvt::barrier::BarrierSpec;
 use crate::cvt::density::DensityError;
 use crate::cvt::distributed::FormationMode;
+use crate::cvt::route::{Route, RouteSpec};
 use crate::cvt::LloydParams;
 use crate::geom::Vec3;
 
@@ -112,6 +113,7 @@ pub(crate) fn validate(f: &ScenarioFile) -> Check {
         "swarm.substeps",
         "the control period dt_s / substeps must be in [0.001, 0.1] s (10 to 1000 Hz, as rates.control_hz)",
     )?;
+    route_of(&f.barrier, f.route.as_ref())?;
     validate_world(
         &f.barrier,
         &f.control,
@@ -222,6 +224,13 @@ pub(crate) fn validate_world(
             format!("buildings[{i}].max"),
             "must exceed min on every axis",
         )?;
+        in_range(
+            bd.yaw_deg,
+            -360.0,
+            360.0,
+            &format!("buildings[{i}].yaw_deg"),
+            "deg",
+        )?;
     }
     for (i, o) in obstacles.iter().enumerate() {
         validate_obstacle(i, o)?;
@@ -229,8 +238,57 @@ pub(crate) fn validate_world(
     Ok(())
 }
 
+/// The route a barrier flies: `[route]`, or the one-leg route of `[barrier] center + velocity`
+/// (any direction). Giving both, or neither, is an error naming the keys
+/// ([`route_keys_clash`] catches a `velocity` written next to a route, which its default hides
+/// here).
+pub(crate) fn route_of(
+    b: &BarrierSpec,
+    route: Option<&RouteSpec>,
+) -> Result<Route, (String, String)> {
+    match (route, b.center) {
+        (Some(_), Some(_)) => Err((
+            "barrier.center".into(),
+            "[route] waypoints replace [barrier] center: give barrier.center or route.waypoints, not both".into(),
+        )),
+        (Some(r), None) => Route::from_spec(r).map_err(|e| (format!("route.{}", e.key), e.msg)),
+        (None, None) => Err((
+            "barrier.center".into(),
+            "missing: give barrier.center (with barrier.velocity) or a [route] with waypoints".into(),
+        )),
+        (None, Some(c)) => {
+            position3(&c, "barrier.center")?;
+            for (a, c) in b.velocity.iter().enumerate() {
+                in_range(
+                    *c,
+                    -MAX_BARRIER_SPEED_MPS,
+                    MAX_BARRIER_SPEED_MPS,
+                    &format!("barrier.velocity[{a}]"),
+                    "m/s",
+                )?;
+            }
+            Ok(b.one_leg_route())
+        }
+    }
+}
+
+/// A file's text giving both `[barrier] velocity` and `[route]`: the key to name. Looked up
+/// in the TOML itself, since the typed `velocity` has a default.
+pub(crate) fn route_keys_clash(text: &str) -> Option<(String, String)> {
+    let t: toml::Table = text.parse().ok()?;
+    let velocity = t
+        .get("barrier")
+        .and_then(|b| b.as_table())
+        .is_some_and(|b| b.contains_key("velocity"));
+    (velocity && t.contains_key("route")).then(|| {
+        (
+            "barrier.velocity".into(),
+            "[route] speed_mps replaces [barrier] velocity: give barrier.velocity or route.speed_mps, not both".into(),
+        )
+    })
+}
+
 fn validate_barrier(b: &BarrierSpec) -> Check {
-    position3(&b.center, "barrier.center")?;
     for a in 0..2 {
         in_range(
             b.size[a],
@@ -245,18 +303,6 @@ fn validate_barrier(b: &BarrierSpec) -> Check {
         "barrier.size[2]",
         "the height must be 0 (planar) or in [0.1, 10000] m",
     )?;
-    in_range(
-        b.velocity[0],
-        -MAX_BARRIER_SPEED_MPS,
-        MAX_BARRIER_SPEED_MPS,
-        "barrier.velocity[0]",
-        "m/s",
-    )?;
-    need(
-        b.velocity[1] == 0.0 && b.velocity[2] == 0.0,
-        "barrier.velocity",
-        "the barrier travels along x: y and z must be 0",
-    )?;
     in_range(b.start_s, 0.0, MAX_TIME_S, "barrier.start_s", "s")?;
     in_range(b.margin_m, 0.0, 100.0, "barrier.margin_m", "m")?;
     in_range(b.lookahead_m, 0.0, 1000.0, "barrier.lookahead_m", "m")?;
@@ -267,7 +313,8 @@ fn validate_barrier(b: &BarrierSpec) -> Check {
         "barrier.resize_rate_mps",
         "m/s",
     )?;
-    in_range(b.max_stretch, 1.0, 100.0, "barrier.max_stretch", "")
+    in_range(b.max_stretch, 1.0, 100.0, "barrier.max_stretch", "")?;
+    in_range(b.min_width_m, 0.1, MAX_SIZE_M, "barrier.min_width_m", "m")
 }
 
 fn validate_obstacle(i: usize, o: &ObstacleSpec) -> Check {
