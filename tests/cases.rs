@@ -138,3 +138,143 @@ fn the_same_seed_flies_the_same_flight() {
         "seeds randomise the start"
     );
 }
+
+/// The swarm's final centroid and the route's last waypoint: the formation holds there.
+fn ends_at_the_last_waypoint(scn: &Scenario, traj: &Trajectory) {
+    let last = &traj.samples.last().unwrap().pos_enu_m;
+    let c = last.iter().sum::<aviary::geom::Vec3>() / last.len() as f64;
+    let end = *scn.route.waypoints().last().unwrap();
+    assert!(
+        (c.xy() - end.xy()).norm() < 1.0,
+        "formation centred at {c:?}, last waypoint {end:?}"
+    );
+}
+
+#[test]
+fn case5_an_l_shaped_route_through_a_turned_street() {
+    let (scn, traj, summary) = fly("case5.toml");
+    check_csv(&scn, &traj, &summary);
+    ends_at_the_last_waypoint(&scn, &traj);
+    assert!(
+        summary.barrier_stopped.is_none(),
+        "{:?}",
+        summary.barrier_stopped
+    );
+    // The formation turned with the path: in the street (north leg, y 25..45) it is narrow
+    // across x and long along y; on the first leg the other way round.
+    let spread = |t: f64, axis: usize| {
+        let s = traj
+            .samples
+            .iter()
+            .min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs()))
+            .unwrap();
+        let v: Vec<f64> = s.pos_enu_m.iter().map(|p| p[axis]).collect();
+        v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - v.iter().cloned().fold(f64::INFINITY, f64::min)
+    };
+    let in_street = traj
+        .samples
+        .iter()
+        .find(|s| {
+            let c = s.pos_enu_m.iter().sum::<aviary::geom::Vec3>() / s.pos_enu_m.len() as f64;
+            c.y > 33.0
+        })
+        .unwrap()
+        .t_s;
+    assert!(
+        spread(in_street, 0) < 6.0,
+        "narrow across the street: {}",
+        spread(in_street, 0)
+    );
+    assert!(spread(in_street, 1) > spread(in_street, 0) + 3.0);
+    assert!(
+        spread(30.0, 1) > spread(30.0, 0) + 2.0,
+        "wide across the first leg"
+    );
+    // The planar formation climbed with the route: 8 m at the end.
+    let zs: Vec<f64> = traj
+        .samples
+        .last()
+        .unwrap()
+        .pos_enu_m
+        .iter()
+        .map(|p| p.z)
+        .collect();
+    assert!(zs.iter().all(|z| (z - 8.0).abs() < 0.3), "{zs:?}");
+}
+
+#[test]
+fn case6_shifts_into_a_street_outside_the_nominal_width() {
+    let (scn, traj, summary) = fly("case6.toml");
+    assert!(scn.is_3d());
+    check_csv(&scn, &traj, &summary);
+    ends_at_the_last_waypoint(&scn, &traj);
+    // Through the street (y 10..18, beyond the barrier's nominal +-6 m): in the block (x 50..64)
+    // every UAV is north of y = 10.
+    let mut inside = 0;
+    for s in &traj.samples {
+        for p in &s.pos_enu_m {
+            if p.x > 52.0 && p.x < 62.0 {
+                inside += 1;
+                assert!(p.y > 10.0 && p.y < 18.0, "t = {}: {p:?}", s.t_s);
+            }
+        }
+    }
+    assert!(inside > 100, "someone flew through the block");
+    if let Some(b) = &summary.barrier_stopped {
+        // A wait while the edges shift, never a block without a gap.
+        assert!(b.reason.contains("waiting"), "{}", b.reason);
+    }
+}
+
+/// `case` turned by `yaw_deg` about the origin: the route, buildings (their yaw too), obstacles
+/// and the launch pad's centre.
+fn turned(name: &str, yaw_deg: f64) -> Scenario {
+    use aviary::world::obstacle::rotate_z;
+    let base = load(name);
+    let mut f = base.file.clone();
+    let yaw = yaw_deg.to_radians();
+    let rot = |p: [f64; 3]| -> [f64; 3] { rotate_z(&aviary::geom::Vec3::from(p), yaw).into() };
+    let r = f.route.as_mut().expect("a route");
+    r.waypoints = r.waypoints.iter().map(|w| rot(*w)).collect();
+    for b in &mut f.buildings {
+        let c: aviary::geom::Vec3 =
+            (aviary::geom::Vec3::from(b.min) + aviary::geom::Vec3::from(b.max)) / 2.0;
+        let h = (aviary::geom::Vec3::from(b.max) - aviary::geom::Vec3::from(b.min)) / 2.0;
+        let c2 = rotate_z(&c, yaw);
+        b.min = (c2 - h).into();
+        b.max = (c2 + h).into();
+        b.yaw_deg += yaw_deg;
+    }
+    for o in &mut f.obstacles {
+        o.center = rot(o.center);
+        o.velocity = o.velocity.map(rot);
+    }
+    f.swarm.launch_center = rot(f.swarm.launch_center);
+    let text = toml::to_string(&f).unwrap();
+    Scenario::parse(&text, std::path::Path::new(&format!("{name}@{yaw_deg}"))).unwrap()
+}
+
+/// The law has no x bias: case 5 turned to 0, 45, 90, 180 and 270 degrees flies the same
+/// figures within noise (the launch pad stays axis-aligned, so the start positions, and with
+/// them the figures, differ a little).
+#[test]
+fn any_heading_flies_the_same_figures() {
+    let mut figures = Vec::new();
+    for yaw in [0.0, 45.0, 90.0, 180.0, 270.0] {
+        let scn = turned("case5.toml", yaw);
+        let r = simulate(&scn, scn.file.seed, &mut |_| {});
+        let s = &r.summary;
+        eprintln!(
+            "case 5 at {yaw} deg: min pair {:.3} m, final RMS {:.3} m, building clearance {:.3} m",
+            s.min_pair_distance_m, s.final_formation_rms_m, s.min_building_clearance_m
+        );
+        assert!(s.passed, "{yaw} deg: {:?}", s.failures);
+        figures.push((s.min_pair_distance_m, s.final_formation_rms_m));
+    }
+    let (p0, r0) = figures[0];
+    for (p, r) in &figures[1..] {
+        assert!((p - p0).abs() < 0.2, "min pair {p} vs {p0} at 0 deg");
+        assert!((r - r0).abs() < 0.05, "final RMS {r} vs {r0} at 0 deg");
+    }
+}

@@ -36,7 +36,10 @@ pub struct BarrierSpec {
     /// route from `center` in any direction (the formation's long axis along its horizontal
     /// part; a vertical part climbs or descends). Default [1, 0, 0] (the paper's 1 m/s in x).
     /// Not with `[route]` (its `speed_mps` replaces it).
-    #[serde(default = "default_velocity")]
+    #[serde(
+        default = "default_velocity",
+        skip_serializing_if = "is_default_velocity"
+    )]
     pub velocity: [f64; 3],
     /// The barrier starts moving at this time, s, [0, 86400]. Default 0.
     #[serde(default)]
@@ -69,6 +72,9 @@ pub const DEFAULT_VELOCITY_ENU_MPS: [f64; 3] = [1.0, 0.0, 0.0];
 
 fn default_velocity() -> [f64; 3] {
     DEFAULT_VELOCITY_ENU_MPS
+}
+fn is_default_velocity(v: &[f64; 3]) -> bool {
+    *v == DEFAULT_VELOCITY_ENU_MPS
 }
 fn default_margin() -> f64 {
     1.5

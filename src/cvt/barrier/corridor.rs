@@ -87,32 +87,53 @@ impl Barrier {
     /// The corridor across the path the barrier should have now (barrier-local y), or None
     /// when no gap wide enough lies ahead. Buildings (with margin) that overlap the barrier's
     /// extent along the path stretched by the look-ahead, and its height band, block pieces of
-    /// the cross-section. The widest free piece of the nominal width is taken (ties: nearest to
-    /// the current centre) when it is at least `min_width_m` wide (or the nominal width, if
-    /// smaller); otherwise, of the free pieces at least that wide within one nominal width
-    /// beyond either side, the one nearest the route's centre line, cut to the nominal width
-    /// nearest to it: the barrier shifts sideways to a street off its centre line.
+    /// the cross-section.
+    ///
+    /// - None when the buildings the region has not begun to pass (their near face ahead of
+    ///   its back) leave no free piece at least `min_width_m` wide (or the nominal width, if
+    ///   smaller) within one nominal width beyond either side of the nominal width: the
+    ///   barrier stops before them.
+    /// - Otherwise the widest free piece of the nominal width (ties: nearest to the current
+    ///   centre) when it is at least that wide; else, of the free pieces at least that wide in
+    ///   the search range, the one nearest the route's centre line, cut to the nominal width
+    ///   nearest to it (the barrier shifts sideways to a street off its centre line); else
+    ///   the widest free piece of the nominal width however narrow (two rows of buildings
+    ///   both in the look-ahead, the back of one and the front of the next, can leave that
+    ///   for a moment: the barrier narrows through it as it did before routes).
     pub fn target_corridor(&self, buildings: &[Obstacle]) -> Option<(f64, f64)> {
         let hx = self.half_length_m();
         let (x_lo, x_hi) = (-hx, hx + self.spec.lookahead_m);
         let (z_lo, z_hi) = self.z_band(&self.pose);
         let w = self.spec.size[1];
         let nominal = (-w / 2.0, w / 2.0);
+        let search = (nominal.0 - w, nominal.1 + w);
         let m = self.spec.margin_m;
-        let mut blocked: Vec<(f64, f64)> = footprints(&self.pose, self.t_s, buildings)
+        let min_w = self.spec.min_width_m.min(w);
+        let near: Vec<Footprint> = footprints(&self.pose, self.t_s, buildings)
             .filter(|f| {
                 f.x.0 - m < x_hi && f.x.1 + m > x_lo && f.z.0 - m < z_hi && f.z.1 + m > z_lo
             })
-            .map(|f| (f.y.0 - m, f.y.1 + m))
             .collect();
+        let mut blocked: Vec<(f64, f64)> = near.iter().map(|f| (f.y.0 - m, f.y.1 + m)).collect();
         if !blocked
             .iter()
             .any(|(lo, hi)| *hi > nominal.0 && *lo < nominal.1)
         {
             return Some(nominal);
         }
+        let mut ahead: Vec<(f64, f64)> = near
+            .iter()
+            .filter(|f| f.x.0 - m > x_lo)
+            .map(|f| (f.y.0 - m, f.y.1 + m))
+            .collect();
+        ahead.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if !free_pieces(&ahead, search)
+            .iter()
+            .any(|p| p.1 - p.0 >= min_w)
+        {
+            return None;
+        }
         blocked.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let min_w = self.spec.min_width_m.min(w);
         let centre = (self.y_lo_m + self.y_hi_m) / 2.0;
         let inside = free_pieces(&blocked, nominal).into_iter().max_by(|a, b| {
             let wa = a.1 - a.0;
@@ -126,7 +147,6 @@ impl Barrier {
         if let Some(p) = inside.filter(|p| p.1 - p.0 >= min_w) {
             return Some(p);
         }
-        let search = (nominal.0 - w, nominal.1 + w);
         free_pieces(&blocked, search)
             .into_iter()
             .filter(|p| p.1 - p.0 >= min_w)
@@ -143,6 +163,7 @@ impl Barrier {
                 let db = ((b.0 + b.1) / 2.0).abs();
                 da.total_cmp(&db)
             })
+            .or(inside)
     }
 
     /// The building the region, at its current size, would overlap at `pose`: closer than the

@@ -170,3 +170,86 @@ fn the_formation_mode_and_the_distributed_keys() {
         assert_eq!(e.key(), format!("formation.distributed.{k}"), "{e}");
     }
 }
+
+/// GOOD with `[barrier]` replaced by `barrier` and `extra` appended.
+fn with_barrier(barrier: &str, extra: &str) -> String {
+    GOOD.replace(
+        "[barrier]\ncenter = [0.0, 0.0, 5.0]\nsize = [6.0, 12.0, 0.0]\n",
+        &format!("[barrier]\n{barrier}\n"),
+    ) + extra
+}
+
+const ROUTE: &str = "\n[route]\nwaypoints = [[0.0, 0.0, 5.0], [60.0, 0.0, 5.0], [60.0, 80.0, 8.0]]\nspeed_mps = 1.0\n";
+
+#[test]
+fn a_route_replaces_center_and_velocity() {
+    let s = Scenario::parse(
+        &with_barrier("size = [6.0, 12.0, 0.0]", ROUTE),
+        Path::new("r.toml"),
+    )
+    .unwrap();
+    assert_eq!(s.route.waypoints().len(), 3);
+    assert_eq!(s.route.end(), crate::cvt::route::RouteEnd::Hold);
+    let key = |b: &str, extra: &str| err(&with_barrier(b, extra)).key().to_string();
+    // Both: an error naming the key.
+    assert_eq!(
+        key("center = [0.0, 0.0, 5.0]\nsize = [6.0, 12.0, 0.0]", ROUTE),
+        "barrier.center"
+    );
+    assert_eq!(
+        key("size = [6.0, 12.0, 0.0]\nvelocity = [1.0, 0.0, 0.0]", ROUTE),
+        "barrier.velocity"
+    );
+    // Neither.
+    assert_eq!(key("size = [6.0, 12.0, 0.0]", ""), "barrier.center");
+    // Bad route values name their key under route.
+    let bad = |r: &str| key("size = [6.0, 12.0, 0.0]", r);
+    assert_eq!(
+        bad("\n[route]\nwaypoints = [[0.0, 0.0, 5.0], [9.0, 0.0, 5.0]]\nspeed_mps = [1.0, 2.0]\n"),
+        "route.speed_mps"
+    );
+    assert_eq!(
+        bad("\n[route]\nwaypoints = [[0.0, 0.0, 5.0], [9.0, 0.0, 5.0]]\nturn_rate_deg_s = 500.0\n"),
+        "route.turn_rate_deg_s"
+    );
+    assert_eq!(
+        bad("\n[route]\nwaypoints = [[0.0, 0.0, 5.0], [9.0, 0.0, 5.0]]\nend = \"orbit\"\n"),
+        "route.end"
+    );
+    assert_eq!(
+        bad("\n[route]\nwaypoints = [[0.0, 0.0, 5.0], [9.0, 0.0, 5.0]]\nspeed = 1.0\n"),
+        "route.speed"
+    );
+    // A one-leg barrier flies any horizontal direction now (and climbs with a z velocity).
+    let ne = Scenario::parse(
+        &with_barrier(
+            "center = [0.0, 0.0, 5.0]\nsize = [6.0, 12.0, 0.0]\nvelocity = [0.7, 0.7, 0.1]",
+            "",
+        ),
+        Path::new("ne.toml"),
+    )
+    .unwrap();
+    let p = ne.route.pose_at(10.0);
+    assert!((p.heading_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+    assert!((p.center_enu_m - Vec3::new(7.0, 7.0, 6.0)).norm() < 1e-9);
+}
+
+#[test]
+fn buildings_may_be_turned() {
+    let s = Scenario::parse(
+        &GOOD.replace(
+            "max = [45.0, 20.0, 20.0]",
+            "max = [45.0, 20.0, 20.0]\nyaw_deg = 30.0",
+        ),
+        Path::new("t.toml"),
+    )
+    .unwrap();
+    assert!(
+        matches!(s.buildings[0].shape, Shape::Box { yaw_rad, .. } if (yaw_rad - 30f64.to_radians()).abs() < 1e-12)
+    );
+    let e = err(&GOOD.replace(
+        "max = [45.0, 20.0, 20.0]",
+        "max = [45.0, 20.0, 20.0]\nyaw_deg = 1000.0",
+    ));
+    assert_eq!(e.key(), "buildings[0].yaw_deg");
+}
