@@ -210,7 +210,8 @@ pub fn report(label: &str, s: &aviary::sim::Summary, files: &[PathBuf]) -> ExitC
             );
         } else {
             println!(
-                "  REAL TIME NOT KEPT: {} overload(s) over the daemons, worst gap between steps {:.0} ms{}:                  the machine could not run the stack at this time scale, so the figures are the machine's as much as the controller's",
+                "  REAL TIME NOT KEPT: {} overload(s) over the daemons, worst gap between steps {:.0} ms{}: \
+                 the machine could not run the stack at this time scale, so the figures are the machine's as much as the controller's",
                 t.overloads,
                 t.worst_gap_ms,
                 if t.missing.is_empty() {
@@ -220,6 +221,9 @@ pub fn report(label: &str, s: &aviary::sim::Summary, files: &[PathBuf]) -> ExitC
                 }
             );
         }
+    }
+    if let Some(b) = &s.barrier_stopped {
+        println!("  barrier stopped at t = {:.1} s: {}", b.t_s, b.reason);
     }
     for f in files {
         println!("  wrote {}", f.display());
