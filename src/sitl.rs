@@ -161,6 +161,7 @@ pub fn derive_fleet(
         formation: f.formation,
         buildings: f.buildings.clone(),
         obstacles: f.obstacles.clone(),
+        gcs: None,
         uav: (0..f.swarm.n_uavs)
             .map(|i| UavConfig {
                 id: (i + 1) as u8,

@@ -29,6 +29,18 @@
 //! - `[formation] mode = "distributed"`: the daemons compute the formation themselves; a
 //!   coordinator run against such a fleet only listens (no goals).
 //! - Goals go to the UAVs present only.
+//! - Missions (a fleet with a `[gcs]` endpoint, see [`crate::coordinator::gcs`]): with a
+//!   mission stored ([`Coordinator::set_plan`]) a *new* barrier start waits for
+//!   [`Coordinator::start_mission`] (MAV_CMD_MISSION_START) on top of the conditions above; a
+//!   mission already under way (a restart) resumes at once as before. Without a stored
+//!   mission, and in every fleet without a `[gcs]` section, the barrier starts as it always
+//!   did. [`Coordinator::pause`] stops the mission clock (the barrier holds, Lloyd keeps
+//!   settling the formation, the goals carry no velocity, the daemons' avoidance is
+//!   untouched) and [`Coordinator::resume`] runs it on from where it stopped.
+//! - Route progress ([`Coordinator::route_progress`]): which mission item the formation is
+//!   at. The barrier today is one leg along x (routes are the route machinery's to come), so a
+//!   waypoint counts as reached once the barrier's centre has passed its x in the direction
+//!   of travel; the interface stays when the barrier follows the uploaded route.
 
 use crate::control::Goal;
 use crate::cvt::barrier::Barrier;
@@ -36,6 +48,7 @@ use crate::cvt::distributed::FormationMode;
 use crate::cvt::planner::FormationPlanner;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
+use crate::mission::Plan;
 use crate::uav::formation::HANDOVER_COUNTER;
 use crate::world::Obstacle;
 use std::collections::BTreeMap;
@@ -90,6 +103,37 @@ pub struct Coordinator {
     generators: BTreeMap<u8, HeardGenerator>,
     /// A distributed fleet was told once that this coordinator only listens.
     told_listening: bool,
+    /// The stored mission and its start / pause state.
+    mission: MissionState,
+}
+
+/// The mission as the core sees it.
+#[derive(Debug, Clone, Default)]
+struct MissionState {
+    plan: Option<Plan>,
+    /// MAV_CMD_MISSION_START was accepted (or the barrier was already running).
+    started: bool,
+    /// `now_s` at which the mission clock was paused.
+    paused_at_s: Option<f64>,
+}
+
+/// Which mission item the formation is at ([`Coordinator::route_progress`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RouteProgress {
+    /// The item the formation is heading for (the end item, or the last waypoint, once every
+    /// waypoint is passed).
+    pub current_seq: u16,
+    /// The waypoint items passed, in order.
+    pub reached: Vec<u16>,
+}
+
+/// Why a mission command was refused (MAV_RESULT_DENIED).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum MissionDenied {
+    #[error("no mission is stored")]
+    NoMission,
+    #[error("the mission has not started: nothing to pause")]
+    NotStarted,
 }
 
 impl Coordinator {
@@ -115,7 +159,101 @@ impl Coordinator {
             last_now_s: f64::NEG_INFINITY,
             generators: BTreeMap::new(),
             told_listening: false,
+            mission: MissionState::default(),
         }
+    }
+
+    /// Stores (or with `None` forgets) the mission from the ground station. With a mission
+    /// stored, a barrier that has not started waits for [`Coordinator::start_mission`].
+    pub fn set_plan(&mut self, plan: Option<Plan>) {
+        if plan.is_none() {
+            // Clearing the mission does not stop a running barrier.
+            self.mission.started = self.barrier_start_s.is_some();
+        }
+        self.mission.plan = plan;
+    }
+
+    /// The stored mission.
+    pub fn plan(&self) -> Option<&Plan> {
+        self.mission.plan.as_ref()
+    }
+
+    /// MAV_CMD_MISSION_START: the barrier may start (when the fleet is engaged), or runs on if
+    /// it was paused. Refused without a stored mission.
+    pub fn start_mission(&mut self, now_s: f64) -> Result<(), MissionDenied> {
+        if self.mission.plan.is_none() {
+            return Err(MissionDenied::NoMission);
+        }
+        if !self.mission.started {
+            tracing::info!("mission start: the barrier starts once the fleet is engaged");
+        }
+        self.mission.started = true;
+        self.resume(now_s);
+        Ok(())
+    }
+
+    /// Pauses the mission clock at `now_s` (idempotent). Refused before the barrier started.
+    pub fn pause(&mut self, now_s: f64) -> Result<(), MissionDenied> {
+        if self.barrier_start_s.is_none() {
+            return Err(MissionDenied::NotStarted);
+        }
+        if self.mission.paused_at_s.is_none() {
+            let now_s = now_s.max(self.last_now_s);
+            self.mission.paused_at_s = Some(now_s);
+            tracing::info!(
+                t_barrier = self.t_barrier(),
+                "mission paused: the barrier holds"
+            );
+        }
+        Ok(())
+    }
+
+    /// Runs a paused mission clock on from where it stopped (nothing when not paused).
+    pub fn resume(&mut self, now_s: f64) {
+        if let Some(at) = self.mission.paused_at_s.take() {
+            let now_s = now_s.max(at).max(self.last_now_s);
+            if let Some(t0) = &mut self.barrier_start_s {
+                *t0 += now_s - at;
+            }
+            tracing::info!(paused_s = now_s - at, "mission continued");
+        }
+    }
+
+    /// True while the mission clock is paused.
+    pub fn paused(&self) -> bool {
+        self.mission.paused_at_s.is_some()
+    }
+
+    /// True while a stored mission holds the barrier's start back (waiting for MISSION_START).
+    pub fn waiting_for_start(&self) -> bool {
+        self.mission.plan.is_some() && !self.mission.started && self.barrier_start_s.is_none()
+    }
+
+    /// The stored mission's progress: None without a mission or before the barrier started.
+    /// Today's barrier is one leg along x: a waypoint is passed once the barrier's centre is
+    /// past its x in the direction of travel (a barrier standing still passes none).
+    pub fn route_progress(&self) -> Option<RouteProgress> {
+        let plan = self.mission.plan.as_ref()?;
+        self.barrier_start_s?;
+        let barrier = self.planner.as_ref()?.barrier();
+        let dir = self.cfg.barrier.velocity[0].signum();
+        let x = barrier.origin_enu_m().x;
+        let reached: Vec<u16> = plan
+            .waypoints
+            .iter()
+            .take_while(|w| dir != 0.0 && (x - w.pos_enu_m.x) * dir >= 0.0)
+            .map(|w| w.seq)
+            .collect();
+        let current_seq = match plan.waypoints.get(reached.len()) {
+            Some(w) => w.seq,
+            None => plan
+                .end_seq
+                .unwrap_or_else(|| plan.waypoints.last().map_or(0, |w| w.seq)),
+        };
+        Some(RouteProgress {
+            current_seq,
+            reached,
+        })
     }
 
     /// A UAV's generator for mission time `mission_s` arrived at `now_s`. Returns false (and
@@ -289,6 +427,10 @@ impl Coordinator {
             if resume_s.is_some() && gathering {
                 return Vec::new();
             }
+            // A stored mission waits for MISSION_START; one under way resumes regardless.
+            if resume_s.is_none() && self.waiting_for_start() {
+                return Vec::new();
+            }
             let planner = self.planner.as_mut().expect("checked above");
             if resume_s.is_some() && mode == FormationMode::Fallback {
                 let t_start = resume_s.expect("checked");
@@ -328,15 +470,25 @@ impl Coordinator {
         let Some(planner) = &mut self.planner else {
             return Vec::new();
         };
+        self.mission.started = true;
         if self.changed {
             planner.redeploy(self.cfg.formation.initial_iters / 4);
             self.changed = false;
         }
-        planner.step(now_s - t0, &self.buildings);
+        // Paused: the mission clock stands at the pause, the formation settles in place.
+        let paused = self.mission.paused_at_s.is_some();
+        let t_s = self.mission.paused_at_s.unwrap_or(now_s) - t0;
+        planner.step(t_s, &self.buildings);
+        let mut goals = planner.goals();
+        if paused {
+            for g in &mut goals {
+                g.vel_enu_mps = Vec3::zeros();
+            }
+        }
         self.members
             .iter()
             .copied()
-            .zip(planner.goals())
+            .zip(goals)
             .collect::<BTreeMap<_, _>>()
             .into_iter()
             .collect()
@@ -385,7 +537,8 @@ impl Coordinator {
 
     /// The barrier clock at the last tick, once started.
     pub fn t_barrier(&self) -> Option<f64> {
-        self.barrier_start_s.map(|t0| self.last_now_s - t0)
+        let now_s = self.mission.paused_at_s.unwrap_or(self.last_now_s);
+        self.barrier_start_s.map(|t0| now_s - t0)
     }
 
     /// The UAVs in the formation, in generator order.
@@ -409,6 +562,8 @@ impl Coordinator {
     }
 }
 
+#[cfg(test)]
+mod mission_tests;
 #[cfg(test)]
 mod replan_tests;
 #[cfg(test)]

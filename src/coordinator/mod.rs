@@ -2,6 +2,7 @@
 //! that receives UAV states and sends goals over the swarm transport.
 
 pub mod core;
+pub mod gcs;
 pub mod run;
 
 pub use self::core::Coordinator;

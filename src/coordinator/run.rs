@@ -10,6 +10,13 @@
 //! when they changed. Both live in one `TaskTracker` and stop when the caller's token is
 //! cancelled (the CLI cancels it on SIGINT/SIGTERM).
 //!
+//! With a `[gcs]` section the loop also owns the ground-station endpoint
+//! ([`super::gcs::GcsEndpoint`], sans-io) fed by the GCS socket task over channels: datagrams
+//! from the ground station, the mission protocol's retries (every 50 ms of wall time), the
+//! 1 Hz telemetry and the relayed positions. The saved mission is loaded before the loop
+//! starts (a file that does not parse, or a mission the fleet refuses, stops the start with an
+//! error naming the file).
+//!
 //! Under hostile traffic the goal rate holds: the `select!` is biased towards the timers (ready
 //! only when due, so they cannot starve receive), the transport yields every `RECV_BUDGET`
 //! datagrams and the loop every `RECV_BUDGET` messages, so a flood only delays a goal tick by
@@ -17,21 +24,27 @@
 //! `swarm_addr` (see [`crate::swarm::SenderAllowlist`]) and warns at start that the fleet is
 //! unsigned (set up in [`fleet_udp`], as the daemon's).
 
-use super::core::Coordinator;
+use super::core::{Coordinator, MissionDenied};
+use super::gcs::socket::GcsSocket;
+use super::gcs::{GcsCommand, GcsEndpoint, GcsHost, POSITION_RELAY_HZ};
 use crate::clock::ScaledClock;
 use crate::fleet::FleetConfig;
+use crate::link::geo::GeoOrigin;
+use crate::mission::{MissionItem, MissionServer, PlanRules, ServerConfig};
 use crate::swarm::fleet_udp::{self, FleetSwarmError, Member};
 use crate::swarm::stats::{CountersLog, SwarmStats, COUNTERS_LOG_EVERY};
 use crate::swarm::udp::RECV_BUDGET;
 use crate::swarm::{
     Counters, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError, UdpSwarm,
 };
+use mavframe::SigningClock;
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
+use tokio::sync::mpsc;
 use tokio::time::{interval, MissedTickBehavior};
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
@@ -89,6 +102,128 @@ pub enum RunError {
     TimeScale(f64),
     #[error("coordinator task failed: {0}")]
     Task(String),
+    /// The GCS socket could not be bound or failed.
+    #[error(transparent)]
+    Gcs(#[from] super::gcs::socket::GcsSocketError),
+    /// The saved mission cannot be read, or is no mission this fleet flies.
+    #[error("gcs.mission_file {0}")]
+    Mission(String),
+}
+
+/// The GCS side of a running coordinator.
+struct Gcs {
+    endpoint: GcsEndpoint,
+    from_socket: mpsc::Receiver<Vec<u8>>,
+    to_socket: mpsc::Sender<Vec<u8>>,
+    mission_file: PathBuf,
+}
+
+/// The plan rules of this fleet's missions.
+pub fn plan_rules(cfg: &FleetConfig) -> PlanRules {
+    let v = cfg.barrier.velocity;
+    PlanRules {
+        origin: GeoOrigin {
+            lat_deg: cfg.fleet.origin_lat_deg,
+            lon_deg: cfg.fleet.origin_lon_deg,
+            alt_m: cfg.fleet.origin_alt_m,
+        },
+        default_speed_mps: (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(0.1),
+        max_speed_mps: cfg.limits.speed_hor_max_mps,
+        mission_radius_m: cfg.swarm.mission_radius_m,
+        seq0_is_home: cfg.gcs.as_ref().is_none_or(|g| g.seq0_is_home),
+    }
+}
+
+/// Loads the saved mission (none when the file does not exist) into a mission store.
+pub fn load_mission(cfg: &FleetConfig, path: &std::path::Path) -> Result<MissionServer, RunError> {
+    let items = crate::mission::store::load(path)
+        .map_err(|e| RunError::Mission(e.to_string()))?
+        .unwrap_or_default();
+    MissionServer::with_items(ServerConfig::default(), plan_rules(cfg), items)
+        .map_err(|e| RunError::Mission(format!("{}: {e}", path.display())))
+}
+
+/// Sets up the GCS endpoint of a fleet with `[gcs]`: the saved mission, the socket task.
+async fn start_gcs(
+    cfg: &FleetConfig,
+    tracker: &TaskTracker,
+    cancel: &CancellationToken,
+) -> Result<Option<Gcs>, RunError> {
+    let Some(g) = &cfg.gcs else { return Ok(None) };
+    let server = load_mission(cfg, &g.mission_file)?;
+    if let Some(p) = server.plan() {
+        tracing::info!(file = %g.mission_file.display(), items = server.items().len(),
+            waypoints = p.waypoints.len(), "saved mission loaded: the barrier waits for MISSION_START");
+    }
+    let sock = GcsSocket::bind(&g.link).await?;
+    let signed = cfg.signing_key().is_some() && !g.accept_unsigned;
+    if cfg.signing_key().is_some() && g.accept_unsigned {
+        tracing::warn!("gcs.accept_unsigned: the GCS link is unsigned in a signed fleet");
+    }
+    tracing::info!(link = %g.link, local = ?sock.local_addr().ok(), signed, "GCS endpoint up");
+    let key = if signed { cfg.signing_key() } else { None };
+    let endpoint = GcsEndpoint::new(
+        cfg.swarm.coordinator_system_id,
+        plan_rules(cfg).origin,
+        key,
+        SigningClock::Wall,
+        server,
+    );
+    let (to_loop, from_socket) = mpsc::channel(256);
+    let (to_socket, from_loop) = mpsc::channel(1024);
+    let c = cancel.clone();
+    tracker.spawn(async move {
+        if let Err(e) = sock.run(to_loop, from_loop, c).await {
+            tracing::error!(error = %e, "GCS socket failed: the formation flies on without its ground station");
+        }
+    });
+    Ok(Some(Gcs {
+        endpoint,
+        from_socket,
+        to_socket,
+        mission_file: g.mission_file.clone(),
+    }))
+}
+
+/// What the GCS endpoint reaches of the loop: the core, the clock, the mission file.
+struct Host<'a> {
+    core: &'a mut Coordinator,
+    clock: &'a ScaledClock,
+    mission_file: &'a std::path::Path,
+}
+
+impl GcsHost for Host<'_> {
+    fn command(&mut self, c: GcsCommand) -> Result<(), MissionDenied> {
+        let now_s = self.clock.now_s();
+        match c {
+            GcsCommand::Start => self.core.start_mission(now_s),
+            GcsCommand::Pause => self.core.pause(now_s),
+            GcsCommand::Continue => {
+                self.core.resume(now_s);
+                Ok(())
+            }
+        }
+    }
+
+    fn save(&mut self, items: &[MissionItem]) -> Result<(), String> {
+        crate::mission::store::save(self.mission_file, items).map_err(|e| e.to_string())
+    }
+
+    fn mission_changed(&mut self, server: &MissionServer) {
+        self.core.set_plan(server.plan().cloned());
+    }
+}
+
+impl Gcs {
+    /// Queues frames for the socket; a full queue drops them (the GCS is not keeping up, the
+    /// formation must not wait for it).
+    fn send(&self, frames: Vec<Vec<u8>>) {
+        for f in frames {
+            if self.to_socket.try_send(f).is_err() {
+                tracing::debug!("GCS send queue full: frame dropped");
+            }
+        }
+    }
 }
 
 /// What a finished run did.
@@ -147,6 +282,7 @@ pub async fn run(
     }
     let stats = swarm.stats_handle();
     let tracker = TaskTracker::new();
+    let gcs = start_gcs(&cfg, &tracker, &cancel).await?;
     let main = tracker.spawn(
         coordinator_loop(
             cfg,
@@ -154,6 +290,7 @@ pub async fn run(
             ScaledClock::new(opts.time_scale),
             opts.seed,
             csv,
+            gcs,
             cancel.clone(),
         )
         .instrument(tracing::info_span!("coordinator", %local)),
@@ -256,11 +393,25 @@ async fn coordinator_loop(
     clock: ScaledClock,
     seed: u64,
     mut csv: Option<Csv>,
+    mut gcs: Option<Gcs>,
     cancel: CancellationToken,
 ) -> Result<u64, RunError> {
     let addr = swarm.local_addr();
     let addrs: HashMap<u8, SocketAddr> = cfg.uav.iter().map(|u| (u.id, u.swarm_addr)).collect();
     let mut core = Coordinator::new(&cfg, seed);
+    if let Some(g) = &gcs {
+        core.set_plan(g.endpoint.server().plan().cloned());
+    }
+    // The GCS link's timers run on wall time: a ground station expects 1 Hz heartbeats and
+    // protocol retries in its own seconds, whatever the mission clock's scale.
+    let wall = ScaledClock::new(1.0);
+    let mut gcs_second = interval(Duration::from_secs(1));
+    gcs_second.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut gcs_position = interval(Duration::from_secs_f64(1.0 / POSITION_RELAY_HZ));
+    gcs_position.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut gcs_open = gcs.is_some();
+    let mut gcs_poll = interval(Duration::from_millis(50));
+    gcs_poll.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut goal_timer = interval(clock.period(cfg.rates.goal_hz));
     goal_timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut hb_timer = interval(clock.period(cfg.rates.heartbeat_hz));
@@ -322,6 +473,34 @@ async fn coordinator_loop(
                 let _ = swarm.send(&SwarmMsg::Counters { system_id: me, counters: c }).await;
             }
             _ = fleet_timer.tick() => fleet.log_if_changed(),
+            datagram = async { match &mut gcs { Some(g) => g.from_socket.recv().await, None => None } }, if gcs_open => {
+                let Some(datagram) = datagram else {
+                    // The socket task ended (and said why): fly on without the ground station.
+                    gcs_open = false;
+                    continue;
+                };
+                let g = gcs.as_mut().expect("a datagram comes from the GCS socket");
+                let mut host = Host { core: &mut core, clock: &clock, mission_file: &g.mission_file };
+                let frames = g.endpoint.on_datagram(&datagram, wall.now_s(), &mut host);
+                g.send(frames);
+            }
+            _ = gcs_poll.tick(), if gcs.is_some() => {
+                let g = gcs.as_mut().expect("checked");
+                let frames = g.endpoint.poll(wall.now_s());
+                g.send(frames);
+            }
+            _ = gcs_second.tick(), if gcs.is_some() => {
+                let g = gcs.as_mut().expect("checked");
+                let mut frames = Vec::new();
+                g.endpoint.on_second(&core, clock.now_s(), &mut frames);
+                g.send(frames);
+            }
+            _ = gcs_position.tick(), if gcs.is_some() => {
+                let g = gcs.as_mut().expect("checked");
+                let mut frames = Vec::new();
+                g.endpoint.on_position_tick(&core, clock.now_s(), &mut frames);
+                g.send(frames);
+            }
             _ = flush_timer.tick() => {
                 if let Some((path, w)) = &mut csv {
                     if let Err(e) = w.flush() {
@@ -365,6 +544,11 @@ async fn coordinator_loop(
             }
         }
     };
+    if let Some(g) = &gcs {
+        let c = g.endpoint.counters();
+        tracing::info!(frames_in = c.frames_in, frames_out = c.frames_out, dropped = ?c.dropped,
+            not_for_us = c.not_for_us, "GCS link counters");
+    }
     if let Some((path, w)) = &mut csv {
         if let Err(e) = w.flush() {
             return Err(csv_err(path, e));

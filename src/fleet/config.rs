@@ -47,8 +47,47 @@ pub struct FleetConfig {
     /// Known obstacles (static or scripted motion); live ones arrive as swarm traffic.
     #[serde(default)]
     pub obstacles: Vec<ObstacleSpec>,
+    /// The coordinator's ground-station endpoint (missions, commands, the swarm's telemetry).
+    /// Default: none (no GCS port; the barrier starts as the fleet file says).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gcs: Option<GcsSection>,
     /// The UAVs, ids 1..=254, unique. Required (at least one).
     pub uav: Vec<UavConfig>,
+}
+
+/// `[gcs]`: where the coordinator meets a ground station (MAVProxy, QGroundControl, a
+/// pymavlink script) as the system `swarm.coordinator_system_id`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GcsSection {
+    /// Connection string of the GCS link, MAVLink 2 over UDP: `udpin:HOST:PORT` (listen there
+    /// and answer whoever sent last, e.g. "udpin:0.0.0.0:14550" for `mavproxy.py
+    /// --master=udpout:HOST:14550`) or `udpout:HOST:PORT` (send to a ground station listening
+    /// there, as PX4 sends to QGroundControl on 14550). Port 1..=65535. Required.
+    pub link: String,
+    /// The accepted mission is kept in this QGC WPL 110 file (atomic writes) and loaded at
+    /// start. Default "aviary_mission.waypoints" in the working directory.
+    #[serde(default = "default_mission_file")]
+    pub mission_file: PathBuf,
+    /// Seq 0 of a mission is the home position, stored but not flown (ArduPilot's convention,
+    /// which MAVProxy's `wp load` and QGC WPL files follow). Default true; false for a
+    /// ground station that sends the first waypoint as seq 0 (QGroundControl with PX4).
+    #[serde(default = "default_true")]
+    pub seq0_is_home: bool,
+    /// In a signed fleet (`fleet.signing_key_hex`) the GCS link is signed with the fleet key
+    /// and unsigned frames are dropped; true accepts unsigned frames from the ground station
+    /// (for one that cannot sign: anyone on that network can then upload missions and pause
+    /// the formation). Ignored in an unsigned fleet. Default false.
+    #[serde(default)]
+    pub accept_unsigned: bool,
+}
+
+fn default_mission_file() -> PathBuf {
+    PathBuf::from("aviary_mission.waypoints")
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// `[fleet]`.

@@ -3,5 +3,6 @@
 pub mod config;
 
 pub use config::{
-    FleetConfig, FleetError, PositionSource, ShutdownAction, StartupMode, TransportKind, UavConfig,
+    FleetConfig, FleetError, GcsSection, PositionSource, ShutdownAction, StartupMode,
+    TransportKind, UavConfig,
 };

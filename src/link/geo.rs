@@ -44,9 +44,46 @@ pub fn geodetic_to_enu(origin: &GeoOrigin, lat_deg: f64, lon_deg: f64, alt_m: f6
     )
 }
 
+/// The inverse of [`geodetic_to_enu`]: latitude, longitude (degrees) and altitude (m AMSL) of
+/// a fleet ENU position (what the coordinator reports to a ground station).
+pub fn enu_to_geodetic(origin: &GeoOrigin, p: Vec3) -> (f64, f64, f64) {
+    let lat0 = origin.lat_deg.to_radians();
+    let (rm, rn) = radii(lat0);
+    let mut lon = origin.lon_deg + (p.x / (rn * lat0.cos())).to_degrees();
+    if lon > 180.0 {
+        lon -= 360.0;
+    } else if lon < -180.0 {
+        lon += 360.0;
+    }
+    (
+        origin.lat_deg + (p.y / rm).to_degrees(),
+        lon,
+        origin.alt_m + p.z,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn enu_to_geodetic_inverts_geodetic_to_enu() {
+        let o = GeoOrigin {
+            lat_deg: 0.0,
+            lon_deg: 179.995,
+            alt_m: 10.0,
+        };
+        for p in [
+            Vec3::new(1113.2, -1105.7, -2.0),
+            Vec3::new(-300.0, 250.0, 40.0),
+        ] {
+            let (lat, lon, alt) = enu_to_geodetic(&o, p);
+            assert!(
+                (geodetic_to_enu(&o, lat, lon, alt) - p).norm() < 1e-6,
+                "{p}"
+            );
+        }
+    }
 
     #[test]
     fn known_offsets_at_45_degrees_and_the_equator() {

@@ -223,6 +223,8 @@ pub struct Opts {
     /// `[formation] mode` of the fleet (None: the fleet default, fallback). A distributed
     /// fleet starts no coordinator.
     pub mode: Option<aviary::cvt::distributed::FormationMode>,
+    /// The coordinator's `[gcs]` section (None: no ground-station endpoint).
+    pub gcs: Option<aviary::fleet::GcsSection>,
 }
 
 pub const CLEAN: Opts = Opts {
@@ -233,6 +235,7 @@ pub const CLEAN: Opts = Opts {
     churn: None,
     transport: aviary::fleet::TransportKind::Unicast,
     mode: None,
+    gcs: None,
 };
 
 impl Stack {
@@ -307,6 +310,7 @@ impl Stack {
             fleet.barrier.start_s = t;
         }
         fleet.formation.mode = o.mode;
+        fleet.gcs = o.gcs;
         let group_port = std::net::UdpSocket::bind("127.0.0.1:0")
             .unwrap()
             .local_addr()

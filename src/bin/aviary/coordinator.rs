@@ -10,7 +10,10 @@ use tokio_util::sync::CancellationToken;
 
 /// Receives every UAV's state on `swarm.coordinator_addr`, deploys the formation (probabilistic
 /// Lloyd CVT of the moving barrier, redeployed when UAVs join or are lost) and sends each UAV its
-/// goal at `rates.goal_hz`. Stops cleanly on SIGINT/SIGTERM.
+/// goal at `rates.goal_hz`. With a `[gcs]` section in the fleet file it is also a ground
+/// station's mission endpoint on `gcs.link` (MAVLink mission protocol, MISSION_START,
+/// DO_PAUSE_CONTINUE, the swarm's telemetry relayed), keeping the mission in
+/// `gcs.mission_file`. Stops cleanly on SIGINT/SIGTERM.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Fleet file (TOML): swarm addresses, UAVs, barrier, rates, timeouts, signing key.
@@ -81,6 +84,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             // The fleet file's group does not work on this host: the file's fault (exit 2).
             Err(e @ RunError::Group(_)) => {
+                Err(BadInput(format!("{}: {e}", config_path.display())).into())
+            }
+            // A saved mission that does not load, or a GCS link that cannot be bound: the
+            // fleet file's (or the mission file's) fault.
+            Err(e @ (RunError::Mission(_) | RunError::Gcs(_))) => {
                 Err(BadInput(format!("{}: {e}", config_path.display())).into())
             }
             Err(e) => Err(e.into()),

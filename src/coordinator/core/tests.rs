@@ -49,7 +49,7 @@ pub(super) fn start(id: u8) -> Vec3 {
 }
 
 /// Feeds states of `ids` (held at their start positions) every 0.1 s over [t0, t1) and ticks.
-fn fly(c: &mut Coordinator, ids: &[u8], t0: f64, t1: f64) -> Vec<(u8, Goal)> {
+pub(super) fn fly(c: &mut Coordinator, ids: &[u8], t0: f64, t1: f64) -> Vec<(u8, Goal)> {
     let mut goals = Vec::new();
     let mut t = t0;
     while t < t1 - 1e-9 {

@@ -247,6 +247,22 @@ fn validate_swarm(c: &FleetConfig) -> Check {
         "must be a unicast address (not 0.0.0.0, [::], broadcast or multicast): every daemon sends its state there",
     )?;
     validate_group(c)?;
+    if let Some(g) = &c.gcs {
+        match LinkAddress::parse(&g.link) {
+            Ok(LinkAddress::UdpIn { .. } | LinkAddress::UdpOut { .. }) => {}
+            Ok(_) => need(
+                false,
+                "gcs.link",
+                "must be udpin:HOST:PORT or udpout:HOST:PORT (the GCS link is UDP)",
+            )?,
+            Err(e) => need(false, "gcs.link", &e.to_string())?,
+        }
+        need(
+            !g.mission_file.as_os_str().is_empty() && g.mission_file.file_name().is_some(),
+            "gcs.mission_file",
+            "must name a file",
+        )?;
+    }
     // The swarm-input bounds (see `uav::admission`): within the ±100 km the fleet frame holds.
     in_range_open(
         s.mission_radius_m,

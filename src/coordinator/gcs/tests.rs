@@ -1,0 +1,289 @@
+//! The GCS endpoint on byte slices: commands and their acks, signing, targets, a failed save.
+
+use super::*;
+use crate::mission::{PlanRules, ServerConfig};
+use mavframe::dialect::{MavCmd, COMMAND_LONG_DATA};
+
+struct FakeHost {
+    commands: Vec<GcsCommand>,
+    saved: Vec<Vec<MissionItem>>,
+    fail_save: bool,
+    deny: bool,
+}
+
+impl GcsHost for FakeHost {
+    fn command(&mut self, c: GcsCommand) -> Result<(), MissionDenied> {
+        self.commands.push(c);
+        if self.deny {
+            Err(MissionDenied::NoMission)
+        } else {
+            Ok(())
+        }
+    }
+    fn save(&mut self, items: &[MissionItem]) -> Result<(), String> {
+        if self.fail_save {
+            return Err("disk full".into());
+        }
+        self.saved.push(items.to_vec());
+        Ok(())
+    }
+    fn mission_changed(&mut self, _: &MissionServer) {}
+}
+
+fn host() -> FakeHost {
+    FakeHost {
+        commands: vec![],
+        saved: vec![],
+        fail_save: false,
+        deny: false,
+    }
+}
+
+const KEY: [u8; 32] = [7; 32];
+
+fn endpoint(key: Option<[u8; 32]>) -> GcsEndpoint {
+    let rules = PlanRules {
+        origin: GeoOrigin {
+            lat_deg: 47.0,
+            lon_deg: 8.0,
+            alt_m: 400.0,
+        },
+        default_speed_mps: 1.0,
+        max_speed_mps: 5.0,
+        mission_radius_m: 10_000.0,
+        seq0_is_home: true,
+    };
+    GcsEndpoint::new(
+        250,
+        rules.origin,
+        key,
+        SigningClock::Wall,
+        MissionServer::new(ServerConfig::default(), rules),
+    )
+}
+
+fn gcs_frame(enc: &mut Encoder, msg: &MavMessage) -> Vec<u8> {
+    let mut b = Vec::new();
+    enc.encode(msg, &mut b);
+    b
+}
+
+fn command(c: MavCmd, p1: f32, target: u8) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p1,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: c,
+        target_system: target,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+/// (message id, payload) of each frame.
+fn decoded(frames: &[Vec<u8>], key: Option<[u8; 32]>) -> Vec<(u8, u32, Vec<u8>)> {
+    let mut d = Decoder::new(key.map(|k| Verifier::new(k, SigningClock::Wall)));
+    let mut out = Vec::new();
+    for f in frames {
+        d.decode(f, |r| {
+            let f = r.expect("a good frame");
+            out.push((f.system_id, f.message_id, f.payload().to_vec()));
+        });
+    }
+    out
+}
+
+fn ack_of(frames: &[Vec<u8>]) -> (u16, u8) {
+    let (_, id, p) = decoded(frames, None)
+        .into_iter()
+        .find(|(_, id, _)| *id == wire::id::COMMAND_ACK)
+        .expect("an ack");
+    assert_eq!(id, wire::id::COMMAND_ACK);
+    (u16::from_le_bytes([p[0], p[1]]), p[2])
+}
+
+#[test]
+fn commands_are_acked_accepted_denied_or_unsupported() {
+    let mut e = endpoint(None);
+    let mut h = host();
+    let mut gcs = Encoder::new(255, 190, None);
+    let out = e.on_datagram(
+        &gcs_frame(&mut gcs, &command(MavCmd::MAV_CMD_MISSION_START, 0.0, 250)),
+        0.0,
+        &mut h,
+    );
+    assert_eq!(ack_of(&out), (300, mav_result::ACCEPTED));
+    let out = e.on_datagram(
+        &gcs_frame(
+            &mut gcs,
+            &command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 0.0, 250),
+        ),
+        0.0,
+        &mut h,
+    );
+    assert_eq!(ack_of(&out), (193, mav_result::ACCEPTED));
+    let out = e.on_datagram(
+        &gcs_frame(
+            &mut gcs,
+            &command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0, 250),
+        ),
+        0.0,
+        &mut h,
+    );
+    assert_eq!(ack_of(&out), (193, mav_result::ACCEPTED));
+    assert_eq!(
+        h.commands,
+        [GcsCommand::Start, GcsCommand::Pause, GcsCommand::Continue]
+    );
+    let out = e.on_datagram(
+        &gcs_frame(
+            &mut gcs,
+            &command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 7.0, 250),
+        ),
+        0.0,
+        &mut h,
+    );
+    assert_eq!(ack_of(&out), (193, mav_result::DENIED));
+    let out = e.on_datagram(
+        &gcs_frame(&mut gcs, &command(MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 250)),
+        0.0,
+        &mut h,
+    );
+    assert_eq!(ack_of(&out), (22, mav_result::UNSUPPORTED));
+    // A command id the dialect does not define still gets its ack.
+    let mut raw = vec![0u8; 33];
+    raw[28..30].copy_from_slice(&40_000u16.to_le_bytes());
+    raw[30] = 250;
+    let mut b = Vec::new();
+    gcs.encode_payload(76, &raw, &mut b).unwrap();
+    assert_eq!(
+        ack_of(&e.on_datagram(&b, 0.0, &mut h)),
+        (40_000, mav_result::UNSUPPORTED)
+    );
+    h.deny = true;
+    let out = e.on_datagram(
+        &gcs_frame(&mut gcs, &command(MavCmd::MAV_CMD_MISSION_START, 0.0, 250)),
+        0.0,
+        &mut h,
+    );
+    assert_eq!(ack_of(&out), (300, mav_result::DENIED));
+    // The denial is also a STATUSTEXT.
+    assert!(decoded(&out, None).iter().any(|(_, id, _)| *id == 253));
+    // For another system: nothing.
+    let out = e.on_datagram(
+        &gcs_frame(&mut gcs, &command(MavCmd::MAV_CMD_MISSION_START, 0.0, 3)),
+        0.0,
+        &mut h,
+    );
+    assert!(out.is_empty());
+    assert_eq!(e.counters().not_for_us, 1);
+}
+
+#[test]
+fn a_signed_link_drops_unsigned_frames_and_signs_its_own() {
+    let mut e = endpoint(Some(KEY));
+    let mut h = host();
+    let mut unsigned = Encoder::new(255, 190, None);
+    let out = e.on_datagram(
+        &gcs_frame(
+            &mut unsigned,
+            &command(MavCmd::MAV_CMD_MISSION_START, 0.0, 250),
+        ),
+        0.0,
+        &mut h,
+    );
+    assert!(out.is_empty() && h.commands.is_empty());
+    assert_eq!(e.counters().dropped.get("unsigned"), Some(&1));
+    let mut signed = Encoder::new(255, 190, Some(Signer::new(KEY, 0, SigningClock::Wall)));
+    let out = e.on_datagram(
+        &gcs_frame(
+            &mut signed,
+            &command(MavCmd::MAV_CMD_MISSION_START, 0.0, 250),
+        ),
+        0.0,
+        &mut h,
+    );
+    assert_eq!(h.commands, [GcsCommand::Start]);
+    // The ack verifies with the key.
+    assert_eq!(decoded(&out, Some(KEY)).len(), 1);
+    // Junk is counted, not answered.
+    assert!(e
+        .on_datagram(&[0xFD, 9, 0, 0, 1, 2, 3], 0.0, &mut h)
+        .is_empty());
+    assert!(e.counters().dropped.get("malformed").is_some());
+}
+
+#[test]
+fn a_mission_that_cannot_be_saved_is_not_taken() {
+    let mut e = endpoint(None);
+    let mut h = host();
+    h.fail_save = true;
+    let mut gcs = Encoder::new(255, 190, None);
+    let raw = |e: &mut Encoder, (id, p): (u32, Vec<u8>)| {
+        let mut b = Vec::new();
+        e.encode_payload(id, &p, &mut b).unwrap();
+        b
+    };
+    let me = Target {
+        system: 250,
+        component: 1,
+    };
+    let count = wire::encode_mission(
+        &MissionOut::Count {
+            count: 2,
+            mission_type: 0,
+        },
+        me,
+    );
+    e.on_datagram(&raw(&mut gcs, count), 0.0, &mut h);
+    let item = |seq, z| MissionItem {
+        seq,
+        frame: 3,
+        command: 16,
+        current: 0,
+        autocontinue: 1,
+        params: [0.0; 4],
+        x: 470_001_000,
+        y: 80_001_000,
+        z,
+    };
+    e.on_datagram(
+        &raw(
+            &mut gcs,
+            wire::encode_mission(
+                &MissionOut::Item {
+                    item: item(0, 0.0),
+                    mission_type: 0,
+                },
+                me,
+            ),
+        ),
+        0.0,
+        &mut h,
+    );
+    let out = e.on_datagram(
+        &raw(
+            &mut gcs,
+            wire::encode_mission(
+                &MissionOut::Item {
+                    item: item(1, 10.0),
+                    mission_type: 0,
+                },
+                me,
+            ),
+        ),
+        0.0,
+        &mut h,
+    );
+    let acks: Vec<u8> = decoded(&out, None)
+        .iter()
+        .filter(|(_, id, _)| *id == wire::id::MISSION_ACK)
+        .map(|(_, _, p)| p[2])
+        .collect();
+    assert_eq!(acks, [result::ERROR]);
+    assert!(e.server().items().is_empty() && !e.server().uploading());
+}

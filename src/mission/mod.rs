@@ -1,0 +1,17 @@
+//! Missions from a ground station: the MAVLink mission protocol's server side (sans-io,
+//! [`protocol`]), its messages on byte slices ([`wire`]), the items and their MAVLink numbers
+//! ([`item`]), the validated [`plan::Plan`] the formation flies, and the mission file on disk
+//! ([`store`]). The coordinator's GCS endpoint (`crate::coordinator::gcs`) feeds it.
+
+pub mod item;
+pub mod plan;
+pub mod protocol;
+pub mod store;
+pub mod wire;
+
+pub use item::MissionItem;
+pub use plan::{EndAction, Plan, PlanRules, PlanWaypoint, Refusal};
+pub use protocol::{Action, Event, MissionServer, ServerConfig, MAX_ITEMS};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,322 @@
+//! An accepted mission as the formation flies it: fleet-ENU waypoints, a speed per leg and an
+//! end action, validated item by item (the MAV_MISSION_RESULT of the first bad item is what the
+//! ground station is told) and as a whole.
+//!
+//! The rules:
+//! - Items: NAV_WAYPOINT (16), DO_CHANGE_SPEED (178), and as the last item only NAV_LAND (21)
+//!   or NAV_RETURN_TO_LAUNCH (20). Any other command: MAV_MISSION_UNSUPPORTED.
+//! - Positions in MAV_FRAME_GLOBAL(_INT) (altitude AMSL) or MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT)
+//!   (altitude above home = the fleet's geodetic origin); any other frame of a position item:
+//!   MAV_MISSION_UNSUPPORTED_FRAME. DO_CHANGE_SPEED and RTL also take MAV_FRAME_MISSION.
+//! - Latitude outside [-90, 90] or north of/south of the origin by more than the mission volume
+//!   (`swarm.mission_radius_m`): MAV_MISSION_INVALID_PARAM5_X; longitude outside [-180, 180] or
+//!   east/west beyond it: INVALID_PARAM6_Y; an altitude that is not finite or puts the
+//!   waypoint at or below the origin's height or above [`MAX_ALT_M`]: INVALID_PARAM7.
+//! - DO_CHANGE_SPEED's param2 (m/s) in (0, `limits.speed_hor_max_mps`], or -1 (no change) or
+//!   -2 (back to the default): else INVALID_PARAM2. It applies to every leg after it.
+//! - Seq 0 with `seq0_is_home` (ArduPilot's convention, which MAVProxy's `wp load` and QGC WPL
+//!   files follow): the home position, a NAV_WAYPOINT in a global frame at a valid latitude
+//!   and longitude, stored and downloaded as sent but not flown (the fleet's origin is home).
+//! - A mission with no waypoint to fly, or a LAND/RTL before the last item: MAV_MISSION_INVALID.
+
+use super::item::{cmd, frame, result, MissionItem};
+use crate::geom::Vec3;
+use crate::link::geo::{geodetic_to_enu, GeoOrigin};
+
+/// Highest waypoint above the fleet origin, m (the fleet's take-off altitude bound).
+pub const MAX_ALT_M: f64 = 1000.0;
+
+/// What the formation does after the last waypoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndAction {
+    /// The barrier stops at the last waypoint and the formation settles there.
+    Hold,
+    /// Land (NAV_LAND), at the last waypoint or at the NAV_LAND's own position.
+    Land,
+    /// Return to launch (NAV_RETURN_TO_LAUNCH).
+    ReturnToLaunch,
+}
+
+/// One waypoint of a plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanWaypoint {
+    /// The mission item it came from (MISSION_ITEM_REACHED reports it).
+    pub seq: u16,
+    /// Fleet ENU, m.
+    pub pos_enu_m: Vec3,
+    /// Speed of the leg that ends here, m/s.
+    pub speed_mps: f64,
+}
+
+/// A validated mission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub waypoints: Vec<PlanWaypoint>,
+    pub end: EndAction,
+    /// The item of the end action (LAND / RTL), if the mission has one.
+    pub end_seq: Option<u16>,
+}
+
+/// What a plan is checked against (from the fleet file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanRules {
+    pub origin: GeoOrigin,
+    /// Speed of the legs before any DO_CHANGE_SPEED, m/s (the barrier's speed).
+    pub default_speed_mps: f64,
+    /// Highest DO_CHANGE_SPEED, m/s.
+    pub max_speed_mps: f64,
+    /// Largest distance of a waypoint from the origin along east or north, m.
+    pub mission_radius_m: f64,
+    /// Seq 0 is the home position (ArduPilot), not a waypoint.
+    pub seq0_is_home: bool,
+}
+
+/// Why a mission (or one item of it) is refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("item {seq}: {reason} ({})", result::name(*code))]
+pub struct Refusal {
+    pub seq: u16,
+    /// MAV_MISSION_RESULT.
+    pub code: u8,
+    pub reason: String,
+}
+
+fn refuse(seq: u16, code: u8, reason: impl Into<String>) -> Refusal {
+    Refusal {
+        seq,
+        code,
+        reason: reason.into(),
+    }
+}
+
+/// The fleet-ENU position of a global item, checked.
+fn position(item: &MissionItem, rules: &PlanRules, check_alt: bool) -> Result<Vec3, Refusal> {
+    let s = item.seq;
+    let (lat, lon) = (item.lat_deg(), item.lon_deg());
+    if !(-90.0..=90.0).contains(&lat) {
+        return Err(refuse(
+            s,
+            result::INVALID_PARAM5_X,
+            format!("latitude {lat} deg"),
+        ));
+    }
+    if !(-180.0..=180.0).contains(&lon) {
+        return Err(refuse(
+            s,
+            result::INVALID_PARAM6_Y,
+            format!("longitude {lon} deg"),
+        ));
+    }
+    let z = f64::from(item.z);
+    if !z.is_finite() {
+        return Err(refuse(s, result::INVALID_PARAM7, "altitude not finite"));
+    }
+    let o = &rules.origin;
+    let alt_amsl = if frame::is_relative(item.frame) {
+        o.alt_m + z
+    } else {
+        z
+    };
+    let p = geodetic_to_enu(o, lat, lon, alt_amsl);
+    let r = rules.mission_radius_m;
+    if p.y.abs() > r {
+        return Err(refuse(
+            s,
+            result::INVALID_PARAM5_X,
+            format!(
+                "{:.0} m north of the origin, beyond the mission volume ({r} m)",
+                p.y
+            ),
+        ));
+    }
+    if p.x.abs() > r {
+        return Err(refuse(
+            s,
+            result::INVALID_PARAM6_Y,
+            format!(
+                "{:.0} m east of the origin, beyond the mission volume ({r} m)",
+                p.x
+            ),
+        ));
+    }
+    if check_alt && !(p.z > 0.0 && p.z <= MAX_ALT_M) {
+        return Err(refuse(
+            s,
+            result::INVALID_PARAM7,
+            format!(
+                "{:.1} m above the origin (must be in (0, {MAX_ALT_M}])",
+                p.z
+            ),
+        ));
+    }
+    Ok(p)
+}
+
+/// Checks one item on its own (what can be told as soon as it arrives).
+pub fn check_item(item: &MissionItem, rules: &PlanRules) -> Result<(), Refusal> {
+    let s = item.seq;
+    let f = item.frame;
+    if rules.seq0_is_home && s == 0 {
+        // Home: a NAV_WAYPOINT at a real latitude and longitude, its altitude not flown.
+        if item.command != cmd::NAV_WAYPOINT {
+            return Err(refuse(
+                s,
+                result::UNSUPPORTED,
+                format!("home (seq 0) as command {}", item.command),
+            ));
+        }
+        if !frame::is_global(f) {
+            return Err(refuse(
+                s,
+                result::UNSUPPORTED_FRAME,
+                format!("home (seq 0) in frame {f}"),
+            ));
+        }
+        if !(-90.0..=90.0).contains(&item.lat_deg()) {
+            return Err(refuse(s, result::INVALID_PARAM5_X, "home latitude"));
+        }
+        if !(-180.0..=180.0).contains(&item.lon_deg()) {
+            return Err(refuse(s, result::INVALID_PARAM6_Y, "home longitude"));
+        }
+        return Ok(());
+    }
+    match item.command {
+        cmd::NAV_WAYPOINT => {
+            if !frame::is_global(f) {
+                return Err(refuse(
+                    s,
+                    result::UNSUPPORTED_FRAME,
+                    format!("NAV_WAYPOINT in frame {f}"),
+                ));
+            }
+            position(item, rules, true).map(|_| ())
+        }
+        cmd::NAV_LAND => {
+            if !frame::is_global(f) {
+                return Err(refuse(
+                    s,
+                    result::UNSUPPORTED_FRAME,
+                    format!("NAV_LAND in frame {f}"),
+                ));
+            }
+            if item.x == 0 && item.y == 0 {
+                Ok(())
+            } else {
+                position(item, rules, false).map(|_| ())
+            }
+        }
+        cmd::NAV_RETURN_TO_LAUNCH | cmd::DO_CHANGE_SPEED => {
+            if !(frame::is_global(f) || f == frame::MISSION) {
+                return Err(refuse(
+                    s,
+                    result::UNSUPPORTED_FRAME,
+                    format!("command {} in frame {f}", item.command),
+                ));
+            }
+            if item.command == cmd::DO_CHANGE_SPEED {
+                let v = f64::from(item.params[1]);
+                let ok = v == -1.0 || v == -2.0 || (v > 0.0 && v <= rules.max_speed_mps);
+                if !ok {
+                    return Err(refuse(
+                        s,
+                        result::INVALID_PARAM2,
+                        format!(
+                            "DO_CHANGE_SPEED {v} m/s (must be in (0, {}], -1 or -2)",
+                            rules.max_speed_mps
+                        ),
+                    ));
+                }
+            }
+            Ok(())
+        }
+        c => Err(refuse(
+            s,
+            result::UNSUPPORTED,
+            format!("command {c} is not supported"),
+        )),
+    }
+}
+
+impl Plan {
+    /// The plan of a whole mission (items in seq order, 0..n), or the first refusal.
+    pub fn from_items(items: &[MissionItem], rules: &PlanRules) -> Result<Plan, Refusal> {
+        let mut speed = rules.default_speed_mps;
+        let mut waypoints = Vec::new();
+        let mut end = EndAction::Hold;
+        let mut end_seq = None;
+        for (i, item) in items.iter().enumerate() {
+            if item.seq as usize != i {
+                return Err(refuse(
+                    item.seq,
+                    result::INVALID_SEQUENCE,
+                    format!("item {i} has seq {}", item.seq),
+                ));
+            }
+            check_item(item, rules)?;
+            if rules.seq0_is_home && i == 0 {
+                continue;
+            }
+            if end_seq.is_some() {
+                return Err(refuse(
+                    item.seq,
+                    result::INVALID,
+                    "NAV_LAND / NAV_RETURN_TO_LAUNCH must be the last item",
+                ));
+            }
+            match item.command {
+                cmd::NAV_WAYPOINT => waypoints.push(PlanWaypoint {
+                    seq: item.seq,
+                    pos_enu_m: position(item, rules, true)?,
+                    speed_mps: speed,
+                }),
+                cmd::DO_CHANGE_SPEED => {
+                    let v = f64::from(item.params[1]);
+                    if v == -2.0 {
+                        speed = rules.default_speed_mps;
+                    } else if v > 0.0 {
+                        speed = v;
+                    }
+                }
+                cmd::NAV_LAND => {
+                    let Some(last) = waypoints.last().copied() else {
+                        return Err(refuse(
+                            item.seq,
+                            result::INVALID,
+                            "NAV_LAND with no waypoint before it",
+                        ));
+                    };
+                    if item.x != 0 || item.y != 0 {
+                        // Fly there at the last waypoint's altitude, then land.
+                        let mut p = position(item, rules, false)?;
+                        p.z = last.pos_enu_m.z;
+                        waypoints.push(PlanWaypoint {
+                            seq: item.seq,
+                            pos_enu_m: p,
+                            speed_mps: speed,
+                        });
+                    }
+                    end = EndAction::Land;
+                    end_seq = Some(item.seq);
+                }
+                cmd::NAV_RETURN_TO_LAUNCH => {
+                    end = EndAction::ReturnToLaunch;
+                    end_seq = Some(item.seq);
+                }
+                _ => unreachable!("check_item refused it"),
+            }
+        }
+        if waypoints.is_empty() {
+            let seq = items.last().map_or(0, |i| i.seq);
+            return Err(refuse(
+                seq,
+                result::INVALID,
+                "the mission has no waypoint to fly",
+            ));
+        }
+        Ok(Plan {
+            waypoints,
+            end,
+            end_seq,
+        })
+    }
+}
