@@ -1,6 +1,6 @@
 //! The one in-process stack rig for tests: sitl_mock vehicles (PX4), `aviary uav` daemons and
 //! the coordinator over real loopback UDP, with goal taps on the daemons' transports and a
-//! ground-truth separation monitor. Used by `tests/failsafes.rs` and `tests/goals_stack.rs`
+//! ground-truth separation monitor. Used by `tests/failsafes.rs`, `tests/goals_stack.rs` and `tests/mission_gcs.rs`
 //! (`#[path]`-included, so only the stack tests compile it).
 #![allow(dead_code)]
 pub use aviary::clock::ScaledClock;
