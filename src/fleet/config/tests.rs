@@ -211,3 +211,41 @@ fn every_formation_mode_flies_and_fallback_is_the_default() {
     ));
     assert_eq!(key(&e), "formation.distributed.generator_max_age_s", "{e}");
 }
+
+#[test]
+fn the_gcs_section_is_optional_udp_only_and_round_trips() {
+    assert!(FleetConfig::parse(GOOD, Path::new("f.toml"))
+        .unwrap()
+        .gcs
+        .is_none());
+    let with = format!("{GOOD}\n[gcs]\nlink = \"udpin:0.0.0.0:14550\"\n");
+    let c = FleetConfig::parse(&with, Path::new("f.toml")).unwrap();
+    let g = c.gcs.as_ref().unwrap();
+    assert_eq!(g.mission_file, PathBuf::from("aviary_mission.waypoints"));
+    assert!(g.seq0_is_home && !g.accept_unsigned);
+    assert_eq!(
+        FleetConfig::parse(&c.to_toml(), Path::new("again.toml")).unwrap(),
+        c
+    );
+    for bad in [
+        "tcpout:127.0.0.1:5760",
+        "serial:/dev/ttyACM0:57600",
+        "udpin:0.0.0.0:0",
+        "udp:1.2.3.4:5",
+    ] {
+        let e = err(&format!("{GOOD}\n[gcs]\nlink = \"{bad}\"\n"));
+        assert_eq!(key(&e), "gcs.link", "{bad}: {e}");
+    }
+    assert_eq!(
+        key(&err(&format!(
+            "{GOOD}\n[gcs]\nlink = \"udpin:0.0.0.0:14550\"\nmission_file = \"\"\n"
+        ))),
+        "gcs.mission_file"
+    );
+    assert_eq!(
+        key(&err(&format!(
+            "{GOOD}\n[gcs]\nlink = \"udpin:0.0.0.0:14550\"\nretries = 3\n"
+        ))),
+        "gcs.retries"
+    );
+}
