@@ -97,6 +97,18 @@ struct Download {
     heard_s: f64,
 }
 
+/// Answers `to` with MISSION_ACK `result` and reports `event`.
+fn ack(out: &mut Vec<Action>, to: Target, result: u8, event: Event) {
+    out.push(Action::Send(
+        to,
+        MissionOut::Ack {
+            result,
+            mission_type: 0,
+        },
+    ));
+    out.push(Action::Event(event));
+}
+
 /// The mission store and its protocol.
 #[derive(Debug, Clone)]
 pub struct MissionServer {
@@ -289,32 +301,26 @@ impl MissionServer {
     fn on_count(&mut self, from: Target, count: u16, now_s: f64, out: &mut Vec<Action>) {
         if let Upload::Receiving { from: busy, .. } = &self.upload {
             if *busy != from {
-                out.push(Action::Send(
+                ack(
+                    out,
                     from,
-                    MissionOut::Ack {
-                        result: result::DENIED,
-                        mission_type: 0,
-                    },
-                ));
-                out.push(Action::Event(Event::Refused(format!(
-                    "upload from system {} refused: system {} is uploading",
-                    from.system, busy.system
-                ))));
+                    result::DENIED,
+                    Event::Refused(format!(
+                        "upload from system {} refused: system {} is uploading",
+                        from.system, busy.system
+                    )),
+                );
                 return;
             }
         }
         if count > MAX_ITEMS {
             self.upload = Upload::Idle;
-            out.push(Action::Send(
+            ack(
+                out,
                 from,
-                MissionOut::Ack {
-                    result: result::NO_SPACE,
-                    mission_type: 0,
-                },
-            ));
-            out.push(Action::Event(Event::Refused(format!(
-                "{count} items: at most {MAX_ITEMS}"
-            ))));
+                result::NO_SPACE,
+                Event::Refused(format!("{count} items: at most {MAX_ITEMS}")),
+            );
             return;
         }
         if count == 0 {
@@ -322,14 +328,7 @@ impl MissionServer {
             self.items.clear();
             self.plan = None;
             self.current = 0;
-            out.push(Action::Send(
-                from,
-                MissionOut::Ack {
-                    result: result::ACCEPTED,
-                    mission_type: 0,
-                },
-            ));
-            out.push(Action::Event(Event::Cleared));
+            ack(out, from, result::ACCEPTED, Event::Cleared);
             return;
         }
         self.upload = Upload::Receiving {
@@ -386,14 +385,7 @@ impl MissionServer {
         }
         if let Err(r) = check_item(&item, &self.rules) {
             self.upload = Upload::Idle;
-            out.push(Action::Send(
-                from,
-                MissionOut::Ack {
-                    result: r.code,
-                    mission_type: 0,
-                },
-            ));
-            out.push(Action::Event(Event::Refused(r.to_string())));
+            ack(out, from, r.code, Event::Refused(r.to_string()));
             return;
         }
         items.push(item);
@@ -416,24 +408,10 @@ impl MissionServer {
                 self.current = items.iter().position(|i| i.current != 0).unwrap_or(0) as u16;
                 self.items = items;
                 self.plan = Some(plan);
-                out.push(Action::Send(
-                    from,
-                    MissionOut::Ack {
-                        result: result::ACCEPTED,
-                        mission_type: 0,
-                    },
-                ));
-                out.push(Action::Event(Event::Accepted));
+                ack(out, from, result::ACCEPTED, Event::Accepted);
             }
             Err(r) => {
-                out.push(Action::Send(
-                    from,
-                    MissionOut::Ack {
-                        result: r.code,
-                        mission_type: 0,
-                    },
-                ));
-                out.push(Action::Event(Event::Refused(r.to_string())));
+                ack(out, from, r.code, Event::Refused(r.to_string()));
             }
         }
     }
@@ -458,17 +436,15 @@ impl MissionServer {
             if now_s - *heard_s > self.cfg.timeout_s {
                 let got = items.len();
                 self.upload = Upload::Idle;
-                out.push(Action::Send(
+                ack(
+                    &mut out,
                     from,
-                    MissionOut::Ack {
-                        result: result::OPERATION_CANCELLED,
-                        mission_type: 0,
-                    },
-                ));
-                out.push(Action::Event(Event::Cancelled(format!(
+                    result::OPERATION_CANCELLED,
+                    Event::Cancelled(format!(
                     "upload from system {} timed out after {got} items: the stored mission is kept",
                     from.system
-                ))));
+                )),
+                );
             } else if now_s - *requested_s >= self.cfg.retry_s {
                 *requested_s = now_s;
                 out.push(Action::Send(
