@@ -197,12 +197,15 @@ fn absolute_altitude_frames_are_above_mean_sea_level() {
     assert!((plan.waypoints[0].pos_enu_m.z - 10.0).abs() < 1e-3);
 }
 
+/// A change that makes a good mission bad.
+type Spoil = Box<dyn Fn(&mut Vec<MissionItem>)>;
+
 #[test]
 fn bad_items_are_refused_with_their_result_and_the_old_mission_is_kept() {
     let mut s = server();
     assert_eq!(upload(&mut s, GCS, &good_mission(), 0.0), result::ACCEPTED);
     let before = s.items().to_vec();
-    let cases: Vec<(Box<dyn Fn(&mut Vec<MissionItem>)>, u8)> = vec![
+    let cases: Vec<(Spoil, u8)> = vec![
         (Box::new(|m| m[2].command = 31), result::UNSUPPORTED), // NAV_LOITER_TO_ALT
         (Box::new(|m| m[2].frame = 1), result::UNSUPPORTED_FRAME), // LOCAL_NED
         (Box::new(|m| m[2].x = 910_000_000), result::INVALID_PARAM5_X),

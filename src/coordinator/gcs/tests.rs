@@ -214,7 +214,7 @@ fn a_signed_link_drops_unsigned_frames_and_signs_its_own() {
     assert!(e
         .on_datagram(&[0xFD, 9, 0, 0, 1, 2, 3], 0.0, &mut h)
         .is_empty());
-    assert!(e.counters().dropped.get("malformed").is_some());
+    assert!(e.counters().dropped.contains_key("malformed"));
 }
 
 #[test]
