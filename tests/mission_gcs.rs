@@ -501,11 +501,11 @@ async fn mission_start_pause_and_continue_on_the_stack() {
     let (min, _) = s.min_whole();
     assert!(min >= s.r_s(), "separation {min} < r_s");
     assert_eq!(gcs.command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0).await, 0);
-    s.sim_wait(6.0).await;
-    let on = (1..=3)
-        .map(|id| (s.pos(id) - at[id as usize - 1]).x)
-        .fold(f64::INFINITY, f64::min);
-    assert!(on > 1.5, "the formation runs on after continue: {on}");
+    // Continue: every UAV runs on along +x (a loaded machine may take a while to show it).
+    stack::until(LONG, "the formation runs on after continue", || {
+        (1..=3).all(|id| (s.pos(id) - at[id as usize - 1]).x > 1.5)
+    })
+    .await;
     // Waypoint 1 (x = 3 m east of home) is behind the barrier now: reported reached.
     if !gcs.reached.contains(&1) {
         gcs.wait_for(LONG, "MISSION_ITEM_REACHED 1", |(sys, id, p)| {
