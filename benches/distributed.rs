@@ -193,7 +193,7 @@ fn bench_steps(c: &mut Criterion) {
         params: f.formation.distributed,
     };
     let mut group = c.benchmark_group("formation_step");
-    let mut own = DistributedPlanner::from_goal(1, *central.barrier(), &goals[0], 100, cfg);
+    let mut own = DistributedPlanner::from_goal(1, central.barrier().clone(), &goals[0], 100, cfg);
     let mut rng = planner_rng(1, 1);
     group.bench_function("distributed_one_uav_of_50_3d", |b| {
         b.iter(|| own.iterate(&heard, &mut rng))

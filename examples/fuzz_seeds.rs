@@ -55,6 +55,7 @@ fn swarm_msgs() -> Vec<SwarmMsg> {
                 link_dropped: 3,
                 refused: 4,
                 hold_ticks: 5,
+                ..Default::default()
             },
         },
     ]

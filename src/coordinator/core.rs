@@ -29,6 +29,18 @@
 //! - `[formation] mode = "distributed"`: the daemons compute the formation themselves; a
 //!   coordinator run against such a fleet only listens (no goals).
 //! - Goals go to the UAVs present only.
+//! - Missions (a fleet with a `[gcs]` endpoint, see [`crate::coordinator::gcs`]): with a
+//!   mission stored ([`Coordinator::set_plan`]) a *new* barrier start waits for
+//!   [`Coordinator::start_mission`] (MAV_CMD_MISSION_START) on top of the conditions above; a
+//!   mission already under way (a restart) resumes at once as before. Without a stored
+//!   mission, and in every fleet without a `[gcs]` section, the barrier starts as it always
+//!   did. [`Coordinator::pause`] stops the mission clock (the barrier holds, Lloyd keeps
+//!   settling the formation, the goals carry no velocity, the daemons' avoidance is
+//!   untouched) and [`Coordinator::resume`] runs it on from where it stopped.
+//! - Route progress ([`Coordinator::route_progress`]): which mission item the formation is
+//!   at. The barrier today is one leg along x (routes are the route machinery's to come), so a
+//!   waypoint counts as reached once the barrier's centre has passed its x in the direction
+//!   of travel; the interface stays when the barrier follows the uploaded route.
 
 use crate::control::Goal;
 use crate::cvt::barrier::Barrier;
@@ -90,6 +102,8 @@ pub struct Coordinator {
     generators: BTreeMap<u8, HeardGenerator>,
     /// A distributed fleet was told once that this coordinator only listens.
     told_listening: bool,
+    /// The stored mission and its start / pause state.
+    mission: MissionState,
 }
 
 impl Coordinator {
@@ -115,6 +129,7 @@ impl Coordinator {
             last_now_s: f64::NEG_INFINITY,
             generators: BTreeMap::new(),
             told_listening: false,
+            mission: MissionState::default(),
         }
     }
 
@@ -289,6 +304,10 @@ impl Coordinator {
             if resume_s.is_some() && gathering {
                 return Vec::new();
             }
+            // A stored mission waits for MISSION_START; one under way resumes regardless.
+            if resume_s.is_none() && self.waiting_for_start() {
+                return Vec::new();
+            }
             let planner = self.planner.as_mut().expect("checked above");
             if resume_s.is_some() && mode == FormationMode::Fallback {
                 let t_start = resume_s.expect("checked");
@@ -328,15 +347,25 @@ impl Coordinator {
         let Some(planner) = &mut self.planner else {
             return Vec::new();
         };
+        self.mission.started = true;
         if self.changed {
             planner.redeploy(self.cfg.formation.initial_iters / 4);
             self.changed = false;
         }
-        planner.step(now_s - t0, &self.buildings);
+        // Paused: the mission clock stands at the pause, the formation settles in place.
+        let paused = self.mission.paused_at_s.is_some();
+        let t_s = self.mission.paused_at_s.unwrap_or(now_s) - t0;
+        planner.step(t_s, &self.buildings);
+        let mut goals = planner.goals();
+        if paused {
+            for g in &mut goals {
+                g.vel_enu_mps = Vec3::zeros();
+            }
+        }
         self.members
             .iter()
             .copied()
-            .zip(planner.goals())
+            .zip(goals)
             .collect::<BTreeMap<_, _>>()
             .into_iter()
             .collect()
@@ -384,7 +413,8 @@ impl Coordinator {
 
     /// The barrier clock at the last tick, once started.
     pub fn t_barrier(&self) -> Option<f64> {
-        self.barrier_start_s.map(|t0| self.last_now_s - t0)
+        let now_s = self.mission.paused_at_s.unwrap_or(self.last_now_s);
+        self.barrier_start_s.map(|t0| now_s - t0)
     }
 
     /// The UAVs in the formation, in generator order.
@@ -408,6 +438,12 @@ impl Coordinator {
     }
 }
 
+mod mission;
+use mission::MissionState;
+pub use mission::{MissionDenied, RouteProgress};
+
+#[cfg(test)]
+mod mission_tests;
 #[cfg(test)]
 mod replan_tests;
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! The one in-process stack rig for tests: sitl_mock vehicles (PX4), `aviary uav` daemons and
 //! the coordinator over real loopback UDP, with goal taps on the daemons' transports and a
-//! ground-truth separation monitor. Used by `tests/failsafes.rs` and `tests/goals_stack.rs`
+//! ground-truth separation monitor. Used by `tests/failsafes.rs`, `tests/goals_stack.rs` and `tests/mission_gcs.rs`
 //! (`#[path]`-included, so only the stack tests compile it).
 #![allow(dead_code)]
 pub use aviary::clock::ScaledClock;
@@ -227,6 +227,8 @@ pub struct Opts {
     pub mode: Option<aviary::cvt::distributed::FormationMode>,
     /// This UAV's control task can be starved ([`Stack::set_stall`]).
     pub stall: Option<u8>,
+    /// The coordinator's `[gcs]` section (None: no ground-station endpoint).
+    pub gcs: Option<aviary::fleet::GcsSection>,
 }
 
 pub const CLEAN: Opts = Opts {
@@ -238,6 +240,7 @@ pub const CLEAN: Opts = Opts {
     transport: aviary::fleet::TransportKind::Unicast,
     mode: None,
     stall: None,
+    gcs: None,
 };
 
 impl Stack {
@@ -312,6 +315,7 @@ impl Stack {
             fleet.barrier.start_s = t;
         }
         fleet.formation.mode = o.mode;
+        fleet.gcs = o.gcs;
         let group_port = std::net::UdpSocket::bind("127.0.0.1:0")
             .unwrap()
             .local_addr()
