@@ -1,6 +1,6 @@
 //! A daemon that cannot keep its deadlines, on the one stack rig (`tests/common/stack.rs`:
 //! sitl_mock PX4 at time scale 5, three `aviary uav` daemons, the coordinator, real loopback
-//! UDP): its control task is starved (after each step it waits 0.3 s of scaled time before it
+//! UDP): its control task is starved (after each step it waits 0.45 s of scaled time before it
 //! takes its next input), it says it is overloaded (log, STATUSTEXT, SYS_STATUS counters), holds
 //! where it is with avoidance on while the others fly on, and rejoins the formation when it is
 //! fed again; no pair comes under r_s. Every wait is a condition with a timeout.
@@ -24,7 +24,7 @@ async fn a_starved_daemon_says_so_holds_with_avoidance_on_and_rejoins_when_fed()
     .await;
     s.reset_min();
     assert!(log_lines(&["uav=2", "overloaded"]).is_empty(), "not before");
-    s.set_stall(0.3);
+    s.set_stall(0.45);
     until(LONG, "daemon 2 says it is overloaded", || {
         !log_lines(&["uav=2", "overloaded: the loop cannot keep its deadlines"]).is_empty()
     })

@@ -16,15 +16,19 @@ pub const WINDOW_S: f64 = 1.0;
 /// A step that comes more than this many control periods after the previous one is late (the
 /// floor tick steps after 1.25 periods without a fresh fix, so slow telemetry is not late).
 pub const LATE_PERIODS: f64 = 2.0;
-/// Overloaded when two steps are further apart than this, s: the setpoint was held that long
-/// (0.25 s at 5 m/s is 1.25 m, more than the delay margins cover).
-pub const MAX_GAP_S: f64 = 0.25;
-/// Overloaded when more than this share of the window's steps was late.
+/// Overloaded when two steps are further apart than this, s: the setpoint was held that long,
+/// near the 0.5 s the own-state prediction spans at most (`uav::core::MAX_LEAD_S`). With 0.25 s
+/// twelve daemons at x5 on two cores (load 5, case 3) judged themselves overloaded in 4 of 11
+/// flights on single scheduling hiccups (255-336 ms of scaled time) and one such hold at the end
+/// of a flight failed its final RMS.
+pub const MAX_GAP_S: f64 = 0.4;
+/// Overloaded when late gaps (steps more than [`LATE_PERIODS`] apart) fill more than this share
+/// of the last [`WINDOW_S`]: a loop running at a fraction of its rate.
 pub const MAX_LATE_SHARE: f64 = 0.5;
 /// Overloaded when an input (a fix, a swarm message) waited longer than this in the daemon's
 /// own queues before the control task took it, s: the delay margins cover the links' delay, not
-/// the daemon's own backlog on top.
-pub const MAX_INPUT_WAIT_S: f64 = 0.15;
+/// a backlog of the daemon's own on top (0.15 s fired on hiccups of 150-230 ms, as above).
+pub const MAX_INPUT_WAIT_S: f64 = 0.3;
 /// Back in the formation after this long without any of the above, s.
 pub const RECOVER_S: f64 = 2.0;
 
@@ -33,7 +37,7 @@ pub const RECOVER_S: f64 = 2.0;
 pub enum OverloadReason {
     /// Two steps this far apart, s.
     Gap { gap_s: f64 },
-    /// This share of the last window's steps late.
+    /// This share of the last window spent in late gaps between steps.
     LateShare { share: f64 },
     /// An input waited this long in the daemon's queues, s.
     InputWait { wait_s: f64 },
@@ -45,7 +49,7 @@ impl OverloadReason {
         match *self {
             OverloadReason::Gap { gap_s } => format!("steps {:.0} ms apart", gap_s * 1e3),
             OverloadReason::LateShare { share } => {
-                format!("{:.0} % of steps late", share * 100.0)
+                format!("{:.0} % of the last second in late steps", share * 100.0)
             }
             OverloadReason::InputWait { wait_s } => {
                 format!("inputs {:.0} ms in queue", wait_s * 1e3)
@@ -68,8 +72,8 @@ pub enum Transition {
 pub struct DeadlineMonitor {
     period_s: f64,
     last_step_s: Option<f64>,
-    /// (time, late) of the steps in the window.
-    steps: VecDeque<(f64, bool)>,
+    /// (time, late gap or 0) of the steps in the window.
+    steps: VecDeque<(f64, f64)>,
     /// Since when the loop is overloaded.
     overloaded_since_s: Option<f64>,
     /// The last time a bound was broken.
@@ -121,14 +125,13 @@ impl DeadlineMonitor {
         self.worst_wait_s = self.worst_wait_s.max(wait_s);
         let late = gap_s > LATE_PERIODS * self.period_s;
         self.late_total += u64::from(late);
-        self.steps.push_back((now_s, late));
+        self.steps
+            .push_back((now_s, if late { gap_s.min(WINDOW_S) } else { 0.0 }));
         while self.steps.front().is_some_and(|(t, _)| *t < now_s - WINDOW_S) {
             self.steps.pop_front();
         }
-        let late_n = self.steps.iter().filter(|(_, l)| *l).count();
-        // Judged on a window's worth of steps only: one late step of the first few is no share.
-        let expected = WINDOW_S / self.period_s;
-        let share = late_n as f64 / (self.steps.len() as f64).max(0.5 * expected);
+        // The share of the last window spent in late gaps.
+        let share = self.steps.iter().map(|(_, g)| g).sum::<f64>() / WINDOW_S;
         let reason = if gap_s > MAX_GAP_S {
             Some(OverloadReason::Gap { gap_s })
         } else if wait_s > MAX_INPUT_WAIT_S {
@@ -219,11 +222,11 @@ mod tests {
     fn one_long_gap_overloads_and_two_clean_seconds_clear_it() {
         let mut m = DeadlineMonitor::new(P);
         let (_, t) = run(&mut m, 0.0, P, 100, 0.0);
-        // A 0.3 s stall after the last step (at t - P).
-        let stalled = t - P + 0.3;
+        // A 0.45 s stall after the last step (at t - P).
+        let stalled = t - P + 0.45;
         match m.on_step(stalled, 0.0) {
             Some(Transition::Entered(OverloadReason::Gap { gap_s })) => {
-                assert!((gap_s - 0.3).abs() < 1e-9)
+                assert!((gap_s - 0.45).abs() < 1e-9)
             }
             other => panic!("{other:?}"),
         }
@@ -238,30 +241,30 @@ mod tests {
         );
         assert!(!m.overloaded());
         assert_eq!(m.overloads(), 1);
-        assert!((m.worst_gap_s() - 0.3).abs() < 1e-9);
+        assert!((m.worst_gap_s() - 0.45).abs() < 1e-9);
     }
 
     #[test]
     fn steps_often_late_overload_though_none_is_long() {
         let mut m = DeadlineMonitor::new(P);
         let (_, t) = run(&mut m, 0.0, P, 100, 0.0);
-        // Every step 3 periods after the previous (60 ms: late, but under MAX_GAP_S): a loop
-        // running at a third of its rate.
-        let (tr, _) = run(&mut m, t, 3.0 * P, 40, 0.0);
+        // Every step 0.3 s after the previous (late, but under MAX_GAP_S): a loop running at a
+        // fifteenth of its rate.
+        let (tr, _) = run(&mut m, t, 0.3, 10, 0.0);
         match tr.as_slice() {
             [Transition::Entered(OverloadReason::LateShare { share })] => {
                 assert!(*share > MAX_LATE_SHARE)
             }
             other => panic!("{other:?}"),
         }
-        // Late now and then (one step in four) is not overloaded.
+        // Late now and then (one step in five) is not overloaded.
         let mut m = DeadlineMonitor::new(P);
         let mut t = 0.0;
         for k in 0..1000 {
             assert_eq!(m.on_step(t, 0.0), None, "step {k}");
-            t += if k % 4 == 0 { 2.5 * P } else { P };
+            t += if k % 5 == 0 { 2.5 * P } else { P };
         }
-        assert!(m.late_steps() > 200);
+        assert!(m.late_steps() > 150);
     }
 
     #[test]
@@ -270,13 +273,13 @@ mod tests {
         let (tr, _) = run(&mut m, 0.0, P, 10, 0.0);
         assert!(tr.is_empty());
         assert_eq!(
-            m.on_step(0.2, 0.2),
-            Some(Transition::Entered(OverloadReason::InputWait { wait_s: 0.2 }))
+            m.on_step(0.2, 0.35),
+            Some(Transition::Entered(OverloadReason::InputWait { wait_s: 0.35 }))
         );
         assert!(m.overloaded());
-        assert!(OverloadReason::InputWait { wait_s: 0.2 }
+        assert!(OverloadReason::InputWait { wait_s: 0.35 }
             .describe()
-            .contains("200 ms"));
+            .contains("350 ms"));
     }
 
     #[test]
