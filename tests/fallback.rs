@@ -204,4 +204,3 @@ async fn lose_a_daemon(s: &mut Stack, all: &[u8], what: &str) {
         "min pair {min_pair} < r_s at t {t_min}"
     );
 }
-

@@ -33,10 +33,14 @@ async fn a_starved_daemon_says_so_holds_with_avoidance_on_and_rejoins_when_fed()
         !log_lines(&["uav=2", "Aviary: failsafe hold: overloaded"]).is_empty()
     })
     .await;
-    until(LONG, "its SYS_STATUS counts late steps and hold ticks", || {
-        s.counters(2)
-            .is_some_and(|c| c.late_steps > 0 && c.hold_ticks > 0)
-    })
+    until(
+        LONG,
+        "its SYS_STATUS counts late steps and hold ticks",
+        || {
+            s.counters(2)
+                .is_some_and(|c| c.late_steps > 0 && c.hold_ticks > 0)
+        },
+    )
     .await;
     // It holds while the others fly 2 m on with the barrier.
     let held = s.pos(2);
@@ -67,6 +71,9 @@ async fn a_starved_daemon_says_so_holds_with_avoidance_on_and_rejoins_when_fed()
     eprintln!(
         "overload: daemon 2 reported {late} late steps; min pair {min_pair:.3} m at t {t_min:.1} s"
     );
-    assert!(min_pair >= s.r_s(), "min pair {min_pair} < r_s at t {t_min}");
+    assert!(
+        min_pair >= s.r_s(),
+        "min pair {min_pair} < r_s at t {t_min}"
+    );
     s.shutdown().await;
 }

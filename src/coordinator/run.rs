@@ -360,7 +360,14 @@ impl FleetStatus {
         let key = |m: &BTreeMap<u8, Counters>| {
             m.iter()
                 .map(|(i, c)| {
-                    (*i, c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks, c.late_steps)
+                    (
+                        *i,
+                        c.swarm_dropped,
+                        c.link_dropped,
+                        c.refused,
+                        c.hold_ticks,
+                        c.late_steps,
+                    )
                 })
                 .collect::<Vec<_>>()
         };

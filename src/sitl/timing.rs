@@ -122,7 +122,9 @@ mod tests {
             (t.steps, t.late_steps, t.overloads, t.load_permille),
             (6935, 12, 1, 37)
         );
-        assert!((t.worst_gap_ms - 310.5).abs() < 1e-9 && (t.worst_input_wait_ms - 42.0).abs() < 1e-9);
+        assert!(
+            (t.worst_gap_ms - 310.5).abs() < 1e-9 && (t.worst_input_wait_ms - 42.0).abs() < 1e-9
+        );
         assert!((t.late_share - 12.0 / 6935.0).abs() < 1e-12);
         let clean = LOG.replace("overloads=1", "overloads=0");
         let s = stack_timing([(1, clean.as_str()), (2, clean.as_str())]);

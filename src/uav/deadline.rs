@@ -127,7 +127,11 @@ impl DeadlineMonitor {
         self.late_total += u64::from(late);
         self.steps
             .push_back((now_s, if late { gap_s.min(WINDOW_S) } else { 0.0 }));
-        while self.steps.front().is_some_and(|(t, _)| *t < now_s - WINDOW_S) {
+        while self
+            .steps
+            .front()
+            .is_some_and(|(t, _)| *t < now_s - WINDOW_S)
+        {
             self.steps.pop_front();
         }
         // The share of the last window spent in late gaps.
@@ -193,7 +197,13 @@ mod tests {
     const P: f64 = 0.02;
 
     /// Steps every `dt` from `from` for `n` steps; returns the transitions and the next time.
-    fn run(m: &mut DeadlineMonitor, from: f64, dt: f64, n: usize, wait: f64) -> (Vec<Transition>, f64) {
+    fn run(
+        m: &mut DeadlineMonitor,
+        from: f64,
+        dt: f64,
+        n: usize,
+        wait: f64,
+    ) -> (Vec<Transition>, f64) {
         let mut out = Vec::new();
         let mut t = from;
         for _ in 0..n {
@@ -274,7 +284,9 @@ mod tests {
         assert!(tr.is_empty());
         assert_eq!(
             m.on_step(0.2, 0.35),
-            Some(Transition::Entered(OverloadReason::InputWait { wait_s: 0.35 }))
+            Some(Transition::Entered(OverloadReason::InputWait {
+                wait_s: 0.35
+            }))
         );
         assert!(m.overloaded());
         assert!(OverloadReason::InputWait { wait_s: 0.35 }

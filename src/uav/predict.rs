@@ -84,7 +84,11 @@ impl Predictor {
     /// [`Predictor::default`]).
     pub fn with_lag(lag_tau_s: f64) -> Self {
         Predictor {
-            lag_tau_s: if lag_tau_s.is_finite() { lag_tau_s.max(0.0) } else { 0.0 },
+            lag_tau_s: if lag_tau_s.is_finite() {
+                lag_tau_s.max(0.0)
+            } else {
+                0.0
+            },
             ..Predictor::default()
         }
     }

@@ -116,7 +116,15 @@ pub async fn run<T: SwarmTransport + 'static>(
     transport: T,
     cancel: CancellationToken,
 ) -> Result<(), RunError> {
-    run_with(fleet, id, clock, transport, cancel, DaemonOptions::default()).await
+    run_with(
+        fleet,
+        id,
+        clock,
+        transport,
+        cancel,
+        DaemonOptions::default(),
+    )
+    .await
 }
 
 /// [`run`] with what [`DaemonOptions`] records or injects.

@@ -402,7 +402,10 @@ fn a_uav_held_back_while_its_goal_rides_on_catches_up_at_the_ramp_speed() {
         assert!(ahead <= GOAL_CATCH_UP_M + 1e-9, "t {t}: {ahead} m ahead");
         assert_eq!(out.vel_enu_mps, vb, "t {t}");
         if let Some(p) = prev {
-            assert!((out.pos_enu_m - p).norm() <= 1.0 * dt + 1e-9, "t {t}: stepped");
+            assert!(
+                (out.pos_enu_m - p).norm() <= 1.0 * dt + 1e-9,
+                "t {t}: stepped"
+            );
         }
         prev = Some(out.pos_enu_m);
     }
@@ -423,7 +426,11 @@ fn a_uav_held_back_while_its_goal_rides_on_catches_up_at_the_ramp_speed() {
             &out.pos_enu_m,
             &out.vel_enu_mps,
         );
-        let a = if a.norm() > 5.0 { a * (5.0 / a.norm()) } else { a };
+        let a = if a.norm() > 5.0 {
+            a * (5.0 / a.norm())
+        } else {
+            a
+        };
         pos += vel * dt + a * (0.5 * dt * dt);
         vel += a * dt;
         fastest = fastest.max(vel.norm());

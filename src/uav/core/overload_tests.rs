@@ -32,7 +32,11 @@ fn an_overloaded_core_holds_where_it_is_with_avoidance_on_then_rejoins_through_t
     c.on_swarm(1.0, &goal(2, [2.0, 0.0, 5.0], [1.0, 0.0, 0.0]));
     let (a, g, src) = accel(c.step(1.0));
     assert_eq!(src, GoalSource::Hold);
-    assert_eq!(g.unwrap().pos_enu_m, Vec3::new(0.5, 0.0, 5.0), "the point stays");
+    assert_eq!(
+        g.unwrap().pos_enu_m,
+        Vec3::new(0.5, 0.0, 5.0),
+        "the point stays"
+    );
     assert!(a.y < -1.0, "avoids the neighbour: {a}");
     // Over: the goal, 2.5 m from the hold point, is followed through the ramp from there (the
     // point rides on with the goal's velocity, 0.2 s since the last hold step, then 1 m at
