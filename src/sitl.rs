@@ -159,6 +159,10 @@ pub fn derive_fleet(
         control: f.control,
         limits: f.limits,
         barrier: f.barrier,
+        route: f
+            .route
+            .as_ref()
+            .map(crate::fleet::config::FleetRouteSpec::from),
         lloyd: f.lloyd,
         formation: f.formation,
         buildings: f.buildings.clone(),

@@ -443,8 +443,10 @@ async fn a_saved_mission_that_does_not_load_stops_the_start_with_the_file_named(
 async fn mission_start_pause_and_continue_on_the_stack() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("mission.waypoints");
-    // A mission along the rig's +x track, stored before the coordinator starts.
-    let along: Vec<(f64, f64, f32)> = vec![(0.0, 3.0, 4.0), (0.0, 6.0, 4.0)];
+    // A mission 4 m east from the barrier's start (the rig's +x track), then 6 m north: stored
+    // before the coordinator starts, handed on to the daemons, flown instead of the fleet
+    // file's endless +x leg.
+    let along: Vec<(f64, f64, f32)> = vec![(0.0, 4.0, 4.0), (6.0, 4.0, 4.0)];
     // The rig's fleet origin is sitl's default home, which ORIGIN is.
     assert_eq!(
         (aviary::sitl::DEFAULT_HOME.0, aviary::sitl::DEFAULT_HOME.1),
@@ -473,13 +475,20 @@ async fn mission_start_pause_and_continue_on_the_stack() {
     s.sim_wait(15.0).await;
     let held: Vec<_> = (1..=3).map(|id| s.pos(id)).collect();
     assert!(s.goal(1).is_none(), "no goals before MISSION_START");
-    assert_eq!(gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await, 0);
+    // Denied until every daemon holds the mission (the coordinator hands it on at 1 Hz), as a
+    // station retries.
+    let deadline = Instant::now() + LONG;
+    while gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await != 0 {
+        assert!(Instant::now() < deadline, "MISSION_START never accepted");
+        s.sim_wait(0.5).await;
+    }
     s.formation_flying(&[1, 2, 3]).await;
     // The barrier starts at 8 s of mission time and moves at 0.5 m/s: let it run.
     s.sim_wait(14.0).await;
-    let moved = (1..=3)
-        .map(|id| (s.pos(id) - held[id as usize - 1]).x)
-        .fold(f64::INFINITY, f64::min);
+    // The formation's centre (its UAVs swap places across it as it turns).
+    let centre =
+        |p: &dyn Fn(u8) -> aviary::geom::Vec3| (1..=3).map(p).sum::<aviary::geom::Vec3>() / 3.0;
+    let moved = (centre(&|id| s.pos(id)) - centre(&|id| held[id as usize - 1])).norm();
     assert!(
         moved > 1.0,
         "the formation moved after MISSION_START: {moved}"
@@ -500,19 +509,40 @@ async fn mission_start_pause_and_continue_on_the_stack() {
     assert!(worst <= 0.5, "a UAV moved {worst:.3} m while paused");
     let (min, _) = s.min_whole();
     assert!(min >= s.r_s(), "separation {min} < r_s");
+    // A new mission is refused while the formation flies; the stored one is kept.
+    assert_eq!(
+        gcs.upload(&mission(&[(0.0, 9.0, 4.0)])).await,
+        result::DENIED
+    );
+    assert_eq!(gcs.download().await, mission(&along));
     assert_eq!(gcs.command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0).await, 0);
-    // Continue: every UAV runs on along +x (a loaded machine may take a while to show it).
-    stack::until(LONG, "the formation runs on after continue", || {
-        (1..=3).all(|id| (s.pos(id) - at[id as usize - 1]).x > 1.5)
+    // Continue: the formation turns north with the route and flies it to its end (a loaded
+    // machine may take a while to show it).
+    stack::until(LONG, "the formation flies north after the turn", || {
+        (centre(&|id| s.pos(id)) - centre(&|id| at[id as usize - 1])).y > 2.0
     })
     .await;
-    // Waypoint 1 (x = 3 m east of home) is behind the barrier now: reported reached.
-    if !gcs.reached.contains(&1) {
-        gcs.wait_for(LONG, "MISSION_ITEM_REACHED 1", |(sys, id, p)| {
-            (*sys == COORD && *id == wire::id::MISSION_ITEM_REACHED && p[0] == 1).then_some(())
-        })
-        .await;
+    for seq in [1u16, 2] {
+        if !gcs.reached.contains(&seq) {
+            gcs.wait_for(LONG, "MISSION_ITEM_REACHED", |(sys, id, p)| {
+                (*sys == COORD
+                    && *id == wire::id::MISSION_ITEM_REACHED
+                    && u16::from_le_bytes([p[0], p.get(1).copied().unwrap_or(0)]) == seq)
+                    .then_some(())
+            })
+            .await;
+        }
     }
     eprintln!("items reached: {:?}", gcs.reached);
+    // Settled at the last waypoint (4 m east, 6 m north of the start), every pair apart.
+    s.sim_wait(10.0).await;
+    let centre = centre(&|id| s.pos(id));
+    eprintln!("formation centre at the end: {centre:?}");
+    assert!(
+        (centre - aviary::geom::Vec3::new(4.0, 6.0, centre.z)).norm() < 1.5,
+        "the formation holds at the last waypoint: {centre:?}"
+    );
+    let (min, _) = s.min_whole();
+    assert!(min >= s.r_s(), "separation {min} < r_s");
     s.shutdown().await;
 }

@@ -46,11 +46,13 @@ use crate::control::Goal;
 use crate::cvt::barrier::Barrier;
 use crate::cvt::distributed::FormationMode;
 use crate::cvt::planner::FormationPlanner;
+use crate::cvt::route::Route;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
 use crate::uav::formation::HANDOVER_COUNTER;
 use crate::world::Obstacle;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// Seconds after the first UAV is heard at which the barrier starts even if some configured
 /// UAVs are still silent.
@@ -84,6 +86,8 @@ pub struct UavTrack {
 #[derive(Debug, Clone)]
 pub struct Coordinator {
     cfg: FleetConfig,
+    /// The route the barrier flies: the fleet file's, or the uploaded mission's.
+    route: Arc<Route>,
     buildings: Vec<Obstacle>,
     seed: u64,
     planner: Option<FormationPlanner>,
@@ -109,13 +113,11 @@ pub struct Coordinator {
 impl Coordinator {
     /// A coordinator for this fleet; `seed` drives Lloyd's sampling (deterministic runs).
     pub fn new(cfg: &FleetConfig, seed: u64) -> Self {
-        let buildings = cfg
-            .buildings
-            .iter()
-            .enumerate()
-            .map(|(i, b)| Obstacle::building(i as u32 + 1, Vec3::from(b.min), Vec3::from(b.max)))
-            .collect();
+        // Turned buildings as the daemons and the simulator have them.
+        let buildings = crate::world::scenario::buildings_from_specs(&cfg.buildings);
+        let route = Arc::new(cfg.route());
         Coordinator {
+            route,
             cfg: cfg.clone(),
             buildings,
             seed,
@@ -218,7 +220,7 @@ impl Coordinator {
                 let f = &self.cfg.formation;
                 // No iterations yet: the formation is deployed when the barrier starts.
                 self.planner = Some(FormationPlanner::new(
-                    Barrier::new(self.cfg.barrier),
+                    Barrier::on_route(self.cfg.barrier, self.route.clone()),
                     &[pos_enu_m],
                     self.cfg.lloyd,
                     f.density,
@@ -377,7 +379,7 @@ impl Coordinator {
     /// no redeployment.
     fn take_over(&mut self, now_s: f64, t_start: f64) {
         let f = &self.cfg.formation;
-        let mut barrier = Barrier::new(self.cfg.barrier);
+        let mut barrier = Barrier::on_route(self.cfg.barrier, self.route.clone());
         barrier.step(t_start, &self.buildings);
         let max_age = f.distributed.generator_max_age_s;
         let mut from_generators = 0;

@@ -69,6 +69,11 @@ pub trait GcsHost {
     fn save(&mut self, items: &[MissionItem]) -> Result<(), String>;
     /// The mission changed (accepted or cleared): its plan is `server.plan()`.
     fn mission_changed(&mut self, server: &MissionServer);
+    /// Why the mission may not change now (an upload or a clear is refused with
+    /// MAV_MISSION_DENIED), if it may not.
+    fn mission_locked(&self) -> Option<&'static str> {
+        None
+    }
 }
 
 /// The endpoint's counters.
@@ -270,6 +275,30 @@ impl GcsEndpoint {
         host: &mut impl GcsHost,
         out: &mut Vec<Vec<u8>>,
     ) {
+        if let (
+            MissionIn::Count {
+                mission_type: wire::MISSION_TYPE_MISSION,
+                ..
+            }
+            | MissionIn::ClearAll {
+                mission_type: wire::MISSION_TYPE_MISSION,
+            },
+            Some(why),
+        ) = (m, host.mission_locked())
+        {
+            tracing::warn!(reason = why, "mission change refused");
+            let ack = MissionOut::Ack {
+                result: result::DENIED,
+                mission_type: wire::MISSION_TYPE_MISSION,
+            };
+            self.push_raw(wire::encode_mission(&ack, from), out);
+            self.text(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("Mission refused: {why}"),
+                out,
+            );
+            return;
+        }
         let can_change = matches!(
             m,
             MissionIn::Item { .. } | MissionIn::Count { .. } | MissionIn::ClearAll { .. }
@@ -432,6 +461,7 @@ impl GcsEndpoint {
             let m = MissionOut::Current {
                 seq: self.server.current(),
                 total: self.server.items().len() as u16,
+                mission_id: self.server.mission_id(),
             };
             self.push_raw(
                 wire::encode_mission(

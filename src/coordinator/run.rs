@@ -29,7 +29,6 @@ use super::gcs::socket::GcsSocket;
 use super::gcs::{GcsCommand, GcsEndpoint, GcsHost, POSITION_RELAY_HZ};
 use crate::clock::ScaledClock;
 use crate::fleet::FleetConfig;
-use crate::link::geo::GeoOrigin;
 use crate::mission::{MissionItem, MissionServer, PlanRules, ServerConfig};
 use crate::swarm::fleet_udp::{self, FleetSwarmError, Member};
 use crate::swarm::stats::{CountersLog, SwarmStats, COUNTERS_LOG_EVERY};
@@ -118,28 +117,12 @@ struct Gcs {
     mission_file: PathBuf,
 }
 
-/// The plan rules of this fleet's missions.
-pub fn plan_rules(cfg: &FleetConfig) -> PlanRules {
-    let v = cfg.barrier.velocity;
-    PlanRules {
-        origin: GeoOrigin {
-            lat_deg: cfg.fleet.origin_lat_deg,
-            lon_deg: cfg.fleet.origin_lon_deg,
-            alt_m: cfg.fleet.origin_alt_m,
-        },
-        default_speed_mps: (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(0.1),
-        max_speed_mps: cfg.limits.speed_hor_max_mps,
-        mission_radius_m: cfg.swarm.mission_radius_m,
-        seq0_is_home: cfg.gcs.as_ref().is_none_or(|g| g.seq0_is_home),
-    }
-}
-
 /// Loads the saved mission (none when the file does not exist) into a mission store.
 pub fn load_mission(cfg: &FleetConfig, path: &std::path::Path) -> Result<MissionServer, RunError> {
     let items = crate::mission::store::load(path)
         .map_err(|e| RunError::Mission(e.to_string()))?
         .unwrap_or_default();
-    MissionServer::with_items(ServerConfig::default(), plan_rules(cfg), items)
+    MissionServer::with_items(ServerConfig::default(), PlanRules::for_fleet(cfg), items)
         .map_err(|e| RunError::Mission(format!("{}: {e}", path.display())))
 }
 
@@ -164,7 +147,7 @@ async fn start_gcs(
     let key = if signed { cfg.signing_key() } else { None };
     let endpoint = GcsEndpoint::new(
         cfg.swarm.coordinator_system_id,
-        plan_rules(cfg).origin,
+        PlanRules::for_fleet(cfg).origin,
         key,
         SigningClock::Wall,
         server,
@@ -210,7 +193,12 @@ impl GcsHost for Host<'_> {
     }
 
     fn mission_changed(&mut self, server: &MissionServer) {
-        self.core.set_plan(server.plan().cloned());
+        self.core
+            .set_mission(server.items(), server.plan().cloned());
+    }
+
+    fn mission_locked(&self) -> Option<&'static str> {
+        self.core.mission_locked()
     }
 }
 
@@ -223,6 +211,28 @@ impl Gcs {
                 tracing::debug!("GCS send queue full: frame dropped");
             }
         }
+    }
+}
+
+/// Sends a mission-protocol message to daemon `uav_id` (a failure is logged and counted by the
+/// transport).
+async fn send_mission(
+    swarm: &mut UdpSwarm,
+    addrs: &HashMap<u8, SocketAddr>,
+    me: u8,
+    uav_id: u8,
+    m: crate::mission::wire::MissionOut,
+) {
+    if let Some(&to) = addrs.get(&uav_id) {
+        let msg = SwarmMsg::Mission {
+            from_system_id: me,
+            to: crate::mission::wire::Target {
+                system: uav_id,
+                component: crate::swarm::wire::COMP_ONBOARD_COMPUTER,
+            },
+            msg: m.into(),
+        };
+        let _ = swarm.send_to(&msg, to).await;
     }
 }
 
@@ -412,7 +422,10 @@ async fn coordinator_loop(
     let addrs: HashMap<u8, SocketAddr> = cfg.uav.iter().map(|u| (u.id, u.swarm_addr)).collect();
     let mut core = Coordinator::new(&cfg, seed);
     if let Some(g) = &gcs {
-        core.set_plan(g.endpoint.server().plan().cloned());
+        core.set_mission(
+            g.endpoint.server().items(),
+            g.endpoint.server().plan().cloned(),
+        );
     }
     // The GCS link's timers run on wall time: a ground station expects 1 Hz heartbeats and
     // protocol retries in its own seconds, whatever the mission clock's scale.
@@ -477,6 +490,10 @@ async fn coordinator_loop(
                 }
                 // Failures are logged and counted by the transport.
                 goals_sent += swarm.send_addressed(&batch).await as u64;
+                // The ground station's mission handed on to the daemons that lack it.
+                for (id, m) in core.mission_sync(now_s) {
+                    send_mission(&mut swarm, &addrs, cfg.swarm.coordinator_system_id, id, m).await;
+                }
             }
             _ = hb_timer.tick() => {
                 let me = cfg.swarm.coordinator_system_id;
@@ -549,6 +566,13 @@ async fn coordinator_loop(
                     }
                     Ok((h, SwarmMsg::Counters { system_id, counters })) if addrs.contains_key(&system_id) && h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
                         fleet.on_counters(system_id, counters);
+                    }
+                    Ok((h, SwarmMsg::Mission { from_system_id, to, msg })) if addrs.contains_key(&from_system_id)
+                        && h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER
+                        && (to.system == cfg.swarm.coordinator_system_id || to.system == 0) => {
+                        if let Some(reply) = core.on_mission(from_system_id, &msg) {
+                            send_mission(&mut swarm, &addrs, cfg.swarm.coordinator_system_id, from_system_id, reply).await;
+                        }
                     }
                     Ok((h, m)) => tracing::trace!(sysid = h.system_id, ?m, "swarm message ignored"),
                     Err(source) => break Err(RunError::Swarm { addr, source }),

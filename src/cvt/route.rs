@@ -327,6 +327,64 @@ impl Route {
         &self.waypoints
     }
 
+    /// Speed of the first leg, m/s.
+    pub fn first_leg_speed_mps(&self) -> f64 {
+        self.pose_at(0.0).vel_enu_mps.norm()
+    }
+
+    /// The fastest the centre moves anywhere on the route, m/s, and the fastest its heading
+    /// turns, rad/s (what a goal's velocity may carry besides the formation's own motion).
+    pub fn speed_bounds(&self) -> (f64, f64) {
+        self.segments
+            .iter()
+            .fold((0.0, 0.0), |(v, w), s| match s.kind {
+                Kind::Line { vel, .. } => (f64::max(v, vel.norm()), w),
+                Kind::Turn {
+                    radius_m,
+                    rate_rps,
+                    z_rate_mps,
+                    ..
+                } => (
+                    f64::max(v, (radius_m * rate_rps).hypot(z_rate_mps)),
+                    f64::max(w, rate_rps.abs()),
+                ),
+            })
+    }
+
+    /// Horizontal distance from `p_enu_m` to the route's polyline, m (the one-leg route: to
+    /// its endless line), with how far along the polyline the nearest point is, m.
+    pub fn distance_m(&self, p_enu_m: &Vec3) -> (f64, f64) {
+        let along = self.along_m(p_enu_m);
+        let q = self.point_at_along(along);
+        ((p_enu_m - q).xy().norm(), along)
+    }
+
+    /// The point of the polyline `along_m` metres from its start (horizontal distance; the
+    /// height is the polyline's there), fleet ENU m.
+    pub fn point_at_along(&self, along_m: f64) -> Vec3 {
+        if self.waypoints.len() < 2 {
+            let Kind::Line { heading_rad, .. } = self.segments[0].kind else {
+                return self.waypoints[0];
+            };
+            let (s, c) = heading_rad.sin_cos();
+            return self.waypoints[0] + Vec3::new(c, s, 0.0) * along_m;
+        }
+        let mut s0 = 0.0;
+        for w in self.waypoints.windows(2) {
+            let l = (w[1] - w[0]).xy().norm();
+            if along_m <= s0 + l {
+                let f = if l > 0.0 {
+                    ((along_m - s0) / l).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                return w[0] + (w[1] - w[0]) * f;
+            }
+            s0 += l;
+        }
+        *self.waypoints.last().expect("waypoints")
+    }
+
     /// What the formation does at the end.
     pub fn end(&self) -> RouteEnd {
         self.end

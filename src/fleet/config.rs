@@ -33,6 +33,11 @@ pub struct FleetConfig {
     pub limits: Limits,
     /// The barrier the coordinator deploys the formation in, as in scenario files. Required.
     pub barrier: BarrierSpec,
+    /// The barrier's route (replaces `barrier.center` and `velocity`), as in scenario files,
+    /// or with `waypoints_lla`. Default: none (the one-leg route of `[barrier]`). A mission
+    /// uploaded by a ground station replaces it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub route: Option<FleetRouteSpec>,
     /// Lloyd constants, as in scenario files.
     #[serde(default)]
     pub lloyd: LloydParams,
@@ -444,6 +449,9 @@ impl FleetConfig {
         };
         let cfg: FleetConfig = crate::world::scenario::deserialize_toml(text)
             .map_err(|(key, msg)| invalid(key, msg))?;
+        if let Some((k, m)) = crate::world::scenario::validate::route_keys_clash(text) {
+            return Err(invalid(k, m));
+        }
         validate::validate(&cfg).map_err(|(k, m)| invalid(k, m))?;
         Ok(cfg)
     }
@@ -472,7 +480,9 @@ impl FleetConfig {
     }
 }
 
+mod route;
 mod validate;
+pub use route::FleetRouteSpec;
 pub(crate) use validate::parse_key;
 
 #[cfg(test)]

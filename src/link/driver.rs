@@ -136,15 +136,11 @@ impl DriverConfig {
             shutdown: u.shutdown,
             takeoff_alt_m: u
                 .takeoff_alt_m
-                .unwrap_or(fleet.barrier.center.unwrap_or_default()[2].max(1.0)),
+                .unwrap_or(fleet.barrier_start_enu_m().z.max(1.0)),
             telemetry_hz: fleet.rates.telemetry_hz,
             heartbeat_hz: fleet.rates.heartbeat_hz,
             position_source: u.position_source,
-            origin: GeoOrigin {
-                lat_deg: fleet.fleet.origin_lat_deg,
-                lon_deg: fleet.fleet.origin_lon_deg,
-                alt_m: fleet.fleet.origin_alt_m,
-            },
+            origin: fleet.geo_origin(),
             local_origin_enu_m: Vec3::from(u.local_origin_enu_m),
             command_timeout_s: 1.0,
             prestream_s: 1.2,

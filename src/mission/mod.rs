@@ -7,11 +7,13 @@ pub mod item;
 pub mod plan;
 pub mod protocol;
 pub mod store;
+pub mod sync;
 pub mod wire;
 
 pub use item::MissionItem;
 pub use plan::{EndAction, Plan, PlanRules, PlanWaypoint, Refusal};
 pub use protocol::{Action, Event, MissionServer, ServerConfig, MAX_ITEMS};
+pub use sync::{mission_id, MissionSync};
 
 #[cfg(test)]
 mod tests;

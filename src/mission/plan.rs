@@ -18,8 +18,13 @@
 //!   files follow): the home position, a NAV_WAYPOINT in a global frame at a valid latitude
 //!   and longitude, stored and downloaded as sent but not flown (the fleet's origin is home).
 //! - A mission with no waypoint to fly, or a LAND/RTL before the last item: MAV_MISSION_INVALID.
+//! - The route flown: from where the barrier starts (`PlanRules::start_enu_m`, the fleet file's
+//!   first waypoint) through every waypoint, each leg at its speed, turning at the fleet's turn
+//!   rate; a waypoint within 0.1 m of the one before it is skipped. A mission whose route cannot
+//!   be flown (every waypoint at the start): MAV_MISSION_INVALID.
 
 use super::item::{cmd, frame, result, MissionItem};
+use crate::cvt::route::{Route, RouteEnd, RouteSpec, SpeedSpec};
 use crate::geom::Vec3;
 use crate::link::geo::{geodetic_to_enu, GeoOrigin};
 
@@ -55,6 +60,8 @@ pub struct Plan {
     pub end: EndAction,
     /// The item of the end action (LAND / RTL), if the mission has one.
     pub end_seq: Option<u16>,
+    /// The barrier's route: from the start through the waypoints.
+    pub route: Route,
 }
 
 /// What a plan is checked against (from the fleet file).
@@ -69,6 +76,32 @@ pub struct PlanRules {
     pub mission_radius_m: f64,
     /// Seq 0 is the home position (ArduPilot), not a waypoint.
     pub seq0_is_home: bool,
+    /// Where the barrier's centre starts, fleet ENU m: the route's first point.
+    pub start_enu_m: Vec3,
+    /// The route's turn rate, deg/s (the fleet's `route.turn_rate_deg_s`, default 10).
+    pub turn_rate_deg_s: f64,
+}
+
+impl PlanRules {
+    /// The rules of a fleet's missions: its origin is home, the legs before a DO_CHANGE_SPEED
+    /// fly at its route's first speed, speeds up to its horizontal limit, positions within its
+    /// mission volume, the route from where its barrier starts at its turn rate.
+    pub fn for_fleet(cfg: &crate::fleet::FleetConfig) -> PlanRules {
+        PlanRules {
+            origin: cfg.geo_origin(),
+            default_speed_mps: cfg.route().first_leg_speed_mps().max(0.1),
+            max_speed_mps: cfg.limits.speed_hor_max_mps,
+            mission_radius_m: cfg.swarm.mission_radius_m,
+            seq0_is_home: cfg.gcs.as_ref().is_none_or(|g| g.seq0_is_home),
+            start_enu_m: cfg.barrier_start_enu_m(),
+            turn_rate_deg_s: cfg
+                .route
+                .as_ref()
+                .map_or(crate::cvt::route::DEFAULT_TURN_RATE_DEG_S, |r| {
+                    r.turn_rate_deg_s
+                }),
+        }
+    }
 }
 
 /// Why a mission (or one item of it) is refused.
@@ -237,6 +270,32 @@ pub fn check_item(item: &MissionItem, rules: &PlanRules) -> Result<(), Refusal> 
     }
 }
 
+/// The route from `rules.start_enu_m` through `waypoints` (see the module doc).
+fn plan_route(
+    waypoints: &[PlanWaypoint],
+    end: EndAction,
+    rules: &PlanRules,
+) -> Result<Route, crate::cvt::route::RouteError> {
+    let mut points = vec![rules.start_enu_m];
+    let mut speeds = Vec::new();
+    for w in waypoints {
+        if (w.pos_enu_m - points[points.len() - 1]).norm() >= 0.1 {
+            points.push(w.pos_enu_m);
+            speeds.push(w.speed_mps);
+        }
+    }
+    Route::from_spec(&RouteSpec {
+        waypoints: points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        speed_mps: SpeedSpec::PerLeg(speeds),
+        turn_rate_deg_s: rules.turn_rate_deg_s,
+        end: match end {
+            EndAction::Hold => RouteEnd::Hold,
+            EndAction::Land => RouteEnd::Land,
+            EndAction::ReturnToLaunch => RouteEnd::Rtl,
+        },
+    })
+}
+
 impl Plan {
     /// The plan of a whole mission (items in seq order, 0..n), or the first refusal.
     pub fn from_items(items: &[MissionItem], rules: &PlanRules) -> Result<Plan, Refusal> {
@@ -313,10 +372,18 @@ impl Plan {
                 "the mission has no waypoint to fly",
             ));
         }
+        let route = plan_route(&waypoints, end, rules).map_err(|e| {
+            refuse(
+                items.last().map_or(0, |i| i.seq),
+                result::INVALID,
+                format!("the route cannot be flown: {e}"),
+            )
+        })?;
         Ok(Plan {
             waypoints,
             end,
             end_seq,
+            route,
         })
     }
 }

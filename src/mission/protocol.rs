@@ -159,6 +159,11 @@ impl MissionServer {
         self.plan.as_ref()
     }
 
+    /// The stored mission's id ([`super::sync::mission_id`]; 0: none).
+    pub fn mission_id(&self) -> u32 {
+        super::sync::mission_id(&self.items)
+    }
+
     /// The current item.
     pub fn current(&self) -> u16 {
         self.current
@@ -276,6 +281,8 @@ impl MissionServer {
                 );
                 out.push(Action::Event(Event::Cleared));
             }
+            // Another vehicle's report: nothing for a mission store to answer.
+            MissionIn::Current { .. } | MissionIn::ItemReached { .. } => {}
             MissionIn::SetCurrent { seq } => {
                 if usize::from(seq) < self.items.len() {
                     self.current = seq;
@@ -291,6 +298,7 @@ impl MissionServer {
                     MissionOut::Current {
                         seq: self.current,
                         total: self.items.len() as u16,
+                        mission_id: self.mission_id(),
                     },
                 );
             }

@@ -29,6 +29,8 @@ fn rules() -> PlanRules {
         max_speed_mps: 5.0,
         mission_radius_m: 10_000.0,
         seq0_is_home: true,
+        start_enu_m: crate::geom::Vec3::zeros(),
+        turn_rate_deg_s: 10.0,
     }
 }
 
@@ -447,10 +449,24 @@ fn clear_all_and_count_zero_clear_and_set_current_checks_the_range() {
     let mut s = server();
     assert_eq!(upload(&mut s, GCS, &good_mission(), 0.0), result::ACCEPTED);
     let out = s.on_message(GCS, &MissionIn::SetCurrent { seq: 2 }, 0.0);
-    assert_eq!(sent(&out), [MissionOut::Current { seq: 2, total: 6 }]);
+    assert_eq!(
+        sent(&out),
+        [MissionOut::Current {
+            seq: 2,
+            total: 6,
+            mission_id: s.mission_id()
+        }]
+    );
     assert!(out.contains(&Action::Event(Event::CurrentSet(2))));
     let out = s.on_message(GCS, &MissionIn::SetCurrent { seq: 60 }, 0.0);
-    assert_eq!(sent(&out), [MissionOut::Current { seq: 2, total: 6 }]);
+    assert_eq!(
+        sent(&out),
+        [MissionOut::Current {
+            seq: 2,
+            total: 6,
+            mission_id: s.mission_id()
+        }]
+    );
     let out = s.on_message(GCS, &MissionIn::ClearAll { mission_type: 0 }, 0.0);
     assert_eq!(acks(&out), [result::ACCEPTED]);
     assert!(s.items().is_empty() && s.plan().is_none());

@@ -59,17 +59,133 @@ pub enum MissionIn {
     ClearAll { mission_type: u8 },
     /// MISSION_SET_CURRENT.
     SetCurrent { seq: u16 },
+    /// MISSION_CURRENT (a vehicle's report: what an uploader reads to know whether the vehicle
+    /// holds its mission; `mission_id` is the MAVLink 2 extension, 0 when absent).
+    Current {
+        seq: u16,
+        total: u16,
+        mission_id: u32,
+    },
+    /// MISSION_ITEM_REACHED (a vehicle's report).
+    ItemReached { seq: u16 },
+}
+
+impl From<MissionOut> for MissionIn {
+    /// The message as its receiver reads it.
+    fn from(m: MissionOut) -> Self {
+        match m {
+            MissionOut::Request { seq, mission_type } => MissionIn::Request {
+                seq,
+                int: true,
+                mission_type,
+            },
+            MissionOut::Count {
+                count,
+                mission_type,
+            } => MissionIn::Count {
+                count,
+                mission_type,
+            },
+            MissionOut::Item { item, mission_type } => MissionIn::Item {
+                item,
+                int: true,
+                mission_type,
+            },
+            MissionOut::Ack {
+                result,
+                mission_type,
+            } => MissionIn::Ack {
+                result,
+                mission_type,
+            },
+            MissionOut::Current {
+                seq,
+                total,
+                mission_id,
+            } => MissionIn::Current {
+                seq,
+                total,
+                mission_id,
+            },
+            MissionOut::ItemReached { seq } => MissionIn::ItemReached { seq },
+            MissionOut::ClearAll { mission_type } => MissionIn::ClearAll { mission_type },
+        }
+    }
+}
+
+impl MissionIn {
+    /// The same message to send (an uploader's COUNT, ITEM and CLEAR_ALL, a vehicle's REQUEST,
+    /// ACK and CURRENT); None for the ground station's REQUEST_LIST and SET_CURRENT, which
+    /// nobody here sends.
+    pub fn to_out(&self) -> Option<MissionOut> {
+        Some(match *self {
+            MissionIn::Count {
+                count,
+                mission_type,
+            } => MissionOut::Count {
+                count,
+                mission_type,
+            },
+            MissionIn::Request {
+                seq, mission_type, ..
+            } => MissionOut::Request { seq, mission_type },
+            MissionIn::Item {
+                item, mission_type, ..
+            } => MissionOut::Item { item, mission_type },
+            MissionIn::Ack {
+                result,
+                mission_type,
+            } => MissionOut::Ack {
+                result,
+                mission_type,
+            },
+            MissionIn::ClearAll { mission_type } => MissionOut::ClearAll { mission_type },
+            MissionIn::Current {
+                seq,
+                total,
+                mission_id,
+            } => MissionOut::Current {
+                seq,
+                total,
+                mission_id,
+            },
+            MissionIn::ItemReached { seq } => MissionOut::ItemReached { seq },
+            MissionIn::RequestList { .. } | MissionIn::SetCurrent { .. } => return None,
+        })
+    }
 }
 
 /// A mission-protocol message to the ground station.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum MissionOut {
-    Request { seq: u16, mission_type: u8 },
-    Count { count: u16, mission_type: u8 },
-    Item { item: MissionItem, mission_type: u8 },
-    Ack { result: u8, mission_type: u8 },
-    Current { seq: u16, total: u16 },
-    ItemReached { seq: u16 },
+    Request {
+        seq: u16,
+        mission_type: u8,
+    },
+    Count {
+        count: u16,
+        mission_type: u8,
+    },
+    Item {
+        item: MissionItem,
+        mission_type: u8,
+    },
+    Ack {
+        result: u8,
+        mission_type: u8,
+    },
+    /// MISSION_CURRENT; `mission_id` identifies the stored mission (MAVLink 2 extension).
+    Current {
+        seq: u16,
+        total: u16,
+        mission_id: u32,
+    },
+    ItemReached {
+        seq: u16,
+    },
+    ClearAll {
+        mission_type: u8,
+    },
 }
 
 /// COMMAND_LONG or COMMAND_INT as far as the coordinator reads them.
@@ -184,6 +300,21 @@ pub fn decode_mission(msgid: u32, payload: &[u8]) -> Option<(Target, MissionIn)>
             let b = padded::<4>(payload);
             (t(b[2], b[3]), MissionIn::SetCurrent { seq: u16_at(&b, 0) })
         }
+        id::MISSION_CURRENT => {
+            // seq; extensions total, mission_state, mission_mode, mission_id, ... (no target:
+            // a vehicle's broadcast report).
+            let b = padded::<10>(payload);
+            let m = MissionIn::Current {
+                seq: u16_at(&b, 0),
+                total: u16_at(&b, 2),
+                mission_id: u32::from_le_bytes([b[6], b[7], b[8], b[9]]),
+            };
+            (t(0, 0), m)
+        }
+        id::MISSION_ITEM_REACHED => {
+            let b = padded::<2>(payload);
+            (t(0, 0), MissionIn::ItemReached { seq: u16_at(&b, 0) })
+        }
         _ => return None,
     })
 }
@@ -232,9 +363,24 @@ pub fn encode_mission(m: &MissionOut, to: Target) -> (u32, Vec<u8>) {
             result,
             mission_type,
         } => (id::MISSION_ACK, vec![ts, tc, result, mission_type]),
-        MissionOut::Current { seq, total } => {
-            let (s, n) = (seq.to_le_bytes(), total.to_le_bytes());
-            (id::MISSION_CURRENT, vec![s[0], s[1], n[0], n[1]])
+        MissionOut::Current {
+            seq,
+            total,
+            mission_id,
+        } => {
+            let (s, n, m) = (
+                seq.to_le_bytes(),
+                total.to_le_bytes(),
+                mission_id.to_le_bytes(),
+            );
+            // mission_state and mission_mode 0 (unknown); fence and rally ids 0.
+            (
+                id::MISSION_CURRENT,
+                vec![s[0], s[1], n[0], n[1], 0, 0, m[0], m[1], m[2], m[3]],
+            )
+        }
+        MissionOut::ClearAll { mission_type } => {
+            (id::MISSION_CLEAR_ALL, vec![ts, tc, mission_type])
         }
         MissionOut::ItemReached { seq } => (id::MISSION_ITEM_REACHED, seq.to_le_bytes().to_vec()),
         MissionOut::Item { item, mission_type } => {
@@ -257,6 +403,25 @@ pub fn encode_mission(m: &MissionOut, to: Target) -> (u32, Vec<u8>) {
             ]);
             (id::MISSION_ITEM_INT, b)
         }
+    }
+}
+
+/// The message id and payload of any mission-protocol message as its sender writes it (the
+/// swarm's coordinator-to-daemon traffic, and a scripted ground station in tests).
+pub fn encode_mission_in(m: &MissionIn, to: Target) -> (u32, Vec<u8>) {
+    match *m {
+        MissionIn::RequestList { mission_type } => (
+            id::MISSION_REQUEST_LIST,
+            vec![to.system, to.component, mission_type],
+        ),
+        MissionIn::SetCurrent { seq } => {
+            let s = seq.to_le_bytes();
+            (
+                id::MISSION_SET_CURRENT,
+                vec![s[0], s[1], to.system, to.component],
+            )
+        }
+        other => encode_mission(&other.to_out().expect("every other message has one"), to),
     }
 }
 

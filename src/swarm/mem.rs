@@ -135,6 +135,11 @@ impl SwarmTransport for MemSwarm {
                 pos_enu_m,
                 vel_enu_mps,
             },
+            SwarmMsg::Mission { to, msg, .. } => SwarmMsg::Mission {
+                from_system_id: header.system_id,
+                to,
+                msg,
+            },
             m => m,
         };
         let eps = self.hub.endpoints.lock().expect("hub lock");

@@ -1,6 +1,7 @@
 //! The swarm messages in the fleet frame, and the transport trait they travel through.
 
 use crate::geom::Vec3;
+pub use crate::mission::wire::{MissionIn, Target};
 
 /// One message of swarm traffic, in fleet ENU (the wire format converts to NED).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +75,18 @@ pub enum SwarmMsg {
     /// `errors_count1` = autopilot-link frames dropped, `errors_count2` = swarm messages the
     /// core refused, `errors_count3` = control ticks spent in a failsafe hold.
     Counters { system_id: u8, counters: Counters },
+    /// The mission protocol between the coordinator and a daemon: the coordinator hands the
+    /// ground station's mission on (MISSION_COUNT, MISSION_ITEM_INT, MISSION_CLEAR_ALL to the
+    /// daemon), the daemon asks for items, acknowledges and reports the id of the mission it
+    /// holds (MISSION_REQUEST_INT, MISSION_ACK, MISSION_CURRENT with `mission_id`); see
+    /// `crate::mission::sync`. The MAVLink 2 extensions (`mission_type`, `mission_id`) travel.
+    Mission {
+        /// The sender (from the frame on receive; ignored on send).
+        from_system_id: u8,
+        /// Who it is for (MISSION_CURRENT: nobody in particular, (0, 0)).
+        to: Target,
+        msg: MissionIn,
+    },
 }
 
 /// STATUSTEXT's text: up to 50 bytes, NUL-padded.

@@ -181,8 +181,19 @@ impl SwarmCodec {
     }
 
     /// The MAVLink message a swarm message travels as.
+    /// (A `Mission` message as the dialect's struct holds it: without its MAVLink 2 extensions;
+    /// [`SwarmCodec::encode`] sends them whole.)
     pub fn to_mavlink(&self, msg: &SwarmMsg) -> MavMessage {
         match *msg {
+            SwarmMsg::Mission { to, msg, .. } => {
+                let (msgid, payload) = crate::mission::wire::encode_mission_in(&msg, to);
+                <MavMessage as mavlink::Message>::parse(
+                    mavlink::MavlinkVersion::V2,
+                    msgid,
+                    &payload,
+                )
+                .expect("our own mission payloads parse")
+            }
             SwarmMsg::State {
                 time_boot_ms,
                 pos_enu_m,
@@ -317,6 +328,15 @@ impl SwarmCodec {
     /// identity (a `State`'s `uav_id`, a `Goal`'s `from_system_id` and a `Heartbeat`'s
     /// `system_id` are not sent separately: the receiver takes them from the frame's system id).
     pub fn encode(&mut self, msg: &SwarmMsg) -> Vec<u8> {
+        if let SwarmMsg::Mission { to, msg, .. } = msg {
+            // By hand: the dialect's structs drop the extensions the protocol needs.
+            let (msgid, payload) = crate::mission::wire::encode_mission_in(msg, *to);
+            let mut out = Vec::with_capacity(mavframe::MAX_FRAME);
+            self.encoder
+                .encode_payload(msgid, &payload, &mut out)
+                .expect("mission messages are in the dialect and short");
+            return out;
+        }
         let mav = self.to_mavlink(msg);
         self.encode_mavlink(&mav)
     }
@@ -338,9 +358,18 @@ impl SwarmCodec {
                     system_id: frame.system_id,
                     component_id: frame.component_id,
                 };
-                let verdict = match frame.parse() {
-                    Ok(mav) => from_mavlink(header, &mav),
-                    Err(_) => Err(DropReason::Malformed),
+                let mission =
+                    crate::mission::wire::decode_mission(frame.message_id, frame.payload());
+                let verdict = match mission {
+                    Some((to, msg)) => Ok(SwarmMsg::Mission {
+                        from_system_id: header.system_id,
+                        to,
+                        msg,
+                    }),
+                    None => match frame.parse() {
+                        Ok(mav) => from_mavlink(header, &mav),
+                        Err(_) => Err(DropReason::Malformed),
+                    },
                 };
                 match verdict {
                     Ok(msg) => out.accepted.push(Accepted {

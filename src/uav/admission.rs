@@ -45,8 +45,10 @@
 
 use crate::control::{Goal, Limits};
 use crate::cvt::barrier::BarrierSpec;
+use crate::cvt::route::Route;
 use crate::geom::{is_finite, Vec3};
 use crate::swarm::SwarmMsg;
+use std::sync::Arc;
 
 /// Plausible speeds are the vehicle limits times this factor...
 pub const SPEED_FACTOR: f64 = 1.5;
@@ -214,6 +216,8 @@ pub struct Admission {
     pub obstacle_radius_max_m: f64,
     /// The barrier the coordinator's goals lie in.
     pub barrier: BarrierSpec,
+    /// The route it flies (the one-leg route of `barrier` unless [`Admission::with_route`]).
+    pub route: Arc<Route>,
     /// Coordinator goals: the barrier's largest box grown by this, m.
     pub goal_margin_m: f64,
     /// Operator goals: the same box grown by this, m.
@@ -247,10 +251,17 @@ impl Admission {
             speed_down_mps: plausible(limits.speed_down_max_mps),
             mission_radius_m,
             obstacle_radius_max_m,
+            route: Arc::new(barrier.one_leg_route()),
             barrier,
             goal_margin_m,
             operator_goal_margin_m,
         }
+    }
+
+    /// The same rules for a barrier flying `route`.
+    pub fn with_route(mut self, route: Arc<Route>) -> Self {
+        self.route = route;
+        self
     }
 
     fn is_member(&self, id: u8) -> bool {
@@ -368,6 +379,43 @@ impl Admission {
         (c - half, c + half)
     }
 
+    /// True when `pos` lies in the barrier's region at mission time `t_s` grown by
+    /// `margin_m`. A one-leg route: [`Admission::barrier_box`]. A route with waypoints: the
+    /// barrier may turn, stand before a block (falling behind its route time) or shift sideways
+    /// to a street off the route (by up to one nominal width), so the region is the part of
+    /// the route's polyline flown by then, widened by the barrier's largest half diagonal, that
+    /// shift and the margin; and in height the route's height there with the half height and
+    /// the margin.
+    pub fn in_region(&self, t_s: f64, margin_m: f64, pos: &Vec3) -> bool {
+        if self.route.waypoints().len() < 2 {
+            let (lo, hi) = self.barrier_box(t_s, margin_m);
+            return (0..3).all(|k| pos[k] >= lo[k] && pos[k] <= hi[k]);
+        }
+        let b = &self.barrier;
+        let flown_s = if t_s.is_finite() {
+            (t_s - b.start_s).max(0.0)
+        } else {
+            0.0
+        };
+        let reach = (b.size[0] / 2.0 * b.max_stretch.max(1.0)).hypot(b.size[1] * 1.5) + margin_m;
+        let ahead_m = self
+            .route
+            .along_m(&self.route.pose_at(flown_s).center_enu_m);
+        let (off_m, along) = self.route.distance_m(pos);
+        let dz = (pos.z - self.route.point_at_along(along).z).abs();
+        off_m <= reach && along <= ahead_m + reach && dz <= b.size[2] / 2.0 + margin_m
+    }
+
+    /// Largest plausible speed of a coordinator goal on a route with waypoints, m/s: the
+    /// route's fastest centre speed plus its fastest turn times the reach of a cell, plus
+    /// [`GOAL_VEL_MARGIN_MPS`] (the narrowing's own motion).
+    fn route_goal_speed_mps(&self) -> f64 {
+        let b = &self.barrier;
+        let (v, w) = self.route.speed_bounds();
+        let reach = (b.size[0] / 2.0 * b.max_stretch.max(1.0)).hypot(b.size[1] * 1.5);
+        v + w * reach + GOAL_VEL_MARGIN_MPS
+    }
+
     /// A goal for `uav_id` from `from` carrying mission time `goal_mission_s`, with our own
     /// mission clock `our_mission_s` (for operator goals, whose `time_boot_ms` is not one).
     pub fn goal(
@@ -396,16 +444,20 @@ impl Admission {
         self.speed(vel)?;
         let (t, margin) = match role {
             GoalRole::Coordinator => {
-                let vb = Vec3::from(self.barrier.velocity);
-                if vel.norm().min((vel - vb).norm()) > GOAL_VEL_MARGIN_MPS {
+                let implausible = if self.route.waypoints().len() < 2 {
+                    let vb = Vec3::from(self.barrier.velocity);
+                    vel.norm().min((vel - vb).norm()) > GOAL_VEL_MARGIN_MPS
+                } else {
+                    vel.norm() > self.route_goal_speed_mps()
+                };
+                if implausible {
                     return Err(Refusal::SpeedImplausible);
                 }
                 (goal_mission_s, self.goal_margin_m)
             }
             GoalRole::Operator => (our_mission_s, self.operator_goal_margin_m),
         };
-        let (lo, hi) = self.barrier_box(t, margin);
-        if (0..3).all(|k| pos[k] >= lo[k] && pos[k] <= hi[k]) {
+        if self.in_region(t, margin, pos) {
             Ok(role)
         } else {
             Err(Refusal::GoalOutsideRegion)
@@ -422,8 +474,7 @@ impl Admission {
             return Err(Refusal::NonFinite);
         }
         self.position(pos)?;
-        let (lo, hi) = self.barrier_box(gen_mission_s, self.goal_margin_m);
-        if (0..3).all(|k| pos[k] >= lo[k] && pos[k] <= hi[k]) {
+        if self.in_region(gen_mission_s, self.goal_margin_m, pos) {
             Ok(())
         } else {
             Err(Refusal::GoalOutsideRegion)
@@ -438,7 +489,18 @@ impl Admission {
             SwarmMsg::Heartbeat { system_id, .. }
             | SwarmMsg::Status { system_id, .. }
             | SwarmMsg::Counters { system_id, .. } => Some(system_id),
+            SwarmMsg::Mission { from_system_id, .. } => Some(from_system_id),
             SwarmMsg::Obstacle { .. } => None,
+        }
+    }
+
+    /// A mission-protocol message the daemon's mission share did not take
+    /// ([`crate::uav::mission::DaemonMission::takes`]): why.
+    pub fn mission(&self, from: u8, to_system: u8) -> Refusal {
+        if to_system != self.uav_id && to_system != 0 {
+            Refusal::NotForUs
+        } else {
+            self.foreign(from)
         }
     }
 }

@@ -53,12 +53,14 @@ use crate::control::{
 };
 use crate::coordinator::core::START_WAIT_S;
 use crate::cvt::distributed::{DistributedConfig, FormationMode};
+use crate::cvt::route::Route;
 use crate::fleet::config::Timeouts;
 use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
 use crate::swarm::SwarmMsg;
 use crate::world::scenario::{buildings_from_specs, obstacles_from_specs};
 use crate::world::{obstacle_views, Obstacle};
+use std::sync::Arc;
 
 pub use super::live_obstacles::LIVE_OBSTACLE_ID_BASE;
 
@@ -83,6 +85,7 @@ pub struct CoreConfig {
 impl CoreConfig {
     /// From a fleet file, for UAV `uav_id`.
     pub fn from_fleet(fleet: &FleetConfig, uav_id: u8) -> Self {
+        let route = Arc::new(fleet.route());
         CoreConfig {
             uav_id,
             control: fleet.control,
@@ -102,7 +105,8 @@ impl CoreConfig {
                 fleet.swarm.obstacle_radius_max_m,
                 fleet.swarm.goal_margin_m,
                 fleet.swarm.operator_goal_margin_m,
-            ),
+            )
+            .with_route(route.clone()),
             formation: FormationConfig {
                 mode: fleet.formation_mode(),
                 distributed: DistributedConfig {
@@ -111,6 +115,7 @@ impl CoreConfig {
                     params: fleet.formation.distributed,
                 },
                 barrier: fleet.barrier,
+                route,
                 step_hz: fleet.rates.goal_hz,
                 seed: u64::from(uav_id),
             },
@@ -233,7 +238,7 @@ impl UavCore {
             ramp: GoalRamp::default(),
             drops: Drops::default(),
             near: Vec::with_capacity(256),
-            formation: Formation::new(cfg.formation, cfg.uav_id),
+            formation: Formation::new(cfg.formation.clone(), cfg.uav_id),
             engaged: false,
             heard: Box::new([false; 256]),
             first_heard_s: None,
@@ -241,6 +246,14 @@ impl UavCore {
             target: None,
             cfg,
         }
+    }
+
+    /// The barrier flies `route` from now on (the coordinator handed on a ground station's
+    /// mission, or cleared it): goals and generators are admitted against it and the barrier
+    /// copy flies it.
+    pub fn set_route(&mut self, route: Arc<Route>) {
+        self.cfg.admission.route = route.clone();
+        self.formation.set_route(route, &self.cfg.buildings);
     }
 
     /// The limits this UAV flies within (the autopilot's lag among them).
@@ -497,6 +510,11 @@ impl UavCore {
             SwarmMsg::Heartbeat { system_id, .. }
             | SwarmMsg::Status { system_id, .. }
             | SwarmMsg::Counters { system_id, .. } => self.cfg.admission.heartbeat(system_id),
+            // The swarm task's mission share takes the coordinator's and drops the other
+            // members' reports; what reaches the core is someone else's.
+            SwarmMsg::Mission {
+                from_system_id, to, ..
+            } => Err(self.cfg.admission.mission(from_system_id, to.system)),
         }
     }
 

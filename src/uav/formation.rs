@@ -18,9 +18,11 @@ use crate::cvt::barrier::{Barrier, BarrierSpec};
 use crate::cvt::distributed::{
     planner_rng, DistributedConfig, DistributedPlanner, FormationMode, NeighbourGenerator,
 };
+use crate::cvt::route::Route;
 use crate::geom::{is_finite, Vec3};
 use crate::world::Obstacle;
 use rand::rngs::StdRng;
+use std::sync::Arc;
 
 /// The Table 1 counter a planner taking over a running formation starts with: its centroid
 /// weight is then `1 - alpha1` (to 0.1 %), as the coordinator's long-running generators' are,
@@ -28,7 +30,7 @@ use rand::rngs::StdRng;
 pub const HANDOVER_COUNTER: u64 = 1000;
 
 /// What the daemon's formation share needs from the fleet file.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct FormationConfig {
     /// `[formation] mode` (fleet files: `fallback` when left out).
     pub mode: FormationMode,
@@ -36,6 +38,8 @@ pub struct FormationConfig {
     pub distributed: DistributedConfig,
     /// The barrier every UAV computes the same way.
     pub barrier: BarrierSpec,
+    /// The route it flies.
+    pub route: Arc<Route>,
     /// Planner steps per second of mission time, Hz (the fleet's `rates.goal_hz`).
     pub step_hz: f64,
     /// Seed of the planner's sampling (the UAV id is mixed in, see `planner_rng`).
@@ -52,6 +56,7 @@ impl FormationConfig {
                 density: Default::default(),
                 params: Default::default(),
             },
+            route: Arc::new(barrier.one_leg_route()),
             barrier,
             step_hz: 10.0,
             seed: 1,
@@ -155,7 +160,7 @@ pub struct Formation {
 impl Formation {
     pub fn new(cfg: FormationConfig, uav_id: u8) -> Self {
         Formation {
-            barrier: Barrier::new(cfg.barrier),
+            barrier: Barrier::on_route(cfg.barrier, cfg.route.clone()),
             tracked_s: f64::NEG_INFINITY,
             planner: None,
             stepped_s: 0.0,
@@ -215,6 +220,24 @@ impl Formation {
             self.cfg.distributed,
         ));
         self.stepped_s = t_s;
+    }
+
+    /// The barrier flies `route` from now on (a mission handed on by the coordinator, or its
+    /// clearing): the barrier copy is rebuilt on it and re-tracked from the start of the
+    /// mission clock; a running planner restarts on the new barrier from its generator, with
+    /// its counter.
+    pub fn set_route(&mut self, route: Arc<Route>, buildings: &[Obstacle]) {
+        let restart = self
+            .planner
+            .take()
+            .map(|p| (p.generator_enu_m(), p.counter()));
+        self.cfg.route = route;
+        self.barrier = Barrier::on_route(self.cfg.barrier, self.cfg.route.clone());
+        let t_s = self.stepped_s.max(self.tracked_s);
+        self.tracked_s = f64::NEG_INFINITY;
+        if let Some((at, counter)) = restart {
+            self.start(t_s, at, counter, buildings);
+        }
     }
 
     /// The coordinator leads again: the planner stops (its barrier is kept as the copy).

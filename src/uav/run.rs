@@ -32,7 +32,7 @@ use crate::swarm::SwarmTransport;
 use control_task::control_task;
 use link_task::{link_task, LinkTask};
 use status::{ControlCounters, ControlStatus};
-use swarm_task::{swarm_task, ControlOutputs, SwarmInputs};
+use swarm_task::{swarm_task, ControlOutputs, MissionShare, SwarmInputs};
 use tokio::sync::{mpsc, watch};
 use tokio::time::MissedTickBehavior;
 use tokio_util::sync::CancellationToken;
@@ -175,6 +175,8 @@ pub async fn run_with<T: SwarmTransport + 'static>(
     let (status_tx, status_rx) = watch::channel(ControlStatus::default());
     let (counters_tx, counters_rx) = watch::channel(ControlCounters::default());
     let (link_drops_tx, link_drops_rx) = watch::channel(0u64);
+    let share = crate::uav::mission::DaemonMission::from_fleet(fleet, id);
+    let (route_tx, route_rx) = watch::channel(share.route().clone());
     let tracker = TaskTracker::new();
     tracker.spawn(link_task(LinkTask {
         id,
@@ -206,6 +208,10 @@ pub async fn run_with<T: SwarmTransport + 'static>(
             link_drops: link_drops_rx,
         },
         swarm_tx,
+        MissionShare {
+            share,
+            route: route_tx,
+        },
         cancel.child_token(),
     ));
     tracker.spawn(control_task(
@@ -222,6 +228,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
             goal_log,
             counters: counters_tx,
             stall_s: control_stall_s,
+            route: route_rx,
         },
         cancel.child_token(),
     ));

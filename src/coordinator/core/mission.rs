@@ -3,7 +3,17 @@
 //! route progress MISSION_CURRENT and MISSION_ITEM_REACHED report (see the parent's doc).
 
 use super::Coordinator;
-use crate::mission::Plan;
+use crate::cvt::barrier::Barrier;
+use crate::cvt::planner::FormationPlanner;
+use crate::geom::Vec3;
+use crate::mission::wire::{MissionIn, MissionOut};
+use crate::mission::{MissionItem, MissionSync, Plan};
+use std::sync::Arc;
+
+/// A waypoint counts as reached once the barrier's centre is this close to it, m (or past it
+/// along the route): the barrier's turn cuts the corner (2.4 m inside a right angle at the
+/// default 10 deg/s and 1 m/s), as a vehicle's acceptance radius does.
+pub const ACCEPTANCE_RADIUS_M: f64 = 3.0;
 
 /// The mission as the core sees it.
 #[derive(Debug, Clone, Default)]
@@ -13,6 +23,8 @@ pub(super) struct MissionState {
     pub(super) started: bool,
     /// `now_s` at which the mission clock was paused.
     pub(super) paused_at_s: Option<f64>,
+    /// Handing the mission on to the daemons.
+    pub(super) sync: MissionSync,
 }
 
 /// Which mission item the formation is at ([`Coordinator::route_progress`]).
@@ -32,17 +44,86 @@ pub enum MissionDenied {
     NoMission,
     #[error("the mission has not started: nothing to pause")]
     NotStarted,
+    #[error(
+        "UAV {uav_id} does not hold the mission yet ({missing} UAVs still loading it): try again"
+    )]
+    NotHandedOn { uav_id: u8, missing: usize },
 }
 
 impl Coordinator {
-    /// Stores (or with `None` forgets) the mission from the ground station. With a mission
-    /// stored, a barrier that has not started waits for [`Coordinator::start_mission`].
-    pub fn set_plan(&mut self, plan: Option<Plan>) {
+    /// Stores (or with `None` forgets) the mission from the ground station, `items` as they
+    /// were uploaded (the daemons are handed them). With a mission stored, a barrier that has
+    /// not started waits for [`Coordinator::start_mission`] and flies the mission's route
+    /// (without one, the fleet file's). A running barrier keeps its route (the GCS endpoint
+    /// refuses a new mission while the formation flies, see [`Coordinator::mission_locked`]).
+    pub fn set_mission(&mut self, items: &[MissionItem], plan: Option<Plan>) {
         if plan.is_none() {
             // Clearing the mission does not stop a running barrier.
             self.mission.started = self.barrier_start_s.is_some();
         }
+        if self.barrier_start_s.is_none() {
+            let route = match &plan {
+                Some(p) => Arc::new(p.route.clone()),
+                None => Arc::new(self.cfg.route()),
+            };
+            if route != self.route {
+                self.route = route;
+                self.rebuild_planner();
+            }
+            self.mission.sync.set_items(items);
+        } else {
+            tracing::warn!("mission changed in flight: the barrier keeps the route it flies");
+        }
         self.mission.plan = plan;
+    }
+
+    /// Why a new mission (or clearing it) is refused now: the barrier has started (the route
+    /// is the one it flies, to its end, and the one a restarted coordinator resumes).
+    pub fn mission_locked(&self) -> Option<&'static str> {
+        self.barrier_start_s
+            .is_some()
+            .then_some("formation flying its route")
+    }
+
+    /// The planner on the current route, its members where they are (before the barrier
+    /// starts: the start deploys the formation anyway).
+    fn rebuild_planner(&mut self) {
+        if self.planner.is_none() {
+            return;
+        }
+        let at: Vec<Vec3> = self
+            .members
+            .iter()
+            .map(|id| self.tracks[id].pos_enu_m)
+            .collect();
+        let f = &self.cfg.formation;
+        self.planner = Some(FormationPlanner::new(
+            Barrier::on_route(self.cfg.barrier, self.route.clone()),
+            &at,
+            self.cfg.lloyd,
+            f.density,
+            0,
+            f.iters_per_step,
+            self.seed,
+        ));
+    }
+
+    /// A mission-protocol message from daemon `uav_id` (its report, item request or
+    /// acknowledgement): the reply to send it, if any. Ignored from a UAV the fleet does not
+    /// configure.
+    pub fn on_mission(&mut self, uav_id: u8, msg: &MissionIn) -> Option<MissionOut> {
+        self.cfg.uav(uav_id)?;
+        self.mission.sync.on_message(uav_id, msg)
+    }
+
+    /// What to send the daemons now to hand the mission on (see `crate::mission::sync`).
+    pub fn mission_sync(&mut self, now_s: f64) -> Vec<(u8, MissionOut)> {
+        self.mission.sync.poll(now_s, &self.members)
+    }
+
+    /// The route the barrier flies.
+    pub fn route(&self) -> &Arc<crate::cvt::route::Route> {
+        &self.route
     }
 
     /// The stored mission.
@@ -57,6 +138,18 @@ impl Coordinator {
             return Err(MissionDenied::NoMission);
         }
         if !self.mission.started {
+            let missing: Vec<u8> = self
+                .members
+                .iter()
+                .copied()
+                .filter(|id| !self.mission.sync.in_sync(*id))
+                .collect();
+            if let Some(&uav_id) = missing.first() {
+                return Err(MissionDenied::NotHandedOn {
+                    uav_id,
+                    missing: missing.len(),
+                });
+            }
             tracing::info!("mission start: the barrier starts once the fleet is engaged");
         }
         self.mission.started = true;
@@ -102,18 +195,23 @@ impl Coordinator {
     }
 
     /// The stored mission's progress: None without a mission or before the barrier started.
-    /// Today's barrier is one leg along x: a waypoint is passed once the barrier's centre is
-    /// past its x in the direction of travel (a barrier standing still passes none).
+    /// A waypoint is passed once the barrier's centre is within [`ACCEPTANCE_RADIUS_M`] of it
+    /// or past it along the route, in order; every one once the route has ended.
     pub fn route_progress(&self) -> Option<RouteProgress> {
         let plan = self.mission.plan.as_ref()?;
         self.barrier_start_s?;
         let barrier = self.planner.as_ref()?.barrier();
-        let dir = self.cfg.barrier.velocity[0].signum();
-        let x = barrier.origin_enu_m().x;
+        let c = barrier.origin_enu_m();
+        let along = self.route.along_m(&c);
+        let ended = barrier.ended();
         let reached: Vec<u16> = plan
             .waypoints
             .iter()
-            .take_while(|w| dir != 0.0 && (x - w.pos_enu_m.x) * dir >= 0.0)
+            .take_while(|w| {
+                ended
+                    || (c - w.pos_enu_m).xy().norm() <= ACCEPTANCE_RADIUS_M
+                    || along >= self.route.along_m(&w.pos_enu_m)
+            })
             .map(|w| w.seq)
             .collect();
         let current_seq = match plan.waypoints.get(reached.len()) {

@@ -2,26 +2,65 @@
 
 use super::tests::{fleet, fly};
 use super::*;
-use crate::mission::{EndAction, Plan, PlanWaypoint};
+use crate::cvt::route::{Route, RouteEnd, RouteSpec, SpeedSpec};
+use crate::mission::wire::MissionIn;
+use crate::mission::{EndAction, MissionItem, Plan, PlanWaypoint};
 
-/// Waypoints at x = 3 and x = 8 along the barrier's path (x), ending with a landing.
-fn plan() -> Plan {
-    let w = |seq, x| PlanWaypoint {
-        seq,
-        pos_enu_m: Vec3::new(x, 0.0, 5.0),
-        speed_mps: 1.0,
-    };
+/// A plan through `points` (fleet ENU x, y at 5 m) from the fleet's barrier start (0, 0, 5),
+/// at 1 m/s, ending with a landing.
+fn plan_through(points: &[(f64, f64)]) -> Plan {
+    let waypoints: Vec<PlanWaypoint> = points
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, y))| PlanWaypoint {
+            seq: i as u16 + 1,
+            pos_enu_m: Vec3::new(x, y, 5.0),
+            speed_mps: 1.0,
+        })
+        .collect();
+    let mut wps = vec![[0.0, 0.0, 5.0]];
+    wps.extend(points.iter().map(|&(x, y)| [x, y, 5.0]));
+    let route = Route::from_spec(&RouteSpec {
+        waypoints: wps,
+        speed_mps: SpeedSpec::One(1.0),
+        turn_rate_deg_s: 10.0,
+        end: RouteEnd::Land,
+    })
+    .unwrap();
     Plan {
-        waypoints: vec![w(1, 3.0), w(2, 8.0)],
+        end_seq: Some(waypoints.len() as u16 + 1),
+        waypoints,
         end: EndAction::Land,
-        end_seq: Some(3),
+        route,
     }
+}
+
+/// Waypoints at x = 6 and x = 14 along the barrier's path (x), ending with a landing.
+fn plan() -> Plan {
+    plan_through(&[(6.0, 0.0), (14.0, 0.0)])
+}
+
+/// Stand-in items for a plan (the core hands them on; only their id matters here).
+fn items(n: u16) -> Vec<MissionItem> {
+    (0..n)
+        .map(|seq| MissionItem {
+            seq,
+            frame: 6,
+            command: 16,
+            current: 0,
+            autocontinue: 1,
+            params: [0.0; 4],
+            x: 470_000_000 + i32::from(seq),
+            y: 80_000_000,
+            z: 5.0,
+        })
+        .collect()
 }
 
 #[test]
 fn a_stored_mission_holds_the_barrier_until_mission_start() {
     let mut c = Coordinator::new(&fleet(""), 1);
-    c.set_plan(Some(plan()));
+    c.set_mission(&[], Some(plan()));
     assert!(c.waiting_for_start());
     assert_eq!(c.pause(0.0), Err(MissionDenied::NotStarted));
     let goals = fly(&mut c, &[1, 2, 3], 0.0, START_WAIT_S + 1.0);
@@ -73,7 +112,7 @@ fn pause_stops_the_mission_clock_and_continue_runs_it_on_from_there() {
 #[test]
 fn route_progress_follows_the_one_leg_barrier() {
     let mut c = Coordinator::new(&fleet(""), 1);
-    c.set_plan(Some(plan()));
+    c.set_mission(&[], Some(plan()));
     c.start_mission(0.0).unwrap();
     fly(&mut c, &[1, 2, 3], 0.0, 1.0);
     assert_eq!(
@@ -83,7 +122,7 @@ fn route_progress_follows_the_one_leg_barrier() {
             reached: vec![]
         })
     );
-    // The barrier centre moves from x = 0 at 1 m/s.
+    // The barrier centre moves from x = 0 at 1 m/s; a waypoint is reached 3 m before it.
     fly(&mut c, &[1, 2, 3], 1.0, 4.5);
     assert_eq!(
         c.route_progress(),
@@ -92,7 +131,7 @@ fn route_progress_follows_the_one_leg_barrier() {
             reached: vec![1]
         })
     );
-    fly(&mut c, &[1, 2, 3], 4.5, 9.5);
+    fly(&mut c, &[1, 2, 3], 4.5, 12.5);
     assert_eq!(
         c.route_progress(),
         Some(RouteProgress {
@@ -100,9 +139,104 @@ fn route_progress_follows_the_one_leg_barrier() {
             reached: vec![1, 2]
         })
     );
-    // Clearing the mission does not stop the barrier.
-    c.set_plan(None);
-    fly(&mut c, &[1, 2, 3], 9.5, 10.0);
-    assert!(c.t_barrier().unwrap() > 9.0);
+    // In flight the mission is locked; clearing it anyway does not stop the barrier.
+    assert!(c.mission_locked().is_some());
+    c.set_mission(&[], None);
+    fly(&mut c, &[1, 2, 3], 12.5, 13.0);
+    assert!(c.t_barrier().unwrap() > 12.0);
     assert_eq!(c.route_progress(), None);
+}
+
+#[test]
+fn the_uploaded_route_replaces_the_fleet_files_and_the_formation_turns_north_with_it() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    // The fleet file's barrier goes east; the mission turns north at x = 10.
+    c.set_mission(&[], Some(plan_through(&[(10.0, 0.0), (10.0, 20.0)])));
+    c.start_mission(0.0).unwrap();
+    let goals = fly(&mut c, &[1, 2, 3], 0.0, 22.0);
+    let b = c.planner().unwrap().barrier();
+    let centre = b.origin_enu_m();
+    assert!(
+        (centre.x - 10.0).abs() < 0.5 && centre.y > 5.0,
+        "the barrier flies north on x = 10: {centre:?}"
+    );
+    assert!(
+        (b.heading_rad() - std::f64::consts::FRAC_PI_2).abs() < 1e-6,
+        "heading north: {}",
+        b.heading_rad()
+    );
+    for (id, g) in goals {
+        assert!(
+            (g.pos_enu_m - centre).xy().norm() < 8.0 && g.vel_enu_mps.y > 0.5,
+            "uav {id}'s goal rides north with the barrier: {g:?}"
+        );
+    }
+    assert_eq!(c.route_progress().unwrap().reached, vec![1]);
+    fly(&mut c, &[1, 2, 3], 22.0, 40.0);
+    let b = c.planner().unwrap().barrier();
+    assert!(b.ended() && (b.origin_enu_m() - Vec3::new(10.0, 20.0, 5.0)).norm() < 1e-9);
+    assert_eq!(
+        c.route_progress(),
+        Some(RouteProgress {
+            current_seq: 3,
+            reached: vec![1, 2]
+        })
+    );
+    assert!(
+        c.mission_locked().is_some(),
+        "the route flown stays the mission's"
+    );
+}
+
+#[test]
+fn mission_start_waits_until_every_daemon_holds_the_mission_and_the_daemons_are_offered_it() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    let its = items(3);
+    c.set_mission(&its, Some(plan()));
+    fly(&mut c, &[1, 2, 3], 0.0, 0.5);
+    assert!(c.waiting_for_start());
+    let id = crate::mission::mission_id(&its);
+    let report = |mission_id| MissionIn::Current {
+        seq: 0,
+        total: 3,
+        mission_id,
+    };
+    for uav in [1, 2, 3] {
+        assert_eq!(c.on_mission(uav, &report(0)), None);
+    }
+    let offers = c.mission_sync(1.0);
+    assert_eq!(
+        offers.len(),
+        3,
+        "every daemon is offered the mission: {offers:?}"
+    );
+    assert!(matches!(
+        c.start_mission(1.0),
+        Err(MissionDenied::NotHandedOn { missing: 3, .. })
+    ));
+    c.on_mission(1, &report(id));
+    c.on_mission(2, &report(id));
+    assert_eq!(
+        c.start_mission(1.1),
+        Err(MissionDenied::NotHandedOn {
+            uav_id: 3,
+            missing: 1
+        })
+    );
+    assert_eq!(c.mission_sync(1.5).len(), 0, "offered once a second");
+    assert_eq!(c.mission_sync(2.0), vec![(3, offers[2].1)]);
+    c.on_mission(3, &report(id));
+    c.start_mission(2.1).unwrap();
+    // A UAV the fleet does not configure is not heard.
+    assert_eq!(
+        c.on_mission(
+            77,
+            &MissionIn::Request {
+                seq: 0,
+                int: true,
+                mission_type: 0
+            }
+        ),
+        None
+    );
 }

@@ -52,6 +52,8 @@ fn endpoint(key: Option<[u8; 32]>) -> GcsEndpoint {
         max_speed_mps: 5.0,
         mission_radius_m: 10_000.0,
         seq0_is_home: true,
+        start_enu_m: crate::geom::Vec3::zeros(),
+        turn_rate_deg_s: 10.0,
     };
     GcsEndpoint::new(
         250,

@@ -130,9 +130,8 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
     }
     // Every `formation.mode` flies in a fleet (fallback when left out); the distributed
     // parameters are checked with the world below.
-    // The world and barrier follow the scenario rules (a fleet flies `[barrier] center +
-    // velocity`).
-    crate::world::scenario::validate::route_of(&c.barrier, None)?;
+    // The world, barrier and route follow the scenario rules.
+    c.try_route()?;
     validate_world(
         &c.barrier,
         &c.control,

@@ -124,6 +124,10 @@ pub(super) async fn control_task(
                     });
                 }
             },
+            Ok(()) = out.route.changed() => {
+                let route = out.route.borrow_and_update().clone();
+                core.set_route(route);
+            }
             Some((t_s, msg)) = swarm.recv() => {
                 input_wait_s = input_wait_s.max(clock.now_s() - t_s);
                 if let Err(reason) = core.admit(t_s, None, &msg) {

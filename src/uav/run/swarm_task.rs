@@ -28,6 +28,7 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
     heartbeat_hz: f64,
     mut input: SwarmInputs,
     to_control: mpsc::Sender<(f64, SwarmMsg)>,
+    mut mission: MissionShare,
     cancel: CancellationToken,
 ) {
     use crate::swarm::stats::{CountersLog, COUNTERS_LOG_EVERY};
@@ -44,12 +45,15 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
     let mut status = ControlStatus::default();
     // Transport totals at the previous Counters report (for its drop rate).
     let mut reported = (0u64, 0u64);
+    // What this turn of the loop sends (reused).
+    let mut out: Vec<SwarmMsg> = Vec::with_capacity(8);
     loop {
         if received_in_a_row >= RECV_BUDGET {
             received_in_a_row = 0;
             tokio::task::yield_now().await;
         }
-        let out: [Option<SwarmMsg>; 2] = tokio::select! {
+        out.clear();
+        tokio::select! {
             biased;
             _ = cancel.cancelled() => {
                 if let Some(s) = transport.stats() {
@@ -60,20 +64,24 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
             _ = state_tick.tick() => {
                 let s = *input.own.borrow();
                 let g = *input.generator.borrow();
-                [s.map(|(s, mission_s)| SwarmMsg::State {
+                out.extend(s.map(|(s, mission_s)| SwarmMsg::State {
                     uav_id: id,
                     time_boot_ms: mission_ms(mission_s),
                     pos_enu_m: s.pos_enu_m,
                     vel_enu_mps: s.vel_enu_mps,
-                }), g.map(|(p, mission_s)| SwarmMsg::Generator {
+                }));
+                out.extend(g.map(|(p, mission_s)| SwarmMsg::Generator {
                     uav_id: id,
                     time_boot_ms: mission_ms(mission_s),
                     pos_enu_m: p,
-                })]
+                }));
+                // The mission upload's re-requests and timeout.
+                let step = mission.share.poll(clock.now_s());
+                mission.apply(step, &mut out);
             }
             _ = hb_tick.tick() => {
                 let c = input.report(id, transport.stats(), &mut reported);
-                [Some(heartbeat(id, &status)), Some(c)]
+                out.extend([heartbeat(id, &status), c, mission.share.report()]);
             }
             // Tell the coordinator and the operator at once when our hold on the vehicle changes.
             Ok(()) = input.status.changed() => {
@@ -87,17 +95,25 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
                     SwarmMsg::Status { system_id: id, severity, text: StatusText::new(&text) }
                 });
                 status = now;
-                [Some(heartbeat(id, &status)), line]
+                out.push(heartbeat(id, &status));
+                out.extend(line);
             }
             _ = counters_tick.tick() => {
                 if let Some(s) = transport.stats() {
                     counters.log("uav", s);
                 }
-                [None, None]
             }
             r = transport.recv(), if receiving => {
                 received_in_a_row += 1;
                 match r {
+                    Ok(SwarmMsg::Mission { from_system_id, to, msg })
+                        if mission.share.takes(from_system_id, to) =>
+                    {
+                        let step = mission.share.on_message(&msg, clock.now_s());
+                        mission.apply(step, &mut out);
+                    }
+                    Ok(SwarmMsg::Mission { from_system_id, msg, .. })
+                        if mission.share.ignores(from_system_id, &msg) => {}
                     Ok(msg) => {
                         let _ = to_control.send((clock.now_s(), msg)).await;
                     }
@@ -107,12 +123,11 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
                     }
                     Err(e) => warn!(error = %e, "swarm receive failed"),
                 }
-                [None, None]
             }
-        };
-        for msg in out.into_iter().flatten() {
+        }
+        for msg in &out {
             received_in_a_row = 0;
-            if let Err(e) = transport.send(&msg).await {
+            if let Err(e) = transport.send(msg).await {
                 send_errors += 1;
                 if send_errors.is_power_of_two() {
                     warn!(error = %e, send_errors, "swarm send failed");
@@ -133,6 +148,23 @@ fn heartbeat(id: u8, s: &ControlStatus) -> SwarmMsg {
         system_id: id,
         active: s.active,
         holding: s.active && s.hold.is_some(),
+    }
+}
+
+/// The daemon's mission share (the coordinator hands a ground station's mission on) and where
+/// the route it flies goes (the control task's core).
+pub(super) struct MissionShare {
+    pub share: crate::uav::mission::DaemonMission,
+    pub route: watch::Sender<std::sync::Arc<crate::cvt::route::Route>>,
+}
+
+impl MissionShare {
+    /// Queues the replies of a mission step and hands a new route on.
+    fn apply(&mut self, step: crate::uav::mission::MissionStep, out: &mut Vec<SwarmMsg>) {
+        out.extend(step.replies);
+        if let Some(r) = step.route {
+            let _ = self.route.send(r);
+        }
     }
 }
 
@@ -182,4 +214,6 @@ pub(super) struct ControlOutputs {
     /// Fault injection: the control task's stall after each step (scaled s), see
     /// `DaemonOptions::control_stall_s`.
     pub stall_s: Option<watch::Receiver<f64>>,
+    /// The route the barrier flies (the swarm task's mission share says when it changes).
+    pub route: watch::Receiver<std::sync::Arc<crate::cvt::route::Route>>,
 }

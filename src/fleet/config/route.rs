@@ -1,0 +1,122 @@
+//! `[route]` in a fleet file: the scenario file's route, whose waypoints may also be given as
+//! WGS-84 latitude / longitude / altitude (`waypoints_lla`), mapped through the fleet origin.
+
+use super::FleetConfig;
+use crate::cvt::route::{Route, RouteEnd, RouteSpec, SpeedSpec};
+use crate::link::geo::{geodetic_to_enu, GeoOrigin};
+use serde::{Deserialize, Serialize};
+
+/// `[route]` as a fleet file writes it: exactly one of `waypoints` and `waypoints_lla`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetRouteSpec {
+    /// Waypoints of the barrier's centre, fleet ENU m (as in scenario files); the first is where
+    /// the barrier starts. Either this or `waypoints_lla`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waypoints: Option<Vec<[f64; 3]>>,
+    /// Waypoints as `[lat_deg, lon_deg, alt_m]`, WGS-84, the altitude above mean sea level (as
+    /// `fleet.origin_alt_m`). Either this or `waypoints`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waypoints_lla: Option<Vec<[f64; 3]>>,
+    /// Speed along the legs, m/s: one for all or one per leg. Default 1.
+    #[serde(default)]
+    pub speed_mps: SpeedSpec,
+    /// Largest heading rate in a turn, deg/s, [1, 90]. Default 10.
+    #[serde(default = "default_turn_rate")]
+    pub turn_rate_deg_s: f64,
+    /// At the last waypoint: `"hold"`, `"land"` or `"rtl"`. Default `"hold"`.
+    #[serde(default)]
+    pub end: RouteEnd,
+}
+
+fn default_turn_rate() -> f64 {
+    crate::cvt::route::DEFAULT_TURN_RATE_DEG_S
+}
+
+impl From<&RouteSpec> for FleetRouteSpec {
+    fn from(r: &RouteSpec) -> Self {
+        FleetRouteSpec {
+            waypoints: Some(r.waypoints.clone()),
+            waypoints_lla: None,
+            speed_mps: r.speed_mps.clone(),
+            turn_rate_deg_s: r.turn_rate_deg_s,
+            end: r.end,
+        }
+    }
+}
+
+impl FleetRouteSpec {
+    /// The route in fleet ENU; the error is (key, reason).
+    pub fn to_enu(&self, origin: &GeoOrigin) -> Result<RouteSpec, (String, String)> {
+        let waypoints = match (&self.waypoints, &self.waypoints_lla) {
+            (Some(w), None) => w.clone(),
+            (None, Some(lla)) => {
+                let mut w = Vec::with_capacity(lla.len());
+                for (i, [lat, lon, alt]) in lla.iter().copied().enumerate() {
+                    let key = format!("route.waypoints_lla[{i}]");
+                    if !(lat.is_finite() && (-90.0..=90.0).contains(&lat)) {
+                        return Err((key, format!("latitude {lat} is not in [-90, 90] deg")));
+                    }
+                    if !(lon.is_finite() && (-180.0..=180.0).contains(&lon)) {
+                        return Err((key, format!("longitude {lon} is not in [-180, 180] deg")));
+                    }
+                    if !alt.is_finite() {
+                        return Err((key, "altitude must be finite (m AMSL)".into()));
+                    }
+                    w.push(geodetic_to_enu(origin, lat, lon, alt).into());
+                }
+                w
+            }
+            (Some(_), Some(_)) => {
+                return Err((
+                    "route.waypoints_lla".into(),
+                    "give route.waypoints (fleet ENU) or route.waypoints_lla, not both".into(),
+                ))
+            }
+            (None, None) => {
+                return Err((
+                    "route.waypoints".into(),
+                    "missing: give route.waypoints (fleet ENU m) or route.waypoints_lla".into(),
+                ))
+            }
+        };
+        Ok(RouteSpec {
+            waypoints,
+            speed_mps: self.speed_mps.clone(),
+            turn_rate_deg_s: self.turn_rate_deg_s,
+            end: self.end,
+        })
+    }
+}
+
+impl FleetConfig {
+    /// The fleet's geodetic origin.
+    pub fn geo_origin(&self) -> GeoOrigin {
+        GeoOrigin {
+            lat_deg: self.fleet.origin_lat_deg,
+            lon_deg: self.fleet.origin_lon_deg,
+            alt_m: self.fleet.origin_alt_m,
+        }
+    }
+
+    /// The route of the fleet file: `[route]`, or the one-leg route of `[barrier] center +
+    /// velocity`. The error is (key, reason) (validated at load, so a loaded file has one).
+    pub fn try_route(&self) -> Result<Route, (String, String)> {
+        let spec = match &self.route {
+            Some(r) => Some(r.to_enu(&self.geo_origin())?),
+            None => None,
+        };
+        crate::world::scenario::validate::route_of(&self.barrier, spec.as_ref())
+    }
+
+    /// The route the fleet file gives (see [`FleetConfig::try_route`]).
+    pub fn route(&self) -> Route {
+        self.try_route()
+            .expect("a fleet file is validated at load: its route is valid")
+    }
+
+    /// Where the barrier's centre starts, fleet ENU m.
+    pub fn barrier_start_enu_m(&self) -> crate::geom::Vec3 {
+        self.route().waypoints()[0]
+    }
+}
