@@ -454,7 +454,7 @@ async fn mission_start_pause_and_continue_on_the_stack() {
     );
     aviary::mission::store::save(&file, &mission(&along)).unwrap();
     let mut gcs = Gcs::bind().await;
-    let s = Stack::start(Opts {
+    let mut s = Stack::start(Opts {
         gcs: Some(gcs_section(gcs.link(), &file)),
         ..CLEAN
     })
@@ -522,6 +522,12 @@ async fn mission_start_pause_and_continue_on_the_stack() {
         (centre(&|id| s.pos(id)) - centre(&|id| at[id as usize - 1])).y > 2.0
     })
     .await;
+    // The coordinator stopped and started again mid-mission: the daemons fly on (fallback),
+    // and the new coordinator loads the mission file and resumes the route on their clock.
+    s.stop_coordinator().await;
+    s.sim_wait(2.0).await;
+    s.start_coordinator().await;
+    gcs.heartbeat().await;
     for seq in [1u16, 2] {
         if !gcs.reached.contains(&seq) {
             gcs.wait_for(LONG, "MISSION_ITEM_REACHED", |(sys, id, p)| {

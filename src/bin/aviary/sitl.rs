@@ -82,6 +82,18 @@ pub struct SitlArgs {
     /// jump of any UAV's flown goal around the hand-over.
     #[arg(long, value_name = "S", value_parser = positive_s)]
     pub kill_coordinator_at: Option<f64>,
+    /// Give the coordinator a ground-station link (the fleet file's `[gcs] link`), e.g.
+    /// `udpin:127.0.0.1:14550` for `mavproxy.py --master=udpout:127.0.0.1:14550
+    /// --target-system=250`: the station uploads a mission (kept in DIR/mission.waypoints) and
+    /// starts it with MISSION_START; the barrier waits for it, and the scenario's duration
+    /// counts from the mission's start. The link takes unsigned frames (a station cannot know
+    /// the run's fresh key); it listens on loopback only if HOST is 127.0.0.1.
+    #[arg(long, value_name = "LINK")]
+    pub gcs: Option<String>,
+    /// With `--gcs`: how long to wait for the mission to start, simulated s; past it the run
+    /// fails.
+    #[arg(long, default_value_t = 300.0, value_parser = positive_s)]
+    pub gcs_wait_s: f64,
 }
 
 fn positive_s(v: &str) -> Result<f64, String> {
@@ -435,6 +447,14 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             transport_kind(&args.swarm_transport),
             group_port,
         );
+        if let Some(link) = &args.gcs {
+            fleet.gcs = Some(aviary::fleet::GcsSection {
+                link: link.clone(),
+                mission_file: std::path::absolute(out.join("mission.waypoints"))?,
+                seq0_is_home: true,
+                accept_unsigned: true,
+            });
+        }
         let fleet_path = out.join("fleet.toml");
         std::fs::write(&fleet_path, fleet.to_toml())
             .with_context(|| format!("writing {}", fleet_path.display()))?;
@@ -519,6 +539,14 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         );
         pb.set_message(format!("{} sitl x{k}", scn.name()));
         let t0 = tokio::time::Instant::now();
+        // With a ground station the flight lasts the scenario's duration from the mission's
+        // start (its first goal row), once that comes.
+        let mut wall = if args.gcs.is_some() {
+            Duration::from_secs_f64((args.startup_s + args.gcs_wait_s) / k)
+        } else {
+            wall
+        };
+        let mut mission_started = args.gcs.is_none();
         let mut tick = tokio::time::interval(Duration::from_millis(200));
         loop {
             tokio::select! {
@@ -548,7 +576,28 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
                     killed_at = Some(t);
                 }
             }
+            if !mission_started
+                && std::fs::read_to_string(&goals_path)
+                    .ok()
+                    .and_then(|c| aviary::sitl::last_goal_time_s(&c))
+                    .is_some()
+            {
+                mission_started = true;
+                wall = el + Duration::from_secs_f64(scn.file.duration_s / k);
+                pb.println(format!(
+                    "mission started at {:.1} s: flying {:.0} s",
+                    el.as_secs_f64() * k,
+                    scn.file.duration_s
+                ));
+            }
             if el >= wall {
+                if !mission_started {
+                    pb.finish_and_clear();
+                    bail!(
+                        "--gcs: no mission started within {:.0} s (upload a mission and send MISSION_START to the coordinator, fleet.toml swarm.coordinator_system_id)",
+                        args.gcs_wait_s
+                    );
+                }
                 break;
             }
         }
