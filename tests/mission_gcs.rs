@@ -243,6 +243,7 @@ fn gcs_section(link: String, file: &Path) -> GcsSection {
         mission_file: file.to_path_buf(),
         seq0_is_home: true,
         accept_unsigned: false,
+        wait_for_mission_start: false,
     }
 }
 

@@ -85,6 +85,11 @@ pub struct GcsSection {
     /// the formation). Ignored in an unsigned fleet. Default false.
     #[serde(default)]
     pub accept_unsigned: bool,
+    /// The barrier waits for MAV_CMD_MISSION_START even when no mission is stored at start (the
+    /// station uploads one and starts it; `aviary sitl --gcs` sets this). Default false: without
+    /// a stored mission the barrier starts as the fleet file says.
+    #[serde(default)]
+    pub wait_for_mission_start: bool,
 }
 
 fn default_mission_file() -> PathBuf {

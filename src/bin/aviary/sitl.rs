@@ -96,6 +96,19 @@ pub struct SitlArgs {
     pub gcs_wait_s: f64,
 }
 
+/// The route of the mission a ground station uploaded (`--gcs`): DIR/mission.waypoints as the
+/// fleet file DIR/fleet.toml flies it.
+fn uploaded_route(out: &Path) -> anyhow::Result<aviary::cvt::route::Route> {
+    let fleet = aviary::fleet::FleetConfig::load(&out.join("fleet.toml"))?;
+    let file = out.join("mission.waypoints");
+    let items = aviary::mission::store::load(&file)?
+        .with_context(|| format!("--gcs: no mission was uploaded ({})", file.display()))?;
+    let plan =
+        aviary::mission::Plan::from_items(&items, &aviary::mission::PlanRules::for_fleet(&fleet))
+            .with_context(|| format!("{}", file.display()))?;
+    Ok(plan.route)
+}
+
 fn positive_s(v: &str) -> Result<f64, String> {
     match v.parse::<f64>() {
         Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
@@ -316,7 +329,7 @@ pub fn run(args: SitlArgs) -> anyhow::Result<ExitCode> {
         .block_on(fly(args, scn))
 }
 
-async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
+async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
     let out = &args.out;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
@@ -453,6 +466,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
                 mission_file: std::path::absolute(out.join("mission.waypoints"))?,
                 seq0_is_home: true,
                 accept_unsigned: true,
+                wait_for_mission_start: true,
             });
         }
         let fleet_path = out.join("fleet.toml");
@@ -547,6 +561,8 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             wall
         };
         let mut mission_started = args.gcs.is_none();
+        // With --gcs: when the mission started, simulated s since the stack's start.
+        let mut started_at_s: Option<f64> = None;
         let mut tick = tokio::time::interval(Duration::from_millis(200));
         loop {
             tokio::select! {
@@ -583,6 +599,7 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
                     .is_some()
             {
                 mission_started = true;
+                started_at_s = Some(el.as_secs_f64() * k);
                 wall = el + Duration::from_secs_f64(scn.file.duration_s / k);
                 pb.println(format!(
                     "mission started at {:.1} s: flying {:.0} s",
@@ -602,11 +619,15 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
             }
         }
         pb.finish_and_clear();
-        anyhow::Ok(killed_at)
+        anyhow::Ok((killed_at, started_at_s))
     }
     .await;
     stack.stop().await;
-    let killed_at = result?;
+    let (killed_at, gcs_started_s) = result?;
+    if args.gcs.is_some() {
+        // The route flown is the ground station's mission: the checks follow it.
+        scn.route = std::sync::Arc::new(uploaded_route(out)?);
+    }
 
     // The daemons' flown goals, one file: what the formation flew without (or after) the
     // coordinator.
@@ -635,7 +656,10 @@ async fn fly(args: SitlArgs, scn: Scenario) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("parsing {}", truth.display()))?;
     // The flight is the scenario's duration plus the take-off allowance; what the mock recorded
     // while the stack shut down (vehicles braking into their hold) is not part of it.
-    let flown_s = scn.file.duration_s + args.startup_s;
+    let flown_s = match gcs_started_s {
+        Some(t) => t + scn.file.duration_s,
+        None => scn.file.duration_s + args.startup_s,
+    };
     traj.samples.retain(|s| s.t_s <= flown_s + 1e-9);
     // The final formation is the last one flown: the daemons' when the coordinator was not
     // there at the end.

@@ -189,9 +189,16 @@ impl Coordinator {
         self.mission.paused_at_s.is_some()
     }
 
-    /// True while a stored mission holds the barrier's start back (waiting for MISSION_START).
+    /// True while the barrier's start waits for MISSION_START: a mission is stored, or the
+    /// fleet's `[gcs] wait_for_mission_start` says to wait for one.
     pub fn waiting_for_start(&self) -> bool {
-        self.mission.plan.is_some() && !self.mission.started && self.barrier_start_s.is_none()
+        let wait = self.mission.plan.is_some()
+            || self
+                .cfg
+                .gcs
+                .as_ref()
+                .is_some_and(|g| g.wait_for_mission_start);
+        wait && !self.mission.started && self.barrier_start_s.is_none()
     }
 
     /// The stored mission's progress: None without a mission or before the barrier started.

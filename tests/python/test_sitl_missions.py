@@ -1,0 +1,121 @@
+"""A ground station flies the swarm through a gap, as an operator would: MAVProxy (the real
+program) connects to the coordinator's GCS link of `aviary sitl --gcs`, loads a QGC WPL 110 plan
+with `wp load`, starts it with `long MISSION_START` (repeated until the coordinator accepts: it
+waits until every daemon holds the mission), and the formation flies the plan, not the fleet
+file's barrier: 20 m east, a turn north, 40 m north through the 8 m gap between two buildings
+(tests/python/scenarios/gap_mission.toml), holding at the last waypoint. The flight must pass
+aviary's own checks (every pair >= r_s all flight, no contact, final RMS <= 0.25 m) and end at
+the plan's last waypoint.
+"""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO_ROOT, aviary_bin, deadline, free_udp_base
+
+SCENARIO = REPO_ROOT / "tests" / "python" / "scenarios" / "gap_mission.toml"
+COORD = 250
+# aviary sitl's fleet origin (its default home).
+ORIGIN = (47.397742, 8.545594, 488.0)
+SCALE = 4.0
+
+
+def mavproxy_exe() -> str:
+    here = Path(sys.executable).parent / "mavproxy.py"
+    if not here.exists():
+        pytest.fail("mavproxy.py not found: pip install -r tests/python/requirements.txt")
+    return str(here)
+
+
+def plan_file(path: Path):
+    """Home, then 20 m east at 5 m, then 40 m north of that (QGC WPL 110, as `wp save` writes)."""
+    lat, lon, alt = ORIGIN
+    m_per_deg_lat = 111_195.0
+    m_per_deg_lon = 111_195.0 * 0.677_26  # cos(47.4 deg)
+    rows = [(0, 1, 0, lat, lon, alt), (1, 0, 3, lat, lon + 20 / m_per_deg_lon, 5.0),
+            (2, 0, 3, lat + 40 / m_per_deg_lat, lon + 20 / m_per_deg_lon, 5.0)]
+    text = "QGC WPL 110\n" + "".join(
+        f"{seq}\t{cur}\t{frame}\t16\t0\t0\t0\t0\t{la:.8f}\t{lo:.8f}\t{al:.6f}\t1\n"
+        for seq, cur, frame, la, lo, al in rows)
+    path.write_text(text)
+
+
+def test_mavproxy_loads_a_plan_starts_it_and_the_swarm_flies_it_through_a_gap(tmp_path):
+    out = tmp_path / "flight"
+    port = free_udp_base(1)
+    plan = tmp_path / "gap.waypoints"
+    plan_file(plan)
+    console = open(tmp_path / "sitl_console.txt", "w")
+    sitl = subprocess.Popen(
+        [str(aviary_bin()), "sitl", str(SCENARIO), "--out", str(out), "--time-scale", str(SCALE),
+         "--gcs", f"udpin:127.0.0.1:{port}", "--gcs-wait-s", "240", "--no-plots"],
+        stdout=console, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    mp = subprocess.Popen(
+        [sys.executable, mavproxy_exe(), f"--master=udpout:127.0.0.1:{port}", "--source-system=255",
+         f"--target-system={COORD}", "--nowait", "--default-modules=link,wp,cmdlong"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    threading.Thread(target=lambda: [lines.append(l) for l in mp.stdout], daemon=True).start()
+
+    def say(cmd):
+        mp.stdin.write(cmd + "\n")
+        mp.stdin.flush()
+
+    def wait_output(text, timeout_s):
+        end = deadline(timeout_s)
+        while time.monotonic() < end:
+            if any(text in l for l in lines):
+                return
+            assert sitl.poll() is None, "aviary sitl exited early:\n" + (tmp_path / "sitl_console.txt").read_text()
+            time.sleep(0.05)
+        raise AssertionError(f"MAVProxy never printed {text!r}:\n{''.join(lines)}")
+
+    try:
+        wait_output(f"Detected vehicle {COORD}:1", 60)
+        say(f"wp load {plan}")
+        wait_output("Sent all 3 waypoints", 30)
+        # The coordinator hands the plan on to every daemon first; until then it answers DENIED.
+        end = deadline(60)
+        while not any("Got COMMAND_ACK: MISSION_START: ACCEPTED" in l for l in lines):
+            assert time.monotonic() < end, "MISSION_START never accepted:\n" + "".join(lines)
+            say("long MISSION_START")
+            time.sleep(1.0)
+        sitl.wait(timeout=180)
+    finally:
+        if mp.poll() is None:
+            mp.kill()
+            mp.wait(timeout=10)
+        if sitl.poll() is None:
+            sitl.send_signal(signal.SIGTERM)
+            sitl.wait(timeout=30)
+        console.close()
+    report = (tmp_path / "sitl_console.txt").read_text()
+    assert sitl.returncode == 0, report
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["passed"], summary["failures"]
+    assert summary["min_pair_distance_m"] >= summary["safety_range_m"]
+    assert summary["min_building_clearance_m"] > 0.0
+    assert summary["final_formation_rms_m"] <= 0.25
+    # The mission's route, not the fleet file's eastbound barrier: the formation ends around its
+    # last waypoint (20 m east, 40 m north), north of the buildings' gap.
+    last = {}
+    with open(out / "trajectory.csv") as f:
+        for row in csv.DictReader(f):
+            last[row["id"]] = (float(row["x"]), float(row["y"]))
+    cx = sum(p[0] for p in last.values()) / len(last)
+    cy = sum(p[1] for p in last.values()) / len(last)
+    assert abs(cx - 20.0) < 2.0 and abs(cy - 40.0) < 2.0, (cx, cy)
+    coord_log = (out / "logs" / "coordinator.log").read_text()
+    assert "mission accepted and saved" in coord_log
+    assert "mission item reached" in coord_log
+    assert (out / "mission.waypoints").read_text().startswith("QGC WPL 110\n")
