@@ -74,6 +74,7 @@ fn check_datagram(data: &[u8], d: &Datagram) {
             } => is_finite(&pos_enu_m) && radius_m.is_finite() && radius_m >= 0.0,
             SwarmMsg::Generator { pos_enu_m, .. } => is_finite(&pos_enu_m),
             SwarmMsg::Heartbeat { .. } | SwarmMsg::Mission { .. } => true,
+            SwarmMsg::Command { .. } => true,
             SwarmMsg::Status { severity, .. } => severity <= 7,
             SwarmMsg::Counters { counters, .. } => counters.swarm_drop_rate_cpct <= 10_000,
         };

@@ -448,12 +448,22 @@ async fn mission_start_pause_and_continue_on_the_stack() {
     // before the coordinator starts, handed on to the daemons, flown instead of the fleet
     // file's endless +x leg.
     let along: Vec<(f64, f64, f32)> = vec![(0.0, 4.0, 4.0), (6.0, 4.0, 4.0)];
+    // ... ending in a landing where the route ends (NAV_LAND at lat/lon 0).
+    let mut planned = mission(&along);
+    planned.push(MissionItem {
+        seq: 3,
+        command: cmd::NAV_LAND,
+        x: 0,
+        y: 0,
+        z: 0.0,
+        ..planned[2]
+    });
     // The rig's fleet origin is sitl's default home, which ORIGIN is.
     assert_eq!(
         (aviary::sitl::DEFAULT_HOME.0, aviary::sitl::DEFAULT_HOME.1),
         ORIGIN
     );
-    aviary::mission::store::save(&file, &mission(&along)).unwrap();
+    aviary::mission::store::save(&file, &planned).unwrap();
     let mut gcs = Gcs::bind().await;
     let mut s = Stack::start(Opts {
         gcs: Some(gcs_section(gcs.link(), &file)),
@@ -515,7 +525,7 @@ async fn mission_start_pause_and_continue_on_the_stack() {
         gcs.upload(&mission(&[(0.0, 9.0, 4.0)])).await,
         result::DENIED
     );
-    assert_eq!(gcs.download().await, mission(&along));
+    assert_eq!(gcs.download().await, planned);
     assert_eq!(gcs.command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0).await, 0);
     // Continue: the formation turns north with the route and flies it to its end (a loaded
     // machine may take a while to show it).
@@ -549,7 +559,16 @@ async fn mission_start_pause_and_continue_on_the_stack() {
         (centre - aviary::geom::Vec3::new(4.0, 6.0, centre.z)).norm() < 1.5,
         "the formation holds at the last waypoint: {centre:?}"
     );
+    // Settled, every UAV is told to land and lands where it is.
+    stack::until(LONG, "every UAV landed", || {
+        (1..=3).all(|id| s.pos(id).z < 0.3)
+    })
+    .await;
     let (min, _) = s.min_whole();
-    assert!(min >= s.r_s(), "separation {min} < r_s");
+    assert!(min >= s.r_s(), "separation {min} < r_s (landing included)");
+    assert!(
+        !stack::log_lines(&["LAND commanded"]).is_empty(),
+        "the daemons were told to land"
+    );
     s.shutdown().await;
 }

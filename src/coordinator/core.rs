@@ -359,6 +359,7 @@ impl Coordinator {
         let t_s = self.mission.paused_at_s.unwrap_or(now_s) - t0;
         planner.step(t_s, &self.buildings);
         let mut goals = planner.goals();
+        self.land_at_route_end(t_s);
         if paused {
             for g in &mut goals {
                 g.vel_enu_mps = Vec3::zeros();

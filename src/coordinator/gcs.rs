@@ -59,6 +59,8 @@ pub enum GcsCommand {
     Start,
     Pause,
     Continue,
+    /// MAV_CMD_NAV_LAND: every UAV of the formation lands where it is.
+    Land,
 }
 
 /// What the endpoint needs of the process it runs in.
@@ -238,6 +240,7 @@ impl GcsEndpoint {
                     cmd::MISSION_START => Some(GcsCommand::Start),
                     cmd::DO_PAUSE_CONTINUE if c.param1 == 0.0 => Some(GcsCommand::Pause),
                     cmd::DO_PAUSE_CONTINUE if c.param1 == 1.0 => Some(GcsCommand::Continue),
+                    cmd::NAV_LAND => Some(GcsCommand::Land),
                     _ => None,
                 };
                 let res = match (c.command, outcome) {

@@ -185,6 +185,7 @@ impl GcsHost for Host<'_> {
                 self.core.resume(now_s);
                 Ok(())
             }
+            GcsCommand::Land => self.core.land(),
         }
     }
 
@@ -500,6 +501,22 @@ async fn coordinator_loop(
                 let _ = swarm.send(&SwarmMsg::Heartbeat { system_id: me, active: true, holding: false }).await;
                 let c = fleet.own_counters(Some(swarm.stats()));
                 let _ = swarm.send(&SwarmMsg::Counters { system_id: me, counters: c }).await;
+                // Landing (the route's end, or the ground station's LAND): told to every UAV
+                // still in the formation, once a second, until it hands its vehicle to its
+                // autopilot's landing (and so leaves the formation).
+                if core.landing() {
+                    for &id in core.members() {
+                        if let Some(&to) = addrs.get(&id) {
+                            let m = SwarmMsg::Command {
+                                from_system_id: me,
+                                to: crate::mission::wire::Target { system: id, component: crate::swarm::wire::COMP_ONBOARD_COMPUTER },
+                                command: crate::mission::item::cmd::NAV_LAND,
+                                param1: 0.0,
+                            };
+                            let _ = swarm.send_to(&m, to).await;
+                        }
+                    }
+                }
             }
             _ = fleet_timer.tick() => fleet.log_if_changed(),
             datagram = async { match &mut gcs { Some(g) => g.from_socket.recv().await, None => None } }, if gcs_open => {

@@ -40,8 +40,8 @@ impl Default for SpeedSpec {
 }
 
 /// What the formation does at the route's last waypoint. The barrier stops there and the CVT
-/// settles in every case; the key is recorded for the stack (the coordinator tells the
-/// vehicles to land or return to launch once the formation has settled).
+/// settles in every case; with `land` (and `rtl`, whose route returns to the first waypoint)
+/// the coordinator then tells the vehicles to land (the simulator holds).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RouteEnd {
@@ -50,7 +50,8 @@ pub enum RouteEnd {
     Hold,
     /// Land there.
     Land,
-    /// Return to launch.
+    /// Return to launch: the route flies back along its waypoints to the first, as a
+    /// formation, and the formation lands there.
     Rtl,
 }
 
@@ -223,6 +224,16 @@ impl Route {
                 "turn_rate_deg_s",
                 format!("must be in [1, 90] deg/s, got {rate}"),
             ));
+        }
+        let (mut wps, mut speeds) = (wps, speeds);
+        if spec.end == RouteEnd::Rtl {
+            // Back the way it came, to the first waypoint, each leg at its own speed: the
+            // formation returns as a formation (vehicles flying home on their own would meet
+            // over the launch point), and lands there.
+            let back: Vec<Vec3> = wps.iter().rev().skip(1).copied().collect();
+            let back_speeds: Vec<f64> = speeds.iter().rev().copied().collect();
+            wps.extend(back);
+            speeds.extend(back_speeds);
         }
         Ok(Route::build(wps, &speeds, rate.to_radians(), spec.end))
     }

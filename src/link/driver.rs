@@ -471,6 +471,16 @@ impl Driver {
         self.advance(now_s);
     }
 
+    /// Lands the vehicle where it is (MAV_CMD_NAV_LAND, acknowledged and retried as the
+    /// shutdown's `land`), whatever `cfg.shutdown` says; no more setpoints after it.
+    pub fn land(&mut self, now_s: f64) {
+        if matches!(self.phase, Phase::ShuttingDown | Phase::Done) {
+            return;
+        }
+        self.cfg.shutdown = ShutdownAction::Land;
+        self.begin_shutdown(now_s);
+    }
+
     /// True once the shutdown is acknowledged (or there was nothing to do).
     pub fn shutdown_done(&self) -> bool {
         self.phase == Phase::Done

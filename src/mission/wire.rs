@@ -425,6 +425,17 @@ pub fn encode_mission_in(m: &MissionIn, to: Target) -> (u32, Vec<u8>) {
     }
 }
 
+/// COMMAND_LONG of `command` with `params` to `to` (confirmation 0).
+pub fn encode_command_long(command: u16, params: [f32; 7], to: Target) -> (u32, Vec<u8>) {
+    let mut b = Vec::with_capacity(33);
+    for p in params {
+        b.extend_from_slice(&p.to_le_bytes());
+    }
+    b.extend_from_slice(&command.to_le_bytes());
+    b.extend_from_slice(&[to.system, to.component, 0]);
+    (id::COMMAND_LONG, b)
+}
+
 /// COMMAND_ACK of `command` with MAV_RESULT `result`, to `to` (the target fields are
 /// MAVLink 2 extensions).
 pub fn encode_command_ack(command: u16, result: u8, to: Target) -> (u32, Vec<u8>) {

@@ -87,6 +87,17 @@ pub enum SwarmMsg {
         to: Target,
         msg: MissionIn,
     },
+    /// A command for a daemon: today MAV_CMD_NAV_LAND (21) from the coordinator (the route's
+    /// end or the ground station's LAND) or the operator: the daemon has its autopilot land
+    /// where it is. On the wire: COMMAND_LONG (COMMAND_INT is read too) addressed to (uav id,
+    /// 191); `param1` as sent, the other params 0.
+    Command {
+        /// The sender (from the frame on receive; ignored on send).
+        from_system_id: u8,
+        to: Target,
+        command: u16,
+        param1: f32,
+    },
 }
 
 /// STATUSTEXT's text: up to 50 bytes, NUL-padded.

@@ -185,8 +185,8 @@ impl SwarmCodec {
     /// [`SwarmCodec::encode`] sends them whole.)
     pub fn to_mavlink(&self, msg: &SwarmMsg) -> MavMessage {
         match *msg {
-            SwarmMsg::Mission { to, msg, .. } => {
-                let (msgid, payload) = crate::mission::wire::encode_mission_in(&msg, to);
+            SwarmMsg::Mission { .. } | SwarmMsg::Command { .. } => {
+                let (msgid, payload) = raw_payload(msg).expect("a mission or command message");
                 <MavMessage as mavlink::Message>::parse(
                     mavlink::MavlinkVersion::V2,
                     msgid,
@@ -328,9 +328,7 @@ impl SwarmCodec {
     /// identity (a `State`'s `uav_id`, a `Goal`'s `from_system_id` and a `Heartbeat`'s
     /// `system_id` are not sent separately: the receiver takes them from the frame's system id).
     pub fn encode(&mut self, msg: &SwarmMsg) -> Vec<u8> {
-        if let SwarmMsg::Mission { to, msg, .. } = msg {
-            // By hand: the dialect's structs drop the extensions the protocol needs.
-            let (msgid, payload) = crate::mission::wire::encode_mission_in(msg, *to);
+        if let Some((msgid, payload)) = raw_payload(msg) {
             let mut out = Vec::with_capacity(mavframe::MAX_FRAME);
             self.encoder
                 .encode_payload(msgid, &payload, &mut out)
@@ -360,13 +358,21 @@ impl SwarmCodec {
                 };
                 let mission =
                     crate::mission::wire::decode_mission(frame.message_id, frame.payload());
-                let verdict = match mission {
-                    Some((to, msg)) => Ok(SwarmMsg::Mission {
+                let command =
+                    crate::mission::wire::decode_command(frame.message_id, frame.payload());
+                let verdict = match (mission, command) {
+                    (Some((to, msg)), _) => Ok(SwarmMsg::Mission {
                         from_system_id: header.system_id,
                         to,
                         msg,
                     }),
-                    None => match frame.parse() {
+                    (None, Some((to, c))) => Ok(SwarmMsg::Command {
+                        from_system_id: header.system_id,
+                        to,
+                        command: c.command,
+                        param1: c.param1,
+                    }),
+                    (None, None) => match frame.parse() {
                         Ok(mav) => from_mavlink(header, &mav),
                         Err(_) => Err(DropReason::Malformed),
                     },
@@ -383,6 +389,27 @@ impl SwarmCodec {
             Err(reason) => out.drop(reason.into()),
         });
         out
+    }
+}
+
+/// The message id and payload of the swarm messages written by hand (the dialect's structs
+/// drop the extensions the mission protocol needs); None for the others.
+fn raw_payload(msg: &SwarmMsg) -> Option<(u32, Vec<u8>)> {
+    match *msg {
+        SwarmMsg::Mission { to, msg, .. } => {
+            Some(crate::mission::wire::encode_mission_in(&msg, to))
+        }
+        SwarmMsg::Command {
+            to,
+            command,
+            param1,
+            ..
+        } => Some(crate::mission::wire::encode_command_long(
+            command,
+            [param1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            to,
+        )),
+        _ => None,
     }
 }
 

@@ -489,8 +489,26 @@ impl Admission {
             SwarmMsg::Heartbeat { system_id, .. }
             | SwarmMsg::Status { system_id, .. }
             | SwarmMsg::Counters { system_id, .. } => Some(system_id),
-            SwarmMsg::Mission { from_system_id, .. } => Some(from_system_id),
+            SwarmMsg::Mission { from_system_id, .. } | SwarmMsg::Command { from_system_id, .. } => {
+                Some(from_system_id)
+            }
             SwarmMsg::Obstacle { .. } => None,
+        }
+    }
+
+    /// A command for `to_system` from `from`: a LAND (MAV_CMD_NAV_LAND) for us from the
+    /// coordinator or the operator is taken; any other command is not used.
+    pub fn command(&self, from: u8, to_system: u8, command: u16) -> Result<(), Refusal> {
+        if to_system != self.uav_id {
+            return Err(Refusal::NotForUs);
+        }
+        if from != self.coordinator_system_id && from != self.operator_system_id {
+            return Err(self.foreign(from));
+        }
+        if command == crate::mission::item::cmd::NAV_LAND {
+            Ok(())
+        } else {
+            Err(Refusal::Unused)
         }
     }
 

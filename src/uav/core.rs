@@ -217,6 +217,8 @@ pub struct UavCore {
     peer_mission: Option<(f64, f64)>,
     /// This tick's formation target before the ramp, and its source.
     target: Option<(Goal, GoalSource)>,
+    /// A LAND was commanded: the autopilot lands the vehicle (the core commands nothing more).
+    land: bool,
 }
 
 impl UavCore {
@@ -244,6 +246,7 @@ impl UavCore {
             first_heard_s: None,
             peer_mission: None,
             target: None,
+            land: false,
             cfg,
         }
     }
@@ -254,6 +257,13 @@ impl UavCore {
     pub fn set_route(&mut self, route: Arc<Route>) {
         self.cfg.admission.route = route.clone();
         self.formation.set_route(route, &self.cfg.buildings);
+    }
+
+    /// True once a LAND was commanded (by the coordinator at the route's end or for the
+    /// ground station, or by the operator): the daemon hands the vehicle to its autopilot's
+    /// landing and streams no more setpoints.
+    pub fn landing(&self) -> bool {
+        self.land
     }
 
     /// The limits this UAV flies within (the autopilot's lag among them).
@@ -515,6 +525,24 @@ impl UavCore {
             SwarmMsg::Mission {
                 from_system_id, to, ..
             } => Err(self.cfg.admission.mission(from_system_id, to.system)),
+            SwarmMsg::Command {
+                from_system_id,
+                to,
+                command,
+                ..
+            } => {
+                self.cfg
+                    .admission
+                    .command(from_system_id, to.system, command)?;
+                if !self.land {
+                    tracing::warn!(
+                        from = from_system_id,
+                        "LAND commanded: the vehicle lands where it is"
+                    );
+                }
+                self.land = true;
+                Ok(())
+            }
         }
     }
 

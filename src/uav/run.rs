@@ -78,6 +78,8 @@ enum LinkEvent {
 enum SetpointCmd {
     Accel(Vec3),
     ZeroVelocity,
+    /// Hand the vehicle to the autopilot's landing (MAV_CMD_NAV_LAND), stream no more.
+    Land,
 }
 
 /// Seconds (daemon clock) between two info-level summaries of the autopilot link's drops.

@@ -25,7 +25,15 @@ pub(super) struct MissionState {
     pub(super) paused_at_s: Option<f64>,
     /// Handing the mission on to the daemons.
     pub(super) sync: MissionSync,
+    /// Mission time at which the barrier was first seen at the route's end.
+    pub(super) ended_at_s: Option<f64>,
+    /// Every UAV is to land (the route's end, or the ground station's LAND).
+    pub(super) land: bool,
 }
+
+/// Mission seconds the formation settles at the end of a route that ends in a landing before
+/// the UAVs are told to land (Lloyd's last moves and the vehicles' braking are over by then).
+pub const LAND_SETTLE_S: f64 = 5.0;
 
 /// Which mission item the formation is at ([`Coordinator::route_progress`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -119,6 +127,45 @@ impl Coordinator {
     /// What to send the daemons now to hand the mission on (see `crate::mission::sync`).
     pub fn mission_sync(&mut self, now_s: f64) -> Vec<(u8, MissionOut)> {
         self.mission.sync.poll(now_s, &self.members)
+    }
+
+    /// MAV_CMD_NAV_LAND from the ground station: every UAV lands where it is. Refused before
+    /// the formation flies (nothing is airborne under it yet).
+    pub fn land(&mut self) -> Result<(), MissionDenied> {
+        if self.planner.is_none() || self.members.is_empty() {
+            return Err(MissionDenied::NotStarted);
+        }
+        if !self.mission.land {
+            tracing::warn!(
+                uavs = self.members.len(),
+                "LAND: every UAV lands where it is"
+            );
+        }
+        self.mission.land = true;
+        Ok(())
+    }
+
+    /// True once the formation is to land: the UAVs are told to (see the runtime).
+    pub fn landing(&self) -> bool {
+        self.mission.land
+    }
+
+    /// At mission time `t_s`: a route ending in a landing whose barrier has stood at its end for
+    /// [`LAND_SETTLE_S`] lands the formation.
+    pub(super) fn land_at_route_end(&mut self, t_s: f64) {
+        let ended = self.planner.as_ref().is_some_and(|p| p.barrier().ended());
+        use crate::cvt::route::RouteEnd;
+        if !ended || !matches!(self.route.end(), RouteEnd::Land | RouteEnd::Rtl) {
+            return;
+        }
+        let at = *self.mission.ended_at_s.get_or_insert(t_s);
+        if t_s - at >= LAND_SETTLE_S && !self.mission.land {
+            tracing::info!(
+                t_barrier = t_s,
+                "route ended and the formation settled: landing"
+            );
+            self.mission.land = true;
+        }
     }
 
     /// The route the barrier flies.

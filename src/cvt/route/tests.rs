@@ -157,3 +157,34 @@ fn bad_routes_name_their_key() {
     s.turn_rate_deg_s = 0.5;
     assert_eq!(key(s), "turn_rate_deg_s");
 }
+
+#[test]
+fn rtl_flies_the_route_back_to_the_first_waypoint_as_a_formation() {
+    let r = Route::from_spec(&RouteSpec {
+        end: RouteEnd::Rtl,
+        ..spec(
+            &[[0.0, 0.0, 5.0], [20.0, 0.0, 5.0], [20.0, 30.0, 8.0]],
+            SpeedSpec::PerLeg(vec![1.0, 2.0]),
+        )
+    })
+    .unwrap();
+    let w = r.waypoints();
+    assert_eq!(w.len(), 5, "out and back: {w:?}");
+    assert_eq!(w[3], Vec3::new(20.0, 0.0, 5.0));
+    assert_eq!(w[4], Vec3::new(0.0, 0.0, 5.0));
+    let end = r.pose_at(r.duration_s() + 1.0);
+    assert!(end.ended && end.center_enu_m == Vec3::new(0.0, 0.0, 5.0));
+    assert_eq!(r.end(), RouteEnd::Rtl);
+    // The way back keeps each leg's speed (2 m/s north-south, 1 m/s east-west), turning in
+    // place at the far end at the bounded rate, never jumping.
+    let (dt, omega) = (0.01, DEFAULT_TURN_RATE_DEG_S.to_radians());
+    let mut prev = r.pose_at(0.0);
+    for k in 1..((r.duration_s() + 2.0) / dt) as usize {
+        let p = r.pose_at(k as f64 * dt);
+        assert!((p.center_enu_m - prev.center_enu_m).norm() <= 2.0 * 1.01 * dt + 1e-6);
+        assert!(wrap_angle(p.heading_rad - prev.heading_rad).abs() <= omega * dt + 1e-9);
+        prev = p;
+    }
+    let (v, _) = r.speed_bounds();
+    assert!((v - 2.0).abs() < 1e-9, "{v}");
+}

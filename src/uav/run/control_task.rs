@@ -297,6 +297,17 @@ pub(super) async fn control_task(
                     l.flush();
                 }
             }
+            // A LAND commanded: the autopilot lands the vehicle where it is; we stop commanding it
+            // (and say so: the coordinator takes a UAV out of control out of the formation).
+            let cmd = if core.landing() {
+                if out.status.borrow().active {
+                    warn!("landing: the autopilot lands the vehicle where it is");
+                    out.status.send_modify(|s| s.active = false);
+                }
+                SetpointCmd::Land
+            } else {
+                cmd
+            };
             setpoints.send_replace(Some(cmd));
             // Fault injection (tests): a starved task takes its next input this much later.
             let stall_s = out.stall_s.as_ref().map_or(0.0, |s| *s.borrow());

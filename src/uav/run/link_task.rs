@@ -227,12 +227,18 @@ pub(super) async fn link_task(mut t: LinkTask) {
                 Some((h, m)) = frames.recv() => t.on_frame(h, m).await,
                 Ok(()) = t.setpoints.changed() => {
                     let sp = *t.setpoints.borrow_and_update();
-                    if let Some(sp) = sp.filter(|_| t.driver.wants_setpoints()) {
-                        let now = t.clock.now_s();
-                        let msg = match sp {
-                            SetpointCmd::Accel(a) => t.driver.accel_setpoint(now, a),
-                            SetpointCmd::ZeroVelocity => t.driver.zero_velocity_setpoint(now),
-                        };
+                    let now = t.clock.now_s();
+                    let msg = match sp {
+                        Some(SetpointCmd::Land) => {
+                            t.driver.land(now);
+                            None
+                        }
+                        _ if !t.driver.wants_setpoints() => None,
+                        Some(SetpointCmd::Accel(a)) => Some(t.driver.accel_setpoint(now, a)),
+                        Some(SetpointCmd::ZeroVelocity) => Some(t.driver.zero_velocity_setpoint(now)),
+                        None => None,
+                    };
+                    if let Some(msg) = msg {
                         t.send(&conn, &msg).await;
                         t.driver.on_setpoint_sent(now);
                     }
