@@ -249,3 +249,58 @@ fn the_gcs_section_is_optional_udp_only_and_round_trips() {
         "gcs.retries"
     );
 }
+
+/// GOOD with its barrier's centre replaced by `route`.
+fn with_route(route: &str) -> String {
+    GOOD.replace("center = [0.0, 0.0, 5.0]\n", "")
+        .replace("[[uav]]\nid = 1", &format!("{route}\n[[uav]]\nid = 1"))
+}
+
+#[test]
+fn a_route_in_fleet_enu_or_lat_lon_replaces_the_barriers_centre() {
+    let enu = with_route(
+        "[route]\nwaypoints = [[0.0, 0.0, 5.0], [50.0, 0.0, 5.0], [50.0, 70.0, 8.0]]\nend = \"land\"\n",
+    );
+    let c = FleetConfig::parse(&enu, Path::new("fleet.toml")).unwrap();
+    let r = c.route();
+    assert_eq!(r.waypoints().len(), 3);
+    assert_eq!(r.end(), crate::cvt::route::RouteEnd::Land);
+    assert_eq!(
+        c.barrier_start_enu_m(),
+        crate::geom::Vec3::new(0.0, 0.0, 5.0)
+    );
+    let again = FleetConfig::parse(&c.to_toml(), Path::new("again.toml")).unwrap();
+    assert_eq!(again, c);
+    // The same route as latitude, longitude and altitude AMSL.
+    let o = c.geo_origin();
+    let lla: Vec<String> = r
+        .waypoints()
+        .iter()
+        .map(|p| {
+            let (la, lo, al) = crate::link::geo::enu_to_geodetic(&o, *p);
+            format!("[{la:.9}, {lo:.9}, {al:.3}]")
+        })
+        .collect();
+    let text = with_route(&format!("[route]\nwaypoints_lla = [{}]\n", lla.join(", ")));
+    let c2 = FleetConfig::parse(&text, Path::new("fleet.toml")).unwrap();
+    for (a, b) in c2.route().waypoints().iter().zip(r.waypoints()) {
+        assert!((a - b).norm() < 0.01, "{a:?} vs {b:?}");
+    }
+}
+
+#[test]
+fn bad_routes_in_a_fleet_file_name_the_key() {
+    let both = with_route("[route]\nwaypoints = [[0.0, 0.0, 5.0], [9.0, 0.0, 5.0]]\nwaypoints_lla = [[47.0, 8.0, 500.0], [47.1, 8.0, 500.0]]\n");
+    assert_eq!(key(&err(&both)), "route.waypoints_lla");
+    let neither = with_route("[route]\nspeed_mps = 2.0\n");
+    assert_eq!(key(&err(&neither)), "route.waypoints");
+    let lat = with_route("[route]\nwaypoints_lla = [[47.0, 8.0, 500.0], [95.0, 8.0, 500.0]]\n");
+    assert_eq!(key(&err(&lat)), "route.waypoints_lla[1]");
+    let short = with_route("[route]\nwaypoints = [[0.0, 0.0, 5.0]]\n");
+    assert_eq!(key(&err(&short)), "route.waypoints");
+    let centre_too = GOOD.replace(
+        "[[uav]]\nid = 1",
+        "[route]\nwaypoints = [[0.0, 0.0, 5.0], [9.0, 0.0, 5.0]]\n[[uav]]\nid = 1",
+    );
+    assert_eq!(key(&err(&centre_too)), "barrier.center");
+}

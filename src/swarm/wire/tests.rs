@@ -558,3 +558,82 @@ fn random_bytes_never_panic_and_are_counted() {
         assert!(drops > 4000 && drops <= 5000, "{drops}");
     }
 }
+
+#[test]
+fn mission_and_command_messages_travel_with_their_extensions() {
+    use crate::mission::wire::{MissionIn, Target};
+    let mut coord = SwarmCodec::new(Identity::coordinator(250), Some(KEY));
+    let mut uav = SwarmCodec::new(Identity::uav(3), Some(KEY));
+    let to_uav = Target {
+        system: 3,
+        component: COMP_ONBOARD_COMPUTER,
+    };
+    let item = crate::mission::MissionItem {
+        seq: 2,
+        frame: 6,
+        command: 16,
+        current: 0,
+        autocontinue: 1,
+        params: [0.0, 1.5, 0.0, 0.0],
+        x: 473_977_420,
+        y: 85_455_940,
+        z: 5.0,
+    };
+    for msg in [
+        MissionIn::Count {
+            count: 5,
+            mission_type: 0,
+        },
+        MissionIn::Item {
+            item,
+            int: true,
+            mission_type: 0,
+        },
+        MissionIn::ClearAll { mission_type: 0 },
+    ] {
+        let sent = SwarmMsg::Mission {
+            from_system_id: 250,
+            to: to_uav,
+            msg,
+        };
+        let bytes = coord.encode(&sent);
+        assert_eq!(
+            one(&mut uav, &bytes),
+            Ok((
+                Header {
+                    system_id: 250,
+                    component_id: COMP_MISSIONPLANNER
+                },
+                sent
+            ))
+        );
+    }
+    // The daemon's report keeps MISSION_CURRENT's mission_id (a MAVLink 2 extension).
+    let report = SwarmMsg::Mission {
+        from_system_id: 3,
+        to: Target {
+            system: 0,
+            component: 0,
+        },
+        msg: MissionIn::Current {
+            seq: 0,
+            total: 5,
+            mission_id: 0xDEAD_BEEF,
+        },
+    };
+    let bytes = uav.encode(&report);
+    assert_eq!(one(&mut coord, &bytes).map(|(_, m)| m), Ok(report));
+    let land = SwarmMsg::Command {
+        from_system_id: 250,
+        to: to_uav,
+        command: crate::mission::item::cmd::NAV_LAND,
+        param1: 0.0,
+    };
+    let bytes = coord.encode(&land);
+    assert_eq!(one(&mut uav, &bytes).map(|(_, m)| m), Ok(land));
+    // As the dialect reads it (a tool without the extensions): a COMMAND_LONG NAV_LAND.
+    let MavMessage::COMMAND_LONG(c) = coord.to_mavlink(&land) else {
+        panic!("a COMMAND_LONG")
+    };
+    assert_eq!((c.target_system, c.command as u16), (3, 21));
+}

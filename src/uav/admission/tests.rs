@@ -514,3 +514,87 @@ fn the_fed_forward_velocity_fades_out_where_the_ramp_waits() {
         );
     }
 }
+
+/// The rules of `rules()` on an L route from (0, 0, 5): 20 m east, then 30 m north at 8 m,
+/// at 1 m/s, turning at 10 deg/s.
+fn on_l_route() -> Admission {
+    let route = crate::cvt::route::Route::from_spec(&crate::cvt::route::RouteSpec {
+        waypoints: vec![[0.0, 0.0, 5.0], [20.0, 0.0, 5.0], [20.0, 30.0, 8.0]],
+        speed_mps: crate::cvt::route::SpeedSpec::One(1.0),
+        turn_rate_deg_s: 10.0,
+        end: crate::cvt::route::RouteEnd::Hold,
+    })
+    .unwrap();
+    rules().with_route(Arc::new(route))
+}
+
+#[test]
+fn on_a_route_goals_are_taken_along_the_part_flown_and_with_the_turns_velocity() {
+    let a = on_l_route();
+    let at = |t: f64, p: Vec3, vel: Vec3| a.goal(2, 250, t, 0.0, &p, &vel);
+    // Reach across the route: the stretched half length 9 and 1.5 widths 18 make a half
+    // diagonal of 20.1 m, plus the 2 m margin.
+    let north = v(0.0, 1.0, 0.0);
+    // At 60 s the barrier is on the north leg (flown from 5 s: 55 m of route at most).
+    assert_eq!(
+        at(60.0, v(20.0, 25.0, 7.5), north),
+        Ok(GoalRole::Coordinator)
+    );
+    assert_eq!(
+        at(60.0, v(41.0, 25.0, 7.5), north),
+        Ok(GoalRole::Coordinator),
+        "a street off the route"
+    );
+    assert_eq!(
+        at(60.0, v(43.0, 25.0, 7.5), north),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    // Not ahead of the part flown: at 15 s (10 m flown) the north leg's end is refused.
+    assert_eq!(
+        at(15.0, v(20.0, 30.0, 8.0), north),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    // Height along the climbing leg: at y = 25 the route is at 7.5 m; the planar barrier
+    // has no height, so 2 m of margin.
+    assert_eq!(
+        at(60.0, v(20.0, 25.0, 9.6), north),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    // A far goal is refused whatever its time.
+    assert_eq!(
+        at(60.0, v(500.0, 500.0, 5.0), north),
+        Err(Refusal::GoalOutsideRegion)
+    );
+    // Velocities: the turn adds omega x r (0.17 rad/s x up to 20 m); beyond the route's
+    // bound (1 + 0.175 x 20.1 + 1 = 5.5 m/s) a goal's velocity is implausible.
+    assert_eq!(
+        at(60.0, v(20.0, 25.0, 7.5), v(3.0, 3.0, 0.0)),
+        Ok(GoalRole::Coordinator)
+    );
+    assert_eq!(
+        at(60.0, v(20.0, 25.0, 7.5), v(4.5, 4.5, 0.0)),
+        Err(Refusal::SpeedImplausible)
+    );
+    // Generators follow the same region.
+    assert_eq!(a.generator(1, 60.0, &v(20.0, 25.0, 7.5)), Ok(()));
+    assert_eq!(
+        a.generator(1, 15.0, &v(20.0, 30.0, 8.0)),
+        Err(Refusal::GoalOutsideRegion)
+    );
+}
+
+#[test]
+fn only_a_land_for_us_from_the_coordinator_or_the_operator_is_taken() {
+    let a = rules();
+    let land = crate::mission::item::cmd::NAV_LAND;
+    assert_eq!(a.command(250, 2, land), Ok(()));
+    assert_eq!(a.command(255, 2, land), Ok(()));
+    assert_eq!(a.command(250, 3, land), Err(Refusal::NotForUs));
+    assert_eq!(a.command(1, 2, land), Err(Refusal::WrongRole));
+    assert_eq!(a.command(42, 2, land), Err(Refusal::NotMember));
+    assert_eq!(
+        a.command(250, 2, 176),
+        Err(Refusal::Unused),
+        "DO_SET_MODE is not ours to take"
+    );
+}
