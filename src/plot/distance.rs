@@ -377,6 +377,7 @@ mod tests {
         PlotInput {
             traj,
             buildings: &[],
+            route: &[],
             obstacles: &[],
             snapshot_times_s: &[],
             three_d: false,

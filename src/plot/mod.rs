@@ -27,6 +27,9 @@ pub use scene::MAX_POINTS_PER_UAV;
 pub struct PlotInput<'a> {
     pub traj: &'a Trajectory,
     pub buildings: &'a [Obstacle],
+    /// The barrier's route (its waypoints, fleet ENU): drawn on the plan view when it has at
+    /// least two (a one-leg route is not drawn).
+    pub route: &'a [crate::geom::Vec3],
     /// May move: drawn at each snapshot time (solid), along their path (faded).
     pub obstacles: &'a [Obstacle],
     /// Formation snapshots (like the paper's Fig. 5A a-c / 6A a-f); each is drawn at the

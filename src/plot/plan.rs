@@ -2,7 +2,7 @@
 //! paths, every UAV's trajectory, and the formation at each snapshot time.
 
 use super::scene::{circle_pts, fmt_time, Scene};
-use super::style::{self, KeyItem, BUILDING_EDGE, BUILDING_FILL, GRID, OBSTACLE};
+use super::style::{self, KeyItem, BUILDING_EDGE, BUILDING_FILL, GRID, OBSTACLE, ROUTE};
 use super::{de, Figure};
 use crate::world::obstacle::{Obstacle, Shape};
 use plotters::coord::types::RangedCoordf64;
@@ -100,18 +100,64 @@ impl Figure for PlanView<'_, '_> {
             .map_err(de)?;
 
         for b in s.input.buildings {
-            let (lo, hi) = b.aabb_at(s.t0);
-            let r = [(lo.x, lo.y), (hi.x, hi.y)];
+            // The footprint as turned (`yaw_deg`), not its bounding box.
+            let c = b.center_at(s.t0);
+            let (h, yaw) = match b.shape {
+                crate::world::Shape::Box {
+                    half_extents_m,
+                    yaw_rad,
+                } => (half_extents_m, yaw_rad),
+                _ => {
+                    let (lo, hi) = b.aabb_at(s.t0);
+                    ((hi - lo) / 2.0, 0.0)
+                }
+            };
+            let (sn, co) = yaw.sin_cos();
+            let corner = |sx: f64, sy: f64| {
+                let (x, y) = (sx * h.x, sy * h.y);
+                (c.x + x * co - y * sn, c.y + x * sn + y * co)
+            };
+            let ring = vec![
+                corner(-1.0, -1.0),
+                corner(1.0, -1.0),
+                corner(1.0, 1.0),
+                corner(-1.0, 1.0),
+            ];
+            let mut closed = ring.clone();
+            closed.push(ring[0]);
             chart
-                .draw_series([
-                    Rectangle::new(r, BUILDING_FILL.filled()),
-                    Rectangle::new(r, BUILDING_EDGE.stroke_width(1)),
-                ])
+                .draw_series(std::iter::once(Polygon::new(ring, BUILDING_FILL.filled())))
+                .map_err(de)?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    closed,
+                    BUILDING_EDGE.stroke_width(1),
+                )))
                 .map_err(de)?;
         }
 
         for o in s.input.obstacles {
             self.draw_obstacle(&mut chart, o)?;
+        }
+
+        // The route the barrier's centre follows: dashed, its waypoints marked.
+        let route = s.input.route;
+        if route.len() >= 2 {
+            chart
+                .draw_series(std::iter::once(DashedPathElement::new(
+                    route.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>(),
+                    8,
+                    5,
+                    ROUTE.stroke_width(2),
+                )))
+                .map_err(de)?;
+            chart
+                .draw_series(
+                    route
+                        .iter()
+                        .map(|p| TriangleMarker::new((p.x, p.y), 6, ROUTE.filled())),
+                )
+                .map_err(de)?;
         }
 
         for (i, line) in s.lines.iter().enumerate() {
@@ -178,6 +224,9 @@ impl Figure for PlanView<'_, '_> {
                 BUILDING_EDGE.into(),
                 "building",
             ));
+        }
+        if s.input.route.len() >= 2 {
+            items.push(KeyItem::Dashed(ROUTE.into(), 2, "route (waypoints)".into()));
         }
         if !s.input.obstacles.is_empty() {
             items.push(KeyItem::Ring(OBSTACLE.into(), "obstacle"));

@@ -19,6 +19,8 @@ pub const SMALL_PX: u32 = 15;
 pub const BUILDING_FILL: RGBColor = RGBColor(170, 170, 170);
 pub const BUILDING_EDGE: RGBColor = RGBColor(85, 85, 85);
 pub const OBSTACLE: RGBColor = RGBColor(110, 70, 40);
+/// The barrier's route on the plan view.
+pub const ROUTE: RGBColor = RGBColor(90, 90, 160);
 pub const GRID: RGBColor = RGBColor(225, 225, 225);
 
 /// Registers DejaVu Sans (regular and bold) as plotters' "sans-serif"; idempotent.

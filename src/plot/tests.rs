@@ -85,6 +85,7 @@ fn input<'a>(
     PlotInput {
         traj,
         buildings: b,
+        route: &[],
         obstacles: o,
         snapshot_times_s: snaps,
         three_d,

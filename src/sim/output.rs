@@ -97,6 +97,7 @@ pub fn write_flight(
         let input = PlotInput {
             traj,
             buildings: &scn.buildings,
+            route: scn.route.waypoints(),
             obstacles: &scn.obstacles,
             snapshot_times_s: &times,
             three_d: scn.is_3d(),
