@@ -61,6 +61,9 @@ pub struct CoordinatorRun {
     pub kill_at_mission_s: Option<f64>,
     /// The mission time the coordinator's goals had reached when it was killed, s.
     pub killed_at_mission_s: Option<f64>,
+    /// `--restart-coordinator-after`: started again this many simulated s after the kill.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restarted_after_s: Option<f64>,
     /// The largest jump of any UAV's flown goal (the daemons' records) around the hand-over
     /// ([`HANDOVER_WINDOW_S`] about the kill), or over the whole mission without a
     /// coordinator, m: the step beyond the goal's own velocity between two control steps.

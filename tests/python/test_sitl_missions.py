@@ -119,3 +119,90 @@ def test_mavproxy_loads_a_plan_starts_it_and_the_swarm_flies_it_through_a_gap(tm
     assert "mission accepted and saved" in coord_log
     assert "mission item reached" in coord_log
     assert (out / "mission.waypoints").read_text().startswith("QGC WPL 110\n")
+
+
+def test_pymavlink_pauses_and_continues_a_flying_mission_and_a_restarted_coordinator_resumes_it(tmp_path):
+    """A pymavlink script as the ground station of `aviary sitl --gcs` (the same gap scenario):
+    a bad mission is refused and the good one downloads as uploaded; MISSION_START (retried
+    until every daemon holds the mission); DO_PAUSE_CONTINUE 0 while the formation flies east,
+    and no UAV moves more than 0.5 m while paused (the coordinator's relayed GLOBAL_POSITION_INT
+    of every UAV); continue; then aviary sitl SIGKILLs the coordinator at mission time 45 s and
+    starts it again 4 s later: it loads the mission file and the formation flies the route to its
+    end through the gap, the flight passing aviary's checks."""
+    from pymavlink import mavutil
+    from test_coordinator_missions import command, download, item, upload
+
+    mav = mavutil.mavlink
+    out = tmp_path / "flight"
+    port = free_udp_base(1)
+    console = open(tmp_path / "sitl_console.txt", "w")
+    sitl = subprocess.Popen(
+        [str(aviary_bin()), "sitl", str(SCENARIO), "--out", str(out), "--time-scale", str(SCALE),
+         "--gcs", f"udpin:127.0.0.1:{port}", "--gcs-wait-s", "240", "--no-plots",
+         "--kill-coordinator-at", "45", "--restart-coordinator-after", "4"],
+        stdout=console, stderr=subprocess.STDOUT, text=True)
+
+    def sim_sleep(s):
+        time.sleep(s / SCALE)
+
+    try:
+        m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+        end = deadline(60)
+        while True:
+            assert time.monotonic() < end, "no heartbeat from the coordinator"
+            assert sitl.poll() is None, (tmp_path / "sitl_console.txt").read_text()
+            m.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if hb is not None and hb.get_srcSystem() == COORD:
+                break
+        good = [item(0, 0, 0, 0), item(1, 0, 20, 5), item(2, 40, 20, 5)]
+        bad = [dict(it) for it in good]
+        bad[2]["command"] = mav.MAV_CMD_NAV_LOITER_TIME
+        assert upload(m, bad) == mav.MAV_MISSION_UNSUPPORTED
+        assert upload(m, good) == mav.MAV_MISSION_ACCEPTED
+        assert upload(m, bad) == mav.MAV_MISSION_UNSUPPORTED
+        assert download(m) == good, "the refused upload left the mission as it was"
+        end = deadline(60)
+        while command(m, mav.MAV_CMD_MISSION_START) != mav.MAV_RESULT_ACCEPTED:
+            assert time.monotonic() < end, "MISSION_START never accepted"
+            time.sleep(0.5)
+        # Let the formation fly east (its turn begins some 14 m east), then pause it.
+        sim_sleep(11)
+        assert command(m, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0) == mav.MAV_RESULT_ACCEPTED
+        sim_sleep(5)  # settle on the frozen goals
+        first: dict[int, tuple[float, float, float]] = {}
+        worst = 0.0
+        end = time.monotonic() + 10 / SCALE
+        while time.monotonic() < end:
+            p = m.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
+            if p is None or p.get_srcSystem() not in (1, 2, 3, 4):
+                continue
+            xyz = (p.lat * 1e-7 * 111_195.0, p.lon * 1e-7 * 111_195.0 * 0.677_26, p.relative_alt * 1e-3)
+            ref = first.setdefault(p.get_srcSystem(), xyz)
+            worst = max(worst, sum((a - b) ** 2 for a, b in zip(xyz, ref)) ** 0.5)
+        assert sorted(first) == [1, 2, 3, 4], f"positions relayed for {sorted(first)}"
+        print(f"paused 10 s: largest UAV displacement {worst:.3f} m")
+        assert worst <= 0.5, f"a UAV moved {worst:.3f} m while paused"
+        assert command(m, mav.MAV_CMD_DO_PAUSE_CONTINUE, 1) == mav.MAV_RESULT_ACCEPTED
+        sitl.wait(timeout=240)
+    finally:
+        if sitl.poll() is None:
+            sitl.send_signal(signal.SIGTERM)
+            sitl.wait(timeout=30)
+        console.close()
+    report = (tmp_path / "sitl_console.txt").read_text()
+    assert sitl.returncode == 0, report
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["passed"], summary["failures"]
+    assert summary["coordinator"]["killed_at_mission_s"] >= 45.0
+    assert summary["coordinator"]["restarted_after_s"] == 4.0
+    restarted = (out / "logs" / "coordinator-2.log").read_text()
+    assert "saved mission loaded" in restarted
+    assert "mission under way" in restarted or "taking over" in restarted, restarted[-2000:]
+    last = {}
+    with open(out / "trajectory.csv") as f:
+        for row in csv.DictReader(f):
+            last[row["id"]] = (float(row["x"]), float(row["y"]))
+    cx = sum(p[0] for p in last.values()) / len(last)
+    cy = sum(p[1] for p in last.values()) / len(last)
+    assert abs(cx - 20.0) < 2.0 and abs(cy - 40.0) < 2.0, (cx, cy)

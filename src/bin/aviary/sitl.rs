@@ -82,6 +82,11 @@ pub struct SitlArgs {
     /// jump of any UAV's flown goal around the hand-over.
     #[arg(long, value_name = "S", value_parser = positive_s)]
     pub kill_coordinator_at: Option<f64>,
+    /// With `--kill-coordinator-at`: start the coordinator again this many simulated s after
+    /// the kill (a fresh process on the same fleet file and mission file: it resumes the
+    /// mission from the daemons' clock). Its log is logs/coordinator-2.log.
+    #[arg(long, value_name = "S", value_parser = positive_s, requires = "kill_coordinator_at")]
+    pub restart_coordinator_after: Option<f64>,
     /// Give the coordinator a ground-station link (the fleet file's `[gcs] link`), e.g.
     /// `udpin:127.0.0.1:14550` for `mavproxy.py --master=udpout:127.0.0.1:14550
     /// --target-system=250`: the station uploads a mission (kept in DIR/mission.waypoints) and
@@ -494,18 +499,25 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
                 }
             })
             .collect();
-        let mut cmd = Command::new(&me);
-        cmd.args([
-            "coordinator",
-            "--config",
-            fleet_path.to_str().unwrap(),
-            "--time-scale",
-            &k.to_string(),
-        ])
-        .args(["--goals-csv", out.join("goals.csv").to_str().unwrap()])
-        .args(["--tlog", tlogs.join("coordinator.tlog").to_str().unwrap()])
-        .args(&swarm_fault_args)
-        .stdout(Stdio::null());
+        let coordinator_cmd = |run: &str| {
+            let mut cmd = Command::new(&me);
+            cmd.args([
+                "coordinator",
+                "--config",
+                fleet_path.to_str().unwrap(),
+                "--time-scale",
+                &k.to_string(),
+            ])
+            .args(["--goals-csv", out.join("goals.csv").to_str().unwrap()])
+            .args([
+                "--tlog",
+                tlogs.join(format!("coordinator{run}.tlog")).to_str().unwrap(),
+            ])
+            .args(&swarm_fault_args)
+            .stdout(Stdio::null());
+            cmd
+        };
+        let cmd = coordinator_cmd("");
         probes.release(group_probe);
         probes.release(addrs.coordinator);
         if !args.no_coordinator {
@@ -561,6 +573,8 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             wall
         };
         let mut mission_started = args.gcs.is_none();
+        let mut killed_wall: Option<Duration> = None;
+        let mut restarted = false;
         // With --gcs: when the mission started, simulated s since the stack's start.
         let mut started_at_s: Option<f64> = None;
         let mut tick = tokio::time::interval(Duration::from_millis(200));
@@ -590,6 +604,20 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
                     tracing::warn!(mission_s = t, "coordinator killed (SIGKILL)");
                     pb.println(format!("coordinator killed at mission time {t:.1} s"));
                     killed_at = Some(t);
+                    killed_wall = Some(el);
+                }
+            }
+            if let (Some(after), Some(w), false) =
+                (args.restart_coordinator_after, killed_wall, restarted)
+            {
+                if el >= w + Duration::from_secs_f64(after / k) {
+                    stack.spawn(
+                        "coordinator",
+                        coordinator_cmd("-2"),
+                        &logs.join("coordinator-2.log"),
+                    )?;
+                    pb.println(format!("coordinator started again {after:.1} s after the kill"));
+                    restarted = true;
                 }
             }
             if !mission_started
@@ -663,7 +691,9 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
     traj.samples.retain(|s| s.t_s <= flown_s + 1e-9);
     // The final formation is the last one flown: the daemons' when the coordinator was not
     // there at the end.
-    let final_from = if args.no_coordinator || killed_at.is_some() {
+    let final_from = if args.no_coordinator
+        || (killed_at.is_some() && args.restart_coordinator_after.is_none())
+    {
         &merged_path
     } else {
         &goals_path
@@ -699,6 +729,7 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             no_coordinator: args.no_coordinator,
             kill_at_mission_s: args.kill_coordinator_at,
             killed_at_mission_s: killed_at,
+            restarted_after_s: args.restart_coordinator_after,
             largest_goal_jump_m: jump.map(|j| j.0),
             largest_goal_jump_uav: jump.map(|j| j.1),
             largest_goal_jump_t_s: jump.map(|j| j.2),
