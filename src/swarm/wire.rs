@@ -364,7 +364,7 @@ impl SwarmCodec {
                     (Some((to, msg)), _) => Ok(SwarmMsg::Mission {
                         from_system_id: header.system_id,
                         to,
-                        msg,
+                        msg: int_form(msg),
                     }),
                     (None, Some((to, c))) => Ok(SwarmMsg::Command {
                         from_system_id: header.system_id,
@@ -389,6 +389,30 @@ impl SwarmCodec {
             Err(reason) => out.drop(reason.into()),
         });
         out
+    }
+}
+
+/// The swarm speaks the mission protocol's `_INT` forms: a MISSION_REQUEST or MISSION_ITEM
+/// (float degrees, converted on arrival) is read as MISSION_REQUEST_INT / MISSION_ITEM_INT,
+/// which is what it is answered and re-sent as.
+fn int_form(msg: crate::mission::wire::MissionIn) -> crate::mission::wire::MissionIn {
+    use crate::mission::wire::MissionIn;
+    match msg {
+        MissionIn::Request {
+            seq, mission_type, ..
+        } => MissionIn::Request {
+            seq,
+            int: true,
+            mission_type,
+        },
+        MissionIn::Item {
+            item, mission_type, ..
+        } => MissionIn::Item {
+            item,
+            int: true,
+            mission_type,
+        },
+        other => other,
     }
 }
 
