@@ -491,4 +491,4 @@ pub use route::FleetRouteSpec;
 pub(crate) use validate::parse_key;
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -35,6 +35,15 @@ def mavproxy_exe() -> str:
     return str(here)
 
 
+def final_centre(out: Path) -> tuple[float, float]:
+    """The formation's centre (x, y) at the end of the flight, from trajectory.csv."""
+    last = {}
+    with open(out / "trajectory.csv") as f:
+        for row in csv.DictReader(f):
+            last[row["id"]] = (float(row["x"]), float(row["y"]))
+    return (sum(p[0] for p in last.values()) / len(last), sum(p[1] for p in last.values()) / len(last))
+
+
 def plan_file(path: Path):
     """Home, then 20 m east at 5 m, then 40 m north of that (QGC WPL 110, as `wp save` writes)."""
     lat, lon, alt = ORIGIN
@@ -108,12 +117,7 @@ def test_mavproxy_loads_a_plan_starts_it_and_the_swarm_flies_it_through_a_gap(tm
     assert summary["final_formation_rms_m"] <= 0.25
     # The mission's route, not the fleet file's eastbound barrier: the formation ends around its
     # last waypoint (20 m east, 40 m north), north of the buildings' gap.
-    last = {}
-    with open(out / "trajectory.csv") as f:
-        for row in csv.DictReader(f):
-            last[row["id"]] = (float(row["x"]), float(row["y"]))
-    cx = sum(p[0] for p in last.values()) / len(last)
-    cy = sum(p[1] for p in last.values()) / len(last)
+    cx, cy = final_centre(out)
     assert abs(cx - 20.0) < 2.0 and abs(cy - 40.0) < 2.0, (cx, cy)
     coord_log = (out / "logs" / "coordinator.log").read_text()
     assert "mission accepted and saved" in coord_log
@@ -199,10 +203,5 @@ def test_pymavlink_pauses_and_continues_a_flying_mission_and_a_restarted_coordin
     restarted = (out / "logs" / "coordinator-2.log").read_text()
     assert "saved mission loaded" in restarted
     assert "mission under way" in restarted or "taking over" in restarted, restarted[-2000:]
-    last = {}
-    with open(out / "trajectory.csv") as f:
-        for row in csv.DictReader(f):
-            last[row["id"]] = (float(row["x"]), float(row["y"]))
-    cx = sum(p[0] for p in last.values()) / len(last)
-    cy = sum(p[1] for p in last.values()) / len(last)
+    cx, cy = final_centre(out)
     assert abs(cx - 20.0) < 2.0 and abs(cy - 40.0) < 2.0, (cx, cy)

@@ -6,32 +6,8 @@ use crate::mission::item::{cmd, frame};
 use crate::mission::{MissionItem, MissionSync};
 use std::path::Path;
 
-const FLEET: &str = r#"
-[fleet]
-origin_lat_deg = 47.0
-origin_lon_deg = 8.0
-origin_alt_m = 400.0
-
-[swarm]
-coordinator_addr = "127.0.0.1:15000"
-
-[barrier]
-center = [0.0, 0.0, 5.0]
-size = [6.0, 12.0, 0.0]
-
-[[uav]]
-id = 1
-link = "udpout:127.0.0.1:14540"
-swarm_addr = "127.0.0.1:15101"
-
-[[uav]]
-id = 2
-link = "udpout:127.0.0.1:14541"
-swarm_addr = "127.0.0.1:15102"
-"#;
-
 fn fleet() -> FleetConfig {
-    FleetConfig::parse(FLEET, Path::new("fleet.toml")).unwrap()
+    FleetConfig::parse(crate::fleet::config::tests::GOOD, Path::new("fleet.toml")).unwrap()
 }
 
 /// Home, then waypoints at fleet ENU (x, y), 5 m above home.
