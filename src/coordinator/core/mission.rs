@@ -52,6 +52,8 @@ pub enum MissionDenied {
     NoMission,
     #[error("the mission has not started: nothing to pause")]
     NotStarted,
+    #[error("no UAV flies in the formation: nothing to land")]
+    NothingToLand,
     #[error(
         "UAV {uav_id} does not hold the mission yet ({missing} UAVs still loading it): try again"
     )]
@@ -133,7 +135,7 @@ impl Coordinator {
     /// the formation flies (nothing is airborne under it yet).
     pub fn land(&mut self) -> Result<(), MissionDenied> {
         if self.planner.is_none() || self.members.is_empty() {
-            return Err(MissionDenied::NotStarted);
+            return Err(MissionDenied::NothingToLand);
         }
         if !self.mission.land {
             tracing::warn!(

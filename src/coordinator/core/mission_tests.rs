@@ -240,3 +240,23 @@ fn mission_start_waits_until_every_daemon_holds_the_mission_and_the_daemons_are_
         None
     );
 }
+
+#[test]
+fn land_is_denied_before_anyone_flies_and_a_route_ending_in_a_landing_lands_after_it_settles() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    assert_eq!(c.land(), Err(MissionDenied::NothingToLand));
+    // plan() ends in NAV_LAND at x = 14: the barrier gets there at 14 s, stands 5 s, then lands.
+    c.set_mission(&[], Some(plan()));
+    c.start_mission(0.0).unwrap();
+    fly(&mut c, &[1, 2, 3], 0.0, 18.0);
+    assert!(c.planner().unwrap().barrier().ended(), "at the route's end");
+    assert!(!c.landing(), "settling first");
+    fly(&mut c, &[1, 2, 3], 18.0, 21.0);
+    assert!(c.landing(), "landing once settled 5 s");
+    // The ground station's LAND in flight: taken at once.
+    let mut c = Coordinator::new(&fleet(""), 1);
+    fly(&mut c, &[1, 2, 3], 0.0, 2.0);
+    assert!(!c.landing());
+    c.land().unwrap();
+    assert!(c.landing());
+}
