@@ -30,17 +30,20 @@
 //!   coordinator run against such a fleet only listens (no goals).
 //! - Goals go to the UAVs present only.
 //! - Missions (a fleet with a `[gcs]` endpoint, see [`crate::coordinator::gcs`]): with a
-//!   mission stored ([`Coordinator::set_plan`]) a *new* barrier start waits for
-//!   [`Coordinator::start_mission`] (MAV_CMD_MISSION_START) on top of the conditions above; a
-//!   mission already under way (a restart) resumes at once as before. Without a stored
+//!   mission stored ([`Coordinator::set_mission`]) a *new* barrier start waits for
+//!   [`Coordinator::start_mission`] (MAV_CMD_MISSION_START, accepted once every daemon holds
+//!   the mission) on top of the conditions above, and the barrier flies the mission's route;
+//!   a mission already under way (a restart) resumes at once as before. Without a stored
 //!   mission, and in every fleet without a `[gcs]` section, the barrier starts as it always
-//!   did. [`Coordinator::pause`] stops the mission clock (the barrier holds, Lloyd keeps
-//!   settling the formation, the goals carry no velocity, the daemons' avoidance is
-//!   untouched) and [`Coordinator::resume`] runs it on from where it stopped.
+//!   did, on the fleet file's route. [`Coordinator::pause`] stops the mission clock (the
+//!   barrier holds, Lloyd keeps settling the formation, the goals carry no velocity, the
+//!   daemons' avoidance is untouched) and [`Coordinator::resume`] runs it on from where it
+//!   stopped. The daemons are handed the mission ([`Coordinator::mission_sync`],
+//!   `crate::mission::sync`); a route ending in a landing, or [`Coordinator::land`], makes
+//!   [`Coordinator::landing`] true (the runtime tells every UAV to land).
 //! - Route progress ([`Coordinator::route_progress`]): which mission item the formation is
-//!   at. The barrier today is one leg along x (routes are the route machinery's to come), so a
-//!   waypoint counts as reached once the barrier's centre has passed its x in the direction
-//!   of travel; the interface stays when the barrier follows the uploaded route.
+//!   at: a waypoint counts as reached once the barrier's centre is within
+//!   `ACCEPTANCE_RADIUS_M` of it or past it along the route.
 
 use crate::control::Goal;
 use crate::cvt::barrier::Barrier;
@@ -443,7 +446,7 @@ impl Coordinator {
 
 mod mission;
 use mission::MissionState;
-pub use mission::{MissionDenied, RouteProgress};
+pub use mission::{MissionDenied, RouteProgress, ACCEPTANCE_RADIUS_M, LAND_SETTLE_S};
 
 #[cfg(test)]
 mod mission_tests;
