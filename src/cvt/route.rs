@@ -503,24 +503,8 @@ impl Route {
 
     /// Height of the route at `along_m` metres along its polyline, fleet ENU m.
     pub fn height_at_along(&self, along_m: f64) -> f64 {
-        if self.waypoints.len() < 2 {
-            // The one-leg route climbs with its velocity; along the ground only its start.
-            return self.waypoints[0].z;
-        }
-        let mut s0 = 0.0;
-        for w in self.waypoints.windows(2) {
-            let l = (w[1] - w[0]).xy().norm();
-            if along_m <= s0 + l {
-                let f = if l > 0.0 {
-                    ((along_m - s0) / l).clamp(0.0, 1.0)
-                } else {
-                    1.0
-                };
-                return w[0].z + (w[1].z - w[0].z) * f;
-            }
-            s0 += l;
-        }
-        self.waypoints.last().expect("waypoints").z
+        // The one-leg route climbs with its velocity; along the ground only its start.
+        self.point_at_along(along_m).z
     }
 }
 

@@ -397,7 +397,7 @@ impl Admission {
         } else {
             0.0
         };
-        let reach = (b.size[0] / 2.0 * b.max_stretch.max(1.0)).hypot(b.size[1] * 1.5) + margin_m;
+        let reach = self.route_reach_m() + margin_m;
         let ahead_m = self
             .route
             .along_m(&self.route.pose_at(flown_s).center_enu_m);
@@ -410,10 +410,16 @@ impl Admission {
     /// route's fastest centre speed plus its fastest turn times the reach of a cell, plus
     /// [`GOAL_VEL_MARGIN_MPS`] (the narrowing's own motion).
     fn route_goal_speed_mps(&self) -> f64 {
-        let b = &self.barrier;
         let (v, w) = self.route.speed_bounds();
-        let reach = (b.size[0] / 2.0 * b.max_stretch.max(1.0)).hypot(b.size[1] * 1.5);
-        v + w * reach + GOAL_VEL_MARGIN_MPS
+        v + w * self.route_reach_m() + GOAL_VEL_MARGIN_MPS
+    }
+
+    /// How far from a route a cell's point may lie, m: the barrier's largest half diagonal
+    /// (half its length stretched by `max_stretch`, half its width plus one nominal width of
+    /// sideways shift to a street off the route).
+    fn route_reach_m(&self) -> f64 {
+        let b = &self.barrier;
+        (b.size[0] / 2.0 * b.max_stretch.max(1.0)).hypot(b.size[1] * 1.5)
     }
 
     /// A goal for `uav_id` from `from` carrying mission time `goal_mission_s`, with our own

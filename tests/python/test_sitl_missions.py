@@ -35,6 +35,22 @@ def mavproxy_exe() -> str:
     return str(here)
 
 
+def stop(sitl, console):
+    """Stops `aviary sitl` if it still runs (SIGTERM: it stops its stack) and closes its log."""
+    if sitl.poll() is None:
+        sitl.send_signal(signal.SIGTERM)
+        sitl.wait(timeout=30)
+    console.close()
+
+
+def passed_summary(tmp_path: Path, sitl, out: Path) -> dict:
+    """summary.json of a flight that exited 0 and passed aviary's checks."""
+    assert sitl.returncode == 0, (tmp_path / "sitl_console.txt").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["passed"], summary["failures"]
+    return summary
+
+
 def final_centre(out: Path) -> tuple[float, float]:
     """The formation's centre (x, y) at the end of the flight, from trajectory.csv."""
     last = {}
@@ -104,14 +120,8 @@ def test_mavproxy_loads_a_plan_starts_it_and_the_swarm_flies_it_through_a_gap(tm
         if mp.poll() is None:
             mp.kill()
             mp.wait(timeout=10)
-        if sitl.poll() is None:
-            sitl.send_signal(signal.SIGTERM)
-            sitl.wait(timeout=30)
-        console.close()
-    report = (tmp_path / "sitl_console.txt").read_text()
-    assert sitl.returncode == 0, report
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["passed"], summary["failures"]
+        stop(sitl, console)
+    summary = passed_summary(tmp_path, sitl, out)
     assert summary["min_pair_distance_m"] >= summary["safety_range_m"]
     assert summary["min_building_clearance_m"] > 0.0
     assert summary["final_formation_rms_m"] <= 0.25
@@ -190,14 +200,8 @@ def test_pymavlink_pauses_and_continues_a_flying_mission_and_a_restarted_coordin
         assert command(m, mav.MAV_CMD_DO_PAUSE_CONTINUE, 1) == mav.MAV_RESULT_ACCEPTED
         sitl.wait(timeout=240)
     finally:
-        if sitl.poll() is None:
-            sitl.send_signal(signal.SIGTERM)
-            sitl.wait(timeout=30)
-        console.close()
-    report = (tmp_path / "sitl_console.txt").read_text()
-    assert sitl.returncode == 0, report
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["passed"], summary["failures"]
+        stop(sitl, console)
+    summary = passed_summary(tmp_path, sitl, out)
     assert summary["coordinator"]["killed_at_mission_s"] >= 45.0
     assert summary["coordinator"]["restarted_after_s"] == 4.0
     restarted = (out / "logs" / "coordinator-2.log").read_text()

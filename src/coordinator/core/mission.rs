@@ -170,11 +170,6 @@ impl Coordinator {
         }
     }
 
-    /// The route the barrier flies.
-    pub fn route(&self) -> &Arc<crate::cvt::route::Route> {
-        &self.route
-    }
-
     /// The stored mission.
     pub fn plan(&self) -> Option<&Plan> {
         self.mission.plan.as_ref()
