@@ -376,3 +376,29 @@ swarm_addr = "127.0.0.1:0"
     assert_eq!(doc["uavs"][0]["checks"][0]["name"], "link.heartbeat");
     assert_eq!(doc["uavs"][0]["checks"][0]["status"], "FAIL");
 }
+
+#[test]
+fn sitl_refuses_a_bad_ground_station_link_before_starting_anything() {
+    for (link, says) in [
+        ("garbage", "bad link \"garbage\""),
+        (
+            "serial:/dev/ttyS0:57600",
+            "must be udpin:HOST:PORT or udpout:HOST:PORT",
+        ),
+    ] {
+        let out = aviary(&["sitl", "config/case1.toml", "--gcs", link]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{link}: {stderr}");
+        assert!(
+            stderr.contains("--gcs") && stderr.contains(says),
+            "{stderr}"
+        );
+    }
+    let out = aviary(&[
+        "sitl",
+        "config/case1.toml",
+        "--restart-coordinator-after",
+        "3",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "needs --kill-coordinator-at");
+}

@@ -318,6 +318,18 @@ pub fn run(args: SitlArgs) -> anyhow::Result<ExitCode> {
     if !(args.time_scale.is_finite() && args.time_scale > 0.0 && args.time_scale <= 100.0) {
         return Err(crate::BadInput("--time-scale must be in (0, 100]".into()).into());
     }
+    if let Some(link) = &args.gcs {
+        // The fleet file's rule for `[gcs] link`, checked before anything starts.
+        use aviary::link::LinkAddress;
+        match LinkAddress::parse(link) {
+            Ok(LinkAddress::UdpIn { .. } | LinkAddress::UdpOut { .. }) => {}
+            Ok(_) => return Err(crate::BadInput(format!(
+                "--gcs {link}: must be udpin:HOST:PORT or udpout:HOST:PORT (the GCS link is UDP)"
+            ))
+            .into()),
+            Err(e) => return Err(crate::BadInput(format!("--gcs: {e}")).into()),
+        }
+    }
     let scn = Scenario::load(&args.scenario)?;
     if scn.n_uavs() > 249 {
         return Err(crate::BadInput(format!(
