@@ -7,7 +7,8 @@
 //! flight replayer needs. The swarm transport records only the frames it accepts (and every frame
 //! it sends), so junk, forged or replayed traffic does not reach the log at all. Recording never
 //! blocks a sender: when the writer falls more than [`QUEUE_RECORDS`] records behind, records are
-//! lost, counted and warned about once.
+//! lost, counted and warned about once. The writer gathers records for [`FLUSH_PERIOD`] before it
+//! writes them, so a busy link costs a write a tenth of a second, not one a frame.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -19,6 +20,9 @@ use tokio::sync::mpsc;
 pub const DEFAULT_CAP_BYTES: u64 = 256 * 1024 * 1024;
 /// Records waiting for the writer at most.
 pub const QUEUE_RECORDS: usize = 65_536;
+/// The writer gathers records this long (wall time) before it writes and flushes them: a
+/// killed process loses at most this much of its log.
+pub const FLUSH_PERIOD: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// Appends one record: `t_us` big-endian, then the frame.
 pub fn encode_record(t_us: u64, frame: &[u8], out: &mut Vec<u8>) {
@@ -145,22 +149,21 @@ pub fn open_capped(
     };
     let path = path.to_path_buf();
     let handle = tokio::task::spawn_blocking(move || {
-        let mut w = std::io::BufWriter::new(file);
+        let mut w = std::io::BufWriter::with_capacity(64 * 1024, file);
         let mut buf = Vec::with_capacity(512);
         let mut n = 0u64;
         let mut bytes = 0u64;
-        while let Some((t, frame)) = rx.blocking_recv() {
+        let mut write = |t: u64, frame: &[u8], w: &mut std::io::BufWriter<std::fs::File>| {
             if full.load(Ordering::Relaxed) {
-                continue; // drain what was queued before the cap was reached
+                return Ok(()); // drain what was queued before the cap was reached
             }
             buf.clear();
-            encode_record(t, &frame, &mut buf);
+            encode_record(t, frame, &mut buf);
             if bytes + buf.len() as u64 > cap_bytes {
                 full.store(true, Ordering::Relaxed);
                 tracing::warn!(path = %path.display(), cap_bytes, records = n,
                     "tlog reached its size cap: recording stopped");
-                w.flush()?;
-                continue;
+                return w.flush();
             }
             if let Err(e) = w.write_all(&buf) {
                 tracing::error!(path = %path.display(), error = %e, "tlog write failed");
@@ -168,9 +171,18 @@ pub fn open_capped(
             }
             bytes += buf.len() as u64;
             n += 1;
-            if rx.is_empty() {
-                w.flush()?;
+            Ok(())
+        };
+        // Park for the first record, then gather for a while before writing: a writer parked
+        // on every record costs each sender a thread wake-up and the file a write per frame,
+        // which for a host of many daemons was most of its time.
+        while let Some((t, frame)) = rx.blocking_recv() {
+            write(t, &frame, &mut w)?;
+            std::thread::sleep(FLUSH_PERIOD);
+            while let Ok((t, frame)) = rx.try_recv() {
+                write(t, &frame, &mut w)?;
             }
+            w.flush()?;
         }
         w.flush()?;
         let lost = lost.load(Ordering::Relaxed);
