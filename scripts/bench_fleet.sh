@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
-# Measures the largest fleet `aviary sitl` flies in real time (time scale 1) on this machine.
+# Measures the largest fleet `aviary sitl` flies in real time (time scale 1, or TIME_SCALE) on
+# this machine.
 #
 # For each N it writes a short planar scenario (no buildings, hovering formation, barrier area
 # ~9 m^2 per UAV), runs `aviary sitl` and reads the logs:
 #   - every daemon's "control loop timing" line (achieved control rate, late ticks > 1.5 periods),
 #   - sitl_mock's final stats (frames received per vehicle per second, physics tick overruns),
 #   - the flight's PASSED/FAILED checks.
-# "Real time" = flight PASSED, the slowest daemon's control loop >= 47.5 Hz (95 % of 50 Hz)
+# "Real time" = flight PASSED, the slowest daemon's control loop >= 47.5 Hz x TIME_SCALE (95 % of 50 Hz, wall)
 # and <= 1 % late ticks in every daemon. Stops at the first N that fails (see OUT/nN.stdout
 # for the failed check). Launch spacing: SPACING_M (default 1.5 m, as the cases).
 #
 # Usage: scripts/bench_fleet.sh [N ...]        (default: 8 16 32 64 96)
-#   env: PROFILE=release to build and run release binaries (default: dev), DURATION_S=20.
+#   env: PROFILE=release to build and run release binaries (default: dev), DURATION_S=20,
+#        TIME_SCALE=K (default 1), TRANSPORT=unicast|multicast|broadcast (default unicast), UAV_PROCESSES=auto|P (default
+#        auto: one process per daemon up to 16 UAVs, one host per core beyond).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 : "${CARGO_TARGET_DIR:=target}"
@@ -47,7 +50,8 @@ formation_rms_max_m = 1.0
 require_past_buildings = false
 TOML
   out="$out_root/n$n"; rm -rf "$out"
-  if "$AVIARY" sitl "$scn" --out "$out" --time-scale 1 --no-plots >"$out.stdout" 2>"$out.stderr"; then res=PASSED; else res=FAILED; fi
+  if "$AVIARY" sitl "$scn" --out "$out" --time-scale "${TIME_SCALE:-1}" --no-plots \
+      --swarm-transport "${TRANSPORT:-unicast}" --uav-processes "${UAV_PROCESSES:-auto}" >"$out.stdout" 2>"$out.stderr"; then res=PASSED; else res=FAILED; fi
   stats=$(cat "$out"/logs/uav-*.log | grep "control loop timing" || true)
   min_hz=$(grep -o 'rate_hz=[0-9.]*' <<<"$stats" | cut -d= -f2 | sort -g | head -1)
   max_late=$(grep -o 'ticks=[0-9]* late=[0-9]*' <<<"$stats" | awk -F'[= ]' '{p=100*$4/$2; if(p>m)m=p} END{printf "%.2f", m}')
@@ -60,7 +64,7 @@ TOML
   t0=$(head -1 "$mock" | awk '{print $1}'); t1=$(grep stopped "$mock" | tail -1 | awk '{print $1}')
   life=$(python3 -c "from datetime import datetime as d;f=lambda s:d.fromisoformat(s.rstrip('Z'));print((f('$t1')-f('$t0')).total_seconds())" 2>/dev/null || echo 0)
   rxps=$(python3 -c "print(f'{${rx:-0}/$n/max($life,1e-9):.1f}')")
-  ok=$(python3 -c "print('yes' if '$res'=='PASSED' and $nstats==$n and float('${min_hz:-0}')>=47.5 and float('${max_late:-100}')<=1.0 else 'NO')")
+  ok=$(python3 -c "print('yes' if '$res'=='PASSED' and $nstats==$n and float('${min_hz:-0}')>=47.5*${TIME_SCALE:-1} and float('${max_late:-100}')<=1.0 else 'NO')")
   printf '%5s %8s %12s %12s %10s %14s %10s %s\n' "$n" "$res" "${min_hz:-?}" "$max_late" "${max_gap:-?}" "$rxps" "${ovr:-?}" "$ok"
   [ "$ok" = yes ] || exit 0
   done

@@ -402,3 +402,32 @@ fn sitl_refuses_a_bad_ground_station_link_before_starting_anything() {
     ]);
     assert_eq!(out.status.code(), Some(2), "needs --kill-coordinator-at");
 }
+
+/// `aviary uav --id` takes one id, a range or a list; a bad list, an id the fleet file does not
+/// have, one log path for several daemons or a wrong count of clock offsets is exit 2 naming
+/// what is wrong, before any socket opens.
+#[test]
+fn uav_hosting_several_ids_refuses_bad_ids_and_shared_paths() {
+    let dir = tempfile::tempdir().unwrap();
+    let two = FLEET.to_string()
+        + "[[uav]]\nid = 2\nlink = \"udpout:127.0.0.1:14541\"\nswarm_addr = \"127.0.0.1:15102\"\n";
+    let fleet = write(dir.path(), "fleet.toml", &two);
+    for (args, says) in [
+        (&["--id", "2-1"][..], "backwards"),
+        (&["--id", "1,1"][..], "twice"),
+        (&["--id", "0"][..], "1..=255"),
+        (&["--id", "1-3"][..], "3"),
+        (&["--id", "1-2", "--tlog", "/tmp/one.tlog"][..], "{id}"),
+        (&["--id", "1-2", "--goals-csv", "/tmp/g.csv"][..], "{id}"),
+        (&["--id", "1-2", "--clock-offset-s=0.5,1,2"][..], "3 values for 2 ids"),
+    ] {
+        let mut all = vec!["uav", "--config", &fleet];
+        all.extend_from_slice(args);
+        let out = aviary(&all);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+    }
+    let out = aviary(&["sitl", "config/case1.toml", "--uav-processes", "0"]);
+    assert_eq!(out.status.code(), Some(2), "--uav-processes 0");
+}

@@ -22,14 +22,24 @@ fn sitl_with(
     autopilot: &str,
     extra: &[&str],
 ) -> (Trajectory, Summary, aviary::fleet::FleetConfig) {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
+    sitl_in(dir.path(), case, autopilot, extra)
+}
+
+/// [`sitl_with`] writing into `dir`, for a test that reads the logs too.
+fn sitl_in(
+    dir: &std::path::Path,
+    case: &str,
+    autopilot: &str,
+    extra: &[&str],
+) -> (Trajectory, Summary, aviary::fleet::FleetConfig) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = Command::new(env!("CARGO_BIN_EXE_aviary"))
         .args([
             "sitl",
             &format!("config/{case}"),
             "--out",
-            dir.path().to_str().unwrap(),
+            dir.to_str().unwrap(),
         ])
         .args([
             "--time-scale",
@@ -43,7 +53,7 @@ fn sitl_with(
         .output()
         .expect("aviary runs");
     let logs = |name: &str| {
-        std::fs::read_to_string(dir.path().join("logs").join(name)).unwrap_or_default()
+        std::fs::read_to_string(dir.join("logs").join(name)).unwrap_or_default()
     };
     assert!(
         out.status.success(),
@@ -60,15 +70,15 @@ fn sitl_with(
         "truth.csv",
         "goals.csv",
     ] {
-        assert!(dir.path().join(f).is_file(), "{f} written");
+        assert!(dir.join(f).is_file(), "{f} written");
     }
     // The fleet file kept for the user is a valid fleet file.
     let fleet =
-        aviary::fleet::FleetConfig::load(&dir.path().join("fleet.toml")).expect("fleet.toml loads");
-    let text = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
+        aviary::fleet::FleetConfig::load(&dir.join("fleet.toml")).expect("fleet.toml loads");
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     let traj = Trajectory::read_csv(text.as_bytes()).unwrap();
     let summary: Summary =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
             .unwrap();
     (traj, summary, fleet)
 }
@@ -252,9 +262,42 @@ fn case2_px4_coordinator_killed_at_30_s() {
     check_kinematics(&scn, &traj, "case2.toml", "px4");
 }
 
+/// Case 3 with its 12 daemons hosted in two `aviary uav --id A-B` processes (as `aviary sitl`
+/// does past 16 UAVs): every check of the flight holds, each daemon's lines are in its own
+/// logs/uav-N.log (its start, its deadline summary, nobody else's), and summary.json's timing
+/// has all twelve.
 #[test]
-fn case3_px4() {
-    check("case3.toml", "px4");
+fn case3_px4_daemons_hosted_in_two_processes() {
+    let scn = load("case3.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let (traj, summary, _) = sitl_in(dir.path(), "case3.toml", "px4", &["--uav-processes", "2"]);
+    check_csv_whole_flight(&scn, &traj, &summary);
+    check_kinematics(&scn, &traj, "case3.toml", "px4");
+    let logs = dir.path().join("logs");
+    for host in ["uavs-1-6.log", "uavs-7-12.log"] {
+        let text = std::fs::read_to_string(logs.join(host)).expect(host);
+        assert!(text.contains("hosting daemons in one process daemons=6"), "{host}");
+    }
+    for id in 1..=12u8 {
+        let text = std::fs::read_to_string(logs.join(format!("uav-{id}.log"))).unwrap();
+        assert!(
+            text.contains(&format!("uav daemon starting uav={id} ")),
+            "uav {id}: its start in its log"
+        );
+        assert!(text.contains("control loop deadlines (scaled time)"), "uav {id}");
+        for line in text.lines() {
+            assert_eq!(
+                aviary::sitl::hosts::line_uav(line),
+                Some(id),
+                "uav-{id}.log holds another's line: {line}"
+            );
+        }
+        assert!(dir.path().join(format!("tlogs/uav-{id}.tlog")).is_file());
+        assert!(dir.path().join(format!("daemon_goals/uav-{id}.csv")).is_file());
+    }
+    let timing = summary.timing.expect("timing in summary.json");
+    assert_eq!(timing.daemons.len(), 12, "{timing:?}");
+    assert!(timing.missing.is_empty(), "{timing:?}");
 }
 
 /// The fault matrix's combined row (the whole matrix is `scripts/fault_matrix.py`): 200 ms of

@@ -45,6 +45,9 @@ enum Command {
     /// `goal_hold_after_s`, then the UAV holds in place (avoidance on); neighbours not heard for
     /// `neighbour_stale_s` are dropped; no autopilot message for `link_lost_s` -> reconnect.
     ///
+    /// Simulation: `--id A-B` (or `1,3,7-9`) hosts the daemons of several UAVs in one process,
+    /// each with its own links, state and tasks (`aviary sitl` does past 16 UAVs).
+    ///
     /// SIGINT/SIGTERM: leave the vehicle holding (PX4 AUTO.LOITER, ArduPilot BRAKE) or landing
     /// (`shutdown = "land"`), then exit 0. Exit 2: bad fleet file (file and key named), unknown
     /// id or bad argument; 1: runtime error. Logs on stderr, RUST_LOG=info for more.

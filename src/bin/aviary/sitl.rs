@@ -1,6 +1,7 @@
-//! `aviary sitl`: the whole stack on loopback — sitl_mock, the coordinator and one `aviary uav`
-//! per UAV as separate processes over real UDP — then the simulator's checks and plots on the
-//! mock's ground truth. Every child is stopped on success, failure and Ctrl-C alike.
+//! `aviary sitl`: the whole stack on loopback — sitl_mock, the coordinator and the daemons as
+//! separate processes over real UDP (one `aviary uav` per UAV, or past 16 UAVs a few hosting
+//! many each, see `aviary::sitl::hosts`) — then the simulator's checks and plots on the mock's
+//! ground truth. Every child is stopped on success, failure and Ctrl-C alike.
 
 use anyhow::{bail, Context};
 use aviary::cvt::distributed::FormationMode;
@@ -99,6 +100,27 @@ pub struct SitlArgs {
     /// fails.
     #[arg(long, default_value_t = 300.0, value_parser = positive_s)]
     pub gcs_wait_s: f64,
+    /// How many `aviary uav` processes host the daemons: `auto` (one per UAV up to 16 UAVs;
+    /// beyond, one per core, each hosting its share: a process per daemon costs a runtime
+    /// and threads, and past a few dozen the machine spends its time switching between them)
+    /// or a number P in 1..=N. Every daemon has its own sockets, state and tasks either way;
+    /// logs/uav-N.log holds daemon N's lines (a host's whole log is logs/uavs-A-B.log).
+    #[arg(long, default_value = "auto", value_name = "auto|P", value_parser = uav_processes)]
+    pub uav_processes: UavProcesses,
+}
+
+/// `--uav-processes`: None for `auto`.
+#[derive(Debug, Clone, Copy)]
+pub struct UavProcesses(Option<usize>);
+
+fn uav_processes(v: &str) -> Result<UavProcesses, String> {
+    match v {
+        "auto" => Ok(UavProcesses(None)),
+        _ => match v.parse::<usize>() {
+            Ok(p) if p >= 1 => Ok(UavProcesses(Some(p))),
+            _ => Err(format!("{v}: expected auto or a number of processes >= 1")),
+        },
+    }
 }
 
 /// The route of the mission a ground station uploaded (`--gcs`): DIR/mission.waypoints as the
@@ -379,6 +401,14 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
     let _ = std::fs::remove_file(&goals_path);
     let daemon_goals = out.join("daemon_goals");
     let mut killed_at: Option<f64> = None;
+    // The processes hosting the daemons, each a contiguous range of ids.
+    let cores = std::thread::available_parallelism().map_or(2, |c| c.get());
+    let hosts = aviary::sitl::hosts::groups(
+        n,
+        args.uav_processes
+            .0
+            .unwrap_or_else(|| aviary::sitl::hosts::auto_processes(n, cores)),
+    );
     let result = async {
         // 1. The mock autopilots, on ephemeral ports; they print `vehicle I udp ADDR` then `ready`.
         let mut cmd = Command::new(sibling("sitl_mock", "SITL_MOCK_BIN")?);
@@ -537,35 +567,36 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
         }
         std::fs::create_dir_all(&daemon_goals)
             .with_context(|| format!("creating {}", daemon_goals.display()))?;
-        for id in 1..=n {
+        for group in &hosts {
+            let (a, b) = (*group.start() as usize, *group.end() as usize);
+            let several = a != b;
             let mut cmd = Command::new(&me);
-            cmd.args([
-                "uav",
-                "--config",
-                fleet_path.to_str().unwrap(),
-                "--id",
-                &id.to_string(),
-            ])
-            .args(["--time-scale", &k.to_string()])
-            .args([
-                "--tlog",
-                tlogs.join(format!("uav-{id}.tlog")).to_str().unwrap(),
-            ])
-            .args(&swarm_fault_args)
-            .arg(format!("--clock-offset-s={}", clock_offsets[id - 1]))
-            .args([
-                "--goals-csv",
-                daemon_goals.join(format!("uav-{id}.csv")).to_str().unwrap(),
-            ])
-            .stdout(Stdio::null());
-            probes.release(addrs.daemons[id - 1]);
-            stack.spawn(
-                &format!("uav {id}"),
-                cmd,
-                &logs.join(format!("uav-{id}.log")),
-            )?;
+            let ids = if several { format!("{a}-{b}") } else { a.to_string() };
+            let offsets: Vec<String> =
+                clock_offsets[a - 1..b].iter().map(|o| o.to_string()).collect();
+            let file = |dir: &Path, name: &str| {
+                dir.join(if several { name.replace("N", "{id}") } else { name.replace("N", &ids) })
+                    .to_str()
+                    .unwrap()
+                    .to_string()
+            };
+            cmd.args(["uav", "--config", fleet_path.to_str().unwrap(), "--id", &ids])
+                .args(["--time-scale", &k.to_string()])
+                .args(["--tlog", &file(&tlogs, "uav-N.tlog")])
+                .args(&swarm_fault_args)
+                .arg(format!("--clock-offset-s={}", offsets.join(",")))
+                .args(["--goals-csv", &file(&daemon_goals, "uav-N.csv")])
+                .stdout(Stdio::null());
+            for id in a..=b {
+                probes.release(addrs.daemons[id - 1]);
+            }
+            let (name, log) = if several {
+                (format!("uavs {ids}"), format!("uavs-{ids}.log"))
+            } else {
+                (format!("uav {ids}"), format!("uav-{ids}.log"))
+            };
+            stack.spawn(&name, cmd, &logs.join(log))?;
         }
-
         // 4. Fly: the scenario's duration plus the take-off allowance, in simulated time.
         let sim_s = scn.file.duration_s + args.startup_s;
         let wall = Duration::from_secs_f64(sim_s / k);
@@ -576,6 +607,9 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
                 .progress_chars("=> "),
         );
         pb.set_message(format!("{} sitl x{k}", scn.name()));
+        if hosts.len() < n {
+            pb.println(format!("{n} daemons hosted in {} processes", hosts.len()));
+        }
         let t0 = tokio::time::Instant::now();
         // With a ground station the flight lasts the scenario's duration from the mission's
         // start (its first goal row), once that comes.
@@ -663,6 +697,15 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
     }
     .await;
     stack.stop().await;
+    // Each hosted daemon's lines in its own log, as if it had run alone.
+    for group in hosts.iter().filter(|g| g.start() != g.end()) {
+        let host_log = logs.join(format!("uavs-{}-{}.log", group.start(), group.end()));
+        let text = std::fs::read_to_string(&host_log).unwrap_or_default();
+        for (id, lines) in aviary::sitl::hosts::split_log(&text, group.clone()) {
+            let path = logs.join(format!("uav-{id}.log"));
+            std::fs::write(&path, lines).with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
     let (killed_at, gcs_started_s) = result?;
     if args.gcs.is_some() {
         // The route flown is the ground station's mission: the checks follow it.

@@ -1,4 +1,5 @@
-//! `aviary uav`: the daemon on one UAV's companion computer.
+//! `aviary uav`: the daemon on one UAV's companion computer, or (`--id 1-40`) one process
+//! hosting the daemons of several simulated UAVs, each with its own sockets, state and tasks.
 
 use crate::BadInput;
 use anyhow::Context;
@@ -16,28 +17,86 @@ pub struct Args {
     /// limits, buildings and obstacles.
     #[arg(long, value_name = "FLEET.toml")]
     pub config: PathBuf,
-    /// This UAV's id (its [[uav]].id, = the MAVLink system id of the vehicle and of this daemon).
-    #[arg(long, value_name = "N")]
-    pub id: u8,
+    /// This UAV's id (its [[uav]].id, = the MAVLink system id of the vehicle and of this
+    /// daemon). For simulation, several (`1-40`, `1,3,7-9`): this process then hosts one daemon
+    /// per id, each with its own autopilot link, swarm socket, state and tasks; `--tlog` and
+    /// `--goals-csv` must then hold `{id}`.
+    #[arg(long, value_name = "N|A-B,...", value_parser = parse_ids)]
+    pub id: Ids,
     /// Simulated seconds per wall second, matching `sitl_mock --time-scale` (or PX4 lockstep
     /// speed-up): every period of the daemon is divided by K. 1 on real vehicles.
     #[arg(long, value_name = "K", default_value_t = 1.0)]
     pub time_scale: f64,
     /// Record every MAVLink frame of the autopilot link and the swarm link to this .tlog
     /// (8-byte big-endian microseconds before each frame; pymavlink's mavlogdump reads it).
+    /// `{id}` in the path is replaced by the UAV's id.
     #[arg(long, value_name = "PATH")]
-    pub tlog: Option<PathBuf>,
+    pub tlog: Option<String>,
     /// Write the formation target of every control step (the coordinator's goal carried on,
     /// or this daemon's own generator in the distributed modes) to this CSV once the mission
-    /// clock runs: header `t,id,x,y,z,vx,vy,vz`, `t` the mission time (s), fleet ENU.
+    /// clock runs: header `t,id,x,y,z,vx,vy,vz`, `t` the mission time (s), fleet ENU. `{id}` in
+    /// the path is replaced by the UAV's id.
     #[arg(long, value_name = "PATH")]
-    pub goals_csv: Option<PathBuf>,
+    pub goals_csv: Option<String>,
+    /// With several ids: the threads of the runtime they share (1 = all on one thread).
+    #[arg(long, value_name = "T", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub host_threads: u16,
     #[command(flatten)]
     pub faults: crate::faults::SwarmFaultArgs,
     /// Test only: this daemon's clock reads this many seconds more than the others'
-    /// (`aviary sitl --clock-skew-s`).
-    #[arg(long, hide = true, default_value_t = 0.0, allow_hyphen_values = true, value_parser = crate::faults::clock_offset_s)]
-    pub clock_offset_s: f64,
+    /// (`aviary sitl --clock-skew-s`); with several ids, one value for all or one per id
+    /// (comma-separated, in the order of `--id`).
+    #[arg(long, hide = true, value_delimiter = ',', allow_hyphen_values = true, value_parser = crate::faults::clock_offset_s)]
+    pub clock_offset_s: Vec<f64>,
+}
+
+/// The ids of `--id`, in the order given, without repeats.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ids(pub Vec<u8>);
+
+/// `N`, `A-B` or a comma-separated list of those; ids 1..=255.
+pub fn parse_ids(s: &str) -> Result<Ids, String> {
+    let one = |t: &str| -> Result<u8, String> {
+        match t.trim().parse::<u8>() {
+            Ok(v) if v >= 1 => Ok(v),
+            _ => Err(format!("{t:?}: expected a UAV id in 1..=255")),
+        }
+    };
+    let mut ids: Vec<u8> = Vec::new();
+    for part in s.split(',') {
+        let range = match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (one(a)?, one(b)?);
+                if a > b {
+                    return Err(format!("{part:?}: the range runs backwards"));
+                }
+                a..=b
+            }
+            None => {
+                let v = one(part)?;
+                v..=v
+            }
+        };
+        for id in range {
+            if ids.contains(&id) {
+                return Err(format!("{s:?}: UAV {id} is named twice"));
+            }
+            ids.push(id);
+        }
+    }
+    Ok(Ids(ids))
+}
+
+/// `template` for UAV `id`: `{id}` replaced; with several ids a path without `{id}` would have
+/// every daemon write the same file.
+fn path_for(flag: &str, template: &Option<String>, id: u8, several: bool) -> Result<Option<PathBuf>, BadInput> {
+    match template {
+        None => Ok(None),
+        Some(t) if several && !t.contains("{id}") => Err(BadInput(format!(
+            "{flag} {t}: with several --id the path must hold {{id}} (one file per UAV)"
+        ))),
+        Some(t) => Ok(Some(PathBuf::from(t.replace("{id}", &id.to_string())))),
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -48,40 +107,53 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
-    let fleet = FleetConfig::load(&args.config)?;
-    let Some(uav) = fleet.uav(args.id).cloned() else {
-        return Err(FleetError::NoSuchUav {
-            path: args.config.clone(),
-            id: args.id,
+    let ids = args.id.0.clone();
+    let several = ids.len() > 1;
+    let offsets: Vec<f64> = match args.clock_offset_s.len() {
+        0 => vec![0.0; ids.len()],
+        1 => vec![args.clock_offset_s[0]; ids.len()],
+        n if n == ids.len() => args.clock_offset_s.clone(),
+        n => {
+            return Err(BadInput(format!(
+                "--clock-offset-s: {n} values for {} ids (give one, or one per id)",
+                ids.len()
+            ))
+            .into())
         }
-        .into());
     };
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("starting the tokio runtime")?;
-    rt.block_on(async move {
-        // States go to every other daemon and to the coordinator, or once to the group.
-        let mut swarm = match fleet_udp::bind(&fleet, Member::Uav(uav.id)).await {
-            Ok(s) => s,
-            // The fleet file's group does not work on this host: the file's fault (exit 2).
-            Err(e @ FleetSwarmError::Group(_)) => {
-                return Err(BadInput(format!("{}: {e}", args.config.display())).into())
+    let fleet = FleetConfig::load(&args.config)?;
+    for &id in &ids {
+        if fleet.uav(id).is_none() {
+            return Err(FleetError::NoSuchUav {
+                path: args.config.clone(),
+                id,
             }
-            Err(e) => return Err(e).context("setting up the swarm endpoint"),
-        };
-        let tlog = match &args.tlog {
-            Some(path) => Some(aviary::tlog::open(path).map_err(|e| BadInput(format!("{e:#}")))?),
-            None => None,
-        };
-        if let Some((sink, _)) = &tlog {
-            swarm.set_tlog(sink.clone());
+            .into());
         }
-        if let Some(f) = args.faults.to_faults(args.time_scale) {
-            swarm.set_faults(f, uav.id as u64);
-            tracing::warn!(faults = ?f, "injecting swarm faults on receive (test run)");
-        }
+    }
+    let mut paths = Vec::with_capacity(ids.len());
+    for &id in &ids {
+        paths.push((
+            path_for("--tlog", &args.tlog, id, several)?,
+            path_for("--goals-csv", &args.goals_csv, id, several)?,
+        ));
+    }
+    // One daemon keeps the two workers it always had. A host runs its daemons on one thread
+    // (`--host-threads`): `aviary sitl` starts one host per core, and threads of one host
+    // waking each other for every datagram cost more than they share.
+    let workers = if several { usize::from(args.host_threads) } else { 2 };
+    let rt = if workers <= 1 {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+    } else {
+        tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(workers)
+            .enable_all()
+            .build()
+    }
+    .context("starting the tokio runtime")?;
+    rt.block_on(async move {
         let cancel = CancellationToken::new();
         let on_signal = cancel.clone();
         tokio::spawn(async move {
@@ -89,28 +161,81 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             tracing::info!("signal received: shutting down");
             on_signal.cancel();
         });
-        let (sink, writer) = tlog.unzip();
-        aviary::uav::run::run_with(
-            &fleet,
-            uav.id,
-            ScaledClock::with_offset(args.time_scale, args.clock_offset_s),
-            swarm,
-            cancel,
-            aviary::uav::run::DaemonOptions {
-                tlog: sink,
-                goals_csv: args.goals_csv.clone(),
-                control_stall_s: None,
-            },
-        )
-        .await
-        .context("uav daemon")?;
-        // Every sink is gone with the tasks: the writer flushes and ends.
-        if let Some(w) = writer {
-            w.await
-                .context("tlog writer")?
-                .context("writing the tlog")?;
+        let fleet = std::sync::Arc::new(fleet);
+        let mut daemons = tokio::task::JoinSet::new();
+        let mut writers = Vec::new();
+        for ((&id, (tlog_path, goals_csv)), offset) in ids.iter().zip(paths).zip(offsets) {
+            // States go to every other daemon and to the coordinator, or once to the group.
+            let mut swarm = match fleet_udp::bind(&fleet, Member::Uav(id)).await {
+                Ok(s) => s,
+                // The fleet file's group does not work on this host: the file's fault (exit 2).
+                Err(e @ FleetSwarmError::Group(_)) => {
+                    return Err(BadInput(format!("{}: {e}", args.config.display())).into())
+                }
+                Err(e) => {
+                    return Err(e).with_context(|| format!("uav {id}: setting up the swarm endpoint"))
+                }
+            };
+            let tlog = match &tlog_path {
+                Some(path) => {
+                    Some(aviary::tlog::open(path).map_err(|e| BadInput(format!("{e:#}")))?)
+                }
+                None => None,
+            };
+            if let Some((sink, _)) = &tlog {
+                swarm.set_tlog(sink.clone());
+            }
+            if let Some(f) = args.faults.to_faults(args.time_scale) {
+                swarm.set_faults(f, id as u64);
+                tracing::warn!(uav = id, faults = ?f, "injecting swarm faults on receive (test run)");
+            }
+            let (sink, writer) = tlog.unzip();
+            writers.extend(writer.map(|w| (id, w)));
+            let fleet = fleet.clone();
+            let cancel = cancel.clone();
+            daemons.spawn(async move {
+                let r = aviary::uav::run::run_with(
+                    &fleet,
+                    id,
+                    ScaledClock::with_offset(args.time_scale, offset),
+                    swarm,
+                    cancel,
+                    aviary::uav::run::DaemonOptions {
+                        tlog: sink,
+                        goals_csv,
+                        control_stall_s: None,
+                    },
+                )
+                .await;
+                (id, r)
+            });
         }
-        Ok(ExitCode::SUCCESS)
+        if several {
+            tracing::info!(daemons = ids.len(), workers, "hosting daemons in one process");
+        }
+        // A daemon that fails takes the host down: the others are stopped the one way, each
+        // leaving its vehicle safe, and the error names the UAV.
+        let mut failed: Option<anyhow::Error> = None;
+        while let Some(joined) = daemons.join_next().await {
+            let error = match joined {
+                Ok((_, Ok(()))) => continue,
+                Ok((id, Err(e))) => anyhow::Error::new(e).context(format!("uav {id}: daemon")),
+                Err(e) => anyhow::anyhow!("a daemon task panicked: {e}"),
+            };
+            tracing::error!(error = %format!("{error:#}"), "daemon failed: stopping the others");
+            cancel.cancel();
+            failed.get_or_insert(error);
+        }
+        // Every sink is gone with the tasks: the writers flush and end.
+        for (id, w) in writers {
+            w.await
+                .with_context(|| format!("uav {id}: tlog writer"))?
+                .with_context(|| format!("uav {id}: writing the tlog"))?;
+        }
+        match failed {
+            Some(e) => Err(e),
+            None => Ok(ExitCode::SUCCESS),
+        }
     })
 }
 
@@ -133,5 +258,51 @@ async fn wait_for_signal() {
     #[cfg(not(unix))]
     {
         let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_take_single_ranges_and_lists_in_order() {
+        assert_eq!(parse_ids("7"), Ok(Ids(vec![7])));
+        assert_eq!(parse_ids("1-4"), Ok(Ids(vec![1, 2, 3, 4])));
+        assert_eq!(parse_ids("9,1-2, 5"), Ok(Ids(vec![9, 1, 2, 5])));
+        assert_eq!(parse_ids("200-255").map(|i| i.0.len()), Ok(56));
+    }
+
+    #[test]
+    fn bad_ids_say_what_is_wrong() {
+        for (bad, says) in [
+            ("0", "1..=255"),
+            ("256", "1..=255"),
+            ("x", "1..=255"),
+            ("", "1..=255"),
+            ("5-2", "backwards"),
+            ("1-3,2", "twice"),
+            ("1,,2", "1..=255"),
+        ] {
+            let e = parse_ids(bad).unwrap_err();
+            assert!(e.contains(says), "{bad:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn several_ids_need_a_path_per_uav() {
+        let t = Some("out/uav-{id}.tlog".to_string());
+        assert_eq!(
+            path_for("--tlog", &t, 12, true).unwrap(),
+            Some(PathBuf::from("out/uav-12.tlog"))
+        );
+        let plain = Some("out/uav.tlog".to_string());
+        assert_eq!(
+            path_for("--tlog", &plain, 3, false).unwrap(),
+            Some(PathBuf::from("out/uav.tlog"))
+        );
+        let e = path_for("--goals-csv", &plain, 3, true).unwrap_err();
+        assert!(e.0.contains("--goals-csv") && e.0.contains("{id}"), "{}", e.0);
+        assert_eq!(path_for("--tlog", &None, 3, true).unwrap(), None);
     }
 }
