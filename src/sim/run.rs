@@ -16,6 +16,94 @@ use crate::world::obstacle_view;
 use crate::world::scenario::Scenario;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+
+/// Fleets of at least this many UAVs step their control laws on rayon; below, the chunks'
+/// hand-over costs more than the laws (and Monte-Carlo runs are parallel already).
+pub const PARALLEL_FROM: usize = 64;
+
+/// A chunk's buffers for the law's inputs, allocated once per flight.
+struct Scratch {
+    neighbours: Vec<UavState>,
+    candidates: Vec<u32>,
+    views: Vec<ObstacleView>,
+}
+
+impl Scratch {
+    fn with_capacity(n: usize) -> Self {
+        Scratch {
+            neighbours: Vec::with_capacity(n),
+            candidates: Vec::with_capacity(n),
+            views: Vec::new(),
+        }
+    }
+}
+
+/// What every UAV's law reads in one step (shared, read-only).
+struct LawInputs<'a> {
+    scn: &'a Scenario,
+    params: &'a control::ControlParams,
+    measured: &'a [UavState],
+    measured_own: &'a [UavState],
+    grid: &'a FleetGrid,
+    goals: &'a [Goal],
+    range: f64,
+    act_lead_s: f64,
+    n_buildings: u32,
+    t: f64,
+    h: f64,
+}
+
+impl LawInputs<'_> {
+    /// UAV `i`'s command now, through its goal ramp and avoidance memory.
+    fn command(
+        &self,
+        i: usize,
+        ramp: &mut GoalRamp,
+        memory: &mut AvoidanceMemory,
+        sc: &mut Scratch,
+    ) -> Vec3 {
+        let scn = self.scn;
+        let own = self.measured_own.get(i).copied().unwrap_or(self.measured[i]);
+        // The grid's candidates come ascending, so the law sums its neighbours and obstacles
+        // in the order the all-pairs scan gave them.
+        self.grid.neighbour_candidates(i, &mut sc.candidates);
+        sc.neighbours.clear();
+        sc.neighbours.extend(
+            sc.candidates
+                .iter()
+                .map(|&j| self.measured[j as usize])
+                .filter(|m| (m.pos_enu_m - own.pos_enu_m).norm() < self.range),
+        );
+        sc.views.clear();
+        for &kk in self.grid.obstacle_candidates(i) {
+            let ob = match kk.checked_sub(self.n_buildings) {
+                None => &scn.buildings[kk as usize],
+                Some(o) => &scn.obstacles[o as usize],
+            };
+            sc.views.extend(obstacle_view(
+                kk,
+                self.n_buildings,
+                ob,
+                &own.pos_enu_m,
+                self.t + self.act_lead_s,
+                self.range,
+            ));
+        }
+        let goal = ramp.follow(self.t, self.goals[i], own.pos_enu_m);
+        let input = ControlInput {
+            own,
+            goal: Some(goal),
+            neighbours: &sc.neighbours,
+            obstacles: &sc.views,
+            // The flight direction when hovering: the goal's own velocity (the barrier frame's
+            // at the goal, turn included), as the daemon takes it.
+            barrier_vel_enu_mps: self.goals[i].vel_enu_mps,
+            dt_s: self.h,
+        };
+        control::compute(self.params, &scn.file.limits, memory, &input).accel_enu_mps2
+    }
+}
 
 /// The outcome of one flight.
 #[derive(Debug, Clone)]
@@ -159,9 +247,13 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let mut measured_own: Vec<UavState> = Vec::with_capacity(n);
     let mut measured_pos: Vec<Vec3> = Vec::with_capacity(n);
     let mut cmds: Vec<Vec3> = vec![Vec3::zeros(); n];
-    let mut neighbours: Vec<UavState> = Vec::with_capacity(n);
-    let mut candidates: Vec<u32> = Vec::with_capacity(n);
-    let mut views: Vec<ObstacleView> = Vec::new();
+    // One set of the law's buffers per chunk of UAVs (one chunk below PARALLEL_FROM).
+    let chunks = if n >= PARALLEL_FROM {
+        (rayon::current_num_threads() * 4).min(n)
+    } else {
+        1
+    };
+    let mut scratch: Vec<Scratch> = (0..chunks).map(|_| Scratch::with_capacity(n)).collect();
     let mut grid = FleetGrid::default();
 
     let mut traj = Trajectory {
@@ -219,51 +311,44 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
             measured_pos.clear();
             measured_pos.extend(measured.iter().map(|m| m.pos_enu_m));
             grid.build(&measured_pos, range, t, &scn.buildings, &scn.obstacles);
-            for i in 0..n {
-                let own = measured_own.get(i).copied().unwrap_or(measured[i]);
-                // The grid's candidates come ascending, so the law sums its neighbours and
-                // obstacles in the order the all-pairs scan gave them.
-                grid.neighbour_candidates(i, &mut candidates);
-                neighbours.clear();
-                neighbours.extend(
-                    candidates
-                        .iter()
-                        .map(|&j| measured[j as usize])
-                        .filter(|m| (m.pos_enu_m - own.pos_enu_m).norm() < range),
-                );
-                views.clear();
-                for &kk in grid.obstacle_candidates(i) {
-                    let ob = match kk.checked_sub(n_buildings) {
-                        None => &scn.buildings[kk as usize],
-                        Some(o) => &scn.obstacles[o as usize],
-                    };
-                    views.extend(obstacle_view(
-                        kk,
-                        n_buildings,
-                        ob,
-                        &own.pos_enu_m,
-                        t + act_lead_s,
-                        range,
-                    ));
+            // Each UAV's law reads this step's measurements and the grid and writes only its
+            // own ramp, memory and command: on rayon in chunks past PARALLEL_FROM UAVs (the
+            // same numbers in the same order per UAV, so the flight is the same either way).
+            let law = LawInputs {
+                scn,
+                params,
+                measured: &measured,
+                measured_own: &measured_own,
+                grid: &grid,
+                goals: &goals,
+                range,
+                act_lead_s,
+                n_buildings,
+                t,
+                h,
+            };
+            if n >= PARALLEL_FROM {
+                let cs = n.div_ceil(scratch.len());
+                cmds.par_chunks_mut(cs)
+                    .zip(ramps.par_chunks_mut(cs))
+                    .zip(memory.par_chunks_mut(cs))
+                    .zip(scratch.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(c, (((cmd_c, ramp_c), mem_c), sc))| {
+                        for j in 0..cmd_c.len() {
+                            cmd_c[j] = law.command(c * cs + j, &mut ramp_c[j], &mut mem_c[j], sc);
+                        }
+                    });
+            } else {
+                for i in 0..n {
+                    cmds[i] = law.command(i, &mut ramps[i], &mut memory[i], &mut scratch[0]);
                 }
-                let goal = ramps[i].follow(t, goals[i], own.pos_enu_m);
-                let input = ControlInput {
-                    own,
-                    goal: Some(goal),
-                    neighbours: &neighbours,
-                    obstacles: &views,
-                    // The flight direction when hovering: the goal's own velocity (the barrier
-                    // frame's at the goal, turn included), as the daemon takes it.
-                    barrier_vel_enu_mps: goals[i].vel_enu_mps,
-                    dt_s: h,
-                };
-                let cmd =
-                    control::compute(params, &f.limits, &mut memory[i], &input).accel_enu_mps2;
-                // What acts at the vehicle now: the command sent one link delay ago.
-                cmds[i] = match links.as_mut() {
-                    None => cmd,
-                    Some(l) => l.send(i, t, cmd),
-                };
+            }
+            // What acts at the vehicle now: the command sent one link delay ago.
+            if let Some(l) = links.as_mut() {
+                for (i, c) in cmds.iter_mut().enumerate() {
+                    *c = l.send(i, t, *c);
+                }
             }
             let gust = gusts.as_mut().map(|g| g.step());
             for i in 0..n {
