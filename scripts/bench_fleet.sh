@@ -7,9 +7,10 @@
 #   - every daemon's "control loop timing" line (achieved control rate, late ticks > 1.5 periods),
 #   - sitl_mock's final stats (frames received per vehicle per second, physics tick overruns),
 #   - the flight's PASSED/FAILED checks.
-# "Real time" = flight PASSED, the slowest daemon's control loop >= 47.5 Hz x TIME_SCALE (95 % of 50 Hz, wall)
-# and <= 1 % late ticks in every daemon. Stops at the first N that fails (see OUT/nN.stdout
-# for the failed check). Launch spacing: SPACING_M (default 1.5 m, as the cases).
+# "Real time" = flight PASSED and summary.json's timing kept real time: every daemon's
+# real-time factor (its loop's achieved rate over 50 Hz x TIME_SCALE, wall) >= 0.95 and no
+# daemon overloaded. Late ticks (> 1.5 periods apart) are shown beside it. Stops at the first N
+# that fails (see OUT/nN.stdout for the failed check). Launch spacing: SPACING_M (default 1.5 m, as the cases).
 #
 # Usage: scripts/bench_fleet.sh [N ...]        (default: 8 16 32 64 96)
 #   env: PROFILE=release to build and run release binaries (default: dev), DURATION_S=20,
@@ -26,7 +27,7 @@ AVIARY="$dir/aviary"
 export SITL_MOCK_BIN="$dir/sitl_mock" RUST_LOG=info NO_COLOR=1
 out_root="${OUT:-/tmp/aviary-bench-fleet}"
 mkdir -p "$out_root"
-printf '%5s %8s %12s %12s %10s %14s %10s %s\n' N result min_ctrl_hz max_late_% max_gap_ms mock_rx/veh/s mock_ovr verdict
+printf '%5s %8s %6s %9s %12s %12s %10s %14s %10s %s\n' N result rtf overloads min_ctrl_hz max_late_% max_gap_ms mock_rx/veh/s mock_ovr verdict
 for n in "${@:-8 16 32 64 96}"; do
   for n in $n; do
   a=$(python3 -c "import math;print(round(math.sqrt(4.5*$n),2))")
@@ -64,8 +65,15 @@ TOML
   t0=$(head -1 "$mock" | awk '{print $1}'); t1=$(grep stopped "$mock" | tail -1 | awk '{print $1}')
   life=$(python3 -c "from datetime import datetime as d;f=lambda s:d.fromisoformat(s.rstrip('Z'));print((f('$t1')-f('$t0')).total_seconds())" 2>/dev/null || echo 0)
   rxps=$(python3 -c "print(f'{${rx:-0}/$n/max($life,1e-9):.1f}')")
-  ok=$(python3 -c "print('yes' if '$res'=='PASSED' and $nstats==$n and float('${min_hz:-0}')>=47.5*${TIME_SCALE:-1} and float('${max_late:-100}')<=1.0 else 'NO')")
-  printf '%5s %8s %12s %12s %10s %14s %10s %s\n' "$n" "$res" "${min_hz:-?}" "$max_late" "${max_gap:-?}" "$rxps" "${ovr:-?}" "$ok"
+  read -r rtf overloads kept < <(python3 -c "
+import json
+try:
+    t = json.load(open('$out/summary.json'))['timing']
+    print(f\"{t['real_time_factor']:.3f} {t['overloads']} {t['kept_real_time']}\")
+except Exception:
+    print('? ? False')")
+  ok=$(python3 -c "print('yes' if '$res'=='PASSED' and $nstats==$n and '$kept'=='True' else 'NO')")
+  printf '%5s %8s %6s %9s %12s %12s %10s %14s %10s %s\n' "$n" "$res" "$rtf" "$overloads" "${min_hz:-?}" "$max_late" "${max_gap:-?}" "$rxps" "${ovr:-?}" "$ok"
   [ "$ok" = yes ] || exit 0
   done
 done

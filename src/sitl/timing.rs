@@ -4,10 +4,16 @@
 //!
 //! The processes of a run share one machine; when it cannot run them all in (scaled) real time
 //! the daemons' steps come late and their inputs wait, and the flight's figures say more about
-//! the machine than the controller. Each daemon judges its own loop ([`crate::uav::deadline`]);
-//! the run did not keep real time when any daemon judged itself overloaded.
+//! the machine than the controller. Each daemon judges its own loop ([`crate::uav::deadline`]),
+//! and its real-time factor is the rate its loop achieved over the rate it should have (the
+//! fleet's `control_hz` times the time scale, in wall time). The run did not keep real time when
+//! any daemon judged itself overloaded, or any daemon's factor is under
+//! [`REAL_TIME_FACTOR_MIN`].
 
 use serde::{Deserialize, Serialize};
+
+/// A run keeps real time when every daemon's loop achieved at least this share of its rate.
+pub const REAL_TIME_FACTOR_MIN: f64 = 0.95;
 
 /// One daemon's timing over its run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -27,6 +33,12 @@ pub struct DaemonTiming {
     pub overloads: u64,
     /// The share of its period the loop spent computing, per mille, at the end.
     pub load_permille: u64,
+    /// Steps per wall second over the run (the loop's achieved rate).
+    #[serde(default)]
+    pub rate_hz: f64,
+    /// `rate_hz` over the rate it should have had (`control_hz` x time scale): 1 = real time.
+    #[serde(default)]
+    pub real_time_factor: f64,
 }
 
 /// Every daemon's timing and the verdict.
@@ -42,7 +54,11 @@ pub struct StackTiming {
     pub worst_gap_ms: f64,
     /// Overloads over all daemons.
     pub overloads: u64,
-    /// No daemon judged itself overloaded, and every one reported.
+    /// The lowest real-time factor of any daemon (0 when none reported).
+    #[serde(default)]
+    pub real_time_factor: f64,
+    /// No daemon judged itself overloaded, every one reported, and every real-time factor is
+    /// at least [`REAL_TIME_FACTOR_MIN`].
     pub kept_real_time: bool,
 }
 
@@ -53,18 +69,20 @@ fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
     line[at..].split_whitespace().next()
 }
 
-/// The timing one daemon's log reports, if it logged its shutdown summary.
-pub fn daemon_timing(id: u8, log: &str) -> Option<DaemonTiming> {
+/// The timing one daemon's log reports, if it logged its shutdown summary; `nominal_hz` is the
+/// wall rate its loop should have had (`control_hz` x time scale).
+pub fn daemon_timing(id: u8, log: &str, nominal_hz: f64) -> Option<DaemonTiming> {
     let deadlines = log
         .lines()
         .rev()
         .find(|l| l.contains("control loop deadlines (scaled time)"))?;
-    let steps: u64 = log
-        .lines()
-        .rev()
-        .find(|l| l.contains("control loop timing"))
+    let timing = log.lines().rev().find(|l| l.contains("control loop timing"));
+    let steps: u64 = timing
         .and_then(|l| field(l, "ticks")?.parse().ok())
         .unwrap_or(0);
+    let rate_hz: f64 = timing
+        .and_then(|l| field(l, "rate_hz")?.parse().ok())
+        .unwrap_or(0.0);
     let num = |k: &str| field(deadlines, k).and_then(|v| v.parse::<f64>().ok());
     let late_steps = num("late_steps")? as u64;
     Some(DaemonTiming {
@@ -80,26 +98,42 @@ pub fn daemon_timing(id: u8, log: &str) -> Option<DaemonTiming> {
         worst_input_wait_ms: num("worst_input_wait_ms")?,
         overloads: num("overloads")? as u64,
         load_permille: num("load_permille").unwrap_or(0.0) as u64,
+        rate_hz,
+        real_time_factor: if nominal_hz > 0.0 {
+            rate_hz / nominal_hz
+        } else {
+            0.0
+        },
     })
 }
 
-/// The run's timing from every daemon's log (`(id, text)`).
-pub fn stack_timing<'a>(logs: impl IntoIterator<Item = (u8, &'a str)>) -> StackTiming {
+/// The run's timing from every daemon's log (`(id, text)`); `nominal_hz` as for
+/// [`daemon_timing`].
+pub fn stack_timing<'a>(
+    logs: impl IntoIterator<Item = (u8, &'a str)>,
+    nominal_hz: f64,
+) -> StackTiming {
     let mut daemons = Vec::new();
     let mut missing = Vec::new();
     for (id, text) in logs {
-        match daemon_timing(id, text) {
+        match daemon_timing(id, text, nominal_hz) {
             Some(t) => daemons.push(t),
             None => missing.push(id),
         }
     }
     let worst = |f: fn(&DaemonTiming) -> f64| daemons.iter().map(f).fold(0.0, f64::max);
     let overloads = daemons.iter().map(|d| d.overloads).sum();
+    let rtf = daemons
+        .iter()
+        .map(|d| d.real_time_factor)
+        .reduce(f64::min)
+        .unwrap_or(0.0);
     StackTiming {
         worst_late_share: worst(|d| d.late_share),
         worst_gap_ms: worst(|d| d.worst_gap_ms),
         overloads,
-        kept_real_time: overloads == 0 && missing.is_empty(),
+        real_time_factor: rtf,
+        kept_real_time: overloads == 0 && missing.is_empty() && rtf >= REAL_TIME_FACTOR_MIN,
         daemons,
         missing,
     }
@@ -117,7 +151,9 @@ mod tests {
 
     #[test]
     fn the_shutdown_lines_give_the_figures_and_an_overload_fails_real_time() {
-        let t = daemon_timing(1, LOG).unwrap();
+        // The sample's loop ran at 223.5 Hz against 250 (50 Hz at x5): a factor of 0.894.
+        let t = daemon_timing(1, LOG, 250.0).unwrap();
+        assert!((t.rate_hz - 223.5).abs() < 1e-9 && (t.real_time_factor - 0.894).abs() < 1e-9);
         assert_eq!(
             (t.steps, t.late_steps, t.overloads, t.load_permille),
             (6935, 12, 1, 37)
@@ -127,14 +163,22 @@ mod tests {
         );
         assert!((t.late_share - 12.0 / 6935.0).abs() < 1e-12);
         let clean = LOG.replace("overloads=1", "overloads=0");
-        let s = stack_timing([(1, clean.as_str()), (2, clean.as_str())]);
+        let s = stack_timing([(1, clean.as_str()), (2, clean.as_str())], 230.0);
         assert!(s.kept_real_time && s.missing.is_empty() && s.daemons.len() == 2);
-        let s = stack_timing([(1, clean.as_str()), (2, LOG)]);
+        // The same loops against 250 Hz: not overloaded, but not real time either.
+        let s = stack_timing([(1, clean.as_str()), (2, clean.as_str())], 250.0);
+        assert!(!s.kept_real_time && s.overloads == 0);
+        assert!((s.real_time_factor - 0.894).abs() < 1e-9);
+        let slower = clean.replace("rate_hz=223.50", "rate_hz=200.00");
+        let s = stack_timing([(1, clean.as_str()), (2, slower.as_str())], 230.0);
+        assert!(!s.kept_real_time, "the slowest daemon decides");
+        assert!((s.real_time_factor - 200.0 / 230.0).abs() < 1e-9);
+        let s = stack_timing([(1, clean.as_str()), (2, LOG)], 230.0);
         assert!(!s.kept_real_time);
         assert_eq!(s.overloads, 1);
         assert!((s.worst_gap_ms - 310.5).abs() < 1e-9);
         // A daemon that never logged its summary (killed, crashed) is missing: not kept.
-        let s = stack_timing([(1, clean.as_str()), (2, "starting\n")]);
+        let s = stack_timing([(1, clean.as_str()), (2, "starting\n")], 230.0);
         assert_eq!(s.missing, vec![2]);
         assert!(!s.kept_real_time);
     }

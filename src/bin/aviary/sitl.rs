@@ -109,6 +109,11 @@ pub struct SitlArgs {
     pub uav_processes: UavProcesses,
 }
 
+/// The scheduling priority (nice) of the daemons' processes: below the mock's and the
+/// coordinator's. On 2 cores with 32 UAVs it cut the mock's late physics ticks from 874 to 366
+/// and the daemons' late steps from 2.2 % to 0.8 % (scripts/bench_fleet.sh).
+const DAEMON_NICE: i32 = 5;
+
 /// `--uav-processes`: None for `auto`.
 #[derive(Debug, Clone, Copy)]
 pub struct UavProcesses(Option<usize>);
@@ -587,6 +592,15 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
                 .arg(format!("--clock-offset-s={}", offsets.join(",")))
                 .args(["--goals-csv", &file(&daemon_goals, "uav-N.csv")])
                 .stdout(Stdio::null());
+            // The mock stands in for the vehicles' own processors: when the machine is short,
+            // the daemons wait, not the physics and the telemetry (a lower priority is always
+            // allowed; a failure leaves the priority as it was).
+            unsafe {
+                cmd.pre_exec(|| {
+                    libc::setpriority(libc::PRIO_PROCESS, 0, DAEMON_NICE);
+                    Ok(())
+                });
+            }
             for id in a..=b {
                 probes.release(addrs.daemons[id - 1]);
             }
@@ -803,8 +817,11 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             (id as u8, std::fs::read_to_string(path).unwrap_or_default())
         })
         .collect();
+    let control_hz = aviary::fleet::FleetConfig::load(&out.join("fleet.toml"))
+        .map_or(aviary::fleet::config::Rates::default().control_hz, |f| f.rates.control_hz);
     summary.timing = Some(aviary::sitl::timing::stack_timing(
         logs.iter().map(|(id, t)| (*id, t.as_str())),
+        control_hz * k,
     ));
     let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;
     Ok(crate::sim::report(
