@@ -162,7 +162,8 @@ fn kept_share(scn: &Scenario, start: &[Vec3]) -> String {
 }
 
 /// One step of UAV 1 in case 4's deployed formation (50 UAVs, 3D, every other generator
-/// heard) against one warm step of the coordinator's planner for all 50.
+/// heard) against one warm step of the coordinator's planner for all 50; and the planner's
+/// warm step for 249 (config/scale249.toml).
 fn bench_steps(c: &mut Criterion) {
     let scn = load("case4");
     let f = &scn.file;
@@ -204,6 +205,27 @@ fn bench_steps(c: &mut Criterion) {
         b.iter(|| {
             t += 0.1;
             warm.step(t, &scn.buildings)
+        })
+    });
+    // The coordinator of a full MAVLink network: one warm step for 249 UAVs (its period at
+    // `goal_hz` 10 is 100 ms).
+    let big = load("scale249");
+    let start = start_positions(&big, &mut StdRng::seed_from_u64(1)).expect("launch pad");
+    let bf = &big.file;
+    let mut warm = FormationPlanner::new(
+        Barrier::new(bf.barrier),
+        &start,
+        bf.lloyd,
+        bf.formation.density,
+        bf.formation.initial_iters,
+        bf.formation.iters_per_step,
+        2,
+    );
+    let mut t = 0.0;
+    group.bench_function("centralised_all_249_3d", |b| {
+        b.iter(|| {
+            t += 0.1;
+            warm.step(t, &big.buildings)
         })
     });
     group.finish();

@@ -148,7 +148,10 @@ pub fn open_capped(
         lost: Arc::clone(&lost),
     };
     let path = path.to_path_buf();
+    // The writer's warnings carry the opener's span (a hosted daemon's `uav=N`).
+    let span = tracing::Span::current();
     let handle = tokio::task::spawn_blocking(move || {
+        let _span = span.enter();
         let mut w = std::io::BufWriter::with_capacity(64 * 1024, file);
         let mut buf = Vec::with_capacity(512);
         let mut n = 0u64;

@@ -416,7 +416,7 @@ fn uav_hosting_several_ids_refuses_bad_ids_and_shared_paths() {
         (&["--id", "2-1"][..], "backwards"),
         (&["--id", "1,1"][..], "twice"),
         (&["--id", "0"][..], "1..=255"),
-        (&["--id", "1-3"][..], "3"),
+        (&["--id", "1-3"][..], "no UAV with id 3"),
         (&["--id", "1-2", "--tlog", "/tmp/one.tlog"][..], "{id}"),
         (&["--id", "1-2", "--goals-csv", "/tmp/g.csv"][..], "{id}"),
         (&["--id", "1-2", "--clock-offset-s=0.5,1,2"][..], "3 values for 2 ids"),

@@ -274,9 +274,22 @@ fn case3_px4_daemons_hosted_in_two_processes() {
     check_csv_whole_flight(&scn, &traj, &summary);
     check_kinematics(&scn, &traj, "case3.toml", "px4");
     let logs = dir.path().join("logs");
+    let mut hosted = std::collections::HashMap::<u8, usize>::new();
     for host in ["uavs-1-6.log", "uavs-7-12.log"] {
         let text = std::fs::read_to_string(logs.join(host)).expect(host);
         assert!(text.contains("hosting daemons in one process daemons=6"), "{host}");
+        for line in text.lines() {
+            match aviary::sitl::hosts::line_uav(line) {
+                Some(id) => *hosted.entry(id).or_default() += 1,
+                // Only the host's own lines carry no daemon: every daemon's task, its link's
+                // reader and its tlog writer log under its `uav=N`.
+                None => assert!(
+                    line.contains("hosting daemons in one process")
+                        || line.contains("signal received: shutting down"),
+                    "{host}: a line of no daemon: {line}"
+                ),
+            }
+        }
     }
     for id in 1..=12u8 {
         let text = std::fs::read_to_string(logs.join(format!("uav-{id}.log"))).unwrap();
@@ -285,13 +298,8 @@ fn case3_px4_daemons_hosted_in_two_processes() {
             "uav {id}: its start in its log"
         );
         assert!(text.contains("control loop deadlines (scaled time)"), "uav {id}");
-        for line in text.lines() {
-            assert_eq!(
-                aviary::sitl::hosts::line_uav(line),
-                Some(id),
-                "uav-{id}.log holds another's line: {line}"
-            );
-        }
+        // Every line the host logged for it, and no other.
+        assert_eq!(text.lines().count(), hosted[&id], "uav {id}: lines in uav-{id}.log");
         assert!(dir.path().join(format!("tlogs/uav-{id}.tlog")).is_file());
         assert!(dir.path().join(format!("daemon_goals/uav-{id}.csv")).is_file());
     }

@@ -202,6 +202,16 @@ pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Result<Vec<Vec3>, La
 /// [`Scenario::parse`] does): its launch pad then always has room. `progress` is called with the fraction done after every
 /// sample. Deterministic: the same scenario and seed give the same flight.
 pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> SimResult {
+    simulate_with(scn, seed, progress, PARALLEL_FROM)
+}
+
+/// [`simulate`] with the control laws on rayon from `parallel_from` UAVs on.
+fn simulate_with(
+    scn: &Scenario,
+    seed: u64,
+    progress: &mut dyn FnMut(f64),
+    parallel_from: usize,
+) -> SimResult {
     let f = &scn.file;
     let n = f.swarm.n_uavs;
     let dt = f.dt_s;
@@ -248,7 +258,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     let mut measured_pos: Vec<Vec3> = Vec::with_capacity(n);
     let mut cmds: Vec<Vec3> = vec![Vec3::zeros(); n];
     // One set of the law's buffers per chunk of UAVs (one chunk below PARALLEL_FROM).
-    let chunks = if n >= PARALLEL_FROM {
+    let chunks = if n >= parallel_from {
         (rayon::current_num_threads() * 4).min(n)
     } else {
         1
@@ -327,7 +337,7 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
                 t,
                 h,
             };
-            if n >= PARALLEL_FROM {
+            if n >= parallel_from {
                 let cs = n.div_ceil(scratch.len());
                 cmds.par_chunks_mut(cs)
                     .zip(ramps.par_chunks_mut(cs))
@@ -389,4 +399,49 @@ pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> Sim
     summary.seed = seed;
     summary.barrier_stopped = stopped;
     SimResult { traj, summary }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The laws on rayon give the very flight the serial loop gives, sample for sample (noise,
+    /// lag and link delays included: their draws and queues stay serial).
+    #[test]
+    fn parallel_laws_fly_the_serial_flight() {
+        let text = r#"
+duration_s = 3.0
+dt_s = 0.1
+[swarm]
+n_uavs = 70
+launch_spacing_m = 1.6
+[barrier]
+center = [0.0, 0.0, 8.0]
+size = [14.0, 20.0, 6.0]
+velocity = [1.0, 0.0, 0.0]
+start_s = 0.5
+[control]
+avoidance = "3d"
+[noise]
+position_sigma_m = 0.05
+actuator_tau_s = 0.1
+autopilot_latency_s = 0.1
+swarm_latency_s = 0.1
+[[obstacles]]
+shape = "sphere"
+center = [3.0, 1.0, 2.0]
+radius = 1.0
+"#;
+        let scn = Scenario::parse(text, std::path::Path::new("t.toml")).expect("scenario");
+        let serial = simulate_with(&scn, 3, &mut |_| {}, usize::MAX);
+        let parallel = simulate_with(&scn, 3, &mut |_| {}, 1);
+        assert_eq!(serial.traj.samples.len(), parallel.traj.samples.len());
+        for (a, b) in serial.traj.samples.iter().zip(&parallel.traj.samples) {
+            assert_eq!(a.pos_enu_m, b.pos_enu_m, "t = {}", a.t_s);
+            assert_eq!(a.vel_enu_mps, b.vel_enu_mps, "t = {}", a.t_s);
+        }
+        // The flight moved: the comparison is of something.
+        let last = &serial.traj.samples.last().unwrap().pos_enu_m;
+        assert!(last.iter().zip(&serial.traj.samples[0].pos_enu_m).any(|(p, q)| (p - q).norm() > 1.0));
+    }
 }

@@ -6,7 +6,8 @@
 //! the daemons' steps come late and their inputs wait, and the flight's figures say more about
 //! the machine than the controller. Each daemon judges its own loop ([`crate::uav::deadline`]),
 //! and its real-time factor is the rate its loop achieved over the rate it should have (the
-//! fleet's `control_hz` times the time scale, in wall time). The run did not keep real time when
+//! faster of the fleet's `telemetry_hz` and `control_hz`, times the time scale, in wall time:
+//! the daemon steps on every fresh fix, the control rate its floor). The run did not keep real time when
 //! any daemon judged itself overloaded, or any daemon's factor is under
 //! [`REAL_TIME_FACTOR_MIN`].
 
@@ -36,7 +37,8 @@ pub struct DaemonTiming {
     /// Steps per wall second over the run (the loop's achieved rate).
     #[serde(default)]
     pub rate_hz: f64,
-    /// `rate_hz` over the rate it should have had (`control_hz` x time scale): 1 = real time.
+    /// `rate_hz` over the rate it should have had (the faster of `telemetry_hz` and
+    /// `control_hz`, x time scale): 1 = real time.
     #[serde(default)]
     pub real_time_factor: f64,
 }
@@ -70,7 +72,8 @@ fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
 }
 
 /// The timing one daemon's log reports, if it logged its shutdown summary; `nominal_hz` is the
-/// wall rate its loop should have had (`control_hz` x time scale).
+/// wall rate its loop should have had (the faster of `telemetry_hz` and `control_hz`, x time
+/// scale).
 pub fn daemon_timing(id: u8, log: &str, nominal_hz: f64) -> Option<DaemonTiming> {
     let deadlines = log
         .lines()

@@ -103,7 +103,7 @@ pub struct SitlArgs {
     /// How many `aviary uav` processes host the daemons: `auto` (one per UAV up to 16 UAVs;
     /// beyond, one per core, each hosting its share: a process per daemon costs a runtime
     /// and threads, and past a few dozen the machine spends its time switching between them)
-    /// or a number P in 1..=N. Every daemon has its own sockets, state and tasks either way;
+    /// or a number P >= 1 (more than N is N). Every daemon has its own sockets, state and tasks either way;
     /// logs/uav-N.log holds daemon N's lines (a host's whole log is logs/uavs-A-B.log).
     #[arg(long, default_value = "auto", value_name = "auto|P", value_parser = uav_processes)]
     pub uav_processes: UavProcesses,
@@ -717,7 +717,10 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
         let text = std::fs::read_to_string(&host_log).unwrap_or_default();
         for (id, lines) in aviary::sitl::hosts::split_log(&text, group.clone()) {
             let path = logs.join(format!("uav-{id}.log"));
-            std::fs::write(&path, lines).with_context(|| format!("writing {}", path.display()))?;
+            // Not fatal: the flight's own outcome (below) matters more than a log copy.
+            if let Err(e) = std::fs::write(&path, lines) {
+                tracing::warn!(path = %path.display(), error = %e, "could not write a daemon's log");
+            }
         }
     }
     let (killed_at, gcs_started_s) = result?;
@@ -817,11 +820,13 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             (id as u8, std::fs::read_to_string(path).unwrap_or_default())
         })
         .collect();
-    let control_hz = aviary::fleet::FleetConfig::load(&out.join("fleet.toml"))
-        .map_or(aviary::fleet::config::Rates::default().control_hz, |f| f.rates.control_hz);
+    // A daemon steps on every fresh fix, the control rate its floor: its loop's rate is the
+    // faster of the two (50 Hz each in the fleet files `aviary sitl` writes).
+    let rates = aviary::fleet::FleetConfig::load(&out.join("fleet.toml"))
+        .map_or(aviary::fleet::config::Rates::default(), |f| f.rates);
     summary.timing = Some(aviary::sitl::timing::stack_timing(
         logs.iter().map(|(id, t)| (*id, t.as_str())),
-        control_hz * k,
+        rates.control_hz.max(rates.telemetry_hz) * k,
     ));
     let files = write_flight(out, &scn_mock, &traj, &summary, !args.no_plots)?;
     Ok(crate::sim::report(

@@ -164,32 +164,47 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let fleet = std::sync::Arc::new(fleet);
         let mut daemons = tokio::task::JoinSet::new();
         let mut writers = Vec::new();
+        let mut failed: Option<anyhow::Error> = None;
         for ((&id, (tlog_path, goals_csv)), offset) in ids.iter().zip(paths).zip(offsets) {
-            // States go to every other daemon and to the coordinator, or once to the group.
-            let mut swarm = match fleet_udp::bind(&fleet, Member::Uav(id)).await {
-                Ok(s) => s,
-                // The fleet file's group does not work on this host: the file's fault (exit 2).
-                Err(e @ FleetSwarmError::Group(_)) => {
-                    return Err(BadInput(format!("{}: {e}", args.config.display())).into())
+            // Lines logged while setting daemon `id` up (its tlog writer's too) carry its id.
+            let span = tracing::info_span!("daemon", uav = id);
+            let setup = async {
+                // States go to every other daemon and to the coordinator, or once to the group.
+                let mut swarm = match fleet_udp::bind(&fleet, Member::Uav(id)).await {
+                    Ok(s) => s,
+                    // The fleet file's group does not work on this host: the file's fault (2).
+                    Err(e @ FleetSwarmError::Group(_)) => {
+                        return Err(BadInput(format!("{}: {e}", args.config.display())).into())
+                    }
+                    Err(e) => {
+                        return Err(anyhow::Error::new(e)
+                            .context(format!("uav {id}: setting up the swarm endpoint")))
+                    }
+                };
+                let tlog = match &tlog_path {
+                    Some(path) => Some(span.in_scope(|| aviary::tlog::open(path)).map_err(|e| {
+                        anyhow::Error::from(BadInput(format!("uav {id}: {e:#}")))
+                    })?),
+                    None => None,
+                };
+                if let Some((sink, _)) = &tlog {
+                    swarm.set_tlog(sink.clone());
                 }
+                if let Some(f) = args.faults.to_faults(args.time_scale) {
+                    swarm.set_faults(f, id as u64);
+                    tracing::warn!(uav = id, faults = ?f, "injecting swarm faults on receive (test run)");
+                }
+                anyhow::Ok((swarm, tlog.unzip()))
+            };
+            let (swarm, (sink, writer)) = match setup.await {
+                Ok(v) => v,
                 Err(e) => {
-                    return Err(e).with_context(|| format!("uav {id}: setting up the swarm endpoint"))
+                    // The daemons already started are stopped the one way (their vehicles
+                    // left safe) before the host exits.
+                    failed = Some(e);
+                    break;
                 }
             };
-            let tlog = match &tlog_path {
-                Some(path) => {
-                    Some(aviary::tlog::open(path).map_err(|e| BadInput(format!("{e:#}")))?)
-                }
-                None => None,
-            };
-            if let Some((sink, _)) = &tlog {
-                swarm.set_tlog(sink.clone());
-            }
-            if let Some(f) = args.faults.to_faults(args.time_scale) {
-                swarm.set_faults(f, id as u64);
-                tracing::warn!(uav = id, faults = ?f, "injecting swarm faults on receive (test run)");
-            }
-            let (sink, writer) = tlog.unzip();
             writers.extend(writer.map(|w| (id, w)));
             let fleet = fleet.clone();
             let cancel = cancel.clone();
@@ -210,27 +225,34 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 (id, r)
             });
         }
-        if several {
+        if failed.is_some() {
+            cancel.cancel();
+        } else if several {
             tracing::info!(daemons = ids.len(), workers, "hosting daemons in one process");
         }
-        // A daemon that fails takes the host down: the others are stopped the one way, each
-        // leaving its vehicle safe, and the error names the UAV.
-        let mut failed: Option<anyhow::Error> = None;
+        // A daemon that cannot start takes the host down: the others are stopped the one way,
+        // each leaving its vehicle safe, and the error names the UAV.
         while let Some(joined) = daemons.join_next().await {
-            let error = match joined {
+            let (uav, error) = match joined {
                 Ok((_, Ok(()))) => continue,
-                Ok((id, Err(e))) => anyhow::Error::new(e).context(format!("uav {id}: daemon")),
-                Err(e) => anyhow::anyhow!("a daemon task panicked: {e}"),
+                Ok((id, Err(e))) => (Some(id), anyhow::Error::new(e).context(format!("uav {id}: daemon"))),
+                Err(e) => (None, anyhow::anyhow!("a daemon task panicked: {e}")),
             };
-            tracing::error!(error = %format!("{error:#}"), "daemon failed: stopping the others");
+            tracing::error!(uav, error = %format!("{error:#}"), "daemon failed: stopping the others");
             cancel.cancel();
             failed.get_or_insert(error);
         }
-        // Every sink is gone with the tasks: the writers flush and end.
+        // Every sink is gone with the tasks: the writers flush and end. A daemon's failure is
+        // the error to report; a tlog's comes after it.
         for (id, w) in writers {
-            w.await
-                .with_context(|| format!("uav {id}: tlog writer"))?
-                .with_context(|| format!("uav {id}: writing the tlog"))?;
+            let written = w
+                .await
+                .with_context(|| format!("uav {id}: tlog writer"))
+                .and_then(|r| r.with_context(|| format!("uav {id}: writing the tlog")));
+            if let Err(e) = written {
+                tracing::error!(uav = id, error = %format!("{e:#}"), "tlog not complete");
+                failed.get_or_insert(e);
+            }
         }
         match failed {
             Some(e) => Err(e),

@@ -171,7 +171,8 @@ impl LinkTask {
 
 fn spawn_reader(conn: Arc<AutopilotConnection>) -> (Frames, tokio::task::JoinHandle<()>) {
     let (tx, rx) = mpsc::channel(512);
-    let h = tokio::spawn(async move {
+    // The reader logs under the link task's span (the daemon's `uav=N`).
+    let h = tokio::spawn(tracing::Instrument::instrument(async move {
         loop {
             match conn.recv().await {
                 Ok(frame) => {
@@ -186,7 +187,7 @@ fn spawn_reader(conn: Arc<AutopilotConnection>) -> (Frames, tokio::task::JoinHan
                 Err(e) => debug!(error = %e, "undecodable autopilot frame dropped"),
             }
         }
-    });
+    }, tracing::Span::current()));
     (rx, h)
 }
 
