@@ -15,7 +15,12 @@
 //! Reused between iterations: the lists are built from the generators' positions at one moment and
 //! stay exact while no generator has moved more than the slack `s` from there (a point's nearest
 //! generator is then at most `s` closer or farther than at the build, which both tests allow for).
-//! Only the coordinates in the lists are refreshed every iteration.
+//! Only the coordinates in the lists are refreshed every iteration. A formation carried along by
+//! its barrier moves as a whole: when the region and every generator have moved by one common
+//! shift `T` (the region's centre's, each generator within `s` of its build position plus `T`),
+//! the lists still hold for points shifted back by `T` (nearest among `g` at `x` is nearest among
+//! `g - T` at `x - T`), so a sample only looks its cell up at `x - T` and is compared with the
+//! generators where they are, by the very distances brute force computes.
 
 use rayon::prelude::*;
 
@@ -23,7 +28,7 @@ use rayon::prelude::*;
 /// cells to build and a larger table.
 pub(crate) const CELLS_PER_GENERATOR: f64 = 4.0;
 /// The slack `s` as a fraction of the cell edge: longer lists against fewer rebuilds.
-pub(crate) const SLACK_PER_CELL: f64 = 0.15;
+pub(crate) const SLACK_PER_CELL: f64 = 0.25;
 /// Cells of a level at or above which its lists are built in parallel.
 const PARALLEL_BUILD_CELLS: usize = 4096;
 /// Cells per parallel build task.
@@ -183,6 +188,9 @@ pub(crate) struct CellIndex {
     parts: Vec<Part>,
     /// Builds so far (for tests and benchmarks).
     builds: u64,
+    /// The common shift of the region and the generators since the build (m): cells are looked
+    /// up at `x - shift`.
+    shift: [f64; 3],
 }
 
 impl CellIndex {
@@ -195,18 +203,44 @@ impl CellIndex {
         // A region that shrank inside the built box keeps the lists (they cover it); one that
         // grew out of it, or shrank to less than half its extent on an axis, rebuilds. The
         // barrier's region narrows gradually past buildings and only grows back afterwards.
-        let fits = (0..3).all(|a| {
-            let (blo, bhi) = (self.geo.lo[a], self.geo.hi[a]);
-            lo[a] >= blo && hi[a] <= bhi && 2.0 * (hi[a] - lo[a]) >= bhi - blo
-        });
-        let stale = self.built.len() != n || !fits || {
-            let s2 = self.geo.slack * self.geo.slack;
-            self.built.iter().enumerate().any(|(i, b)| {
-                let d = [g[0][i] - b[0], g[1][i] - b[1], g[2][i] - b[2]];
-                // NaN compares false: a non-finite move also rebuilds.
-                !(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= s2)
-            })
+        // Both tests are tried with no shift and with the region centre's shift since the
+        // build (a formation carried along by its barrier).
+        let geo = self.geo;
+        let holds = |t: [f64; 3]| {
+            let fits = (0..3).all(|a| {
+                let (blo, bhi) = (geo.lo[a], geo.hi[a]);
+                // Within rounding (`eps`, as the cell look-up allows): a shifted-back region
+                // of the same size lands on the built box to the last bits.
+                lo[a] - t[a] >= blo - geo.eps
+                    && hi[a] - t[a] <= bhi + geo.eps
+                    && 2.0 * (hi[a] - lo[a]) >= bhi - blo
+            });
+            fits && {
+                let s2 = geo.slack * geo.slack;
+                self.built.iter().enumerate().all(|(i, b)| {
+                    let d = [
+                        g[0][i] - t[0] - b[0],
+                        g[1][i] - t[1] - b[1],
+                        g[2][i] - t[2] - b[2],
+                    ];
+                    // NaN compares false: a non-finite move also rebuilds.
+                    d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= s2
+                })
+            }
         };
+        let moved: [f64; 3] =
+            std::array::from_fn(|a| 0.5 * (lo[a] + hi[a]) - 0.5 * (geo.lo[a] + geo.hi[a]));
+        let shift = if self.built.len() != n {
+            None
+        } else if holds([0.0; 3]) {
+            Some([0.0; 3])
+        } else if moved.iter().all(|m| m.is_finite()) && holds(moved) {
+            Some(moved)
+        } else {
+            None
+        };
+        let stale = shift.is_none();
+        self.shift = shift.unwrap_or([0.0; 3]);
         if stale {
             self.build(lo, hi, g);
         }
@@ -257,13 +291,13 @@ impl CellIndex {
         self.locate(x, y, z).and_then(|l| self.scan(l, x, y, z))
     }
 
-    /// The list of the cell holding `(x, y, z)` (a range of entries), or `None` when the point
-    /// is outside the box. Hints the list into the cache: a batch of samples locates first and
+    /// The list of the cell holding `(x, y, z)` shifted back by the common shift since the
+    /// build (a range of entries), or `None` when that point is outside the built box. Hints the list into the cache: a batch of samples locates first and
     /// scans after, so the lists' cache misses overlap instead of following one another.
     #[inline(always)]
     pub(crate) fn locate(&self, x: f64, y: f64, z: f64) -> Option<(u32, u32)> {
         let geo = &self.geo;
-        let p = [x, y, z];
+        let p = [x - self.shift[0], y - self.shift[1], z - self.shift[2]];
         let e = geo.eps;
         if !(0..3).all(|a| p[a] >= geo.lo[a] - e && p[a] <= geo.hi[a] + e) {
             return None;
@@ -602,6 +636,68 @@ mod tests {
         assert_eq!(idx.builds(), 2);
         // Outside the box: no answer.
         assert_eq!(idx.nearest(-1.0, 5.0, 5.0), None);
+    }
+
+    /// A formation carried along by its region (a moving barrier): lists are kept across a
+    /// common shift of many cell edges, the answers stay brute force's, and a generator that
+    /// leaves the common motion by more than the slack rebuilds.
+    #[test]
+    fn a_formation_moving_with_its_region_keeps_its_lists() {
+        let mut rng = StdRng::seed_from_u64(9);
+        let (lo, hi) = ([0.0, 0.0, 0.0], [40.0, 30.0, 20.0]);
+        let home: Vec<Vec3> = (0..500)
+            .map(|_| {
+                Vec3::new(rng.random(), rng.random(), rng.random()).component_mul(&Vec3::from(hi))
+            })
+            .collect();
+        let mut idx = CellIndex::default();
+        let g = soa(&home);
+        assert!(idx.prepare(lo, hi, [&g[0], &g[1], &g[2]]));
+        let s = idx.geo.slack;
+        let step = Vec3::new(0.8, -0.3, 0.1);
+        let at = |k: usize, rng: &mut StdRng| {
+            // The region k steps on, every generator with it, each within the slack.
+            let t = step * k as f64;
+            let gens: Vec<Vec3> = home
+                .iter()
+                .map(|p| {
+                    let d = Vec3::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    );
+                    p + t + d.normalize() * (0.9 * s)
+                })
+                .collect();
+            let lo_k = [lo[0] + t.x, lo[1] + t.y, lo[2] + t.z];
+            let hi_k = [hi[0] + t.x, hi[1] + t.y, hi[2] + t.z];
+            (t, gens, lo_k, hi_k)
+        };
+        for k in 1..=10 {
+            let (t, gens, lo_k, hi_k) = at(k, &mut rng);
+            let g = soa(&gens);
+            assert!(!idx.prepare(lo_k, hi_k, [&g[0], &g[1], &g[2]]), "step {k}: rebuilt");
+            for _ in 0..5_000 {
+                let q = Vec3::new(rng.random(), rng.random(), rng.random())
+                    .component_mul(&Vec3::from(hi))
+                    + t;
+                check(&idx, &gens, &q);
+            }
+            // Outside the moved region: no answer (the caller searches every generator).
+            assert_eq!(idx.nearest(lo_k[0] - 1.0, lo_k[1] + 5.0, lo_k[2] + 5.0), None);
+        }
+        assert_eq!(idx.builds(), 1);
+        assert!(
+            step.x * 10.0 > 2.0 * idx.geo.h[0],
+            "a shift of several cell edges: {:?}",
+            idx.geo.h
+        );
+        // One generator leaves the common motion: rebuilt.
+        let (_, mut gens, lo_k, hi_k) = at(10, &mut rng);
+        gens[3].x += 3.0 * s;
+        let g = soa(&gens);
+        assert!(idx.prepare(lo_k, hi_k, [&g[0], &g[1], &g[2]]));
+        assert_eq!(idx.builds(), 2);
     }
 
     #[test]
