@@ -23,14 +23,15 @@ fn sitl_with(
     extra: &[&str],
 ) -> (Trajectory, Summary, aviary::fleet::FleetConfig) {
     let dir = tempfile::tempdir().unwrap();
-    sitl_in(dir.path(), case, autopilot, extra)
+    sitl_in(dir.path(), case, autopilot, TIME_SCALE, extra)
 }
 
-/// [`sitl_with`] writing into `dir`, for a test that reads the logs too.
+/// [`sitl_with`] at `time_scale`, writing into `dir`, for a test that reads the logs too.
 fn sitl_in(
     dir: &std::path::Path,
     case: &str,
     autopilot: &str,
+    time_scale: &str,
     extra: &[&str],
 ) -> (Trajectory, Summary, aviary::fleet::FleetConfig) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -43,7 +44,7 @@ fn sitl_in(
         ])
         .args([
             "--time-scale",
-            TIME_SCALE,
+            time_scale,
             "--autopilot",
             autopilot,
             "--no-plots",
@@ -265,12 +266,15 @@ fn case2_px4_coordinator_killed_at_30_s() {
 /// Case 3 with its 12 daemons hosted in two `aviary uav --id A-B` processes (as `aviary sitl`
 /// does past 16 UAVs): every check of the flight holds, each daemon's lines are in its own
 /// logs/uav-N.log (its start, its deadline summary, nobody else's), and summary.json's timing
-/// has all twelve.
+/// has all twelve. At time scale 2: two single-threaded hosts of six daemons each at x5 ran
+/// at real-time factors of 0.93-0.97 on the idle 2 cores (a process per daemon: 0.996), and
+/// one overloaded run under the test suite's load failed its final RMS after its holds.
 #[test]
 fn case3_px4_daemons_hosted_in_two_processes() {
     let scn = load("case3.toml");
     let dir = tempfile::tempdir().unwrap();
-    let (traj, summary, _) = sitl_in(dir.path(), "case3.toml", "px4", &["--uav-processes", "2"]);
+    let (traj, summary, _) =
+        sitl_in(dir.path(), "case3.toml", "px4", "2", &["--uav-processes", "2"]);
     check_csv_whole_flight(&scn, &traj, &summary);
     check_kinematics(&scn, &traj, "case3.toml", "px4");
     let logs = dir.path().join("logs");
