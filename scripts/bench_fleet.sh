@@ -7,9 +7,8 @@
 #   - every daemon's "control loop timing" line (achieved control rate, late ticks > 1.5 periods),
 #   - sitl_mock's final stats (frames received per vehicle per second, physics tick overruns),
 #   - the flight's PASSED/FAILED checks.
-# "Real time" = flight PASSED and summary.json's timing kept real time: every daemon's
-# real-time factor (its loop's achieved rate over 50 Hz x TIME_SCALE, wall) >= 0.95 and no
-# daemon overloaded. Late ticks (> 1.5 periods apart) are shown beside it. Stops at the first N
+# "Real time" = flight PASSED, no daemon overloaded (summary.json's kept_real_time) and every
+# daemon's real-time factor (its loop's achieved rate over 50 Hz x TIME_SCALE, wall) >= 0.95. Late ticks (> 1.5 periods apart) are shown beside it. Stops at the first N
 # that fails (see OUT/nN.stdout for the failed check). Launch spacing: SPACING_M (default 1.5 m, as the cases).
 #
 # Usage: scripts/bench_fleet.sh [N ...]        (default: 8 16 32 64 96)
@@ -72,7 +71,7 @@ try:
     print(f\"{t['real_time_factor']:.3f} {t['overloads']} {t['kept_real_time']}\")
 except Exception:
     print('? ? False')")
-  ok=$(python3 -c "print('yes' if '$res'=='PASSED' and $nstats==$n and '$kept'=='True' else 'NO')")
+  ok=$(python3 -c "print('yes' if '$res'=='PASSED' and $nstats==$n and '$kept'=='True' and '$rtf' != '?' and float('$rtf') >= 0.95 else 'NO')")
   printf '%5s %8s %6s %9s %12s %12s %10s %14s %10s %s\n' "$n" "$res" "$rtf" "$overloads" "${min_hz:-?}" "$max_late" "${max_gap:-?}" "$rxps" "${ovr:-?}" "$ok"
   [ "$ok" = yes ] || exit 0
   done

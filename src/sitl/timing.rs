@@ -7,13 +7,17 @@
 //! the machine than the controller. Each daemon judges its own loop ([`crate::uav::deadline`]),
 //! and its real-time factor is the rate its loop achieved over the rate it should have (the
 //! faster of the fleet's `telemetry_hz` and `control_hz`, times the time scale, in wall time:
-//! the daemon steps on every fresh fix, the control rate its floor). The run did not keep real time when
-//! any daemon judged itself overloaded, or any daemon's factor is under
-//! [`REAL_TIME_FACTOR_MIN`].
+//! the daemon steps on every fresh fix, the control rate its floor). The run did not keep real
+//! time when any daemon judged itself overloaded. The factor is a figure beside that verdict,
+//! not part of it: a lossy autopilot link lowers it too (fewer fixes, the floor 1.25 periods
+//! apart: 0.86-0.91 at 30 % loss on an idle machine), and the monitor already tells a loop that
+//! waited for its inputs from one that could not run. [`REAL_TIME_FACTOR_MIN`] is what a clean
+//! run should reach.
 
 use serde::{Deserialize, Serialize};
 
-/// A run keeps real time when every daemon's loop achieved at least this share of its rate.
+/// What a run with clean links on a machine that keeps up reaches: every daemon's loop at this
+/// share of its rate or more (`scripts/bench_fleet.sh` asks for it).
 pub const REAL_TIME_FACTOR_MIN: f64 = 0.95;
 
 /// One daemon's timing over its run.
@@ -59,8 +63,7 @@ pub struct StackTiming {
     /// The lowest real-time factor of any daemon (0 when none reported).
     #[serde(default)]
     pub real_time_factor: f64,
-    /// No daemon judged itself overloaded, every one reported, and every real-time factor is
-    /// at least [`REAL_TIME_FACTOR_MIN`].
+    /// No daemon judged itself overloaded, and every one reported.
     pub kept_real_time: bool,
 }
 
@@ -136,7 +139,7 @@ pub fn stack_timing<'a>(
         worst_gap_ms: worst(|d| d.worst_gap_ms),
         overloads,
         real_time_factor: rtf,
-        kept_real_time: overloads == 0 && missing.is_empty() && rtf >= REAL_TIME_FACTOR_MIN,
+        kept_real_time: overloads == 0 && missing.is_empty(),
         daemons,
         missing,
     }
@@ -168,14 +171,14 @@ mod tests {
         let clean = LOG.replace("overloads=1", "overloads=0");
         let s = stack_timing([(1, clean.as_str()), (2, clean.as_str())], 230.0);
         assert!(s.kept_real_time && s.missing.is_empty() && s.daemons.len() == 2);
-        // The same loops against 250 Hz: not overloaded, but not real time either.
+        // The same loops against 250 Hz: a factor of 0.894, reported; the verdict is the
+        // monitors' (no overload).
         let s = stack_timing([(1, clean.as_str()), (2, clean.as_str())], 250.0);
-        assert!(!s.kept_real_time && s.overloads == 0);
+        assert!(s.kept_real_time && s.overloads == 0);
         assert!((s.real_time_factor - 0.894).abs() < 1e-9);
         let slower = clean.replace("rate_hz=223.50", "rate_hz=200.00");
         let s = stack_timing([(1, clean.as_str()), (2, slower.as_str())], 230.0);
-        assert!(!s.kept_real_time, "the slowest daemon decides");
-        assert!((s.real_time_factor - 200.0 / 230.0).abs() < 1e-9);
+        assert!((s.real_time_factor - 200.0 / 230.0).abs() < 1e-9, "the slowest daemon's");
         let s = stack_timing([(1, clean.as_str()), (2, LOG)], 230.0);
         assert!(!s.kept_real_time);
         assert_eq!(s.overloads, 1);

@@ -204,18 +204,17 @@ pub fn report(label: &str, s: &aviary::sim::Summary, files: &[PathBuf]) -> ExitC
     if let Some(t) = &s.timing {
         if t.kept_real_time {
             println!(
-                "  real time kept: real-time factor {:.3} (the slowest daemon's loop), no daemon overloaded (worst gap between steps {:.0} ms, late share {:.1} %)",
+                "  real time kept: no daemon overloaded (real-time factor {:.3}, the slowest daemon's loop; worst gap between steps {:.0} ms, late share {:.1} %)",
                 t.real_time_factor,
                 t.worst_gap_ms,
                 t.worst_late_share * 100.0
             );
         } else {
             println!(
-                "  REAL TIME NOT KEPT: real-time factor {:.3} (the slowest daemon's loop; {:.2} needed), {} overload(s) over the daemons, worst gap between steps {:.0} ms{}: \
+                "  REAL TIME NOT KEPT: {} overload(s) over the daemons, real-time factor {:.3} (the slowest daemon's loop), worst gap between steps {:.0} ms{}: \
                  the machine could not run the stack at this time scale, so the figures are the machine's as much as the controller's",
-                t.real_time_factor,
-                aviary::sitl::timing::REAL_TIME_FACTOR_MIN,
                 t.overloads,
+                t.real_time_factor,
                 t.worst_gap_ms,
                 if t.missing.is_empty() {
                     String::new()
