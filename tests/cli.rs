@@ -419,7 +419,10 @@ fn uav_hosting_several_ids_refuses_bad_ids_and_shared_paths() {
         (&["--id", "1-3"][..], "no UAV with id 3"),
         (&["--id", "1-2", "--tlog", "/tmp/one.tlog"][..], "{id}"),
         (&["--id", "1-2", "--goals-csv", "/tmp/g.csv"][..], "{id}"),
-        (&["--id", "1-2", "--clock-offset-s=0.5,1,2"][..], "3 values for 2 ids"),
+        (
+            &["--id", "1-2", "--clock-offset-s=0.5,1,2"][..],
+            "3 values for 2 ids",
+        ),
     ] {
         let mut all = vec!["uav", "--config", &fleet];
         all.extend_from_slice(args);

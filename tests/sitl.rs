@@ -53,9 +53,8 @@ fn sitl_in(
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("aviary runs");
-    let logs = |name: &str| {
-        std::fs::read_to_string(dir.join("logs").join(name)).unwrap_or_default()
-    };
+    let logs =
+        |name: &str| std::fs::read_to_string(dir.join("logs").join(name)).unwrap_or_default();
     assert!(
         out.status.success(),
         "aviary sitl {case} failed:\n{}\n{}\ncoordinator log tail:\n{}\nuav 1 log tail:\n{}",
@@ -79,8 +78,7 @@ fn sitl_in(
     let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     let traj = Trajectory::read_csv(text.as_bytes()).unwrap();
     let summary: Summary =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     (traj, summary, fleet)
 }
 
@@ -273,15 +271,23 @@ fn case2_px4_coordinator_killed_at_30_s() {
 fn case3_px4_daemons_hosted_in_two_processes() {
     let scn = load("case3.toml");
     let dir = tempfile::tempdir().unwrap();
-    let (traj, summary, _) =
-        sitl_in(dir.path(), "case3.toml", "px4", "2", &["--uav-processes", "2"]);
+    let (traj, summary, _) = sitl_in(
+        dir.path(),
+        "case3.toml",
+        "px4",
+        "2",
+        &["--uav-processes", "2"],
+    );
     check_csv_whole_flight(&scn, &traj, &summary);
     check_kinematics(&scn, &traj, "case3.toml", "px4");
     let logs = dir.path().join("logs");
     let mut hosted = std::collections::HashMap::<u8, usize>::new();
     for host in ["uavs-1-6.log", "uavs-7-12.log"] {
         let text = std::fs::read_to_string(logs.join(host)).expect(host);
-        assert!(text.contains("hosting daemons in one process daemons=6"), "{host}");
+        assert!(
+            text.contains("hosting daemons in one process daemons=6"),
+            "{host}"
+        );
         for line in text.lines() {
             match aviary::sitl::hosts::line_uav(line) {
                 Some(id) => *hosted.entry(id).or_default() += 1,
@@ -301,11 +307,21 @@ fn case3_px4_daemons_hosted_in_two_processes() {
             text.contains(&format!("uav daemon starting uav={id} ")),
             "uav {id}: its start in its log"
         );
-        assert!(text.contains("control loop deadlines (scaled time)"), "uav {id}");
+        assert!(
+            text.contains("control loop deadlines (scaled time)"),
+            "uav {id}"
+        );
         // Every line the host logged for it, and no other.
-        assert_eq!(text.lines().count(), hosted[&id], "uav {id}: lines in uav-{id}.log");
+        assert_eq!(
+            text.lines().count(),
+            hosted[&id],
+            "uav {id}: lines in uav-{id}.log"
+        );
         assert!(dir.path().join(format!("tlogs/uav-{id}.tlog")).is_file());
-        assert!(dir.path().join(format!("daemon_goals/uav-{id}.csv")).is_file());
+        assert!(dir
+            .path()
+            .join(format!("daemon_goals/uav-{id}.csv"))
+            .is_file());
     }
     let timing = summary.timing.expect("timing in summary.json");
     assert_eq!(timing.daemons.len(), 12, "{timing:?}");

@@ -676,7 +676,10 @@ mod tests {
         for k in 1..=10 {
             let (t, gens, lo_k, hi_k) = at(k, &mut rng);
             let g = soa(&gens);
-            assert!(!idx.prepare(lo_k, hi_k, [&g[0], &g[1], &g[2]]), "step {k}: rebuilt");
+            assert!(
+                !idx.prepare(lo_k, hi_k, [&g[0], &g[1], &g[2]]),
+                "step {k}: rebuilt"
+            );
             for _ in 0..5_000 {
                 let q = Vec3::new(rng.random(), rng.random(), rng.random())
                     .component_mul(&Vec3::from(hi))
@@ -684,7 +687,10 @@ mod tests {
                 check(&idx, &gens, &q);
             }
             // Outside the moved region: no answer (the caller searches every generator).
-            assert_eq!(idx.nearest(lo_k[0] - 1.0, lo_k[1] + 5.0, lo_k[2] + 5.0), None);
+            assert_eq!(
+                idx.nearest(lo_k[0] - 1.0, lo_k[1] + 5.0, lo_k[2] + 5.0),
+                None
+            );
         }
         assert_eq!(idx.builds(), 1);
         assert!(

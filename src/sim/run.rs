@@ -64,7 +64,11 @@ impl LawInputs<'_> {
         sc: &mut Scratch,
     ) -> Vec3 {
         let scn = self.scn;
-        let own = self.measured_own.get(i).copied().unwrap_or(self.measured[i]);
+        let own = self
+            .measured_own
+            .get(i)
+            .copied()
+            .unwrap_or(self.measured[i]);
         // The grid's candidates come ascending, so the law sums its neighbours and obstacles
         // in the order the all-pairs scan gave them.
         self.grid.neighbour_candidates(i, &mut sc.candidates);
@@ -442,6 +446,9 @@ radius = 1.0
         }
         // The flight moved: the comparison is of something.
         let last = &serial.traj.samples.last().unwrap().pos_enu_m;
-        assert!(last.iter().zip(&serial.traj.samples[0].pos_enu_m).any(|(p, q)| (p - q).norm() > 1.0));
+        assert!(last
+            .iter()
+            .zip(&serial.traj.samples[0].pos_enu_m)
+            .any(|(p, q)| (p - q).norm() > 1.0));
     }
 }

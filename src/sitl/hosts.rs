@@ -47,7 +47,10 @@ pub fn line_uav(line: &str) -> Option<u8> {
         let i = from + at;
         let before = line[..i].chars().next_back();
         if matches!(before, Some('{') | Some(' ')) {
-            let digits: String = line[i + 4..].chars().take_while(char::is_ascii_digit).collect();
+            let digits: String = line[i + 4..]
+                .chars()
+                .take_while(char::is_ascii_digit)
+                .collect();
             return digits.parse().ok();
         }
         from = i + 4;
@@ -118,6 +121,8 @@ mod tests {
         assert!(split[0].1.contains("control loop deadlines"));
         assert_eq!(split[1].0, 12);
         assert_eq!(split[1].1.lines().count(), 2);
-        assert!(split[1].1.starts_with("2026-12-21T04:00:00Z  INFO aviary::uav::run: uav daemon starting uav=12"));
+        assert!(split[1].1.starts_with(
+            "2026-12-21T04:00:00Z  INFO aviary::uav::run: uav daemon starting uav=12"
+        ));
     }
 }

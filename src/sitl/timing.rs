@@ -82,7 +82,10 @@ pub fn daemon_timing(id: u8, log: &str, nominal_hz: f64) -> Option<DaemonTiming>
         .lines()
         .rev()
         .find(|l| l.contains("control loop deadlines (scaled time)"))?;
-    let timing = log.lines().rev().find(|l| l.contains("control loop timing"));
+    let timing = log
+        .lines()
+        .rev()
+        .find(|l| l.contains("control loop timing"));
     let steps: u64 = timing
         .and_then(|l| field(l, "ticks")?.parse().ok())
         .unwrap_or(0);
@@ -178,7 +181,10 @@ mod tests {
         assert!((s.real_time_factor - 0.894).abs() < 1e-9);
         let slower = clean.replace("rate_hz=223.50", "rate_hz=200.00");
         let s = stack_timing([(1, clean.as_str()), (2, slower.as_str())], 230.0);
-        assert!((s.real_time_factor - 200.0 / 230.0).abs() < 1e-9, "the slowest daemon's");
+        assert!(
+            (s.real_time_factor - 200.0 / 230.0).abs() < 1e-9,
+            "the slowest daemon's"
+        );
         let s = stack_timing([(1, clean.as_str()), (2, LOG)], 230.0);
         assert!(!s.kept_real_time);
         assert_eq!(s.overloads, 1);

@@ -350,10 +350,12 @@ pub fn run(args: SitlArgs) -> anyhow::Result<ExitCode> {
         use aviary::link::LinkAddress;
         match LinkAddress::parse(link) {
             Ok(LinkAddress::UdpIn { .. } | LinkAddress::UdpOut { .. }) => {}
-            Ok(_) => return Err(crate::BadInput(format!(
+            Ok(_) => {
+                return Err(crate::BadInput(format!(
                 "--gcs {link}: must be udpin:HOST:PORT or udpout:HOST:PORT (the GCS link is UDP)"
             ))
-            .into()),
+                .into())
+            }
             Err(e) => return Err(crate::BadInput(format!("--gcs: {e}")).into()),
         }
     }

@@ -89,7 +89,12 @@ pub fn parse_ids(s: &str) -> Result<Ids, String> {
 
 /// `template` for UAV `id`: `{id}` replaced; with several ids a path without `{id}` would have
 /// every daemon write the same file.
-fn path_for(flag: &str, template: &Option<String>, id: u8, several: bool) -> Result<Option<PathBuf>, BadInput> {
+fn path_for(
+    flag: &str,
+    template: &Option<String>,
+    id: u8,
+    several: bool,
+) -> Result<Option<PathBuf>, BadInput> {
     match template {
         None => Ok(None),
         Some(t) if several && !t.contains("{id}") => Err(BadInput(format!(
@@ -141,7 +146,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // One daemon keeps the two workers it always had. A host runs its daemons on one thread
     // (`--host-threads`): `aviary sitl` starts one host per core, and threads of one host
     // waking each other for every datagram cost more than they share.
-    let workers = if several { usize::from(args.host_threads) } else { 2 };
+    let workers = if several {
+        usize::from(args.host_threads)
+    } else {
+        2
+    };
     let rt = if workers <= 1 {
         tokio::runtime::Builder::new_current_thread()
             .enable_all()
@@ -324,7 +333,11 @@ mod tests {
             Some(PathBuf::from("out/uav.tlog"))
         );
         let e = path_for("--goals-csv", &plain, 3, true).unwrap_err();
-        assert!(e.0.contains("--goals-csv") && e.0.contains("{id}"), "{}", e.0);
+        assert!(
+            e.0.contains("--goals-csv") && e.0.contains("{id}"),
+            "{}",
+            e.0
+        );
         assert_eq!(path_for("--tlog", &None, 3, true).unwrap(), None);
     }
 }

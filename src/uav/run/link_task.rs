@@ -172,22 +172,25 @@ impl LinkTask {
 fn spawn_reader(conn: Arc<AutopilotConnection>) -> (Frames, tokio::task::JoinHandle<()>) {
     let (tx, rx) = mpsc::channel(512);
     // The reader logs under the link task's span (the daemon's `uav=N`).
-    let h = tokio::spawn(tracing::Instrument::instrument(async move {
-        loop {
-            match conn.recv().await {
-                Ok(frame) => {
-                    if tx.send(frame).await.is_err() {
+    let h = tokio::spawn(tracing::Instrument::instrument(
+        async move {
+            loop {
+                match conn.recv().await {
+                    Ok(frame) => {
+                        if tx.send(frame).await.is_err() {
+                            return;
+                        }
+                    }
+                    Err(mavlink::error::MessageReadError::Io(e)) => {
+                        warn!(error = %e, "autopilot link read failed");
                         return;
                     }
+                    Err(e) => debug!(error = %e, "undecodable autopilot frame dropped"),
                 }
-                Err(mavlink::error::MessageReadError::Io(e)) => {
-                    warn!(error = %e, "autopilot link read failed");
-                    return;
-                }
-                Err(e) => debug!(error = %e, "undecodable autopilot frame dropped"),
             }
-        }
-    }, tracing::Span::current()));
+        },
+        tracing::Span::current(),
+    ));
     (rx, h)
 }
 
