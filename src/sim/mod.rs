@@ -4,6 +4,7 @@
 pub mod churn;
 pub mod faults;
 pub mod grid;
+mod law;
 pub mod metrics;
 pub mod montecarlo;
 pub mod output;
