@@ -262,7 +262,8 @@ fn case2_px4_coordinator_killed_at_30_s() {
 }
 
 /// Case 3 with its 12 daemons hosted in two `aviary uav --id A-B` processes (as `aviary sitl`
-/// does past 16 UAVs): every check of the flight holds, each daemon's lines are in its own
+/// does past 16 UAVs), on multicast so that each host hears the group through its one tap:
+/// every check of the flight holds, each daemon's lines are in its own
 /// logs/uav-N.log (its start, its deadline summary, nobody else's), and summary.json's timing
 /// has all twelve. At time scale 2: two single-threaded hosts of six daemons each at x5 ran
 /// at real-time factors of 0.93-0.97 on the idle 2 cores (a process per daemon: 0.996), and
@@ -276,7 +277,7 @@ fn case3_px4_daemons_hosted_in_two_processes() {
         "case3.toml",
         "px4",
         "2",
-        &["--uav-processes", "2"],
+        &["--uav-processes", "2", "--swarm-transport", "multicast"],
     );
     check_csv_whole_flight(&scn, &traj, &summary);
     check_kinematics(&scn, &traj, "case3.toml", "px4");
@@ -284,8 +285,9 @@ fn case3_px4_daemons_hosted_in_two_processes() {
     let mut hosted = std::collections::HashMap::<u8, usize>::new();
     for host in ["uavs-1-6.log", "uavs-7-12.log"] {
         let text = std::fs::read_to_string(logs.join(host)).expect(host);
+        // On multicast each host hears the group once, through one tap.
         assert!(
-            text.contains("hosting daemons in one process daemons=6"),
+            text.contains("hosting daemons in one process daemons=6 workers=1 group_taps=1"),
             "{host}"
         );
         for line in text.lines() {

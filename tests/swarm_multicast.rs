@@ -14,7 +14,8 @@ use aviary::geom::Vec3;
 use aviary::sitl::{derive_fleet, set_loopback_transport, SitlAddrs};
 use aviary::swarm::fleet_udp::{self, Member};
 use aviary::swarm::{
-    DropReason, Identity, SwarmCodec, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, UdpSwarm,
+    DropReason, GroupTap, Identity, SwarmCodec, SwarmMsg, SwarmStatsSnapshot, SwarmTransport,
+    UdpSwarm,
 };
 use aviary::world::scenario::Scenario;
 use std::collections::BTreeSet;
@@ -51,8 +52,13 @@ fn free_port() -> u16 {
 }
 
 /// Binds the UAV endpoints on port 0, writes the fleet with their addresses, and sets each up
-/// from it (the daemons' [`fleet_udp`] path).
-async fn fleet_and_endpoints(kind: TransportKind) -> (FleetConfig, Vec<UdpSwarm>) {
+/// from it (the daemons' [`fleet_udp`] path): each with its own group socket, or (`hosted`)
+/// all hearing the group through one tap, as daemons hosted in one process do; the tap is
+/// returned, to be run.
+async fn fleet_and_endpoints(
+    kind: TransportKind,
+    hosted: bool,
+) -> (FleetConfig, Vec<UdpSwarm>, Option<GroupTap>) {
     let key = Some([0x5a; 32]);
     let mut eps = Vec::new();
     for id in 1..=N as u8 {
@@ -80,10 +86,15 @@ async fn fleet_and_endpoints(kind: TransportKind) -> (FleetConfig, Vec<UdpSwarm>
     set_loopback_transport(&mut fleet, kind, free_port());
     // What a fleet file with these keys loads as (validation included).
     let fleet = FleetConfig::parse(&fleet.to_toml(), Path::new("fleet.toml")).unwrap();
+    let tap = hosted.then(|| {
+        fleet_udp::open_tap(&fleet, eps[0].local_addr())
+            .unwrap()
+            .expect("a group fleet")
+    });
     for (i, ep) in eps.iter_mut().enumerate() {
-        fleet_udp::configure(ep, &fleet, Member::Uav(i as u8 + 1)).unwrap();
+        fleet_udp::configure_hosted(ep, &fleet, Member::Uav(i as u8 + 1), tap.as_ref()).unwrap();
     }
-    (fleet, eps)
+    (fleet, eps, tap)
 }
 
 /// A UAV's swarm side: a state and an ACTIVE heartbeat every 50 ms, everything received noted.
@@ -181,8 +192,10 @@ async fn until(what: &str, mut f: impl FnMut() -> bool) {
     assert!(r.is_ok(), "timed out waiting for: {what}");
 }
 
-async fn fly_on_a_group(kind: TransportKind) {
-    let (fleet, eps) = fleet_and_endpoints(kind).await;
+async fn fly_on_a_group(kind: TransportKind, hosted: bool) {
+    let (fleet, eps, tap) = fleet_and_endpoints(kind, hosted).await;
+    let tap_stop = CancellationToken::new();
+    let tap = tap.map(|t| tokio::spawn(t.run(tap_stop.clone())));
     let group = fleet.swarm.group_addr.unwrap();
     let uav2 = eps[1].local_addr();
     let stats: Vec<_> = eps.iter().map(|e| e.stats_handle()).collect();
@@ -252,6 +265,25 @@ async fn fly_on_a_group(kind: TransportKind) {
             DropReason::Replay
         };
         assert_eq!(st.dropped(want), 1, "uav {id}: {}", st.dropped_by_reason());
+        assert_eq!(st.overruns, 0, "uav {id}");
+    }
+    if let Some(tap) = tap {
+        tap_stop.cancel();
+        let read = timeout(LONG, tap).await.unwrap().unwrap().unwrap();
+        // Once per datagram on the group for all four endpoints: what each of them took in
+        // (its own echoes included) came through the one socket.
+        let per_endpoint: Vec<u64> = stats
+            .iter()
+            .map(|s| {
+                let s = s.snapshot();
+                s.datagrams_in + s.own_echoes
+            })
+            .collect();
+        eprintln!("{kind:?} tap read {read} datagrams; endpoints took {per_endpoint:?}");
+        assert!(
+            per_endpoint.iter().all(|&n| n <= read && n > 0),
+            "{per_endpoint:?} of {read}"
+        );
     }
     let cs = report.stats;
     eprintln!(
@@ -272,12 +304,24 @@ async fn fly_on_a_group(kind: TransportKind) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn four_uavs_and_the_coordinator_on_a_loopback_multicast_group() {
-    fly_on_a_group(TransportKind::Multicast).await;
+    fly_on_a_group(TransportKind::Multicast, false).await;
+}
+
+/// The same four UAVs hosted in one process: they hear the group through one tap, and each
+/// sees, accepts, ignores and drops exactly what it did with a group socket of its own.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn four_hosted_uavs_hear_a_multicast_group_through_one_tap() {
+    fly_on_a_group(TransportKind::Multicast, true).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn four_uavs_and_the_coordinator_on_loopback_broadcast() {
-    fly_on_a_group(TransportKind::Broadcast).await;
+    fly_on_a_group(TransportKind::Broadcast, false).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn four_hosted_uavs_hear_loopback_broadcast_through_one_tap() {
+    fly_on_a_group(TransportKind::Broadcast, true).await;
 }
 
 /// An unsigned fleet on a group: the allowlist holds as on unicast (each member sends from its
@@ -285,7 +329,7 @@ async fn four_uavs_and_the_coordinator_on_loopback_broadcast() {
 /// is taken.
 #[tokio::test]
 async fn an_unsigned_group_accepts_members_only_from_their_addresses() {
-    let (mut fleet, eps) = fleet_and_endpoints(TransportKind::Multicast).await;
+    let (mut fleet, eps, _) = fleet_and_endpoints(TransportKind::Multicast, false).await;
     fleet.fleet.signing_key_hex = None;
     fleet.fleet.sign_autopilot_links = false;
     let mut rx = fleet_udp::bind(&fleet, Member::Coordinator).await.unwrap();

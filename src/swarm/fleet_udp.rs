@@ -2,9 +2,11 @@
 //! its own address and identity, the fleet's signing key, then either the unicast peers or
 //! the fleet's group (`swarm.transport`, `swarm.group_addr`), and in an unsigned fleet the
 //! [`SenderAllowlist`] (with a warning). `aviary uav`, `aviary coordinator` and the test rigs
-//! all go through here.
+//! all go through here; a process hosting several daemons on a group hears it through one
+//! [`GroupTap`] per interface ([`open_tap`], [`bind_hosted`]).
 
 use super::group::GroupError;
+use super::tap::GroupTap;
 use super::udp::{SenderAllowlist, UdpSwarm};
 use super::wire::Identity;
 use super::TransportError;
@@ -56,12 +58,31 @@ impl Member {
 
 /// Binds `member`'s own address and sets the endpoint up for `fleet` ([`configure`]).
 pub async fn bind(fleet: &FleetConfig, member: Member) -> Result<UdpSwarm, FleetSwarmError> {
+    bind_hosted(fleet, member, None).await
+}
+
+/// [`bind`] for an endpoint of a hosting process: on a group transport, with `tap`, the group
+/// is heard through it rather than through a socket of the endpoint's own.
+pub async fn bind_hosted(
+    fleet: &FleetConfig,
+    member: Member,
+    tap: Option<&GroupTap>,
+) -> Result<UdpSwarm, FleetSwarmError> {
     let (addr, identity) = member.addr_and_identity(fleet)?;
     let mut swarm = UdpSwarm::bind(addr, vec![], identity, fleet.signing_key())
         .await
         .map_err(|source| FleetSwarmError::Bind { addr, source })?;
-    configure(&mut swarm, fleet, member)?;
+    configure_hosted(&mut swarm, fleet, member, tap)?;
     Ok(swarm)
+}
+
+/// The tap a hosting process hears the fleet's group through, for its endpoints whose own
+/// addresses are on `own`'s interface; None when the fleet's transport is unicast.
+pub fn open_tap(fleet: &FleetConfig, own: SocketAddr) -> Result<Option<GroupTap>, FleetSwarmError> {
+    match fleet.group() {
+        Some((kind, group)) => Ok(Some(GroupTap::open(kind, group, own)?)),
+        None => Ok(None),
+    }
 }
 
 /// Sets up an endpoint already bound (a test rig binds port 0 before it writes the fleet):
@@ -71,6 +92,16 @@ pub fn configure(
     swarm: &mut UdpSwarm,
     fleet: &FleetConfig,
     member: Member,
+) -> Result<(), FleetSwarmError> {
+    configure_hosted(swarm, fleet, member, None)
+}
+
+/// [`configure`], hearing the group through `tap` when one is given (see [`bind_hosted`]).
+pub fn configure_hosted(
+    swarm: &mut UdpSwarm,
+    fleet: &FleetConfig,
+    member: Member,
+    tap: Option<&GroupTap>,
 ) -> Result<(), FleetSwarmError> {
     let me = swarm.identity().system_id;
     let mut peers: Vec<SocketAddr> = fleet
@@ -84,7 +115,10 @@ pub fn configure(
     }
     swarm.set_peers(peers);
     if let Some((kind, group)) = fleet.group() {
-        swarm.join_group(kind, group)?;
+        match tap {
+            Some(tap) => swarm.join_group_via(tap)?,
+            None => swarm.join_group(kind, group)?,
+        }
     }
     if fleet.signing_key().is_none() {
         // Without a key only the source address says who sent a frame: each UAV from its

@@ -9,6 +9,7 @@ pub mod group;
 pub mod mem;
 pub mod msg;
 pub mod stats;
+pub mod tap;
 pub mod udp;
 pub mod wire;
 
@@ -16,5 +17,6 @@ pub use allowlist::SenderAllowlist;
 pub use mem::{channel_pair, MemHub, MemSwarm};
 pub use msg::{Counters, StatusText, SwarmMsg, SwarmTransport, TransportError};
 pub use stats::{CountersLog, DropLog, SwarmStats, SwarmStatsSnapshot};
+pub use tap::GroupTap;
 pub use udp::UdpSwarm;
 pub use wire::{Datagram, DropReason, Header, Identity, SigningClock, SwarmCodec};

@@ -1,6 +1,7 @@
 //! Counters of one swarm endpoint: messages received (valid), datagrams sent, send errors,
 //! dropped datagrams per reason, the traffic in and out (datagrams, bytes) and what a group
-//! transport hears that is not for it (its own datagrams looped back, goals for other UAVs). Atomic, so a handle can be read from another task while the
+//! transport hears that is not for it (its own datagrams looped back, goals for other UAVs) and,
+//! hosted behind a tap, the group datagrams it fell too far behind to read (overruns). Atomic, so a handle can be read from another task while the
 //! transport is busy. Also the two log throttles: [`DropLog`] (per-reason token bucket for drop
 //! lines) and [`CountersLog`] (the periodic info line of the totals).
 
@@ -28,6 +29,7 @@ pub struct SwarmStats {
     bytes_out: AtomicU64,
     own_echoes: AtomicU64,
     others_goals: AtomicU64,
+    overruns: AtomicU64,
 }
 
 /// A copy of the counters at one moment.
@@ -52,6 +54,10 @@ pub struct SwarmStatsSnapshot {
     /// Goals for other UAVs heard on the group by a UAV: ignored, not drops or refusals (each
     /// goal addresses its UAV; on a group everyone hears all of them).
     pub others_goals: u64,
+    /// Group datagrams lost before this endpoint read them because it fell behind the hosting
+    /// process's tap ([`super::tap`]; never on an endpoint with its own sockets, where the
+    /// kernel's buffer overflows unseen instead).
+    pub overruns: u64,
 }
 
 impl SwarmStatsSnapshot {
@@ -85,7 +91,8 @@ impl SwarmStatsSnapshot {
 /// `reasons x (BURST + T / 10 s)` lines, each saying how many were not logged since the last.
 #[derive(Debug, Clone)]
 pub struct DropLog {
-    buckets: [(f64, Option<Instant>, u64); DropReason::ALL.len()],
+    /// One bucket per reason, and the last for overruns.
+    buckets: [(f64, Option<Instant>, u64); DropReason::ALL.len() + 1],
 }
 
 impl Default for DropLog {
@@ -98,14 +105,23 @@ impl DropLog {
     /// Full buckets.
     pub fn new() -> Self {
         DropLog {
-            buckets: [(DROP_LOG_BURST as f64, None, 0); DropReason::ALL.len()],
+            buckets: [(DROP_LOG_BURST as f64, None, 0); DropReason::ALL.len() + 1],
         }
     }
 
     /// A drop for `reason` at `now`: `Some(suppressed since the last line)` when it may be
     /// logged, None when it may not (it is then counted as suppressed).
     pub fn allow(&mut self, reason: DropReason, now: Instant) -> Option<u64> {
-        let (tokens, last, suppressed) = &mut self.buckets[reason.index()];
+        self.allow_bucket(reason.index(), now)
+    }
+
+    /// As [`DropLog::allow`], for datagrams lost to an overrun (a bucket of their own).
+    pub fn allow_overrun(&mut self, now: Instant) -> Option<u64> {
+        self.allow_bucket(DropReason::ALL.len(), now)
+    }
+
+    fn allow_bucket(&mut self, bucket: usize, now: Instant) -> Option<u64> {
+        let (tokens, last, suppressed) = &mut self.buckets[bucket];
         if let Some(l) = *last {
             let refill =
                 now.saturating_duration_since(l).as_secs_f64() / DROP_LOG_REFILL.as_secs_f64();
@@ -147,6 +163,7 @@ impl CountersLog {
             dropped = s.dropped_total(),
             own_echoes = s.own_echoes,
             others_goals = s.others_goals,
+            overruns = s.overruns,
             by_reason = %s.dropped_by_reason(),
             "swarm counters"
         );
@@ -184,6 +201,10 @@ impl SwarmStats {
         self.others_goals.fetch_add(1, Ordering::Relaxed);
     }
 
+    pub fn add_overruns(&self, lost: u64) {
+        self.overruns.fetch_add(lost, Ordering::Relaxed);
+    }
+
     pub fn add_send_error(&self) {
         self.send_errors.fetch_add(1, Ordering::Relaxed);
     }
@@ -207,6 +228,7 @@ impl SwarmStats {
             bytes_in: self.bytes_in.load(Ordering::Relaxed),
             bytes_out: self.bytes_out.load(Ordering::Relaxed),
             own_echoes: self.own_echoes.load(Ordering::Relaxed),
+            overruns: self.overruns.load(Ordering::Relaxed),
             others_goals: self.others_goals.load(Ordering::Relaxed),
         }
     }

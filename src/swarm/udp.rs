@@ -15,9 +15,10 @@
 
 pub use super::allowlist::SenderAllowlist;
 use super::faults::{FaultStage, NetFaults};
-use super::group::{Group, GroupError};
+use super::group::{Group, GroupError, GroupRx};
 use super::msg::{SwarmMsg, SwarmTransport, TransportError};
 use super::stats::{DropLog, SwarmStats, SwarmStatsSnapshot};
+use super::tap::GroupTap;
 use super::wire::{DropReason, Header, Identity, SwarmCodec, COMP_ONBOARD_COMPUTER};
 use crate::fleet::config::TransportKind;
 use std::collections::{HashSet, VecDeque};
@@ -25,6 +26,7 @@ use std::io::ErrorKind;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use tokio::net::UdpSocket;
+use tokio::sync::broadcast::error::RecvError;
 
 /// Datagrams read before the receiver yields to the runtime once (bounded work per wake-up).
 pub const RECV_BUDGET: u32 = 64;
@@ -96,6 +98,18 @@ impl UdpSwarm {
     pub fn join_group(&mut self, kind: TransportKind, group: SocketAddr) -> Result<(), GroupError> {
         let g = Group::open(kind, group, self.local, &self.socket)?;
         tracing::info!(local = %self.local, %group, transport = kind.as_str(), "swarm group joined");
+        self.group = Some(g);
+        self.group_buf = vec![0u8; 65_536];
+        Ok(())
+    }
+
+    /// [`UdpSwarm::join_group`] for an endpoint hosted beside others: the group is heard
+    /// through the host's `tap` (one socket for all of them) instead of a socket of its own;
+    /// every datagram is then handled as if read from an own group socket.
+    pub fn join_group_via(&mut self, tap: &GroupTap) -> Result<(), GroupError> {
+        let g = Group::via_tap(tap, self.local, &self.socket)?;
+        tracing::info!(local = %self.local, group = %g.dest, transport = g.kind.as_str(),
+            "swarm group joined through the host's tap");
         self.group = Some(g);
         self.group_buf = vec![0u8; 65_536];
         Ok(())
@@ -278,16 +292,43 @@ impl UdpSwarm {
                 tokio::task::yield_now().await;
             }
             let next_due = self.faults.as_ref().and_then(|f| f.next_due());
-            let (received, via_group) = match (next_due, &self.group) {
+            let (received, via_group) = match (next_due, &mut self.group) {
                 (Some(due), None) => tokio::select! {
                     r = self.socket.recv_from(&mut self.buf) => (r, false),
                     _ = tokio::time::sleep_until(due) => continue,
                 },
                 (None, None) => (self.socket.recv_from(&mut self.buf).await, false),
-                (due, Some(g)) => tokio::select! {
-                    r = self.socket.recv_from(&mut self.buf) => (r, false),
-                    r = g.socket.recv_from(&mut self.group_buf) => (r, true),
-                    _ = sleep_until_some(due) => continue,
+                (due, Some(g)) => match &mut g.rx {
+                    GroupRx::Socket(gs) => tokio::select! {
+                        r = self.socket.recv_from(&mut self.buf) => (r, false),
+                        r = gs.recv_from(&mut self.group_buf) => (r, true),
+                        _ = sleep_until_some(due) => continue,
+                    },
+                    GroupRx::Tap(rx) => tokio::select! {
+                        r = self.socket.recv_from(&mut self.buf) => (r, false),
+                        r = rx.recv() => match r {
+                            Ok(d) => {
+                                let n = d.bytes.len();
+                                self.group_buf[..n].copy_from_slice(&d.bytes);
+                                (Ok((n, d.from)), true)
+                            }
+                            Err(RecvError::Lagged(lost)) => {
+                                // Fell behind the host's tap: the oldest datagrams are gone,
+                                // as from a full socket buffer.
+                                self.stats.add_overruns(lost);
+                                if let Some(suppressed) =
+                                    self.drop_log.allow_overrun(std::time::Instant::now())
+                                {
+                                    tracing::warn!(lost, suppressed,
+                                        "swarm group datagrams lost: this endpoint fell behind \
+                                         the host's tap (rate-limited log)");
+                                }
+                                continue;
+                            }
+                            Err(RecvError::Closed) => return Err(TransportError::Closed),
+                        },
+                        _ = sleep_until_some(due) => continue,
+                    },
                 },
             };
             let (n, from) = match received {

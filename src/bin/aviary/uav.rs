@@ -1,11 +1,13 @@
 //! `aviary uav`: the daemon on one UAV's companion computer, or (`--id 1-40`) one process
-//! hosting the daemons of several simulated UAVs, each with its own sockets, state and tasks.
+//! hosting the daemons of several simulated UAVs, each with its own sockets, state and tasks
+//! (on a multicast or broadcast fleet they hear the group through the host's one tap).
 
 use crate::BadInput;
 use anyhow::Context;
 use aviary::clock::ScaledClock;
 use aviary::fleet::{FleetConfig, FleetError};
 use aviary::swarm::fleet_udp::{self, FleetSwarmError, Member};
+use aviary::swarm::GroupTap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tokio_util::sync::CancellationToken;
@@ -41,6 +43,12 @@ pub struct Args {
     /// With several ids: the threads of the runtime they share (1 = all on one thread).
     #[arg(long, value_name = "T", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
     pub host_threads: u16,
+    /// With several ids on a multicast or broadcast fleet: give each daemon its own socket on
+    /// the group (the kernel then delivers every datagram once per daemon) instead of the
+    /// host's one hearing of the group handed to all of them (once per host, as one companion
+    /// computer would hear it). For comparison only.
+    #[arg(long)]
+    pub own_group_sockets: bool,
     #[command(flatten)]
     pub faults: crate::faults::SwarmFaultArgs,
     /// Test only: this daemon's clock reads this many seconds more than the others'
@@ -171,6 +179,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             on_signal.cancel();
         });
         let fleet = std::sync::Arc::new(fleet);
+        // A host on a group hears it once, through one tap per interface of its daemons'
+        // addresses, and hands every datagram to each of them.
+        let share_group = several && fleet.group().is_some() && !args.own_group_sockets;
+        let mut taps = std::collections::BTreeMap::<std::net::IpAddr, GroupTap>::new();
         let mut daemons = tokio::task::JoinSet::new();
         let mut writers = Vec::new();
         let mut failed: Option<anyhow::Error> = None;
@@ -179,7 +191,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let span = tracing::info_span!("daemon", uav = id);
             let setup = async {
                 // States go to every other daemon and to the coordinator, or once to the group.
-                let mut swarm = match fleet_udp::bind(&fleet, Member::Uav(id)).await {
+                let own = fleet.uav(id).expect("checked above").swarm_addr;
+                if share_group && !taps.contains_key(&own.ip()) {
+                    match fleet_udp::open_tap(&fleet, own) {
+                        Ok(Some(tap)) => {
+                            taps.insert(own.ip(), tap);
+                        }
+                        Ok(None) => {}
+                        Err(e) => {
+                            return Err(BadInput(format!("{}: {e}", args.config.display())).into())
+                        }
+                    }
+                }
+                let tap = taps.get(&own.ip());
+                let mut swarm = match fleet_udp::bind_hosted(&fleet, Member::Uav(id), tap).await {
                     Ok(s) => s,
                     // The fleet file's group does not work on this host: the file's fault (2).
                     Err(e @ FleetSwarmError::Group(_)) => {
@@ -205,7 +230,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 }
                 anyhow::Ok((swarm, tlog.unzip()))
             };
-            let (swarm, (sink, writer)) = match setup.await {
+            let (swarm, (sink, writer)) = match tracing::Instrument::instrument(setup, span.clone()).await {
                 Ok(v) => v,
                 Err(e) => {
                     // The daemons already started are stopped the one way (their vehicles
@@ -237,20 +262,49 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if failed.is_some() {
             cancel.cancel();
         } else if several {
-            tracing::info!(daemons = ids.len(), workers, "hosting daemons in one process");
+            tracing::info!(
+                daemons = ids.len(),
+                workers,
+                group_taps = taps.len(),
+                "hosting daemons in one process"
+            );
+        }
+        // The taps outlive the daemons (stopped after them), so no daemon sees its group
+        // closed while it shuts down.
+        let taps_cancel = CancellationToken::new();
+        let mut taps_running = tokio::task::JoinSet::new();
+        for (ip, tap) in std::mem::take(&mut taps) {
+            let group = tap.group();
+            let stop = taps_cancel.clone();
+            taps_running.spawn(async move { (ip, group, tap.run(stop).await) });
         }
         // A daemon that cannot start takes the host down: the others are stopped the one way,
-        // each leaving its vehicle safe, and the error names the UAV.
-        while let Some(joined) = daemons.join_next().await {
-            let (uav, error) = match joined {
-                Ok((_, Ok(()))) => continue,
-                Ok((id, Err(e))) => (Some(id), anyhow::Error::new(e).context(format!("uav {id}: daemon"))),
-                Err(e) => (None, anyhow::anyhow!("a daemon task panicked: {e}")),
+        // each leaving its vehicle safe, and the error names the UAV. So does a tap that
+        // cannot read its group any more.
+        loop {
+            let (uav, error) = tokio::select! {
+                joined = daemons.join_next() => match joined {
+                    None => break,
+                    Some(Ok((_, Ok(())))) => continue,
+                    Some(Ok((id, Err(e)))) => {
+                        (Some(id), anyhow::Error::new(e).context(format!("uav {id}: daemon")))
+                    }
+                    Some(Err(e)) => (None, anyhow::anyhow!("a daemon task panicked: {e}")),
+                },
+                Some(tap) = taps_running.join_next(), if !taps_running.is_empty() => match tap {
+                    Ok((ip, group, Ok(_))) => (None, anyhow::anyhow!("the tap of {group} on {ip} ended")),
+                    Ok((ip, group, Err(e))) => {
+                        (None, anyhow::Error::new(e).context(format!("reading the swarm group {group} on {ip}")))
+                    }
+                    Err(e) => (None, anyhow::anyhow!("a group tap panicked: {e}")),
+                },
             };
             tracing::error!(uav, error = %format!("{error:#}"), "daemon failed: stopping the others");
             cancel.cancel();
             failed.get_or_insert(error);
         }
+        taps_cancel.cancel();
+        while taps_running.join_next().await.is_some() {}
         // Every sink is gone with the tasks: the writers flush and end. A daemon's failure is
         // the error to report; a tlog's comes after it.
         for (id, w) in writers {
