@@ -13,8 +13,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
-use tokio::sync::mpsc;
+use std::sync::{Arc, Condvar, Mutex};
 
 /// The size cap of a log opened with [`open`]: 256 MiB.
 pub const DEFAULT_CAP_BYTES: u64 = 256 * 1024 * 1024;
@@ -48,17 +47,32 @@ pub fn split_frames(datagram: &[u8]) -> Vec<&[u8]> {
 
 /// Reads a .tlog back: (time in µs, frame) records, stopping at the first incomplete one.
 pub fn records(bytes: &[u8]) -> Vec<(u64, &[u8])> {
-    let mut out = Vec::new();
+    records_of(bytes).collect()
+}
+
+/// [`records`] without collecting them.
+fn records_of(bytes: &[u8]) -> impl Iterator<Item = (u64, &[u8])> {
     let mut rest = bytes;
-    while rest.len() >= 8 {
+    std::iter::from_fn(move || {
+        if rest.len() < 8 {
+            return None;
+        }
         let t = u64::from_be_bytes(rest[..8].try_into().expect("8 bytes"));
-        let Some(n) = frame_len(&rest[8..]) else {
-            break;
-        };
-        out.push((t, &rest[8..8 + n]));
+        let n = frame_len(&rest[8..])?;
+        let frame = &rest[8..8 + n];
         rest = &rest[8 + n..];
-    }
-    out
+        Some((t, frame))
+    })
+}
+
+fn write_batch(
+    w: &mut std::io::BufWriter<std::fs::File>,
+    bytes: &[u8],
+    path: &Path,
+) -> std::io::Result<()> {
+    w.write_all(bytes).inspect_err(|e| {
+        tracing::error!(path = %path.display(), error = %e, "tlog write failed");
+    })
 }
 
 /// The MAVLink 2 wire bytes of a decoded message (for links whose transport hands over messages,
@@ -81,42 +95,84 @@ pub struct TlogError {
     pub source: std::io::Error,
 }
 
-/// Where transports send the frames they see. Cheap to clone; recording never blocks a sender.
+/// Where transports send the frames they see. Cheap to clone; recording never blocks a sender
+/// for longer than appending the record's bytes to the writer's next batch.
 #[derive(Debug, Clone)]
 pub struct TlogSink {
-    tx: mpsc::Sender<(u64, Vec<u8>)>,
-    /// Set by the writer once the cap is reached: records are not even queued any more.
-    full: Arc<AtomicBool>,
+    shared: Arc<Shared>,
+    /// Held by every sink clone: when the last one goes, the writer writes what is left and
+    /// ends.
+    _alive: Arc<Alive>,
+}
+
+/// What the sinks and the writer share.
+#[derive(Debug, Default)]
+struct Shared {
+    batch: Mutex<Batch>,
+    /// Wakes the writer when a record goes into an empty batch, or the last sink goes.
+    wake: Condvar,
+    /// Set by the writer once the cap is reached: records are not even gathered any more.
+    full: AtomicBool,
     /// Records lost because the writer was behind.
-    lost: Arc<AtomicU64>,
+    lost: AtomicU64,
+}
+
+/// The records gathered for the writer's next write, already encoded.
+#[derive(Debug, Default)]
+struct Batch {
+    bytes: Vec<u8>,
+    records: usize,
+    /// The last sink is gone.
+    closed: bool,
+}
+
+#[derive(Debug)]
+struct Alive(Arc<Shared>);
+
+impl Drop for Alive {
+    fn drop(&mut self) {
+        let mut b = self.0.batch.lock().unwrap_or_else(|p| p.into_inner());
+        b.closed = true;
+        drop(b);
+        self.0.wake.notify_one();
+    }
 }
 
 impl TlogSink {
     /// Records every frame of `datagram`, stamped with the wall clock now.
     pub fn record(&self, datagram: &[u8]) {
-        if self.full.load(Ordering::Relaxed) {
+        let shared = &self.shared;
+        if shared.full.load(Ordering::Relaxed) {
             return;
         }
         let t_us = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_micros() as u64);
-        for frame in split_frames(datagram) {
-            match self.tx.try_send((t_us, frame.to_vec())) {
-                Ok(()) => {}
-                Err(mpsc::error::TrySendError::Full(_)) => {
-                    if self.lost.fetch_add(1, Ordering::Relaxed) == 0 {
-                        tracing::warn!("tlog writer behind: records lost (counted at the end)");
-                    }
+        let mut b = shared.batch.lock().unwrap_or_else(|p| p.into_inner());
+        let was_empty = b.records == 0;
+        let mut rest = datagram;
+        while let Some(n) = frame_len(rest) {
+            if b.records >= QUEUE_RECORDS {
+                if shared.lost.fetch_add(1, Ordering::Relaxed) == 0 {
+                    tracing::warn!("tlog writer behind: records lost (counted at the end)");
                 }
-                // A closed writer means shutdown is under way: the frame is not needed any more.
-                Err(mpsc::error::TrySendError::Closed(_)) => {}
+            } else {
+                encode_record(t_us, &rest[..n], &mut b.bytes);
+                b.records += 1;
             }
+            rest = &rest[n..];
+        }
+        let wake = was_empty && b.records > 0;
+        drop(b);
+        if wake {
+            // The writer waits only on an empty batch: one wake-up per batch, not per frame.
+            shared.wake.notify_one();
         }
     }
 
     /// Records lost so far because the writer was behind.
     pub fn lost(&self) -> u64 {
-        self.lost.load(Ordering::Relaxed)
+        self.shared.lost.load(Ordering::Relaxed)
     }
 }
 
@@ -139,13 +195,10 @@ pub fn open_capped(
         path: path.to_path_buf(),
         source,
     })?;
-    let (tx, mut rx) = mpsc::channel::<(u64, Vec<u8>)>(QUEUE_RECORDS);
-    let full = Arc::new(AtomicBool::new(false));
-    let lost = Arc::new(AtomicU64::new(0));
+    let shared = Arc::new(Shared::default());
     let sink = TlogSink {
-        tx,
-        full: Arc::clone(&full),
-        lost: Arc::clone(&lost),
+        shared: Arc::clone(&shared),
+        _alive: Arc::new(Alive(Arc::clone(&shared))),
     };
     let path = path.to_path_buf();
     // The writer's warnings carry the opener's span (a hosted daemon's `uav=N`).
@@ -153,42 +206,56 @@ pub fn open_capped(
     let handle = tokio::task::spawn_blocking(move || {
         let _span = span.enter();
         let mut w = std::io::BufWriter::with_capacity(64 * 1024, file);
-        let mut buf = Vec::with_capacity(512);
         let mut n = 0u64;
         let mut bytes = 0u64;
-        let mut write = |t: u64, frame: &[u8], w: &mut std::io::BufWriter<std::fs::File>| {
-            if full.load(Ordering::Relaxed) {
-                return Ok(()); // drain what was queued before the cap was reached
+        let mut spare = Vec::new();
+        loop {
+            // Wait for a record (or the end), then take the whole batch.
+            let mut b = shared.batch.lock().unwrap_or_else(|p| p.into_inner());
+            while b.records == 0 && !b.closed {
+                b = shared.wake.wait(b).unwrap_or_else(|p| p.into_inner());
             }
-            buf.clear();
-            encode_record(t, frame, &mut buf);
-            if bytes + buf.len() as u64 > cap_bytes {
-                full.store(true, Ordering::Relaxed);
-                tracing::warn!(path = %path.display(), cap_bytes, records = n,
-                    "tlog reached its size cap: recording stopped");
-                return w.flush();
+            let closed = b.closed;
+            let records = std::mem::take(&mut b.records) as u64;
+            std::mem::swap(&mut b.bytes, &mut spare);
+            drop(b);
+            if !shared.full.load(Ordering::Relaxed) && records > 0 {
+                let len = spare.len() as u64;
+                if bytes + len > cap_bytes {
+                    // Whole records up to the cap, then no more.
+                    let mut keep = 0usize;
+                    let mut kept = 0u64;
+                    for (_, frame) in records_of(&spare) {
+                        if bytes + (keep + 8 + frame.len()) as u64 > cap_bytes {
+                            break;
+                        }
+                        keep += 8 + frame.len();
+                        kept += 1;
+                    }
+                    write_batch(&mut w, &spare[..keep], &path)?;
+                    bytes += keep as u64;
+                    n += kept;
+                    shared.full.store(true, Ordering::Relaxed);
+                    tracing::warn!(path = %path.display(), cap_bytes, records = n,
+                        "tlog reached its size cap: recording stopped");
+                } else {
+                    write_batch(&mut w, &spare, &path)?;
+                    bytes += len;
+                    n += records;
+                }
+                w.flush()?;
             }
-            if let Err(e) = w.write_all(&buf) {
-                tracing::error!(path = %path.display(), error = %e, "tlog write failed");
-                return Err(e);
+            spare.clear();
+            if closed {
+                break;
             }
-            bytes += buf.len() as u64;
-            n += 1;
-            Ok(())
-        };
-        // Park for the first record, then gather for a while before writing: a writer parked
-        // on every record costs each sender a thread wake-up and the file a write per frame,
-        // which for a host of many daemons was most of its time.
-        while let Some((t, frame)) = rx.blocking_recv() {
-            write(t, &frame, &mut w)?;
+            // Gather for a while before the next write: a writer woken for every record costs
+            // each sender a thread wake-up and the file a write per frame, which for a host of
+            // many daemons was most of its time.
             std::thread::sleep(FLUSH_PERIOD);
-            while let Ok((t, frame)) = rx.try_recv() {
-                write(t, &frame, &mut w)?;
-            }
-            w.flush()?;
         }
         w.flush()?;
-        let lost = lost.load(Ordering::Relaxed);
+        let lost = shared.lost.load(Ordering::Relaxed);
         if lost > 0 {
             tracing::warn!(path = %path.display(), lost, "tlog records lost (writer behind)");
         }

@@ -1,11 +1,12 @@
 //! Outgoing MAVLink 2 frames: a dialect message or a raw payload, with this endpoint's system,
 //! component and sequence number, signed when a [`Signer`] is set.
 
+use crate::crc::mavlink_crc;
 use crate::dialect::MavMessage;
 use crate::frame::extra_crc;
 use crate::signing::Signer;
 use crate::{IFLAG_SIGNED, MAX_FRAME, STX_V2};
-use mavlink::{calculate_crc, MAVLinkV2MessageRaw, MavHeader};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 
 /// Why a raw payload could not be framed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -103,7 +104,7 @@ impl Encoder {
             id[2],
         ]);
         b[10..10 + payload.len()].copy_from_slice(payload);
-        let crc = calculate_crc(&b[1..10 + n], extra);
+        let crc = mavlink_crc(&b[1..10 + n], extra);
         b[10 + n..12 + n].copy_from_slice(&crc.to_le_bytes());
         let mut raw = MAVLinkV2MessageRaw::from_bytes_unparsed(b);
         if let Some(s) = &mut self.signer {

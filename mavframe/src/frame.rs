@@ -1,11 +1,12 @@
 //! Frames on byte slices: how long the frame at a position is, whether it is intact (flags,
 //! length, dialect message id, CRC), and a datagram scanner that resynchronises over junk.
 
+use crate::crc::mavlink_crc;
 use crate::dialect::MavMessage;
 use crate::signing::Verifier;
 use crate::{DropReason, IFLAG_SIGNED, SIGNATURE_LEN, STX_V1, STX_V2};
 use mavlink::error::ParserError;
-use mavlink::{calculate_crc, MavHeader, MavlinkVersion, Message};
+use mavlink::{MavHeader, MavlinkVersion, Message};
 
 /// MAVLink 1 header after the start byte: len, seq, sys, comp, msgid.
 const V1_HEADER: usize = 6;
@@ -79,7 +80,7 @@ impl<'a> Frame<'a> {
         let crc_end = hdr + usize::from(bytes[1]);
         let extra = extra_crc(message_id).ok_or(DropReason::UnknownMessage)?;
         let crc = u16::from_le_bytes([bytes[crc_end], bytes[crc_end + 1]]);
-        if crc != calculate_crc(&bytes[1..crc_end], extra) {
+        if crc != mavlink_crc(&bytes[1..crc_end], extra) {
             return Err(DropReason::BadCrc);
         }
         Ok(Frame {
@@ -140,7 +141,12 @@ impl<'a> Frame<'a> {
 
 /// The dialect's CRC_EXTRA for `msgid`, None for an id it does not define.
 pub fn extra_crc(msgid: u32) -> Option<u8> {
-    MavMessage::default_message_from_id(msgid).map(|_| MavMessage::extra_crc(msgid))
+    // The dialect answers 0 for an id it does not know; only then is a default message built
+    // (a few hundred bytes) to tell that from a message whose CRC_EXTRA is 0.
+    match MavMessage::extra_crc(msgid) {
+        0 => MavMessage::default_message_from_id(msgid).map(|_| 0),
+        extra => Some(extra),
+    }
 }
 
 fn is_stx(b: &u8) -> bool {

@@ -8,11 +8,13 @@
 //! - [`signing`]: the signing clock ([`SigningClock`]), verification with per-stream
 //!   timestamps and rules that survive a restart and a forged future timestamp ([`Verifier`]),
 //!   and signing outgoing frames ([`Signer`]).
+//! - [`crc`]: the MAVLink checksum, table-driven.
 //! - [`encode`]: MAVLink 2 frames out, signed or not, with sequence numbers ([`Encoder`]).
 //!
 //! What a frame *means* (targets, fields, messages) is left to the users: this crate only says
 //! whether a frame is whole, intact and correctly signed, and why not ([`DropReason`]).
 
+pub mod crc;
 pub mod encode;
 pub mod frame;
 pub mod signing;

@@ -79,14 +79,16 @@ impl SigningClock {
 }
 
 /// The 6-byte signature of a signed MAVLink 2 frame's bytes under `key` (the frame's own link id
-/// and timestamp are part of what is signed).
+/// and timestamp are part of what is signed): the first 6 bytes of SHA-256 over the key and
+/// the frame from its start byte to its timestamp, hashed off the slice (no copy).
 fn signature_of(key: &[u8; 32], frame: &[u8]) -> [u8; 6] {
-    let mut bytes = [0u8; MAX_FRAME];
-    let n = frame.len().min(MAX_FRAME);
-    bytes[..n].copy_from_slice(&frame[..n]);
-    let raw = MAVLinkV2MessageRaw::from_bytes_unparsed(bytes);
+    use sha2::{Digest, Sha256};
+    let signed = &frame[..frame.len().min(MAX_FRAME).saturating_sub(6)];
+    let mut hasher = Sha256::new();
+    hasher.update(key);
+    hasher.update(signed);
     let mut sig = [0u8; 6];
-    raw.calculate_signature(key, &mut sig);
+    sig.copy_from_slice(&hasher.finalize()[..6]);
     sig
 }
 
