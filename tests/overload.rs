@@ -2,7 +2,8 @@
 //! sitl_mock PX4 at time scale 5, three `aviary uav` daemons, the coordinator, real loopback
 //! UDP): its control task is starved (after each step it waits 0.45 s of scaled time before it
 //! takes its next input), it says it is overloaded (log, STATUSTEXT, SYS_STATUS counters), holds
-//! where it is with avoidance on while the others fly on, and rejoins the formation when it is
+//! where it is with avoidance on (velocity setpoints, no faster than the hold speed) while the
+//! others fly on, and rejoins the formation when it is
 //! fed again; no pair comes under r_s. Every wait is a condition with a timeout.
 
 #[path = "common/stack.rs"]
@@ -45,7 +46,9 @@ async fn a_starved_daemon_says_so_holds_with_avoidance_on_and_rejoins_when_fed()
     // It holds while the others fly 2 m on with the barrier.
     let held = s.pos(2);
     let x_others: Vec<f64> = [1u8, 3].iter().map(|&i| s.pos(i).x).collect();
+    let mut fastest_held = 0.0f64;
     until(LONG, "the others fly on", || {
+        fastest_held = fastest_held.max(s.vel(2).norm());
         [1u8, 3]
             .iter()
             .zip(&x_others)
@@ -53,8 +56,17 @@ async fn a_starved_daemon_says_so_holds_with_avoidance_on_and_rejoins_when_fed()
     })
     .await;
     let drift = (s.pos(2) - held).norm();
-    eprintln!("starved daemon 2 held within {drift:.2} m while the others flew 2 m on");
+    eprintln!(
+        "starved daemon 2 held within {drift:.2} m (at most {fastest_held:.2} m/s) while the \
+         others flew 2 m on"
+    );
     assert!(drift < 0.5, "daemon 2 moved {drift:.2} m while holding");
+    // Its hold goes out as velocity setpoints no faster than the hold speed, which the
+    // vehicle keeps through each 0.45 s stall without gaining speed.
+    assert!(
+        fastest_held <= aviary::uav::deadline::HOLD_SPEED_MPS + 0.1,
+        "daemon 2 reached {fastest_held:.2} m/s while holding"
+    );
     assert!(
         log_lines(&["uav=2", "overload over"]).is_empty(),
         "no recovery while starved"

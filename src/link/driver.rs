@@ -811,6 +811,19 @@ impl Driver {
         self.setpoint(now_s, TYPE_MASK_ACCEL_ONLY, Vec3::zeros(), a)
     }
 
+    /// SET_POSITION_TARGET_LOCAL_NED with a velocity only (type_mask 0x0DC7), from fleet ENU:
+    /// the overloaded hold's command, which the autopilot may keep through a stall without
+    /// gaining speed. A non-finite velocity becomes zero (logged).
+    pub fn velocity_setpoint(&self, now_s: f64, vel_enu_mps: Vec3) -> MavMessage {
+        let v = if is_finite(&vel_enu_mps) {
+            crate::geom::enu_to_ned(vel_enu_mps)
+        } else {
+            tracing::error!(vel = ?vel_enu_mps, "non-finite velocity replaced by zero");
+            Vec3::zeros()
+        };
+        self.setpoint(now_s, TYPE_MASK_VELOCITY_ONLY, v, Vec3::zeros())
+    }
+
     /// SET_POSITION_TARGET_LOCAL_NED with zero velocity only (type_mask 0x0DC7): brake and hover
     /// on the autopilot's own estimate (the position-stale hold).
     pub fn zero_velocity_setpoint(&self, now_s: f64) -> MavMessage {

@@ -8,8 +8,40 @@
 //! collisions that look like a control-law failure (120 UAVs through `aviary sitl` at x1 on two
 //! cores came to 0.75 m). So the daemon measures its own timeliness and, past the bounds below,
 //! holds where it is with avoidance on until it has kept its deadlines again for a while.
+//!
+//! While it holds, its commands go out as velocity setpoints ([`hold_velocity`]), not
+//! accelerations: an overloaded loop stalls, and the autopilot keeps the last setpoint until
+//! the next one (PX4 for up to COM_OF_LOSS_T, 1 s by default). A held acceleration keeps adding
+//! speed for all that time (249 UAVs at x1: a hold's 5 m/s² kept for a 1 s stall brought one
+//! vehicle to 3.2 m/s and within 0.89 m of another); a held velocity only brings the vehicle to
+//! that velocity, and the hold's is small.
 
+use crate::geom::Vec3;
 use std::collections::VecDeque;
+
+/// A held command's look-ahead, s: the velocity setpoint of a hold is the velocity the law's
+/// acceleration would reach this much later.
+pub const HOLD_HORIZON_S: f64 = 0.25;
+/// The fastest a hold's velocity setpoint asks for, m/s: what a stall of COM_OF_LOSS_T (1 s)
+/// can carry the vehicle at most, a metre.
+pub const HOLD_SPEED_MPS: f64 = 1.0;
+
+/// The velocity setpoint (fleet ENU, m/s) that carries out `accel_enu_mps2`, the law's command
+/// for a vehicle moving at `vel_enu_mps`, while the loop is overloaded: where that acceleration
+/// takes the velocity in [`HOLD_HORIZON_S`], no faster than [`HOLD_SPEED_MPS`]. Zero for
+/// non-finite inputs.
+pub fn hold_velocity(vel_enu_mps: Vec3, accel_enu_mps2: Vec3) -> Vec3 {
+    let v = vel_enu_mps + accel_enu_mps2 * HOLD_HORIZON_S;
+    if !v.iter().all(|c| c.is_finite()) {
+        return Vec3::zeros();
+    }
+    let speed = v.norm();
+    if speed > HOLD_SPEED_MPS {
+        v * (HOLD_SPEED_MPS / speed)
+    } else {
+        v
+    }
+}
 
 /// The span the monitor judges over, s.
 pub const WINDOW_S: f64 = 1.0;
@@ -29,7 +61,8 @@ pub const MAX_LATE_SHARE: f64 = 0.5;
 /// own queues before the control task took it, s: the delay margins cover the links' delay, not
 /// a backlog of the daemon's own on top (0.15 s fired on hiccups of 150-230 ms, as above).
 pub const MAX_INPUT_WAIT_S: f64 = 0.3;
-/// Back in the formation after this long without any of the above, s.
+/// Back in the formation after this long without any of the above (nor inputs lost in the
+/// daemon's own queues, [`DeadlineMonitor::on_inputs_lost`]), s.
 pub const RECOVER_S: f64 = 2.0;
 
 /// What made the monitor judge the loop overloaded.
@@ -41,6 +74,9 @@ pub enum OverloadReason {
     LateShare { share: f64 },
     /// An input waited this long in the daemon's queues, s.
     InputWait { wait_s: f64 },
+    /// This many inputs were lost in the daemon's own queues since the previous step (a
+    /// hosted daemon that fell behind its host's tap): it no longer hears all its neighbours.
+    InputsLost { lost: u64 },
 }
 
 impl OverloadReason {
@@ -54,6 +90,7 @@ impl OverloadReason {
             OverloadReason::InputWait { wait_s } => {
                 format!("inputs {:.0} ms in queue", wait_s * 1e3)
             }
+            OverloadReason::InputsLost { lost } => format!("{lost} inputs lost in queue"),
         }
     }
 }
@@ -82,6 +119,8 @@ pub struct DeadlineMonitor {
     overloads_total: u64,
     worst_gap_s: f64,
     worst_wait_s: f64,
+    /// Inputs lost in the daemon's queues since the previous step.
+    pending_lost: u64,
 }
 
 impl DeadlineMonitor {
@@ -101,7 +140,14 @@ impl DeadlineMonitor {
             overloads_total: 0,
             worst_gap_s: 0.0,
             worst_wait_s: 0.0,
+            pending_lost: 0,
         }
+    }
+
+    /// `lost` inputs were lost in the daemon's own queues (it fell too far behind to read
+    /// them): the next step judges the loop overloaded, as it would a long wait.
+    pub fn on_inputs_lost(&mut self, lost: u64) {
+        self.pending_lost = self.pending_lost.saturating_add(lost);
     }
 
     /// A step at `now_s`; `input_wait_s` is the longest any input taken since the previous
@@ -140,11 +186,16 @@ impl DeadlineMonitor {
             Some(OverloadReason::Gap { gap_s })
         } else if wait_s > MAX_INPUT_WAIT_S {
             Some(OverloadReason::InputWait { wait_s })
+        } else if self.pending_lost > 0 {
+            Some(OverloadReason::InputsLost {
+                lost: self.pending_lost,
+            })
         } else if share > MAX_LATE_SHARE {
             Some(OverloadReason::LateShare { share })
         } else {
             None
         };
+        self.pending_lost = 0;
         if reason.is_some() {
             self.last_bad_s = now_s;
         }
@@ -193,6 +244,75 @@ impl DeadlineMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn inputs_lost_in_queue_overload_the_loop_until_none_are_lost_for_a_while() {
+        let mut m = DeadlineMonitor::new(0.02);
+        let mut t = 0.0;
+        for _ in 0..100 {
+            t += 0.02;
+            assert_eq!(m.on_step(t, 0.0), None);
+        }
+        m.on_inputs_lost(62);
+        t += 0.02;
+        assert_eq!(
+            m.on_step(t, 0.0),
+            Some(Transition::Entered(OverloadReason::InputsLost { lost: 62 }))
+        );
+        // Losses every half second keep it overloaded, steps on time or not.
+        for i in 0..200 {
+            if i % 25 == 0 {
+                m.on_inputs_lost(2);
+            }
+            t += 0.02;
+            assert_eq!(m.on_step(t, 0.0), None, "step {i}");
+            assert!(m.overloaded());
+        }
+        // None lost for RECOVER_S: back.
+        let mut cleared = None;
+        for _ in 0..((RECOVER_S / 0.02) as usize + 2) {
+            t += 0.02;
+            if let Some(tr) = m.on_step(t, 0.0) {
+                cleared = Some(tr);
+            }
+        }
+        assert!(
+            matches!(cleared, Some(Transition::Cleared { .. })),
+            "{cleared:?}"
+        );
+        assert!(!m.overloaded());
+    }
+
+    #[test]
+    fn a_hold_asks_for_a_small_velocity_in_the_laws_direction() {
+        // At rest, braking or escaping: the law's acceleration over the horizon.
+        let v = hold_velocity(Vec3::zeros(), Vec3::new(2.0, 0.0, 0.0));
+        assert!((v - Vec3::new(0.5, 0.0, 0.0)).norm() < 1e-12);
+        let v = hold_velocity(Vec3::new(0.4, 0.0, 0.0), Vec3::new(-1.6, 0.0, 0.0));
+        assert!(v.norm() < 1e-12, "a braking law asks for a stop: {v:?}");
+        // A 5 m/s² escape on top of 0.75 m/s: capped at the hold speed, same direction.
+        let a = Vec3::new(0.0, 5.0, -1.0);
+        let v = hold_velocity(Vec3::new(0.0, 0.75, 0.0), a);
+        assert!((v.norm() - HOLD_SPEED_MPS).abs() < 1e-12);
+        assert!(
+            v.normalize()
+                .dot(&(Vec3::new(0.0, 0.75, 0.0) + a * HOLD_HORIZON_S).normalize())
+                > 0.999
+        );
+        // Already fast (a stall before the hold began): asked back down to the cap at once.
+        let v = hold_velocity(Vec3::new(3.2, 0.0, 0.0), Vec3::zeros());
+        assert!((v.norm() - HOLD_SPEED_MPS).abs() < 1e-12);
+        for bad in [f64::NAN, f64::INFINITY] {
+            assert_eq!(
+                hold_velocity(Vec3::new(bad, 0.0, 0.0), Vec3::zeros()),
+                Vec3::zeros()
+            );
+            assert_eq!(
+                hold_velocity(Vec3::zeros(), Vec3::new(0.0, bad, 0.0)),
+                Vec3::zeros()
+            );
+        }
+    }
 
     const P: f64 = 0.02;
 

@@ -77,6 +77,8 @@ enum LinkEvent {
 #[derive(Debug, Clone, Copy)]
 enum SetpointCmd {
     Accel(Vec3),
+    /// A velocity, fleet ENU m/s (the overloaded hold: safe to keep through a stall).
+    Velocity(Vec3),
     ZeroVelocity,
     /// Hand the vehicle to the autopilot's landing (MAV_CMD_NAV_LAND), stream no more.
     Land,
@@ -177,6 +179,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
     let (status_tx, status_rx) = watch::channel(ControlStatus::default());
     let (counters_tx, counters_rx) = watch::channel(ControlCounters::default());
     let (link_drops_tx, link_drops_rx) = watch::channel(0u64);
+    let (inputs_lost_tx, inputs_lost_rx) = watch::channel(0u64);
     let share = crate::uav::mission::DaemonMission::from_fleet(fleet, id);
     let (route_tx, route_rx) = watch::channel(share.route().clone());
     let tracker = TaskTracker::new();
@@ -210,6 +213,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
             link_drops: link_drops_rx,
         },
         swarm_tx,
+        inputs_lost_tx,
         MissionShare {
             share,
             route: route_tx,
@@ -231,6 +235,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
             counters: counters_tx,
             stall_s: control_stall_s,
             route: route_rx,
+            inputs_lost: inputs_lost_rx,
         },
         cancel.child_token(),
     ));

@@ -65,6 +65,8 @@ pub(super) async fn control_task(
     let mut deadlines = DeadlineMonitor::new(1.0 / control_hz);
     // The longest any input taken since the last step waited in our queues, scaled s.
     let mut input_wait_s = 0.0f64;
+    // Swarm inputs lost in our queues, as far as the last step saw.
+    let mut inputs_lost_seen = 0u64;
     // The loop's busy share of its period (smoothed over ~50 steps).
     let mut load = 0.0f64;
     loop {
@@ -147,6 +149,11 @@ pub(super) async fn control_task(
             tick.reset();
             loop_stats.on_tick(at);
             let now = clock.now_s();
+            let lost = *out.inputs_lost.borrow();
+            if lost > inputs_lost_seen {
+                deadlines.on_inputs_lost(lost - inputs_lost_seen);
+                inputs_lost_seen = lost;
+            }
             match deadlines.on_step(now, std::mem::take(&mut input_wait_s)) {
                 Some(Transition::Entered(reason)) => {
                     warn!(
@@ -207,6 +214,20 @@ pub(super) async fn control_task(
                 Decision::Accel { .. } if delay_hold => (
                     SetpointCmd::ZeroVelocity,
                     Mode::Hold("autopilot link too slow"),
+                ),
+                // Overloaded, the law's command goes out as a small velocity, which the
+                // autopilot may keep through the next stall without gaining speed.
+                Decision::Accel {
+                    command, source, ..
+                } if deadlines.overloaded() => (
+                    match &own_now {
+                        Some(s) => SetpointCmd::Velocity(crate::uav::deadline::hold_velocity(
+                            s.vel_enu_mps,
+                            command.accel_enu_mps2,
+                        )),
+                        None => SetpointCmd::ZeroVelocity,
+                    },
+                    Mode::Control(source),
                 ),
                 Decision::Accel {
                     command, source, ..

@@ -240,6 +240,7 @@ pub(super) async fn link_task(mut t: LinkTask) {
                         _ if !t.driver.wants_setpoints() => None,
                         Some(SetpointCmd::Accel(a)) => Some(t.driver.accel_setpoint(now, a)),
                         Some(SetpointCmd::ZeroVelocity) => Some(t.driver.zero_velocity_setpoint(now)),
+                        Some(SetpointCmd::Velocity(v)) => Some(t.driver.velocity_setpoint(now, v)),
                         None => None,
                     };
                     if let Some(msg) = msg {

@@ -28,6 +28,7 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
     heartbeat_hz: f64,
     mut input: SwarmInputs,
     to_control: mpsc::Sender<(f64, SwarmMsg)>,
+    inputs_lost: watch::Sender<u64>,
     mut mission: MissionShare,
     cancel: CancellationToken,
 ) {
@@ -62,6 +63,11 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
                 return;
             }
             _ = state_tick.tick() => {
+                // Inputs our transport lost before we read them (behind a host's tap): the
+                // control task holds on them as on its own deadlines.
+                if let Some(st) = transport.stats() {
+                    inputs_lost.send_if_modified(|n| std::mem::replace(n, st.overruns) != st.overruns);
+                }
                 let s = *input.own.borrow();
                 let g = *input.generator.borrow();
                 out.extend(s.map(|(s, mission_s)| SwarmMsg::State {
@@ -216,4 +222,6 @@ pub(super) struct ControlOutputs {
     pub stall_s: Option<watch::Receiver<f64>>,
     /// The route the barrier flies (the swarm task's mission share says when it changes).
     pub route: watch::Receiver<std::sync::Arc<crate::cvt::route::Route>>,
+    /// Swarm inputs the transport lost before the swarm task read them, so far.
+    pub inputs_lost: watch::Receiver<u64>,
 }
