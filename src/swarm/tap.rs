@@ -12,9 +12,8 @@
 //! as a full socket buffer would; they are counted as its overruns, and logged.
 
 use super::group::{open_hearing, GroupError};
-use super::udp::RECV_BUDGET;
+use super::udp::{is_icmp_report, RECV_BUDGET};
 use crate::fleet::config::TransportKind;
-use std::io::ErrorKind;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use tokio::net::UdpSocket;
@@ -108,12 +107,7 @@ impl GroupTap {
             };
             let (n, from) = match received {
                 Ok(r) => r,
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset
-                    ) =>
-                {
+                Err(e) if is_icmp_report(&e) => {
                     tracing::debug!(error = %e, "swarm group tap: icmp error ignored");
                     continue;
                 }

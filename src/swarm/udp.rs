@@ -333,13 +333,7 @@ impl UdpSwarm {
             };
             let (n, from) = match received {
                 Ok(r) => r,
-                // ICMP errors from earlier sends (reported on some platforms): not fatal.
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset
-                    ) =>
-                {
+                Err(e) if is_icmp_report(&e) => {
                     tracing::debug!(error = %e, "swarm recv: icmp error ignored");
                     continue;
                 }
@@ -407,6 +401,15 @@ impl UdpSwarm {
             }
         }
     }
+}
+
+/// An error a UDP receive reports for an ICMP answer to an earlier send (a peer not up yet, on
+/// some platforms): not fatal to the socket.
+pub(super) fn is_icmp_report(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset
+    )
 }
 
 /// Sleeps until `due`, or forever without one (a `select!` branch that may not fire).
