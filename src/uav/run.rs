@@ -40,6 +40,7 @@ use tokio_util::task::TaskTracker;
 use tracing::info;
 
 mod control_task;
+mod event_log;
 mod goal_log;
 mod link_task;
 mod loop_stats;

@@ -3,6 +3,7 @@
 //! one when it holds) on every fresh fix, with the control tick as the floor. It watches its own
 //! timeliness ([`crate::uav::deadline`]): overloaded, it holds with avoidance on and says so.
 
+use super::event_log::{EventLog, Kind};
 use super::loop_stats::LoopStats;
 use super::swarm_task::ControlOutputs;
 use super::{interval, LinkEvent, SetpointCmd, DROPS_SUMMARY_S, MAX_LINK_RTT_S};
@@ -67,6 +68,7 @@ pub(super) async fn control_task(
     let mut input_wait_s = 0.0f64;
     // Swarm inputs lost in our queues, as far as the last step saw.
     let mut inputs_lost_seen = 0u64;
+    let mut event_log = EventLog::new();
     // The loop's busy share of its period (smoothed over ~50 steps).
     let mut load = 0.0f64;
     loop {
@@ -199,14 +201,24 @@ pub(super) async fn control_task(
             // Beyond the delay it flies across, the daemon holds; its fix is still fresh.
             let delay_hold = too_slow && matches!(decision, Decision::Accel { .. });
             for e in core.take_events() {
+                // Within a line budget per kind; `left_out` = lines of the kind not logged
+                // since the previous one.
                 match e {
-                    NeighbourEvent::Lost { uav_id, last_enu_m } => warn!(neighbour = uav_id,
-                            last = ?last_enu_m.as_slice(), "neighbour silent: avoided as a static vehicle"),
+                    NeighbourEvent::Lost { uav_id, last_enu_m } => {
+                        if let Some(left_out) = event_log.allow(Kind::Lost, now) {
+                            warn!(neighbour = uav_id, last = ?last_enu_m.as_slice(), left_out,
+                                "neighbour silent: avoided as a static vehicle")
+                        }
+                    }
                     NeighbourEvent::Back { uav_id } => {
-                        info!(neighbour = uav_id, "lost neighbour heard again")
+                        if let Some(left_out) = event_log.allow(Kind::Back, now) {
+                            info!(neighbour = uav_id, left_out, "lost neighbour heard again")
+                        }
                     }
                     NeighbourEvent::Forgotten { uav_id } => {
-                        info!(neighbour = uav_id, "lost neighbour forgotten")
+                        if let Some(left_out) = event_log.allow(Kind::Forgotten, now) {
+                            info!(neighbour = uav_id, left_out, "lost neighbour forgotten")
+                        }
                     }
                 }
             }
