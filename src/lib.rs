@@ -14,6 +14,7 @@ pub mod fleet;
 pub mod fuzzing;
 pub mod geom;
 pub mod link;
+pub mod log_budget;
 pub mod mission;
 pub mod plot;
 pub mod preflight;

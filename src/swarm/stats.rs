@@ -6,6 +6,7 @@
 //! lines) and [`CountersLog`] (the periodic info line of the totals).
 
 use super::wire::DropReason;
+use crate::log_budget::LineBudget;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
@@ -92,7 +93,9 @@ impl SwarmStatsSnapshot {
 #[derive(Debug, Clone)]
 pub struct DropLog {
     /// One bucket per reason, and the last for overruns.
-    buckets: [(f64, Option<Instant>, u64); DropReason::ALL.len() + 1],
+    buckets: [LineBudget; DropReason::ALL.len() + 1],
+    /// The first time asked (the buckets count seconds from it).
+    origin: Option<Instant>,
 }
 
 impl Default for DropLog {
@@ -105,7 +108,9 @@ impl DropLog {
     /// Full buckets.
     pub fn new() -> Self {
         DropLog {
-            buckets: [(DROP_LOG_BURST as f64, None, 0); DropReason::ALL.len() + 1],
+            buckets: [LineBudget::new(DROP_LOG_BURST, DROP_LOG_REFILL.as_secs_f64());
+                DropReason::ALL.len() + 1],
+            origin: None,
         }
     }
 
@@ -121,20 +126,9 @@ impl DropLog {
     }
 
     fn allow_bucket(&mut self, bucket: usize, now: Instant) -> Option<u64> {
-        let (tokens, last, suppressed) = &mut self.buckets[bucket];
-        if let Some(l) = *last {
-            let refill =
-                now.saturating_duration_since(l).as_secs_f64() / DROP_LOG_REFILL.as_secs_f64();
-            *tokens = (*tokens + refill).min(DROP_LOG_BURST as f64);
-        }
-        *last = Some(now);
-        if *tokens >= 1.0 {
-            *tokens -= 1.0;
-            Some(std::mem::take(suppressed))
-        } else {
-            *suppressed += 1;
-            None
-        }
+        let origin = *self.origin.get_or_insert(now);
+        let now_s = now.saturating_duration_since(origin).as_secs_f64();
+        self.buckets[bucket].allow(now_s)
     }
 }
 

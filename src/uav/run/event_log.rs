@@ -1,11 +1,13 @@
 //! A line budget for the neighbour events the control task logs (silent, heard again,
 //! forgotten): a daemon that loses many neighbours' states at once (a host behind its tap, a
 //! radio fading) would otherwise log a line per neighbour per change, gigabytes an hour at 250
-//! UAVs. Each kind gets a token bucket on the daemon's clock; a line that may not be logged is
-//! counted, and the next one that may says how many were left out.
+//! UAVs. Each kind gets a [`LineBudget`] on the daemon's clock; a line that may not be logged
+//! is counted, and the next one that may says how many were left out.
+
+use crate::log_budget::LineBudget;
 
 /// Lines a kind may log in a burst.
-pub const BURST: f64 = 20.0;
+pub const BURST: u32 = 20;
 /// One more line per kind is allowed every this many seconds (the daemon's clock).
 pub const REFILL_S: f64 = 1.0;
 
@@ -17,37 +19,23 @@ pub(super) enum Kind {
     Forgotten = 2,
 }
 
-/// Per kind: tokens, when last refilled, lines left out since the last one logged.
+/// One [`LineBudget`] per kind.
 #[derive(Debug)]
 pub(super) struct EventLog {
-    buckets: [(f64, Option<f64>, u64); 3],
+    buckets: [LineBudget; 3],
 }
 
 impl EventLog {
     pub fn new() -> Self {
         EventLog {
-            buckets: [(BURST, None, 0); 3],
+            buckets: [LineBudget::new(BURST, REFILL_S); 3],
         }
     }
 
     /// An event of `kind` at `now_s`: `Some(left out since the last line)` when it may be
     /// logged, None when it may not (then it is counted).
     pub fn allow(&mut self, kind: Kind, now_s: f64) -> Option<u64> {
-        let (tokens, last, left_out) = &mut self.buckets[kind as usize];
-        if let Some(l) = *last {
-            let dt = now_s - l;
-            if dt.is_finite() && dt > 0.0 {
-                *tokens = (*tokens + dt / REFILL_S).min(BURST);
-            }
-        }
-        *last = Some(now_s);
-        if *tokens >= 1.0 {
-            *tokens -= 1.0;
-            Some(std::mem::take(left_out))
-        } else {
-            *left_out += 1;
-            None
-        }
+        self.buckets[kind as usize].allow(now_s)
     }
 }
 
