@@ -304,12 +304,16 @@ impl CellIndex {
         }
         let c = geo.cell_of_finite(p);
         let (s, t) = (self.qstart[c], self.qstart[c + 1]);
+        // Both cache lines of the first quad (a quad is two). Hinting the rest of the list too
+        // (up to 4 quads) was slower: more instructions for lines the hardware follows anyway.
         #[cfg(target_arch = "x86_64")]
         if let Some(first) = self.quads.get(s as usize) {
-            // SAFETY: a prefetch only hints the cache; the pointer is to a live element.
+            // SAFETY: a prefetch only hints the cache; both pointers are into a live element.
             unsafe {
                 use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                _mm_prefetch::<_MM_HINT_T0>((first as *const Quad).cast());
+                let p: *const i8 = (first as *const Quad).cast();
+                _mm_prefetch::<_MM_HINT_T0>(p);
+                _mm_prefetch::<_MM_HINT_T0>(p.add(64));
             }
         }
         Some((s, t))
@@ -333,24 +337,30 @@ impl CellIndex {
                 let dy = q.y[l] - y;
                 let dz = q.z[l] - z;
                 let d = dx * dx + dy * dy + dz * dz;
-                // LLVM turns a select of the index into a branch; blended arithmetically
-                // (exact: small integers, 0 or 1 times a difference) it stays branch-free.
-                let closer = f64::from(u8::from(d < m[l]));
-                mi[l] += closer * (q.i[l] - mi[l]);
-                m[l] = if d < m[l] { d } else { m[l] };
+                let closer = d < m[l];
+                // LLVM turns an `if` select of the index into a branch. A select on the bits
+                // through a mask stays a blend: one cycle on the loop-carried chain, where the
+                // arithmetic blend this replaced (`mi += closer * (i - mi)`) took three
+                // dependent operations a quad.
+                let mask = u64::from(closer).wrapping_neg();
+                mi[l] = f64::from_bits((q.i[l].to_bits() & mask) | (mi[l].to_bits() & !mask));
+                m[l] = if closer { d } else { m[l] };
             }
         }
-        let best = m[0].min(m[1]).min(m[2].min(m[3]));
-        // The lowest index among the lanes that reached the minimum.
+        // `m` is never NaN (a NaN distance never passes `<`), so a plain compare serves as the
+        // minimum, without `f64::min`'s NaN handling.
+        let min = |a: f64, b: f64| if a < b { a } else { b };
+        let best = min(min(m[0], m[1]), min(m[2], m[3]));
+        // The lowest index among the lanes that reached the minimum (`&`, not `&&`: no branch).
         let pick = |l: usize| {
-            if m[l] == best && mi[l] >= 0.0 {
+            if (m[l] == best) & (mi[l] >= 0.0) {
                 mi[l]
             } else {
                 f64::INFINITY
             }
         };
-        let i = pick(0).min(pick(1)).min(pick(2).min(pick(3)));
-        (i < f64::INFINITY).then(|| (i as u32, best))
+        let i = min(min(pick(0), pick(1)), min(pick(2), pick(3)));
+        (i < f64::INFINITY).then_some((i as u32, best))
     }
 
     fn build(&mut self, lo: [f64; 3], hi: [f64; 3], g: [&[f64]; 3]) {

@@ -22,7 +22,9 @@ use crate::cvt::assign::{Accum, Mode, Work};
 use crate::cvt::density::Density;
 use crate::geom::{is_finite, Vec3};
 
-pub use crate::cvt::assign::{ASSIGN_CHUNK, BRUTE_FORCE_MAX_GENERATORS, PARALLEL_SAMPLES};
+pub use crate::cvt::assign::{
+    ASSIGN_CHUNK, BRUTE_FORCE_MAX_GENERATORS, BRUTE_FORCE_MAX_GENERATORS_AVX2, PARALLEL_SAMPLES,
+};
 /// Largest accepted [`LloydParams::samples_per_iter`] (a guard against a typo allocating gigabytes).
 pub const MAX_SAMPLES_PER_ITER: usize = 50_000_000;
 

@@ -122,7 +122,7 @@ impl LanesRng {
     /// Fills `out` with uniforms `lo + width * u`, `u` in [0, 1), each capped at `hi` (rounding
     /// could otherwise land on `hi + ulp`). Stream `l` supplies the elements `k` with
     /// `k % LANES == l`.
-    #[inline]
+    #[inline(always)]
     pub fn fill_uniform(&mut self, out: &mut [f64], lo: f64, width: f64, hi: f64) {
         let mut chunks = out.chunks_exact_mut(LANES);
         for c in &mut chunks {

@@ -23,7 +23,7 @@ impl BlockSampler {
     /// Fills `xyz[a]` (all three the same length) with independent samples: a flat axis with its
     /// fixed coordinate, a uniform axis from the four-lane streams, a truncated normal axis by
     /// rejection from the scalar stream. Every sample lies in the region.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn fill(&self, lanes: &mut LanesRng, scalar: &mut SampleRng, xyz: [&mut [f64]; 3]) {
         for (axis, out) in self.axes.iter().zip(xyz) {
             match *axis {
