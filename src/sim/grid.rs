@@ -25,6 +25,9 @@ pub struct FleetGrid {
     uav_ids: Vec<u32>,
     /// Cell of every UAV (`u32::MAX` for a non-finite position).
     cell_of_uav: Vec<u32>,
+    /// The positions of `uav_ids`, slot by slot, one array per axis: a row of cells is one
+    /// contiguous run to test against the range.
+    slot_pos: [Vec<f64>; 3],
     /// Obstacles (buildings first, then obstacles, scenario order) by cell (CSR).
     obs_start: Vec<u32>,
     obs_ids: Vec<u32>,
@@ -93,11 +96,18 @@ impl FleetGrid {
         }
         self.uav_ids.clear();
         self.uav_ids.resize(self.uav_start[n_cells] as usize, 0);
+        for v in &mut self.slot_pos {
+            v.clear();
+            v.resize(self.uav_ids.len(), 0.0);
+        }
         for (i, &c) in self.cell_of_uav.iter().enumerate() {
             if c != u32::MAX {
                 // uav_start[c] is used as the cursor, restored below.
-                let slot = self.uav_start[c as usize];
-                self.uav_ids[slot as usize] = i as u32;
+                let slot = self.uav_start[c as usize] as usize;
+                self.uav_ids[slot] = i as u32;
+                for a in 0..3 {
+                    self.slot_pos[a][slot] = pos[i][a];
+                }
                 self.uav_start[c as usize] += 1;
             }
         }
@@ -177,9 +187,24 @@ impl FleetGrid {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// Appends to `out` every UAV other than `i` in the 27 cells around UAV `i`'s, ascending
-    /// (nothing for a non-finite position). A superset of the UAVs within the range of `i`.
-    pub fn neighbour_candidates(&self, i: usize, out: &mut Vec<u32>) {
+    /// Writes to `out` (cleared first), ascending, every UAV `j != i` in the 27 cells around UAV
+    /// `i`'s whose position is within `range_m` of `centre_enu_m` by the law's own test,
+    /// `(p_j - centre).norm() < range_m` (nothing for a non-finite position of `i`). That is
+    /// every such UAV of the fleet when the ball around the centre lies within the grid's range
+    /// of UAV `i`'s binned position (the centre is the law's own fix, which a delayed link can
+    /// move off it: then UAVs beyond the 27 cells are not seen, as before this filter).
+    ///
+    /// Each row of cells is one run of slots: a squared distance against the range grown by
+    /// 1e-9 (relative) rejects most candidates without a square root or a look-up of their
+    /// state, and only the rest take the exact test; the survivors are sorted, a few instead
+    /// of every candidate.
+    pub fn neighbours_within(
+        &self,
+        i: usize,
+        centre_enu_m: &Vec3,
+        range_m: f64,
+        out: &mut Vec<u32>,
+    ) {
         out.clear();
         let c = self.cell_of_uav[i];
         if c == u32::MAX {
@@ -188,6 +213,8 @@ impl FleetGrid {
         let c = c as usize;
         let [nx, ny, nz] = self.dims;
         let cc = [c % nx, (c / nx) % ny, c / (nx * ny)];
+        let loose2 = range_m * range_m * (1.0 + 1e-9);
+        let [sx, sy, sz] = &self.slot_pos;
         for z in cc[2].saturating_sub(1)..=(cc[2] + 1).min(nz - 1) {
             for y in cc[1].saturating_sub(1)..=(cc[1] + 1).min(ny - 1) {
                 let row = (z * ny + y) * nx;
@@ -196,7 +223,21 @@ impl FleetGrid {
                 // Cells x0..=x1 of a row are contiguous in the CSR.
                 let s = self.uav_start[row + x0] as usize;
                 let e = self.uav_start[row + x1 + 1] as usize;
-                out.extend(self.uav_ids[s..e].iter().filter(|&&j| j as usize != i));
+                for k in s..e {
+                    let d = [
+                        sx[k] - centre_enu_m.x,
+                        sy[k] - centre_enu_m.y,
+                        sz[k] - centre_enu_m.z,
+                    ];
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > loose2 {
+                        continue;
+                    }
+                    let j = self.uav_ids[k];
+                    let p = Vec3::new(sx[k], sy[k], sz[k]);
+                    if j as usize != i && (p - centre_enu_m).norm() < range_m {
+                        out.push(j);
+                    }
+                }
             }
         }
         out.sort_unstable();
@@ -271,18 +312,22 @@ mod tests {
             grid.build(&pos, range, t, &buildings, &obstacles);
             let all: Vec<&Obstacle> = buildings.iter().chain(&obstacles).collect();
             for i in 0..pos.len() {
-                grid.neighbour_candidates(i, &mut cand);
-                let want: Vec<u32> = (0..pos.len())
-                    .filter(|&j| j != i && (pos[j] - pos[i]).norm() < range)
-                    .map(|j| j as u32)
-                    .collect();
-                let got: Vec<u32> = cand
-                    .iter()
-                    .copied()
-                    .filter(|&j| (pos[j as usize] - pos[i]).norm() < range)
-                    .collect();
-                assert_eq!(got, want, "uav {i} round {round}");
-                assert!(cand.windows(2).all(|w| w[0] < w[1]));
+                // At UAV i, and a little off it (the law's centre is its own fix, which can
+                // differ from the position the grid binned), with a shorter range too.
+                let off = Vec3::new(0.3, -0.2, 0.1);
+                let near = range - off.norm();
+                for (centre, r) in [(pos[i], range), (pos[i] + off, near), (pos[i], 2.0)] {
+                    grid.neighbours_within(i, &centre, r, &mut cand);
+                    let want: Vec<u32> = (0..pos.len())
+                        .filter(|&j| {
+                            j != i
+                                && pos[i].iter().all(|v| v.is_finite())
+                                && (pos[j] - centre).norm() < r
+                        })
+                        .map(|j| j as u32)
+                        .collect();
+                    assert_eq!(cand, want, "uav {i} round {round} centre {centre:?} r {r}");
+                }
                 let obs = grid.obstacle_candidates(i);
                 let want: Vec<u32> = (0..all.len())
                     .filter(|&k| all[k].clearance(&pos[i], t) < range)

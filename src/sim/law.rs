@@ -55,16 +55,13 @@ impl LawInputs<'_> {
             .get(i)
             .copied()
             .unwrap_or(self.measured[i]);
-        // The grid's candidates come ascending, so the law sums its neighbours and obstacles
+        // The grid's neighbours come ascending, so the law sums its neighbours and obstacles
         // in the order the all-pairs scan gave them.
-        self.grid.neighbour_candidates(i, &mut sc.candidates);
+        self.grid
+            .neighbours_within(i, &own.pos_enu_m, self.range, &mut sc.candidates);
         sc.neighbours.clear();
-        sc.neighbours.extend(
-            sc.candidates
-                .iter()
-                .map(|&j| self.measured[j as usize])
-                .filter(|m| (m.pos_enu_m - own.pos_enu_m).norm() < self.range),
-        );
+        sc.neighbours
+            .extend(sc.candidates.iter().map(|&j| self.measured[j as usize]));
         sc.views.clear();
         for &kk in self.grid.obstacle_candidates(i) {
             let ob = match kk.checked_sub(self.n_buildings) {

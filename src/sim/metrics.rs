@@ -1,6 +1,7 @@
 //! Flight metrics and the pass/fail verdict, computed from a trajectory alone (so a recorded or
 //! SITL flight goes through the same checks as a simulated one).
 
+use super::closest::ClosestPair;
 use super::trajectory::Trajectory;
 use crate::cvt::barrier::BarrierStop;
 use crate::geom::Vec3;
@@ -90,20 +91,18 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
     let (mut above, mut below): (f64, f64) = (0.0, 0.0);
     // Deployed: the climb from the pad is over.
     let deployed_s = f.barrier.start_s + 15.0;
+    let mut closest = ClosestPair::default();
     for s in &traj.samples {
         let p = &s.pos_enu_m;
+        if let Some((d, i, j)) = closest.lowering(p, min_pair) {
+            min_pair = d;
+            min_pair_t = s.t_s;
+            min_pair_ids = [i + 1, j + 1];
+        }
+        for j in 1..p.len() {
+            min_uav1 = min_uav1.min((p[0] - p[j]).norm());
+        }
         for i in 0..p.len() {
-            for j in (i + 1)..p.len() {
-                let d = (p[i] - p[j]).norm();
-                if d < min_pair {
-                    min_pair = d;
-                    min_pair_t = s.t_s;
-                    min_pair_ids = [i + 1, j + 1];
-                }
-                if i == 0 {
-                    min_uav1 = min_uav1.min(d);
-                }
-            }
             for o in &scn.obstacles {
                 min_obs = min_obs.min(o.clearance(&p[i], s.t_s));
             }

@@ -2,6 +2,7 @@
 //! dynamics (Eq. 1-2).
 
 pub mod churn;
+pub mod closest;
 pub mod faults;
 pub mod grid;
 mod law;
