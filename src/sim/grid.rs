@@ -105,8 +105,8 @@ impl FleetGrid {
                 // uav_start[c] is used as the cursor, restored below.
                 let slot = self.uav_start[c as usize] as usize;
                 self.uav_ids[slot] = i as u32;
-                for a in 0..3 {
-                    self.slot_pos[a][slot] = pos[i][a];
+                for (a, axis) in self.slot_pos.iter_mut().enumerate() {
+                    axis[slot] = pos[i][a];
                 }
                 self.uav_start[c as usize] += 1;
             }

@@ -102,12 +102,12 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         for j in 1..p.len() {
             min_uav1 = min_uav1.min((p[0] - p[j]).norm());
         }
-        for i in 0..p.len() {
+        for q in p {
             for o in &scn.obstacles {
-                min_obs = min_obs.min(o.clearance(&p[i], s.t_s));
+                min_obs = min_obs.min(o.clearance(q, s.t_s));
             }
             for b in &scn.buildings {
-                min_bld = min_bld.min(b.clearance(&p[i], s.t_s));
+                min_bld = min_bld.min(b.clearance(q, s.t_s));
             }
         }
         if let (true, Some(goals)) = (s.t_s > deployed_s, s.goal_enu_m.as_ref()) {
