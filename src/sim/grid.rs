@@ -1,5 +1,5 @@
 //! The simulator's spatial grid over the fleet, rebuilt every control step: each UAV finds its
-//! neighbours among the UAVs in the 27 cells around its own, and its obstacles in the list of its
+//! neighbours among the UAVs in the cells its range meets, and its obstacles in the list of its
 //! own cell, instead of looking at every UAV and every obstacle.
 //!
 //! The look-ups hand back exactly what the all-pairs scans did, in the same order (ascending
@@ -58,9 +58,10 @@ impl FleetGrid {
             lo = [0.0; 3];
             hi = [0.0; 3];
         }
-        // A cell at least the range (with a hair for rounding): a UAV within range of another is
-        // then at most one cell away on every axis.
-        let mut cell = range_m.max(1e-6) * (1.0 + 1e-9);
+        // Cells of half the range: the cells a ball of the range meets then hold about
+        // 15.6 range^3, where cells of the whole range hold 27 range^3 (1,000 UAVs: 67
+        // candidates a UAV instead of 116). Doubled while there would be too many.
+        let mut cell = 0.5 * range_m.max(1e-6);
         let max_cells = (MAX_CELLS_PER_UAV * pos.len()).max(MIN_CELLS);
         let dims = loop {
             let d: [usize; 3] = std::array::from_fn(|a| {
@@ -187,12 +188,12 @@ impl FleetGrid {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// Writes to `out` (cleared first), ascending, every UAV `j != i` in the 27 cells around UAV
-    /// `i`'s whose position is within `range_m` of `centre_enu_m` by the law's own test,
-    /// `(p_j - centre).norm() < range_m` (nothing for a non-finite position of `i`). That is
-    /// every such UAV of the fleet when the ball around the centre lies within the grid's range
-    /// of UAV `i`'s binned position (the centre is the law's own fix, which a delayed link can
-    /// move off it: then UAVs beyond the 27 cells are not seen, as before this filter).
+    /// Writes to `out` (cleared first), ascending, every UAV `j != i` of the fleet whose position
+    /// is within `range_m` of `centre_enu_m` by the law's own test, `(p_j - centre).norm() <
+    /// range_m` (nothing for a non-finite centre), for any centre and range. The law's centre
+    /// is the UAV's own fix, which a delayed link moves off the position the grid binned; before,
+    /// the 27 cells around that position were searched, which could miss a UAV within range of
+    /// a centre near their edge.
     ///
     /// Each row of cells is one run of slots: a squared distance against the range grown by
     /// 1e-9 (relative) rejects most candidates without a square root or a look-up of their
@@ -206,40 +207,56 @@ impl FleetGrid {
         out: &mut Vec<u32>,
     ) {
         out.clear();
-        let c = self.cell_of_uav[i];
-        if c == u32::MAX {
+        if !crate::geom::is_finite(centre_enu_m) || !(range_m > 0.0) {
             return;
         }
-        let c = c as usize;
-        let [nx, ny, nz] = self.dims;
-        let cc = [c % nx, (c / nx) % ny, c / (nx * ny)];
+        let [nx, ny, _] = self.dims;
+        // The cells the ball meets: binning is monotone, so a point within the range of the
+        // centre bins between the cells of the ball's extreme coordinates, on every axis.
+        let span: [[usize; 2]; 3] = std::array::from_fn(|a| {
+            [
+                self.axis_cell(a, centre_enu_m[a] - range_m),
+                self.axis_cell(a, centre_enu_m[a] + range_m),
+            ]
+        });
         let loose2 = range_m * range_m * (1.0 + 1e-9);
         let [sx, sy, sz] = &self.slot_pos;
-        for z in cc[2].saturating_sub(1)..=(cc[2] + 1).min(nz - 1) {
-            for y in cc[1].saturating_sub(1)..=(cc[1] + 1).min(ny - 1) {
+        for z in span[2][0]..=span[2][1] {
+            for y in span[1][0]..=span[1][1] {
                 let row = (z * ny + y) * nx;
-                let x0 = cc[0].saturating_sub(1);
-                let x1 = (cc[0] + 1).min(nx - 1);
+                let [x0, x1] = span[0];
                 // Cells x0..=x1 of a row are contiguous in the CSR.
                 let s = self.uav_start[row + x0] as usize;
                 let e = self.uav_start[row + x1 + 1] as usize;
+                // Every slot is written and the end advanced only past those that pass: no
+                // branch on a test that goes either way at random (a quarter pass).
+                let base = out.len();
+                out.resize(base + (e - s), 0);
+                let mut end = base;
                 for k in s..e {
                     let d = [
                         sx[k] - centre_enu_m.x,
                         sy[k] - centre_enu_m.y,
                         sz[k] - centre_enu_m.z,
                     ];
-                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > loose2 {
-                        continue;
-                    }
-                    let j = self.uav_ids[k];
-                    let p = Vec3::new(sx[k], sy[k], sz[k]);
-                    if j as usize != i && (p - centre_enu_m).norm() < range_m {
-                        out.push(j);
-                    }
+                    out[end] = k as u32;
+                    end += usize::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= loose2);
                 }
+                out.truncate(end);
             }
         }
+        // The slots left, through the exact test, to UAV ids (nearly all pass it).
+        let mut kept = 0;
+        for n in 0..out.len() {
+            let k = out[n] as usize;
+            let j = self.uav_ids[k];
+            let p = Vec3::new(sx[k], sy[k], sz[k]);
+            if j as usize != i && (p - centre_enu_m).norm() < range_m {
+                out[kept] = j;
+                kept += 1;
+            }
+        }
+        out.truncate(kept);
         out.sort_unstable();
     }
 
@@ -314,14 +331,19 @@ mod tests {
             for i in 0..pos.len() {
                 // At UAV i, and a little off it (the law's centre is its own fix, which can
                 // differ from the position the grid binned), with a shorter range too.
-                let off = Vec3::new(0.3, -0.2, 0.1);
-                let near = range - off.norm();
-                for (centre, r) in [(pos[i], range), (pos[i] + off, near), (pos[i], 2.0)] {
+                let off = Vec3::new(1.3, -0.7, 0.4);
+                let centres = [
+                    (pos[i], range),
+                    (pos[i] + off, range),
+                    (pos[i], 2.0),
+                    (pos[i] - off, 1.5 * range),
+                ];
+                for (centre, r) in centres {
                     grid.neighbours_within(i, &centre, r, &mut cand);
                     let want: Vec<u32> = (0..pos.len())
                         .filter(|&j| {
                             j != i
-                                && pos[i].iter().all(|v| v.is_finite())
+                                && centre.iter().all(|v| v.is_finite())
                                 && (pos[j] - centre).norm() < r
                         })
                         .map(|j| j as u32)
