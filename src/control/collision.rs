@@ -38,12 +38,9 @@ pub fn collision_term(
     other_pos_enu_m: &Vec3,
     other_vel_enu_mps: &Vec3,
 ) -> Vec3 {
-    let (dir, d) = pair_direction(own_pos_enu_m, other_pos_enu_m);
-    if d >= BRAKING_RANGE_FACTOR * r_d_m {
-        return Vec3::zeros();
-    }
-    let v_ij = other_vel_enu_mps - own_vel_enu_mps;
-    let brake = braking_term(
+    pair_terms(
+        k_c1,
+        k_c2,
         r_s_m,
         r_d_m,
         max_mps2,
@@ -51,12 +48,43 @@ pub fn collision_term(
         own_vel_enu_mps,
         other_pos_enu_m,
         other_vel_enu_mps,
-    );
+    )
+    .0
+}
+
+/// [`collision_term`] and [`braking_term`] of one pair together, `(collision, braking)` (the
+/// collision term includes the braking one): the pair's direction, a square root and a division,
+/// is computed once for both.
+#[allow(clippy::too_many_arguments)]
+pub fn pair_terms(
+    k_c1: f64,
+    k_c2: f64,
+    r_s_m: f64,
+    r_d_m: f64,
+    max_mps2: f64,
+    own_pos_enu_m: &Vec3,
+    own_vel_enu_mps: &Vec3,
+    other_pos_enu_m: &Vec3,
+    other_vel_enu_mps: &Vec3,
+) -> (Vec3, Vec3) {
+    let reach = BRAKING_RANGE_FACTOR * r_d_m;
+    let p_ij = other_pos_enu_m - own_pos_enu_m;
+    // Most neighbours in a large fleet are far: leave before the square root. The margin keeps
+    // this a shortcut only; the exact test on `d` below decides at the boundary.
+    if p_ij.norm_squared() > reach * reach * (1.0 + 1e-9) {
+        return (Vec3::zeros(), Vec3::zeros());
+    }
+    let (dir, d) = pair_direction(own_pos_enu_m, other_pos_enu_m);
+    if d >= reach {
+        return (Vec3::zeros(), Vec3::zeros());
+    }
+    let v_ij = other_vel_enu_mps - own_vel_enu_mps;
+    let brake = -dir * braking_magnitude(d, -v_ij.dot(&dir), r_s_m, max_mps2);
     if d >= r_d_m {
-        return brake;
+        return (brake, brake);
     }
     let push = -dir * repulsion_magnitude(k_c1, d, r_s_m, r_d_m, max_mps2);
-    push + k_c2 * v_ij + brake
+    (push + k_c2 * v_ij + brake, brake)
 }
 
 /// Beyond the paper: the deceleration that stops a closing speed `closing_mps` within the gap
@@ -79,7 +107,7 @@ pub fn braking_magnitude(d_m: f64, closing_mps: f64, r_s_m: f64, max: f64) -> f6
 
 /// The braking part of [`collision_term`] alone: `-dir * braking_magnitude(..)` for a neighbour
 /// within `2 r_d`, zero beyond or when the pair is not closing. `control::compute` keeps it apart
-/// because the formation term may not cancel it (see there).
+/// (it takes both from [`pair_terms`]) because the formation term may not cancel it (see there).
 pub fn braking_term(
     r_s_m: f64,
     r_d_m: f64,
@@ -89,12 +117,19 @@ pub fn braking_term(
     other_pos_enu_m: &Vec3,
     other_vel_enu_mps: &Vec3,
 ) -> Vec3 {
-    let (dir, d) = pair_direction(own_pos_enu_m, other_pos_enu_m);
-    if d >= BRAKING_RANGE_FACTOR * r_d_m {
-        return Vec3::zeros();
-    }
-    let v_ij = other_vel_enu_mps - own_vel_enu_mps;
-    -dir * braking_magnitude(d, -v_ij.dot(&dir), r_s_m, max_mps2)
+    // The gains only shape the collision part, which is dropped here.
+    pair_terms(
+        0.0,
+        0.0,
+        r_s_m,
+        r_d_m,
+        max_mps2,
+        own_pos_enu_m,
+        own_vel_enu_mps,
+        other_pos_enu_m,
+        other_vel_enu_mps,
+    )
+    .1
 }
 
 /// The unit vector from us to the other vehicle and the distance. Coincident vehicles get a

@@ -117,7 +117,7 @@ pub fn compute(
         .iter()
         .filter(|n| is_finite(&n.pos_enu_m) && is_finite(&n.vel_enu_mps))
     {
-        collision += collision::collision_term(
+        let (c, b) = collision::pair_terms(
             params.k_c1,
             params.k_c2,
             params.safety_range_m,
@@ -128,15 +128,8 @@ pub fn compute(
             &n.pos_enu_m,
             &n.vel_enu_mps,
         );
-        braking += collision::braking_term(
-            params.safety_range_m,
-            params.detection_range_m,
-            params.repulsion_max_mps2,
-            &own.pos_enu_m,
-            &own.vel_enu_mps,
-            &n.pos_enu_m,
-            &n.vel_enu_mps,
-        );
+        collision += c;
+        braking += b;
     }
 
     let usable = |o: &ObstacleView| {
