@@ -4,7 +4,7 @@ use aviary::control::{
     compute, AvoidanceMemory, AvoidanceMode, ControlInput, ControlParams, Goal, Limits, UavState,
 };
 use aviary::geom::Vec3;
-use aviary::world::{obstacle_views, Obstacle, Shape};
+use aviary::world::{obstacle_views_into, Obstacle, Shape};
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
@@ -51,10 +51,12 @@ fn bench(c: &mut Criterion) {
         };
         let limits = Limits::default();
         let mut mem = AvoidanceMemory::default();
+        // Kept across steps, as the daemon keeps it (`UavCore`): the lookup does not allocate.
+        let mut views = Vec::new();
         c.bench_function(name, |b| {
             b.iter(|| {
                 // The obstacle lookup is part of the step the daemon runs.
-                let views = obstacle_views(&own.pos_enu_m, 10.0, &[], &obstacles, 5.0);
+                obstacle_views_into(&own.pos_enu_m, 10.0, &[], &obstacles, 5.0, &mut views);
                 let input = ControlInput {
                     own,
                     goal: Some(Goal {

@@ -49,7 +49,8 @@ use super::live_obstacles::LiveObstacles;
 use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::collision::BRAKING_RANGE_FACTOR;
 use crate::control::{
-    self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, UavState,
+    self, AvoidanceMemory, Command, ControlInput, ControlParams, Goal, Limits, ObstacleView,
+    UavState,
 };
 use crate::coordinator::core::START_WAIT_S;
 use crate::cvt::distributed::{DistributedConfig, FormationMode};
@@ -59,7 +60,7 @@ use crate::fleet::FleetConfig;
 use crate::geom::{is_finite, Vec3};
 use crate::swarm::SwarmMsg;
 use crate::world::scenario::{buildings_from_specs, obstacles_from_specs};
-use crate::world::{obstacle_views, Obstacle};
+use crate::world::{obstacle_view, obstacle_views_into, Obstacle};
 use std::sync::Arc;
 
 pub use super::live_obstacles::LIVE_OBSTACLE_ID_BASE;
@@ -207,6 +208,8 @@ pub struct UavCore {
     drops: Drops,
     /// The neighbours handed to the control law this tick (reused: no allocation per tick).
     near: Vec<UavState>,
+    /// The obstacles and buildings handed to the control law this tick (reused likewise).
+    views: Vec<ObstacleView>,
     formation: Formation,
     /// The link driver engaged (the vehicle follows our setpoints or is about to).
     engaged: bool,
@@ -240,6 +243,7 @@ impl UavCore {
             ramp: GoalRamp::default(),
             drops: Drops::default(),
             near: Vec::with_capacity(256),
+            views: Vec::new(),
             formation: Formation::new(cfg.formation.clone(), cfg.uav_id),
             engaged: false,
             heard: Box::new([false; 256]),
@@ -764,15 +768,21 @@ impl UavCore {
         let range = 2.0 * p.detection_range_m + p.shell_range_m;
         // Buildings and scripted obstacles on the mission clock (as in the scenario); live
         // obstacles on our own clock (their reports are timed by it).
-        let mut views = obstacle_views(
+        let mission_s = self.mission_s(now_s);
+        obstacle_views_into(
             &own.pos_enu_m,
-            self.mission_s(now_s),
+            mission_s,
             &self.cfg.buildings,
             &self.cfg.obstacles,
             range,
+            &mut self.views,
         );
         let live = self.live.obstacles();
-        views.extend(obstacle_views(&own.pos_enu_m, now_s, &[], &live, range));
+        self.views.extend(
+            live.iter()
+                .enumerate()
+                .filter_map(|(k, ob)| obstacle_view(k as u32, 0, ob, &own.pos_enu_m, now_s, range)),
+        );
         // The flight direction when hovering: the goal's own velocity, not the ramp's.
         let barrier_vel = match source {
             GoalSource::Fresh
@@ -785,7 +795,7 @@ impl UavCore {
             own,
             goal,
             neighbours: &self.near,
-            obstacles: &views,
+            obstacles: &self.views,
             barrier_vel_enu_mps: barrier_vel,
             dt_s: self.cfg.dt_s,
         };
