@@ -12,7 +12,7 @@ use super::params::{AvoidanceMode, ControlParams};
 use crate::geom::{wrap_angle, Vec3};
 use crate::world::SurfacePoint;
 use nalgebra::Matrix3;
-use std::f64::consts::FRAC_PI_2;
+use std::f64::consts::{FRAC_PI_2, PI};
 
 /// One obstacle as the controller sees it at this instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,20 +126,68 @@ pub fn in_field_of_view(
     }
 }
 
+/// What detection and rotation need from the flight direction, built only when an obstacle is
+/// near enough to be detected (most steps have none).
+struct Sight {
+    /// Unit flight direction; `None` when hovering (the field of view is all around).
+    dir: Option<Vec3>,
+    /// [`body_frame`] of `dir`.
+    frame: Option<Matrix3<f64>>,
+    /// The cosine bound equivalent to [`in_field_of_view`]'s angle test: the angle between two
+    /// vectors, in [0, pi], is below `theta` in [0, pi] exactly when its cosine is above
+    /// `cos(theta)` (cos decreases there), so no `atan2` or `acos` per obstacle. Outside [0, pi]
+    /// the bound is +inf (nothing seen, as no angle is below a negative one) or -inf (all seen).
+    cos_fov: f64,
+    planar: bool,
+}
+
+impl Sight {
+    fn new(dir: Option<Vec3>, fov_rad: f64, planar: bool) -> Self {
+        // The planar test is strict (`< fov`), the cone's is not (`<= fov`): at pi the cone sees
+        // straight behind, the plane does not.
+        let all_round = if planar { fov_rad > PI } else { fov_rad >= PI };
+        let cos_fov = if fov_rad < 0.0 {
+            f64::INFINITY
+        } else if all_round {
+            f64::NEG_INFINITY
+        } else {
+            fov_rad.cos()
+        };
+        Sight {
+            dir,
+            frame: dir.map(|d| body_frame(&d)),
+            cos_fov,
+            planar,
+        }
+    }
+
+    /// [`in_field_of_view`] for `to_obstacle` of norm `n > 0` (flat when planar: then the
+    /// angle between the 3D vectors is the azimuth difference).
+    fn sees(&self, to_obstacle: &Vec3, n: f64) -> bool {
+        let Some(dir) = self.dir else { return true };
+        let along = to_obstacle.dot(&dir);
+        if self.planar {
+            along > self.cos_fov * n
+        } else {
+            along >= self.cos_fov * n
+        }
+    }
+}
+
 /// Eq. 16 with alpha clamped to [0, pi/2] (gap 4), scheduled on the clearance: pi/2 (a pure
 /// tangential push) at or inside `r_s`, 0 at or beyond `r_d`.
 pub fn rotation_angle(clearance_m: f64, r_s: f64, r_d: f64) -> f64 {
     (FRAC_PI_2 * (r_d - clearance_m) / (r_d - r_s)).clamp(0.0, FRAC_PI_2)
 }
 
-fn rot_z(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
-    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+/// `v` turned about z by the angle whose sine and cosine these are (`T_rz` of Eq. 15).
+fn rot_z(v: &Vec3, sin: f64, cos: f64) -> Vec3 {
+    Vec3::new(cos * v.x - sin * v.y, sin * v.x + cos * v.y, v.z)
 }
 
-fn rot_y(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
-    Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
+/// `v` turned about y by the angle whose sine and cosine these are (`T_ry` of Eq. 22).
+fn rot_y(v: &Vec3, sin: f64, cos: f64) -> Vec3 {
+    Vec3::new(cos * v.x + sin * v.z, v.y, -sin * v.x + cos * v.z)
 }
 
 /// Body frame whose x axis is the flight direction and z axis as close to world up as possible.
@@ -211,15 +259,7 @@ pub fn obstacle_term(
     };
     let r_d = params.detection_range_m;
     let r_s = params.safety_range_m;
-    let fov = params.fov_deg.to_radians();
     let flat = |v: Vec3| if planar { Vec3::new(v.x, v.y, 0.0) } else { v };
-    let dir = flight_direction(
-        vel_enu_mps,
-        barrier_vel_enu_mps,
-        params.min_flight_speed_mps,
-        planar,
-    );
-    let frame = dir.map(|d| body_frame(&d));
     let k_v = Vec3::from(params.k_v);
 
     memory.retain(|key| {
@@ -228,18 +268,37 @@ pub fn obstacle_term(
             .any(|o| o.key == key && o.surface.clearance_m < 2.0 * r_d)
     });
 
+    // Eq. 9 / 18 (clearance within r_d) first, the cheapest test: most obstacles in range are
+    // not detected, and with none near the flight direction is not needed at all.
+    let near = |o: &ObstacleView| {
+        let c = o.surface.clearance_m;
+        c.is_finite() && c <= r_d && crate::geom::is_finite(&o.surface.outward)
+    };
+    let Some(first) = obstacles.iter().position(near) else {
+        return PigeonOutput {
+            accel_enu_mps2: Vec3::zeros(),
+            detected: 0,
+        };
+    };
+    let dir = flight_direction(
+        vel_enu_mps,
+        barrier_vel_enu_mps,
+        params.min_flight_speed_mps,
+        planar,
+    );
+    let sight = Sight::new(dir, params.fov_deg.to_radians(), planar);
     let mut sum = Vec3::zeros();
     let mut detected = 0u32;
-    for o in obstacles {
+    for o in obstacles[first..].iter().filter(|o| near(o)) {
         let c = o.surface.clearance_m;
-        if !c.is_finite() || !crate::geom::is_finite(&o.surface.outward) {
-            continue;
-        }
         // d = p_i - o_k: from the obstacle's "centre" to the UAV, length clearance + r_ok.
         let d = flat(o.surface.outward * (c + o.radius_m));
         let dn = d.norm();
-        // Eq. 9 / 18 and Eq. 10 / 19.
-        if c > r_d || dn < 1e-9 || !in_field_of_view(dir.as_ref(), &(-d), fov, planar) {
+        if dn < 1e-9 {
+            continue;
+        }
+        // Eq. 10 / 19.
+        if !sight.sees(&(-d), dn) {
             continue;
         }
         detected += 1;
@@ -249,27 +308,27 @@ pub fn obstacle_term(
         let grad_up = (k_v.component_mul(&d).norm() - r_a) * d_hat;
         // Eq. 14 / 24: grad U_r = k_r T_r d, the rotation built in the body frame.
         let alpha = rotation_angle(c, r_s, r_d);
-        let (body, world_of_body) = match frame {
-            Some(f) => (f.transpose(), f),
-            None => (Matrix3::identity(), Matrix3::identity()),
-        };
-        let d_body = body * d;
-        let goal_body = goal_enu_m.map(|g| body * flat(g - pos_enu_m));
+        let body = |v: &Vec3| sight.frame.map_or(*v, |f| f.tr_mul(v));
+        let d_body = body(&d);
         let sense = match memory.get(o.key) {
             Some(s) => s,
             None => {
+                let goal_body = goal_enu_m.map(|g| body(&flat(g - pos_enu_m)));
                 let s = choose_sense(&d_body, goal_body.as_ref());
                 memory.set(o.key, s);
                 s
             }
         };
-        let t_body = if planar {
-            rot_z(f64::from(sense.yaw) * alpha)
+        // The senses only flip the sines: sin is odd, cos even.
+        let (sin, cos) = alpha.sin_cos();
+        let turned = rot_z(&d_body, f64::from(sense.yaw) * sin, cos);
+        // Eq. 20: T_rx T_ry T_rz with T_rx = I (Eq. 21).
+        let turned = if planar {
+            turned
         } else {
-            // Eq. 20: T_rx T_ry T_rz with T_rx = I (Eq. 21).
-            rot_y(f64::from(sense.pitch) * alpha) * rot_z(f64::from(sense.yaw) * alpha)
+            rot_y(&turned, f64::from(sense.pitch) * sin, cos)
         };
-        let grad_ur = params.k_r * (world_of_body * (t_body * d_body));
+        let grad_ur = params.k_r * sight.frame.map_or(turned, |f| f * turned);
         // Eq. 17, summed over detected obstacles.
         sum += -params.k_o1 * grad_up - flat(grad_ur);
     }
@@ -283,190 +342,4 @@ pub fn obstacle_term(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn sphere_view(key: u32, centre: Vec3, r: f64, p: &Vec3) -> ObstacleView {
-        let d = p - centre;
-        let n = d.norm();
-        ObstacleView {
-            key,
-            surface: SurfacePoint {
-                point_enu_m: centre + d / n * r,
-                clearance_m: n - r,
-                outward: d / n,
-            },
-            radius_m: r,
-            vel_enu_mps: Vec3::zeros(),
-        }
-    }
-
-    fn planar() -> ControlParams {
-        ControlParams {
-            avoidance: AvoidanceMode::Planar,
-            ..Default::default()
-        }
-    }
-
-    #[test]
-    fn rotation_angle_schedule() {
-        assert_eq!(rotation_angle(2.5, 1.0, 2.0), 0.0);
-        assert_eq!(rotation_angle(2.0, 1.0, 2.0), 0.0);
-        assert!((rotation_angle(1.5, 1.0, 2.0) - FRAC_PI_2 / 2.0).abs() < 1e-12);
-        assert_eq!(rotation_angle(1.0, 1.0, 2.0), FRAC_PI_2);
-        assert_eq!(rotation_angle(0.2, 1.0, 2.0), FRAC_PI_2);
-    }
-
-    #[test]
-    fn field_of_view_planar_uses_wrapped_azimuth() {
-        let fov = 60f64.to_radians();
-        let dir = Vec3::new(-1.0, 0.0, 0.0); // flying west: azimuth pi
-                                             // Obstacle west-south-west: azimuth -170 deg, 10 deg from pi once wrapped.
-        let to = Vec3::new(-1.0, -(10f64.to_radians().tan()), 0.0);
-        assert!(in_field_of_view(Some(&dir), &to, fov, true));
-        assert!(!in_field_of_view(
-            Some(&dir),
-            &Vec3::new(0.0, 1.0, 0.0),
-            fov,
-            true
-        ));
-        assert!(in_field_of_view(None, &Vec3::new(0.0, 1.0, 0.0), fov, true));
-        // 3D cone: 45 deg above the flight direction is inside a 60 deg cone.
-        assert!(in_field_of_view(
-            Some(&Vec3::x()),
-            &Vec3::new(1.0, 0.0, 1.0),
-            fov,
-            false
-        ));
-        assert!(!in_field_of_view(
-            Some(&Vec3::x()),
-            &Vec3::new(-1.0, 0.0, 0.2),
-            fov,
-            false
-        ));
-    }
-
-    #[test]
-    fn hand_computed_planar_term_at_the_detection_edge() {
-        // UAV at origin flying +x at 1 m/s, sphere of r 1 straight ahead with clearance 2 (= r_d):
-        // alpha = 0, d = (-3, 0, 0), ||k_v d|| = 0.3, r_a = 3:
-        // -k_o1 grad U_p = -5 (0.3 - 3)(-1, 0, 0) = (-13.5, 0, 0);
-        // -grad U_r = -0.5 d = (1.5, 0, 0); -k_o2 v = (-1, 0, 0). Sum: (-13, 0, 0).
-        let p = Vec3::zeros();
-        let v = Vec3::x();
-        let o = sphere_view(1, Vec3::new(3.0, 0.0, 0.0), 1.0, &p);
-        let mut m = AvoidanceMemory::default();
-        let out = obstacle_term(&planar(), &mut m, &p, &v, &Vec3::x(), None, &[o]);
-        assert_eq!(out.detected, 1);
-        assert!(
-            (out.accel_enu_mps2 - Vec3::new(-13.0, 0.0, 0.0)).norm() < 1e-9,
-            "{:?}",
-            out
-        );
-    }
-
-    #[test]
-    fn rotation_turns_away_on_the_uavs_side_and_latches() {
-        // Obstacle ahead and slightly right of the UAV (UAV is left, +y): the tangential push must
-        // be to +y, and stay so even after the UAV drifts to the other side.
-        let v = Vec3::x();
-        let p = Vec3::new(0.0, 0.05, 0.0);
-        let o = sphere_view(7, Vec3::new(2.4, 0.0, 0.0), 1.0, &p); // clearance ~1.4
-        let params = ControlParams {
-            k_o1: 0.0,
-            k_o2: 0.0,
-            ..planar()
-        };
-        let mut m = AvoidanceMemory::default();
-        let out = obstacle_term(&params, &mut m, &p, &v, &v, None, &[o]);
-        assert!(out.accel_enu_mps2.y > 0.2, "{:?}", out);
-        assert_eq!(
-            m.get(7),
-            Some(Sense {
-                yaw: 1,
-                pitch: m.get(7).unwrap().pitch
-            })
-        );
-        let p2 = Vec3::new(0.0, -0.05, 0.0);
-        let o2 = sphere_view(7, Vec3::new(2.4, 0.0, 0.0), 1.0, &p2);
-        let out2 = obstacle_term(&params, &mut m, &p2, &v, &v, None, &[o2]);
-        assert!(
-            out2.accel_enu_mps2.y > 0.2,
-            "latched sense kept: {:?}",
-            out2
-        );
-        // Far away: forgotten.
-        let p3 = Vec3::new(-10.0, 0.0, 0.0);
-        let o3 = sphere_view(7, Vec3::new(2.4, 0.0, 0.0), 1.0, &p3);
-        obstacle_term(&params, &mut m, &p3, &v, &v, None, &[o3]);
-        assert!(m.is_empty());
-    }
-
-    #[test]
-    fn head_on_tie_goes_to_the_goal_side() {
-        let v = Vec3::x();
-        let p = Vec3::zeros();
-        let o = sphere_view(1, Vec3::new(2.4, 0.0, 0.0), 1.0, &p);
-        let params = ControlParams {
-            k_o1: 0.0,
-            k_o2: 0.0,
-            ..planar()
-        };
-        let mut m = AvoidanceMemory::default();
-        let goal = Vec3::new(5.0, -2.0, 0.0);
-        let out = obstacle_term(&params, &mut m, &p, &v, &v, Some(&goal), &[o]);
-        assert!(out.accel_enu_mps2.y < -0.2, "{:?}", out);
-    }
-
-    #[test]
-    fn behind_is_not_detected_and_no_damping_then() {
-        let p = Vec3::zeros();
-        let o = sphere_view(1, Vec3::new(-2.0, 0.0, 0.0), 1.0, &p);
-        let mut m = AvoidanceMemory::default();
-        let out = obstacle_term(&planar(), &mut m, &p, &Vec3::x(), &Vec3::x(), None, &[o]);
-        assert_eq!(out.detected, 0);
-        assert_eq!(out.accel_enu_mps2, Vec3::zeros());
-    }
-
-    #[test]
-    fn three_d_goes_over_when_above_the_centre() {
-        // UAV above-left of a sphere ahead: the rotational push has an upward part.
-        let p = Vec3::new(0.0, 0.3, 0.4);
-        let o = sphere_view(1, Vec3::new(2.3, 0.0, 0.0), 1.0, &p);
-        let params = ControlParams {
-            k_o1: 0.0,
-            k_o2: 0.0,
-            avoidance: AvoidanceMode::ThreeD,
-            ..Default::default()
-        };
-        let mut m = AvoidanceMemory::default();
-        let out = obstacle_term(&params, &mut m, &p, &Vec3::x(), &Vec3::x(), None, &[o]);
-        assert!(
-            out.accel_enu_mps2.z > 0.0 && out.accel_enu_mps2.y > 0.0,
-            "{:?}",
-            out
-        );
-        // And below-left goes under.
-        let p = Vec3::new(0.0, 0.3, -0.4);
-        let o = sphere_view(2, Vec3::new(2.3, 0.0, 0.0), 1.0, &p);
-        let out = obstacle_term(&params, &mut m, &p, &Vec3::x(), &Vec3::x(), None, &[o]);
-        assert!(out.accel_enu_mps2.z < 0.0, "{:?}", out);
-    }
-
-    #[test]
-    fn planar_mode_never_commands_vertical() {
-        let p = Vec3::new(0.0, 0.3, 0.4);
-        let o = sphere_view(1, Vec3::new(2.3, 0.0, 0.0), 1.0, &p);
-        let mut m = AvoidanceMemory::default();
-        let out = obstacle_term(
-            &planar(),
-            &mut m,
-            &p,
-            &Vec3::new(1.0, 0.0, 0.3),
-            &Vec3::x(),
-            None,
-            &[o],
-        );
-        assert_eq!(out.accel_enu_mps2.z, 0.0);
-    }
-}
+mod tests;
