@@ -56,6 +56,9 @@ pub fn collision_term(
 /// collision term includes the braking one): the pair's direction, a square root and a division,
 /// is computed once for both.
 #[allow(clippy::too_many_arguments)]
+// Always into the caller's loop over the neighbours: out of line, passing the nine arguments
+// and the returned pair cost about a third of the call (LLVM declined a plain `#[inline]`).
+#[inline(always)]
 pub fn pair_terms(
     k_c1: f64,
     k_c2: f64,

@@ -110,43 +110,19 @@ pub fn compute(
         )
     });
 
-    let mut collision = Vec3::zeros();
-    let mut braking = Vec3::zeros();
-    for n in input
-        .neighbours
-        .iter()
-        .filter(|n| is_finite(&n.pos_enu_m) && is_finite(&n.vel_enu_mps))
-    {
-        let (c, b) = collision::pair_terms(
-            params.k_c1,
-            params.k_c2,
-            params.safety_range_m,
-            params.detection_range_m,
-            params.repulsion_max_mps2,
-            &own.pos_enu_m,
-            &own.vel_enu_mps,
-            &n.pos_enu_m,
-            &n.vel_enu_mps,
-        );
-        collision += c;
-        braking += b;
-    }
+    let (collision, braking) = neighbour_terms(params, own, input.neighbours);
 
     let usable = |o: &ObstacleView| {
-        o.surface.clearance_m.is_finite()
-            && is_finite(&o.surface.outward)
-            && is_finite(&o.vel_enu_mps)
+        o.surface.clearance_m.is_finite() && all_finite(&[&o.surface.outward, &o.vel_enu_mps])
     };
-    // Copy out the unusable views only when there are any: the usual step does not allocate.
-    let filtered: Vec<ObstacleView>;
-    let obstacles: &[ObstacleView] = if input.obstacles.iter().all(usable) {
-        input.obstacles
-    } else {
-        filtered = input.obstacles.iter().copied().filter(usable).collect();
-        &filtered
-    };
+    // The shell term over the usable views, in the pass that finds whether any is not.
     let mut shell = Vec3::zeros();
-    for o in obstacles {
+    let mut all_usable = true;
+    for o in input.obstacles {
+        if !usable(o) {
+            all_usable = false;
+            continue;
+        }
         shell += collision::shell_term(
             params.shell_gain,
             params.k_c2,
@@ -157,6 +133,14 @@ pub fn compute(
             &(own.vel_enu_mps - o.vel_enu_mps),
         );
     }
+    // Copy out the unusable views only when there are any: the usual step does not allocate.
+    let filtered: Vec<ObstacleView>;
+    let obstacles: &[ObstacleView] = if all_usable {
+        input.obstacles
+    } else {
+        filtered = input.obstacles.iter().copied().filter(usable).collect();
+        &filtered
+    };
     let pigeon = pigeon::obstacle_term(
         params,
         memory,
@@ -216,6 +200,45 @@ pub fn compute(
         formation_share: share,
         detected: pigeon.detected,
     }
+}
+
+/// [`collision::pair_terms`] summed over the finite neighbours: `(collision, braking)`.
+fn neighbour_terms(
+    params: &ControlParams,
+    own: &UavState,
+    neighbours: &[UavState],
+) -> (Vec3, Vec3) {
+    let mut collision = Vec3::zeros();
+    let mut braking = Vec3::zeros();
+    for n in neighbours
+        .iter()
+        .filter(|n| all_finite(&[&n.pos_enu_m, &n.vel_enu_mps]))
+    {
+        let (c, b) = collision::pair_terms(
+            params.k_c1,
+            params.k_c2,
+            params.safety_range_m,
+            params.detection_range_m,
+            params.repulsion_max_mps2,
+            &own.pos_enu_m,
+            &own.vel_enu_mps,
+            &n.pos_enu_m,
+            &n.vel_enu_mps,
+        );
+        collision += c;
+        braking += b;
+    }
+    (collision, braking)
+}
+
+/// [`is_finite`] of every vector, with one comparison instead of a branch per component (the
+/// step checks every neighbour and obstacle): `x - x` is 0 for a finite `x` and NaN for an
+/// infinite or NaN one, and a NaN makes the sum NaN.
+fn all_finite(vs: &[&Vec3]) -> bool {
+    vs.iter()
+        .map(|v| (v.x - v.x) + (v.y - v.y) + (v.z - v.z))
+        .sum::<f64>()
+        == 0.0
 }
 
 /// The braking demand from which the formation yields to the brake in full, m/s^2. Below it
