@@ -234,6 +234,8 @@ fn neighbour_terms(
 /// [`is_finite`] of every vector, with one comparison instead of a branch per component (the
 /// step checks every neighbour and obstacle): `x - x` is 0 for a finite `x` and NaN for an
 /// infinite or NaN one, and a NaN makes the sum NaN.
+// `x - x` is the test itself, not a slip.
+#[allow(clippy::eq_op)]
 fn all_finite(vs: &[&Vec3]) -> bool {
     vs.iter()
         .map(|v| (v.x - v.x) + (v.y - v.y) + (v.z - v.z))

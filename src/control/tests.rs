@@ -219,3 +219,25 @@ fn the_formation_yields_to_a_barely_closing_neighbour_only_in_proportion() {
     let c = pair_command(1.5);
     assert!(c.accel_enu_mps2.y <= -0.4, "{c:?}");
 }
+
+/// `all_finite` against `is_finite` on every vector: one infinite or NaN component anywhere,
+/// of either sign and at the largest finite magnitudes (whose `x - x` is still 0), decides.
+#[test]
+fn all_finite_is_is_finite_of_every_vector() {
+    let odd = [0.0, -0.0, 1.5, f64::MAX, f64::MIN, f64::MIN_POSITIVE];
+    let bad = [f64::INFINITY, f64::NEG_INFINITY, f64::NAN];
+    for &x in &odd {
+        let v = Vec3::new(x, -x, x / 2.0);
+        assert!(all_finite(&[&v, &Vec3::zeros()]), "{v:?}");
+        for &b in &bad {
+            for axis in 0..3 {
+                let mut w = v;
+                w[axis] = b;
+                assert!(!is_finite(&w));
+                assert!(!all_finite(&[&v, &w]), "{w:?}");
+                assert!(!all_finite(&[&w, &v]), "{w:?}");
+            }
+        }
+    }
+    assert!(all_finite(&[]));
+}
