@@ -36,7 +36,7 @@ fn bits(a: &ChunkAcc) -> (Vec<[u64; 4]>, u64, usize, [u64; 3], [u64; 3]) {
 fn chunk_isa_paths_agree_bit_for_bit() {
     let region = BoxRegion::new(Vec3::new(-5.0, 0.0, 2.0), Vec3::new(35.0, 30.0, 22.0));
     let mut rng = StdRng::seed_from_u64(9);
-    let mut point = |rng: &mut StdRng| {
+    let point = |rng: &mut StdRng| {
         region.min_m
             + region
                 .extent_m()
