@@ -52,9 +52,11 @@ pub fn collision_term(
     .0
 }
 
-/// [`collision_term`] and [`braking_term`] of one pair together, `(collision, braking)` (the
-/// collision term includes the braking one): the pair's direction, a square root and a division,
-/// is computed once for both.
+/// One pair's `(collision, braking)`: [`collision_term`] (which includes the braking) and its
+/// braking part alone, `-dir * braking_magnitude(..)` within `2 r_d`, zero beyond or when the
+/// pair is not closing. `control::compute` keeps the braking apart because the formation term
+/// may not cancel it (see there). The pair's direction, a square root and a division, is
+/// computed once for both.
 #[allow(clippy::too_many_arguments)]
 // Always into the caller's loop over the neighbours: out of line, passing the nine arguments
 // and the returned pair cost about a third of the call (LLVM declined a plain `#[inline]`).
@@ -106,33 +108,6 @@ pub fn braking_magnitude(d_m: f64, closing_mps: f64, r_s_m: f64, max: f64) -> f6
         return max;
     }
     (closing_mps * closing_mps / (2.0 * gap)).min(max)
-}
-
-/// The braking part of [`collision_term`] alone: `-dir * braking_magnitude(..)` for a neighbour
-/// within `2 r_d`, zero beyond or when the pair is not closing. `control::compute` keeps it apart
-/// (it takes both from [`pair_terms`]) because the formation term may not cancel it (see there).
-pub fn braking_term(
-    r_s_m: f64,
-    r_d_m: f64,
-    max_mps2: f64,
-    own_pos_enu_m: &Vec3,
-    own_vel_enu_mps: &Vec3,
-    other_pos_enu_m: &Vec3,
-    other_vel_enu_mps: &Vec3,
-) -> Vec3 {
-    // The gains only shape the collision part, which is dropped here.
-    pair_terms(
-        0.0,
-        0.0,
-        r_s_m,
-        r_d_m,
-        max_mps2,
-        own_pos_enu_m,
-        own_vel_enu_mps,
-        other_pos_enu_m,
-        other_vel_enu_mps,
-    )
-    .1
 }
 
 /// The unit vector from us to the other vehicle and the distance. Coincident vehicles get a
