@@ -30,9 +30,12 @@ pub(crate) const CELLS_PER_GENERATOR: f64 = 4.0;
 /// The slack `s` as a fraction of the cell edge: longer lists against fewer rebuilds.
 pub(crate) const SLACK_PER_CELL: f64 = 0.25;
 /// Cells of a level at or above which its lists are built in parallel.
-const PARALLEL_BUILD_CELLS: usize = 4096;
+const PARALLEL_BUILD_CELLS: usize = 256;
 /// Cells per parallel build task.
-const BUILD_PART_CELLS: usize = 1024;
+const BUILD_PART_CELLS: usize = 128;
+/// Quads at or above which [`CellIndex::prepare`] refreshes them in parallel, and quads per task.
+const PARALLEL_REFRESH_QUADS: usize = 4096;
+const REFRESH_PART_QUADS: usize = 1024;
 /// The coarsest level has at most this many cells (each tests every generator).
 const TOP_CELLS: usize = 8;
 /// Anchors per cell for [`prune_by_anchors`]: the listed generators nearest to the cell's centre.
@@ -241,9 +244,11 @@ impl CellIndex {
         };
         let stale = shift.is_none();
         self.shift = shift.unwrap_or([0.0; 3]);
-        if stale {
-            self.build(lo, hi, g);
+        if !stale {
+            self.refresh(g);
+            return false;
         }
+        self.build(lo, hi, g);
         self.quads.clear();
         self.qstart.clear();
         self.qstart.push(0);
@@ -269,7 +274,32 @@ impl CellIndex {
             }
             self.qstart.push(self.quads.len() as u32);
         }
-        stale
+        true
+    }
+
+    /// Writes the generators' current coordinates into the lists' quads, in place (the lists
+    /// and their layout stay those of the build): each quad's entries are its indices. On rayon
+    /// past [`PARALLEL_REFRESH_QUADS`] quads, as it would otherwise be a serial pass over a
+    /// table larger than a core's L2 cache between the parallel assignments.
+    fn refresh(&mut self, g: [&[f64]; 3]) {
+        let fill = |qs: &mut [Quad]| {
+            for q in qs {
+                for l in 0..4 {
+                    // Padding has index -1 and stays NaN.
+                    if q.i[l] >= 0.0 {
+                        let k = q.i[l] as usize;
+                        q.x[l] = g[0][k];
+                        q.y[l] = g[1][k];
+                        q.z[l] = g[2][k];
+                    }
+                }
+            }
+        };
+        if self.quads.len() >= PARALLEL_REFRESH_QUADS {
+            self.quads.par_chunks_mut(REFRESH_PART_QUADS).for_each(fill);
+        } else {
+            fill(&mut self.quads);
+        }
     }
 
     /// Number of builds so far.
