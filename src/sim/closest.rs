@@ -2,7 +2,7 @@
 //! all N (N - 1) / 2 pairs when the fleet is large: for 1,000 UAVs the all-pairs scan was 7 % of
 //! a whole `aviary sim` run.
 
-use super::grid::FleetGrid;
+use super::grid::{FleetGrid, Neighbours};
 use crate::geom::Vec3;
 
 /// Fleets from this size on look their closest pair up through the grid; below it the
@@ -18,7 +18,7 @@ pub const WITHIN_M: f64 = 2.0;
 #[derive(Debug, Default)]
 pub struct ClosestPair {
     grid: FleetGrid,
-    near: Vec<u32>,
+    near: Neighbours,
 }
 
 impl ClosestPair {
@@ -46,7 +46,7 @@ impl ClosestPair {
         for i in 0..p.len() {
             self.grid
                 .neighbours_within(i, &p[i], within_m, &mut self.near);
-            for &j in self.near.iter().filter(|&&j| j as usize > i) {
+            for &j in self.near.ids.iter().filter(|&&j| j as usize > i) {
                 let j = j as usize;
                 let d = (p[i] - p[j]).norm();
                 if out.is_none_or(|(b, _, _)| d < b) {

@@ -14,6 +14,18 @@ use crate::world::Obstacle;
 const MAX_CELLS_PER_UAV: usize = 8;
 const MIN_CELLS: usize = 64;
 
+/// The answer of [`FleetGrid::neighbours_within`] and its buffer (a caller keeps one per
+/// thread, reused from call to call).
+#[derive(Debug, Clone, Default)]
+pub struct Neighbours {
+    /// The UAVs found, ascending.
+    pub ids: Vec<u32>,
+    /// Slots that passed the loose test.
+    slots: Vec<u32>,
+    /// One bit per UAV of the fleet, all clear between calls.
+    bits: Vec<u64>,
+}
+
 /// The grid and its reusable buffers.
 #[derive(Debug, Clone, Default)]
 pub struct FleetGrid {
@@ -170,11 +182,13 @@ impl FleetGrid {
     /// box's corner cells.
     #[inline]
     fn axis_cell(&self, a: usize, v: f64) -> usize {
-        let t = ((v - self.lo[a]) * self.inv).floor();
-        if t <= 0.0 {
-            0
-        } else {
+        // Truncation is floor for t > 0, and everything else bins to 0 (NaN too): no call to
+        // libm's `floor`, which the x86-64 baseline has no instruction for.
+        let t = (v - self.lo[a]) * self.inv;
+        if t > 0.0 {
             (t as usize).min(self.dims[a] - 1)
+        } else {
+            0
         }
     }
 
@@ -188,25 +202,27 @@ impl FleetGrid {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// Writes to `out` (cleared first), ascending, every UAV `j != i` of the fleet whose position
-    /// is within `range_m` of `centre_enu_m` by the law's own test, `(p_j - centre).norm() <
-    /// range_m` (nothing for a non-finite centre), for any centre and range. The law's centre
-    /// is the UAV's own fix, which a delayed link moves off the position the grid binned; before,
-    /// the 27 cells around that position were searched, which could miss a UAV within range of
-    /// a centre near their edge.
+    /// Writes to `out.ids` (cleared first), ascending, every UAV `j != i` of the fleet whose
+    /// position is within `range_m` of `centre_enu_m` by the law's own test, `(p_j -
+    /// centre).norm() < range_m` (nothing for a non-finite centre), for any centre and range.
+    /// The law's centre is the UAV's own fix, which a delayed link moves off the position the
+    /// grid binned; before, the 27 cells around that position were searched, which could miss a
+    /// UAV within range of a centre near their edge.
     ///
     /// Each row of cells is one run of slots: a squared distance against the range grown by
     /// 1e-9 (relative) rejects most candidates without a square root or a look-up of their
-    /// state, and only the rest take the exact test; the survivors are sorted, a few instead
-    /// of every candidate.
+    /// state. Of the rest, those clearly inside (squared distance below the range's square
+    /// shrunk by 1e-9) pass without the square root, whose correctly rounded result is then
+    /// below the range too; only a candidate at the very edge takes the exact test. The ids
+    /// come out ascending through a bit set over the fleet, not a sort.
     pub fn neighbours_within(
         &self,
         i: usize,
         centre_enu_m: &Vec3,
         range_m: f64,
-        out: &mut Vec<u32>,
+        out: &mut Neighbours,
     ) {
-        out.clear();
+        out.ids.clear();
         if !crate::geom::is_finite(centre_enu_m) || !(range_m > 0.0) {
             return;
         }
@@ -219,45 +235,64 @@ impl FleetGrid {
                 self.axis_cell(a, centre_enu_m[a] + range_m),
             ]
         });
-        let loose2 = range_m * range_m * (1.0 + 1e-9);
+        let r2 = range_m * range_m;
+        let loose2 = r2 * (1.0 + 1e-9);
+        let sure2 = r2 * (1.0 - 1e-9);
         let [sx, sy, sz] = &self.slot_pos;
-        for z in span[2][0]..=span[2][1] {
-            for y in span[1][0]..=span[1][1] {
-                let row = (z * ny + y) * nx;
-                let [x0, x1] = span[0];
-                // Cells x0..=x1 of a row are contiguous in the CSR.
-                let s = self.uav_start[row + x0] as usize;
-                let e = self.uav_start[row + x1 + 1] as usize;
-                // Every slot is written and the end advanced only past those that pass: no
-                // branch on a test that goes either way at random (a quarter pass).
-                let base = out.len();
-                out.resize(base + (e - s), 0);
-                let mut end = base;
-                for k in s..e {
-                    let d = [
-                        sx[k] - centre_enu_m.x,
-                        sy[k] - centre_enu_m.y,
-                        sz[k] - centre_enu_m.z,
-                    ];
-                    out[end] = k as u32;
-                    end += usize::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= loose2);
-                }
-                out.truncate(end);
+        let words = self.cell_of_uav.len().div_ceil(64);
+        if out.bits.len() < words {
+            out.bits.resize(words, 0);
+        }
+        // Every candidate slot is written and the end advanced only past those that pass the
+        // loose test: no branch on a test that goes either way at random (a quarter pass).
+        let rows = || {
+            (span[2][0]..=span[2][1]).flat_map(move |z| {
+                (span[1][0]..=span[1][1]).map(move |y| {
+                    let row = (z * ny + y) * nx;
+                    // Cells x0..=x1 of a row are contiguous in the CSR.
+                    let s = self.uav_start[row + span[0][0]] as usize;
+                    let e = self.uav_start[row + span[0][1] + 1] as usize;
+                    s..e
+                })
+            })
+        };
+        let total: usize = rows().map(|r| r.len()).sum();
+        out.slots.clear();
+        out.slots.resize(total, 0);
+        let mut end = 0;
+        for r in rows() {
+            for k in r {
+                let d = [
+                    sx[k] - centre_enu_m.x,
+                    sy[k] - centre_enu_m.y,
+                    sz[k] - centre_enu_m.z,
+                ];
+                out.slots[end] = k as u32;
+                end += usize::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= loose2);
             }
         }
-        // The slots left, through the exact test, to UAV ids (nearly all pass it).
-        let mut kept = 0;
-        for n in 0..out.len() {
-            let k = out[n] as usize;
-            let j = self.uav_ids[k];
-            let p = Vec3::new(sx[k], sy[k], sz[k]);
-            if j as usize != i && (p - centre_enu_m).norm() < range_m {
-                out[kept] = j;
-                kept += 1;
+        let (mut lo_w, mut hi_w) = (usize::MAX, 0);
+        for n in 0..end {
+            let k = out.slots[n] as usize;
+            let j = self.uav_ids[k] as usize;
+            let d = Vec3::new(sx[k], sy[k], sz[k]) - centre_enu_m;
+            if j != i && (d.norm_squared() < sure2 || d.norm() < range_m) {
+                let w = j >> 6;
+                out.bits[w] |= 1u64 << (j & 63);
+                lo_w = lo_w.min(w);
+                hi_w = hi_w.max(w);
             }
         }
-        out.truncate(kept);
-        out.sort_unstable();
+        // Ascending ids, and the set left empty for the next call.
+        // (Nothing found: lo_w > hi_w, an empty range.)
+        for w in lo_w..=hi_w {
+            let mut b = out.bits[w];
+            out.bits[w] = 0;
+            while b != 0 {
+                out.ids.push((w as u32) << 6 | b.trailing_zeros());
+                b &= b - 1;
+            }
+        }
     }
 
     /// The buildings and obstacles (indices into buildings ++ obstacles, ascending) listed in the
@@ -309,7 +344,7 @@ mod tests {
             })
             .collect();
         let mut grid = FleetGrid::default();
-        let mut cand = Vec::new();
+        let mut cand = Neighbours::default();
         for round in 0..20 {
             let n = 1 + round * 7;
             let mut pos: Vec<Vec3> = (0..n)
@@ -348,7 +383,10 @@ mod tests {
                         })
                         .map(|j| j as u32)
                         .collect();
-                    assert_eq!(cand, want, "uav {i} round {round} centre {centre:?} r {r}");
+                    assert_eq!(
+                        cand.ids, want,
+                        "uav {i} round {round} centre {centre:?} r {r}"
+                    );
                 }
                 let obs = grid.obstacle_candidates(i);
                 let want: Vec<u32> = (0..all.len())

@@ -1,7 +1,7 @@
 //! One UAV's control law in the simulator: what every law of a step reads, and the buffers a
 //! chunk of UAVs reuses, so the laws can run serially or on rayon and give the same numbers.
 
-use super::grid::FleetGrid;
+use super::grid::{FleetGrid, Neighbours};
 use crate::control::{self, AvoidanceMemory, ControlInput, Goal, ObstacleView, UavState};
 use crate::geom::Vec3;
 use crate::uav::admission::GoalRamp;
@@ -11,7 +11,7 @@ use crate::world::scenario::Scenario;
 /// A chunk's buffers for the law's inputs, allocated once per flight.
 pub(super) struct Scratch {
     neighbours: Vec<UavState>,
-    candidates: Vec<u32>,
+    candidates: Neighbours,
     views: Vec<ObstacleView>,
 }
 
@@ -19,7 +19,7 @@ impl Scratch {
     pub(super) fn with_capacity(n: usize) -> Self {
         Scratch {
             neighbours: Vec::with_capacity(n),
-            candidates: Vec::with_capacity(n),
+            candidates: Neighbours::default(),
             views: Vec::new(),
         }
     }
@@ -61,7 +61,7 @@ impl LawInputs<'_> {
             .neighbours_within(i, &own.pos_enu_m, self.range, &mut sc.candidates);
         sc.neighbours.clear();
         sc.neighbours
-            .extend(sc.candidates.iter().map(|&j| self.measured[j as usize]));
+            .extend(sc.candidates.ids.iter().map(|&j| self.measured[j as usize]));
         sc.views.clear();
         for &kk in self.grid.obstacle_candidates(i) {
             let ob = match kk.checked_sub(self.n_buildings) {
