@@ -243,37 +243,40 @@ impl FleetGrid {
         if out.bits.len() < words {
             out.bits.resize(words, 0);
         }
-        // Every candidate slot is written and the end advanced only past those that pass the
-        // loose test: no branch on a test that goes either way at random (a quarter pass).
-        let rows = || {
-            (span[2][0]..=span[2][1]).flat_map(move |z| {
-                (span[1][0]..=span[1][1]).map(move |y| {
-                    let row = (z * ny + y) * nx;
-                    // Cells x0..=x1 of a row are contiguous in the CSR.
-                    let s = self.uav_start[row + span[0][0]] as usize;
-                    let e = self.uav_start[row + span[0][1] + 1] as usize;
-                    s..e
-                })
-            })
+        // The rows' runs of slots: cells x0..=x1 of a row are contiguous in the CSR.
+        let run = |z: usize, y: usize| {
+            let row = (z * ny + y) * nx;
+            self.uav_start[row + span[0][0]] as usize..self.uav_start[row + span[0][1] + 1] as usize
         };
-        let total: usize = rows().map(|r| r.len()).sum();
+        let mut total = 0;
+        for z in span[2][0]..=span[2][1] {
+            for y in span[1][0]..=span[1][1] {
+                total += run(z, y).len();
+            }
+        }
         out.slots.clear();
         out.slots.resize(total, 0);
+        // Every candidate slot is written and the end advanced only past those that pass the
+        // loose test: no branch on a test that goes either way at random (a quarter pass).
+        // Local slices keep the pointers in registers through the stores.
+        let slots = &mut out.slots[..];
+        let (cx, cy, cz) = (centre_enu_m.x, centre_enu_m.y, centre_enu_m.z);
         let mut end = 0;
-        for r in rows() {
-            for k in r {
-                let d = [
-                    sx[k] - centre_enu_m.x,
-                    sy[k] - centre_enu_m.y,
-                    sz[k] - centre_enu_m.z,
-                ];
-                out.slots[end] = k as u32;
-                end += usize::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= loose2);
+        for z in span[2][0]..=span[2][1] {
+            for y in span[1][0]..=span[1][1] {
+                let r = run(z, y);
+                let first = r.start;
+                let (xs, ys, zs) = (&sx[r.clone()], &sy[r.clone()], &sz[r]);
+                for (o, ((x, y), z)) in xs.iter().zip(ys).zip(zs).enumerate() {
+                    let (dx, dy, dz) = (x - cx, y - cy, z - cz);
+                    slots[end] = (first + o) as u32;
+                    end += usize::from(dx * dx + dy * dy + dz * dz <= loose2);
+                }
             }
         }
         let (mut lo_w, mut hi_w) = (usize::MAX, 0);
-        for n in 0..end {
-            let k = out.slots[n] as usize;
+        for &k in &out.slots[..end] {
+            let k = k as usize;
             let j = self.uav_ids[k] as usize;
             let d = Vec3::new(sx[k], sy[k], sz[k]) - centre_enu_m;
             if j != i && (d.norm_squared() < sure2 || d.norm() < range_m) {
