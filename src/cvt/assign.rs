@@ -379,7 +379,13 @@ fn block<const G: usize>(near: &Nearest, full: [&[f64; BLOCK]; 3], m: usize, acc
             for k in 0..m {
                 lists[k] = cells.locate(s[0][k], s[1][k], s[2][k]);
             }
+            for l in lists.iter().take(PREFETCH_AHEAD.min(m)).flatten() {
+                cells.prefetch(*l);
+            }
             for k in 0..m {
+                if let Some(Some(l)) = lists.get(k + PREFETCH_AHEAD) {
+                    cells.prefetch(*l);
+                }
                 let p = [s[0][k], s[1][k], s[2][k]];
                 let (i, d) = lists[k]
                     .and_then(|l| cells.scan(l, p[0], p[1], p[2]))
@@ -407,6 +413,10 @@ fn block<const G: usize>(near: &Nearest, full: [&[f64; BLOCK]; 3], m: usize, acc
     }
     acc.n += m;
 }
+
+/// How many samples ahead of its scan a sample's list is hinted into the cache: enough to
+/// cover a miss to memory, few enough that the hinted lines stay in L1.
+const PREFETCH_AHEAD: usize = 8;
 
 /// Samples a brute-force group holds in registers: two SSE2 registers per coordinate (sixteen
 /// in all, so eight samples would spill)...

@@ -333,7 +333,14 @@ impl CellIndex {
             return None;
         }
         let c = geo.cell_of_finite(p);
-        let (s, t) = (self.qstart[c], self.qstart[c + 1]);
+        Some((self.qstart[c], self.qstart[c + 1]))
+    }
+
+    /// Hints the first quad of list `(s, _)` (from [`locate`](Self::locate)) into the cache:
+    /// a caller locates a batch first and hints each list a few samples before it scans it, so
+    /// the lists' cache misses overlap without the hinted lines outgrowing the L1 cache.
+    #[inline(always)]
+    pub(crate) fn prefetch(&self, (s, _): (u32, u32)) {
         // Both cache lines of the first quad (a quad is two). Hinting the rest of the list too
         // (up to 4 quads) was slower: more instructions for lines the hardware follows anyway.
         #[cfg(target_arch = "x86_64")]
@@ -346,7 +353,6 @@ impl CellIndex {
                 _mm_prefetch::<_MM_HINT_T0>(p.add(64));
             }
         }
-        Some((s, t))
     }
 
     /// The nearest generator of `(x, y, z)` among list `range` (from [`locate`](Self::locate))
