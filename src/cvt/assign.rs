@@ -374,7 +374,8 @@ fn block<const G: usize>(near: &Nearest, full: [&[f64; BLOCK]; 3], m: usize, acc
     match near.cells {
         None => brute_block::<G>(near.g, full, &mut best[..m], &mut idx[..m]),
         Some(cells) => {
-            // Locate every sample's list first, then scan: the lists' cache misses overlap.
+            // Locate every sample's list first, then scan, hinting the list PREFETCH_AHEAD
+            // samples on into the cache: the lists' cache misses overlap.
             let mut lists = [None; BLOCK];
             for k in 0..m {
                 lists[k] = cells.locate(s[0][k], s[1][k], s[2][k]);

@@ -33,8 +33,9 @@ pub(crate) const SLACK_PER_CELL: f64 = 0.25;
 const PARALLEL_BUILD_CELLS: usize = 256;
 /// Cells per parallel build task.
 const BUILD_PART_CELLS: usize = 128;
-/// Quads at or above which [`CellIndex::prepare`] refreshes them in parallel, and quads per task.
+/// Quads at or above which [`CellIndex::prepare`] refreshes them in parallel.
 const PARALLEL_REFRESH_QUADS: usize = 4096;
+/// Quads per parallel refresh task.
 const REFRESH_PART_QUADS: usize = 1024;
 /// The coarsest level has at most this many cells (each tests every generator).
 const TOP_CELLS: usize = 8;
@@ -322,8 +323,9 @@ impl CellIndex {
     }
 
     /// The list of the cell holding `(x, y, z)` shifted back by the common shift since the
-    /// build (a range of entries), or `None` when that point is outside the built box. Hints the list into the cache: a batch of samples locates first and
-    /// scans after, so the lists' cache misses overlap instead of following one another.
+    /// build (a range of entries), or `None` when that point is outside the built box. A batch
+    /// of samples locates first and hints each list into the cache a few samples before it
+    /// scans it ([`prefetch`](Self::prefetch)), so the lists' misses overlap.
     #[inline(always)]
     pub(crate) fn locate(&self, x: f64, y: f64, z: f64) -> Option<(u32, u32)> {
         let geo = &self.geo;
