@@ -2,7 +2,7 @@
 //! all N (N - 1) / 2 pairs when the fleet is large: for 1,000 UAVs the all-pairs scan was 7 % of
 //! a whole `aviary sim` run.
 
-use super::grid::{FleetGrid, Neighbours};
+use super::grid::{FleetGrid, InRange};
 use crate::geom::Vec3;
 
 /// Fleets from this size on look their closest pair up through the grid; below it the
@@ -18,7 +18,7 @@ pub const WITHIN_M: f64 = 2.0;
 #[derive(Debug, Default)]
 pub struct ClosestPair {
     grid: FleetGrid,
-    near: Neighbours,
+    near: InRange,
 }
 
 impl ClosestPair {

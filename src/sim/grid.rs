@@ -17,7 +17,7 @@ const MIN_CELLS: usize = 64;
 /// The answer of [`FleetGrid::neighbours_within`] and its buffer (a caller keeps one per
 /// thread, reused from call to call).
 #[derive(Debug, Clone, Default)]
-pub struct Neighbours {
+pub struct InRange {
     /// The UAVs found, ascending.
     pub ids: Vec<u32>,
     /// Slots that passed the loose test.
@@ -220,7 +220,7 @@ impl FleetGrid {
         i: usize,
         centre_enu_m: &Vec3,
         range_m: f64,
-        out: &mut Neighbours,
+        out: &mut InRange,
     ) {
         out.ids.clear();
         if !crate::geom::is_finite(centre_enu_m) || !(range_m > 0.0) {
@@ -347,7 +347,7 @@ mod tests {
             })
             .collect();
         let mut grid = FleetGrid::default();
-        let mut cand = Neighbours::default();
+        let mut cand = InRange::default();
         for round in 0..20 {
             let n = 1 + round * 7;
             let mut pos: Vec<Vec3> = (0..n)

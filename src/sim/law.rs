@@ -1,7 +1,7 @@
 //! One UAV's control law in the simulator: what every law of a step reads, and the buffers a
 //! chunk of UAVs reuses, so the laws can run serially or on rayon and give the same numbers.
 
-use super::grid::{FleetGrid, Neighbours};
+use super::grid::{FleetGrid, InRange};
 use crate::control::{self, AvoidanceMemory, ControlInput, Goal, ObstacleView, UavState};
 use crate::geom::Vec3;
 use crate::uav::admission::GoalRamp;
@@ -11,7 +11,7 @@ use crate::world::scenario::Scenario;
 /// A chunk's buffers for the law's inputs, allocated once per flight.
 pub(super) struct Scratch {
     neighbours: Vec<UavState>,
-    candidates: Neighbours,
+    candidates: InRange,
     views: Vec<ObstacleView>,
 }
 
@@ -19,7 +19,7 @@ impl Scratch {
     pub(super) fn with_capacity(n: usize) -> Self {
         Scratch {
             neighbours: Vec::with_capacity(n),
-            candidates: Neighbours::default(),
+            candidates: InRange::default(),
             views: Vec::new(),
         }
     }
