@@ -297,7 +297,7 @@ fn case3_px4_daemons_hosted_in_two_processes() {
                 // reader and its tlog writer log under its `uav=N`.
                 None => assert!(
                     line.contains("hosting daemons in one process")
-                        || line.contains("signal received: shutting down"),
+                        || line.contains("SIGTERM: shutting down"),
                     "{host}: a line of no daemon: {line}"
                 ),
             }
@@ -375,11 +375,15 @@ fn processes_mentioning(needle: &str) -> Vec<String> {
     out
 }
 
+/// SIGINT to `aviary sitl` once its stack is up: the run stops there, fails (exit 1, saying it
+/// was interrupted) and leaves no process behind. The signal lands wherever the run is, also
+/// between two polls of its loop: a run that lost it flew on to a pass (seen once in CI).
 #[test]
 fn ctrl_c_stops_every_process() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
+    let stderr_path = dir.path().join("aviary.stderr");
     let mut child = Command::new(env!("CARGO_BIN_EXE_aviary"))
         .args([
             "sitl",
@@ -391,7 +395,7 @@ fn ctrl_c_stops_every_process() {
         ])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&stderr_path).unwrap())
         .spawn()
         .unwrap();
     // Wait (bounded) until the whole stack is up: the last daemon has written to its log.
@@ -405,7 +409,13 @@ fn ctrl_c_stops_every_process() {
         libc::kill(child.id() as i32, libc::SIGINT);
     }
     let status = child.wait().unwrap();
-    assert!(!status.success(), "an interrupted run is not a passed run");
+    let stderr = std::fs::read_to_string(&stderr_path).unwrap();
+    assert_eq!(
+        status.code(),
+        Some(1),
+        "an interrupted run is a failed run: {stderr}"
+    );
+    assert!(stderr.contains("interrupted"), "it says why: {stderr}");
     // Everything it started is gone (give the kernel a moment to reap, bounded).
     let gone = (0..100).any(|_| {
         std::thread::sleep(std::time::Duration::from_millis(50));

@@ -61,7 +61,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             None => (None, None),
         };
         let root = CancellationToken::new();
-        let signals = tokio::spawn(cancel_on_signal(root.clone())?);
+        let signals = tokio::spawn(crate::signals::cancel_on_signal(root.clone())?);
         let opts = RunOptions {
             time_scale: args.time_scale,
             goals_csv: args.goals_csv,
@@ -94,31 +94,4 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             Err(e) => Err(e.into()),
         }
     })
-}
-
-/// Cancels `root` on the first SIGINT or SIGTERM. The handlers are installed before this
-/// returns (so a signal right after start-up is not lost); the future waits for the signal.
-fn cancel_on_signal(
-    root: CancellationToken,
-) -> std::io::Result<impl std::future::Future<Output = ()>> {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        let mut term = signal(SignalKind::terminate())?;
-        let mut int = signal(SignalKind::interrupt())?;
-        Ok(async move {
-            tokio::select! {
-                _ = int.recv() => tracing::info!("SIGINT: shutting down"),
-                _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
-            }
-            root.cancel();
-        })
-    }
-    #[cfg(not(unix))]
-    {
-        Ok(async move {
-            let _ = tokio::signal::ctrl_c().await;
-            root.cancel();
-        })
-    }
 }

@@ -4,6 +4,7 @@
 mod coordinator;
 mod faults;
 mod preflight;
+mod signals;
 mod sim;
 mod sitl;
 mod uav;

@@ -18,6 +18,7 @@ use std::process::{ExitCode, Stdio};
 use std::time::Duration;
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
+use tokio_util::sync::CancellationToken;
 
 #[derive(clap::Args, Debug)]
 pub struct SitlArgs {
@@ -416,7 +417,14 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             .0
             .unwrap_or_else(|| aviary::sitl::hosts::auto_processes(n, cores)),
     );
-    let result = async {
+    // SIGINT/SIGTERM from here on, wherever the run is (starting the stack, flying, between
+    // two ticks): the flight below ends, the stack is stopped as always, the run fails.
+    let root = CancellationToken::new();
+    let signals = tokio::spawn(
+        crate::signals::cancel_on_signal(root.clone())
+            .context("installing the SIGINT/SIGTERM handlers")?,
+    );
+    let flight = async {
         // 1. The mock autopilots, on ephemeral ports; they print `vehicle I udp ADDR` then `ready`.
         let mut cmd = Command::new(sibling("sitl_mock", "SITL_MOCK_BIN")?);
         cmd.args([
@@ -560,7 +568,10 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             .args(["--goals-csv", out.join("goals.csv").to_str().unwrap()])
             .args([
                 "--tlog",
-                tlogs.join(format!("coordinator{run}.tlog")).to_str().unwrap(),
+                tlogs
+                    .join(format!("coordinator{run}.tlog"))
+                    .to_str()
+                    .unwrap(),
             ])
             .args(&swarm_fault_args)
             .stdout(Stdio::null());
@@ -578,22 +589,38 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             let (a, b) = (*group.start() as usize, *group.end() as usize);
             let several = a != b;
             let mut cmd = Command::new(&me);
-            let ids = if several { format!("{a}-{b}") } else { a.to_string() };
-            let offsets: Vec<String> =
-                clock_offsets[a - 1..b].iter().map(|o| o.to_string()).collect();
-            let file = |dir: &Path, name: &str| {
-                dir.join(if several { name.replace("N", "{id}") } else { name.replace("N", &ids) })
-                    .to_str()
-                    .unwrap()
-                    .to_string()
+            let ids = if several {
+                format!("{a}-{b}")
+            } else {
+                a.to_string()
             };
-            cmd.args(["uav", "--config", fleet_path.to_str().unwrap(), "--id", &ids])
-                .args(["--time-scale", &k.to_string()])
-                .args(["--tlog", &file(&tlogs, "uav-N.tlog")])
-                .args(&swarm_fault_args)
-                .arg(format!("--clock-offset-s={}", offsets.join(",")))
-                .args(["--goals-csv", &file(&daemon_goals, "uav-N.csv")])
-                .stdout(Stdio::null());
+            let offsets: Vec<String> = clock_offsets[a - 1..b]
+                .iter()
+                .map(|o| o.to_string())
+                .collect();
+            let file = |dir: &Path, name: &str| {
+                dir.join(if several {
+                    name.replace("N", "{id}")
+                } else {
+                    name.replace("N", &ids)
+                })
+                .to_str()
+                .unwrap()
+                .to_string()
+            };
+            cmd.args([
+                "uav",
+                "--config",
+                fleet_path.to_str().unwrap(),
+                "--id",
+                &ids,
+            ])
+            .args(["--time-scale", &k.to_string()])
+            .args(["--tlog", &file(&tlogs, "uav-N.tlog")])
+            .args(&swarm_fault_args)
+            .arg(format!("--clock-offset-s={}", offsets.join(",")))
+            .args(["--goals-csv", &file(&daemon_goals, "uav-N.csv")])
+            .stdout(Stdio::null());
             // The mock stands in for the vehicles' own processors: when the machine is short,
             // the daemons wait, not the physics and the telemetry (a lower priority is always
             // allowed; a failure leaves the priority as it was).
@@ -642,7 +669,7 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
         let mut tick = tokio::time::interval(Duration::from_millis(200));
         loop {
             tokio::select! {
-                _ = tokio::signal::ctrl_c() => { pb.finish_and_clear(); bail!("interrupted"); }
+                _ = root.cancelled() => { pb.finish_and_clear(); bail!("interrupted"); }
                 _ = tick.tick() => {}
             }
             let el = t0.elapsed();
@@ -678,7 +705,9 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
                         coordinator_cmd("-2"),
                         &logs.join("coordinator-2.log"),
                     )?;
-                    pb.println(format!("coordinator started again {after:.1} s after the kill"));
+                    pb.println(format!(
+                        "coordinator started again {after:.1} s after the kill"
+                    ));
                     restarted = true;
                 }
             }
@@ -710,9 +739,13 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
         }
         pb.finish_and_clear();
         anyhow::Ok((killed_at, started_at_s))
-    }
-    .await;
+    };
+    let result = tokio::select! {
+        r = flight => r,
+        _ = root.cancelled() => Err(anyhow::anyhow!("interrupted")),
+    };
     stack.stop().await;
+    signals.abort();
     // Each hosted daemon's lines in its own log, as if it had run alone.
     for group in hosts.iter().filter(|g| g.start() != g.end()) {
         let host_log = logs.join(format!("uavs-{}-{}.log", group.start(), group.end()));

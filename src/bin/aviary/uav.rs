@@ -172,12 +172,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     .context("starting the tokio runtime")?;
     rt.block_on(async move {
         let cancel = CancellationToken::new();
-        let on_signal = cancel.clone();
-        tokio::spawn(async move {
-            wait_for_signal().await;
-            tracing::info!("signal received: shutting down");
-            on_signal.cancel();
-        });
+        tokio::spawn(
+            crate::signals::cancel_on_signal(cancel.clone())
+                .context("installing the SIGINT/SIGTERM handlers")?,
+        );
         let fleet = std::sync::Arc::new(fleet);
         // A host on a group hears it once, through one tap per interface of its daemons'
         // addresses, and hands every datagram to each of them.
@@ -322,28 +320,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             None => Ok(ExitCode::SUCCESS),
         }
     })
-}
-
-async fn wait_for_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
 }
 
 #[cfg(test)]
