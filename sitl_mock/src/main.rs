@@ -296,26 +296,29 @@ fn fleet_config(a: RunArgs) -> Result<(FleetConfig, Option<f64>)> {
 async fn run(a: RunArgs) -> Result<()> {
     let (cfg, duration) = fleet_config(a)?;
     let scale = cfg.time_scale;
+    // The handlers are in place before `ready`: a SIGTERM from whoever reads it is never the
+    // default action (death without flushing truth.csv), however soon it comes.
+    #[cfg(unix)]
+    let stop = {
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut term = signal(SignalKind::terminate()).context("installing SIGTERM")?;
+        let mut int = signal(SignalKind::interrupt()).context("installing SIGINT")?;
+        async move {
+            tokio::select! {
+                _ = int.recv() => {},
+                _ = term.recv() => {},
+            }
+            Ok::<(), std::io::Error>(())
+        }
+    };
+    #[cfg(not(unix))]
+    let stop = tokio::signal::ctrl_c();
     let fleet = Fleet::start(cfg).await.context("starting the fleet")?;
     for v in fleet.vehicles() {
         println!("vehicle {} udp {}", v.id, v.addr);
     }
     println!("ready");
     let cancel = fleet.cancel_token();
-    let stop = async {
-        #[cfg(unix)]
-        {
-            let mut term =
-                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-            tokio::select! {
-                r = tokio::signal::ctrl_c() => r?,
-                _ = term.recv() => {},
-            }
-        }
-        #[cfg(not(unix))]
-        tokio::signal::ctrl_c().await?;
-        Ok::<(), std::io::Error>(())
-    };
     match duration {
         Some(d) => tokio::select! {
             r = stop => r.context("waiting for a signal")?,
