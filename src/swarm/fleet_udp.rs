@@ -80,7 +80,7 @@ pub async fn bind_hosted(
 /// addresses are on `own`'s interface; None when the fleet's transport is unicast.
 pub fn open_tap(fleet: &FleetConfig, own: SocketAddr) -> Result<Option<GroupTap>, FleetSwarmError> {
     match fleet.group() {
-        Some((kind, group)) => Ok(Some(GroupTap::open(kind, group, own)?)),
+        Some((kind, group)) => Ok(Some(GroupTap::open(kind, group, own, fleet.signing_key())?)),
         None => Ok(None),
     }
 }

@@ -18,8 +18,8 @@ use super::faults::{FaultStage, NetFaults};
 use super::group::{Group, GroupError, GroupRx};
 use super::msg::{SwarmMsg, SwarmTransport, TransportError};
 use super::stats::{DropLog, SwarmStats, SwarmStatsSnapshot};
-use super::tap::GroupTap;
-use super::wire::{DropReason, Header, Identity, SwarmCodec, COMP_ONBOARD_COMPUTER};
+use super::tap::{GroupTap, TapDatagram};
+use super::wire::{Datagram, DropReason, Header, Identity, SwarmCodec, COMP_ONBOARD_COMPUTER};
 use crate::fleet::config::TransportKind;
 use std::collections::{HashSet, VecDeque};
 use std::io::ErrorKind;
@@ -104,14 +104,14 @@ impl UdpSwarm {
     }
 
     /// [`UdpSwarm::join_group`] for an endpoint hosted beside others: the group is heard
-    /// through the host's `tap` (one socket for all of them) instead of a socket of its own;
-    /// every datagram is then handled as if read from an own group socket.
+    /// through the host's `tap` (one socket and one check of every frame for all of them)
+    /// instead of a socket of its own; every datagram is then handled as if read and checked
+    /// by this endpoint's own group socket and codec.
     pub fn join_group_via(&mut self, tap: &GroupTap) -> Result<(), GroupError> {
         let g = Group::via_tap(tap, self.local, &self.socket)?;
         tracing::info!(local = %self.local, group = %g.dest, transport = g.kind.as_str(),
             "swarm group joined through the host's tap");
         self.group = Some(g);
-        self.group_buf = vec![0u8; 65_536];
         Ok(())
     }
 
@@ -292,6 +292,8 @@ impl UdpSwarm {
                 tokio::task::yield_now().await;
             }
             let next_due = self.faults.as_ref().and_then(|f| f.next_due());
+            // A datagram through the host's tap comes with its frames already checked.
+            let mut tapped: Option<Arc<TapDatagram>> = None;
             let (received, via_group) = match (next_due, &mut self.group) {
                 (Some(due), None) => tokio::select! {
                     r = self.socket.recv_from(&mut self.buf) => (r, false),
@@ -308,9 +310,9 @@ impl UdpSwarm {
                         r = self.socket.recv_from(&mut self.buf) => (r, false),
                         r = rx.recv() => match r {
                             Ok(d) => {
-                                let n = d.bytes.len();
-                                self.group_buf[..n].copy_from_slice(&d.bytes);
-                                (Ok((n, d.from)), true)
+                                let got = (d.bytes.len(), d.from);
+                                tapped = Some(d);
+                                (Ok(got), true)
                             }
                             Err(RecvError::Lagged(lost)) => {
                                 // Fell behind the host's tap: the oldest datagrams are gone,
@@ -349,16 +351,37 @@ impl UdpSwarm {
             if self.faults.as_mut().is_some_and(|f| f.lose()) {
                 continue;
             }
-            self.on_datagram(n, from, via_group);
+            match tapped {
+                Some(d) => self.on_checked(&d.bytes, &d.frames, from, true),
+                None => {
+                    // Taken out for the call (no allocation) and put back.
+                    let buf = std::mem::take(if via_group {
+                        &mut self.group_buf
+                    } else {
+                        &mut self.buf
+                    });
+                    let frames = self.codec.decode(&buf[..n]);
+                    self.on_checked(&buf[..n], &frames, from, via_group);
+                    if via_group {
+                        self.group_buf = buf;
+                    } else {
+                        self.buf = buf;
+                    }
+                }
+            }
         }
     }
 
-    fn on_datagram(&mut self, n: usize, from: SocketAddr, via_group: bool) {
-        let datagram = if via_group {
-            &self.group_buf[..n]
-        } else {
-            &self.buf[..n]
-        };
+    /// What this endpoint takes from `datagram`, whose frames were checked (decoded, CRC,
+    /// signature, replay) into `checked`: by its own codec, or once for a whole host by its tap.
+    fn on_checked(
+        &mut self,
+        datagram: &[u8],
+        checked: &Datagram,
+        from: SocketAddr,
+        via_group: bool,
+    ) {
+        let n = datagram.len();
         let me = self.codec.identity();
         // A UAV on a group hears every UAV's goals: those for others are not for its core.
         let others_goal = |m: &SwarmMsg| {
@@ -366,8 +389,8 @@ impl UdpSwarm {
                 && me.component_id == COMP_ONBOARD_COMPUTER
                 && matches!(m, SwarmMsg::Goal { uav_id, .. } if *uav_id != me.system_id)
         };
-        let mut d = self.codec.decode(datagram);
-        for a in d.accepted.drain(..) {
+        let mut dropped = checked.dropped;
+        for a in &checked.accepted {
             // On a group our own frames come back only from our own address (skipped before
             // decoding): a valid frame in our name from elsewhere is someone else's, a replay
             // or a second endpoint with our id.
@@ -375,12 +398,12 @@ impl UdpSwarm {
                 && a.header.system_id == me.system_id
                 && a.header.component_id == me.component_id
             {
-                d.dropped.get_or_insert(DropReason::SenderAddress);
+                dropped.get_or_insert(DropReason::SenderAddress);
                 continue;
             }
             if let Some(allow) = &self.allowlist {
                 if !allow.permits(a.header.system_id, from) {
-                    d.dropped.get_or_insert(DropReason::SenderAddress);
+                    dropped.get_or_insert(DropReason::SenderAddress);
                     continue;
                 }
             }
@@ -393,7 +416,7 @@ impl UdpSwarm {
             }
             self.pending.push_back((a.header, a.msg));
         }
-        if let Some(reason) = d.dropped {
+        if let Some(reason) = dropped {
             self.stats.add_dropped(reason);
             if let Some(suppressed) = self.drop_log.allow(reason, std::time::Instant::now()) {
                 tracing::warn!(%from, %reason, bytes = n, suppressed,
