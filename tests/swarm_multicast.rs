@@ -87,7 +87,7 @@ async fn fleet_and_endpoints(
     // What a fleet file with these keys loads as (validation included).
     let fleet = FleetConfig::parse(&fleet.to_toml(), Path::new("fleet.toml")).unwrap();
     let tap = hosted.then(|| {
-        fleet_udp::open_tap(&fleet, eps[0].local_addr())
+        fleet_udp::open_tap(&fleet, eps[0].local_addr(), 1.0)
             .unwrap()
             .expect("a group fleet")
     });
@@ -258,8 +258,9 @@ async fn fly_on_a_group(kind: TransportKind, hosted: bool) {
         assert_eq!(st.dropped(DropReason::Unsigned), 1);
         assert_eq!(st.dropped(DropReason::BadSignature), 1);
         // The replay: a replay to those who had UAV 2's frame, a frame in its own name from
-        // another address to UAV 2.
-        let want = if id == 2 {
+        // another address to UAV 2 on its own socket; through a tap (which checked UAV 2's
+        // own frame for the others) a replay to UAV 2 too.
+        let want = if id == 2 && !hosted {
             DropReason::SenderAddress
         } else {
             DropReason::Replay

@@ -76,11 +76,18 @@ pub async fn bind_hosted(
     Ok(swarm)
 }
 
-/// The tap a hosting process hears the fleet's group through, for its endpoints whose own
-/// addresses are on `own`'s interface; None when the fleet's transport is unicast.
-pub fn open_tap(fleet: &FleetConfig, own: SocketAddr) -> Result<Option<GroupTap>, FleetSwarmError> {
+/// The tap a hosting process running at `time_scale` hears the fleet's group through, for its
+/// endpoints whose own addresses are on `own`'s interface; None when the fleet's transport is
+/// unicast.
+pub fn open_tap(
+    fleet: &FleetConfig,
+    own: SocketAddr,
+    time_scale: f64,
+) -> Result<Option<GroupTap>, FleetSwarmError> {
     match fleet.group() {
-        Some((kind, group)) => Ok(Some(GroupTap::open(kind, group, own, fleet.signing_key())?)),
+        Some((kind, group)) => Ok(Some(
+            GroupTap::open(kind, group, own, fleet.signing_key())?.for_time_scale(time_scale),
+        )),
         None => Ok(None),
     }
 }

@@ -45,8 +45,9 @@ pub enum GroupError {
 pub(super) enum GroupRx {
     /// Its own socket on the group (the kernel delivers every datagram to it).
     Socket(UdpSocket),
-    /// The one hearing of the process hosting it ([`super::tap::GroupTap`]).
-    Tap(super::tap::TapReceiver),
+    /// The one hearing of the process hosting it ([`super::tap::GroupTap`]), and how late a
+    /// batch may be taken from it (wall time).
+    Tap(super::tap::TapReceiver, std::time::Duration),
 }
 
 /// The group a [`super::UdpSwarm`] sends to and hears.
@@ -88,7 +89,7 @@ impl Group {
     ) -> Result<Group, GroupError> {
         prepare_sender(tap.kind(), tap.group(), own, own_socket)?;
         Ok(Group {
-            rx: GroupRx::Tap(tap.subscribe()),
+            rx: GroupRx::Tap(tap.subscribe(), tap.max_lag()),
             dest: tap.group(),
             kind: tap.kind(),
         })

@@ -12,8 +12,20 @@
 //! verifying every frame's signature paid K x N SHA-256s a state period (a fifth of a host of
 //! 125 daemons at 249 UAVs); one process is one trust domain, and its one check stands for all.
 //!
-//! An endpoint that falls more than [`TAP_CAPACITY`] datagrams behind loses the oldest ones,
-//! as a full socket buffer would; they are counted as its overruns, and logged.
+//! The tap hands out what it read in batches: each time it runs it reads the socket until it
+//! is empty (up to [`TAP_BATCH`] datagrams) and wakes every endpoint once for all of them. On a
+//! host of K endpoints a datagram handed out alone is K task wake-ups; when the host is loaded
+//! and datagrams queue up, the wake-ups per datagram fall with the queue. An idle host still
+//! hands each datagram out as it comes.
+//!
+//! An endpoint that falls behind loses what it is late for, as a full socket buffer would
+//! lose it: a batch read more than the tap's lag bound ago ([`MAX_LAG_S`] of mission time) is
+//! skipped, and past [`TAP_CAPACITY`] batches the oldest are gone. Either way the datagrams
+//! are counted as its overruns (by the batches' sequence numbers) and logged. The lag bound is
+//! a safety bound, not only a memory one: a neighbour's state is aged by the mission clocks up
+//! to `uav::core::MAX_STATE_AGE_S` only, so one that sat in a host's queue for longer would be
+//! taken for fresher than it is (at 249 UAVs an unbounded queue let two vehicles pass at
+//! 0.18 m); skipped, the neighbour goes silent and is avoided as such.
 
 use super::group::{open_hearing, GroupError};
 use super::udp::{is_icmp_report, RECV_BUDGET};
@@ -21,14 +33,25 @@ use super::wire::{Datagram, Identity, SwarmCodec};
 use crate::fleet::config::TransportKind;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::net::UdpSocket;
 use tokio::sync::broadcast;
 use tokio_util::sync::CancellationToken;
 
-/// Datagrams an endpoint may be behind the tap before it loses the oldest: more than a
-/// 250-UAV swarm sends in a second (states and heartbeats at 10 Hz and 1 Hz, the coordinator's
-/// goals), as the group socket's buffer ([`super::group::GROUP_RECV_BUFFER`]) holds.
+/// Batches an endpoint may be behind the tap before it loses the oldest: at one datagram a
+/// batch (an idle host) more than a 250-UAV swarm sends in a second (states and heartbeats at
+/// 10 Hz and 1 Hz, the coordinator's goals), as the group socket's buffer
+/// ([`super::group::GROUP_RECV_BUFFER`]) holds.
 pub const TAP_CAPACITY: usize = 4_096;
+
+/// How long after the tap read it a batch may still be handed to an endpoint, s of mission
+/// time (the host's wall time times its time scale): half of `uav::core::MAX_STATE_AGE_S`, so
+/// with the network's own delay a state's age stays within what the daemon can judge.
+pub const MAX_LAG_S: f64 = 0.25;
+
+/// Most datagrams in one batch: one receive budget ([`RECV_BUDGET`]), after which the tap
+/// yields to the endpoints anyway.
+pub const TAP_BATCH: usize = RECV_BUDGET as usize;
 
 /// One datagram heard on the group: its source, its bytes (the UDP payload) and what the
 /// tap's check of its frames found.
@@ -41,16 +64,30 @@ pub struct TapDatagram {
     pub frames: Datagram,
 }
 
-/// A hosted endpoint's end of the tap.
-pub type TapReceiver = broadcast::Receiver<Arc<TapDatagram>>;
+/// The datagrams the tap read in one go, in order.
+#[derive(Debug)]
+pub struct TapBatch {
+    /// The tap's count of datagrams handed out before this batch: an endpoint that expected
+    /// a lower one lost the batches in between.
+    pub first_seq: u64,
+    /// When the tap read it.
+    pub read_at: tokio::time::Instant,
+    pub datagrams: Vec<TapDatagram>,
+}
+
+/// A hosted endpoint's end of the tap: it subscribed before the tap started running (the
+/// tap's [`GroupTap::run`] takes it whole), so it expects sequence number 0 first.
+pub type TapReceiver = broadcast::Receiver<Arc<TapBatch>>;
 
 /// The group's one socket in a hosting process, and the fan-out to its endpoints.
 #[derive(Debug)]
 pub struct GroupTap {
     socket: UdpSocket,
-    tx: broadcast::Sender<Arc<TapDatagram>>,
+    tx: broadcast::Sender<Arc<TapBatch>>,
     /// The check of every frame heard, for all the endpoints (its identity sends nothing).
     checker: SwarmCodec,
+    /// How late an endpoint may take a batch (wall time), see [`MAX_LAG_S`].
+    max_lag: Duration,
     group: SocketAddr,
     kind: TransportKind,
 }
@@ -84,6 +121,7 @@ impl GroupTap {
             tx,
             // Decoding does not depend on who the codec speaks as; the tap never encodes.
             checker: SwarmCodec::new(Identity::uav(0), signing_key),
+            max_lag: Duration::from_secs_f64(MAX_LAG_S),
             group,
             kind,
         })
@@ -92,6 +130,18 @@ impl GroupTap {
     /// The group heard.
     pub fn group(&self) -> SocketAddr {
         self.group
+    }
+
+    /// For a host running `time_scale` times faster than real time: the lag bound
+    /// ([`MAX_LAG_S`] of mission time) in the host's wall time. A positive, finite scale.
+    pub fn for_time_scale(mut self, time_scale: f64) -> Self {
+        self.max_lag = Duration::from_secs_f64(MAX_LAG_S / time_scale);
+        self
+    }
+
+    /// How late an endpoint may take a batch, wall time.
+    pub fn max_lag(&self) -> Duration {
+        self.max_lag
     }
 
     /// Multicast or broadcast.
@@ -110,6 +160,7 @@ impl GroupTap {
     pub async fn run(mut self, cancel: CancellationToken) -> std::io::Result<u64> {
         let mut buf = vec![0u8; 65_536];
         let mut read = 0u64;
+        let mut handed_out = 0u64;
         let mut since_yield = 0u32;
         loop {
             if since_yield >= RECV_BUDGET {
@@ -117,30 +168,47 @@ impl GroupTap {
                 since_yield = 0;
                 tokio::task::yield_now().await;
             }
-            let received = tokio::select! {
+            let first = tokio::select! {
                 biased;
                 _ = cancel.cancelled() => return Ok(read),
                 r = self.socket.recv_from(&mut buf) => r,
             };
-            let (n, from) = match received {
-                Ok(r) => r,
-                Err(e) if is_icmp_report(&e) => {
-                    tracing::debug!(error = %e, "swarm group tap: icmp error ignored");
-                    continue;
+            let mut batch = Vec::new();
+            let mut received = Some(first);
+            while let Some(r) = received.take() {
+                match r {
+                    Ok((n, from)) => {
+                        read += 1;
+                        since_yield += 1;
+                        // With no endpoint subscribed (yet or any more) nobody needs it checked.
+                        if self.tx.receiver_count() > 0 {
+                            batch.push(TapDatagram {
+                                from,
+                                bytes: buf[..n].into(),
+                                frames: self.checker.decode(&buf[..n]),
+                            });
+                        }
+                    }
+                    Err(e) if is_icmp_report(&e) => {
+                        tracing::debug!(error = %e, "swarm group tap: icmp error ignored");
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                    Err(e) => return Err(e),
                 }
-                Err(e) => return Err(e),
-            };
-            read += 1;
-            since_yield += 1;
-            // No endpoint subscribed (yet or any more): nobody to check it for.
-            if self.tx.receiver_count() == 0 {
+                // What else is queued goes in the same batch.
+                if batch.len() < TAP_BATCH && since_yield < RECV_BUDGET {
+                    received = Some(self.socket.try_recv_from(&mut buf));
+                }
+            }
+            if batch.is_empty() {
                 continue;
             }
-            let frames = self.checker.decode(&buf[..n]);
-            let _ = self.tx.send(Arc::new(TapDatagram {
-                from,
-                bytes: buf[..n].into(),
-                frames,
+            let first_seq = handed_out;
+            handed_out += batch.len() as u64;
+            let _ = self.tx.send(Arc::new(TapBatch {
+                first_seq,
+                read_at: tokio::time::Instant::now(),
+                datagrams: batch,
             }));
         }
     }
@@ -165,8 +233,8 @@ mod tests {
         }
     }
 
-    /// An endpoint that falls behind loses the oldest datagrams, counted as its overruns, and
-    /// then gets the newest ones whole; the tap itself read every datagram once.
+    /// An endpoint that falls behind loses the oldest batches, their datagrams counted as its
+    /// overruns, and then gets the newest ones whole; the tap itself read every datagram once.
     #[tokio::test]
     async fn an_endpoint_behind_the_tap_counts_what_it_lost_and_reads_on() {
         let port = std::net::UdpSocket::bind("127.0.0.1:0")
@@ -176,7 +244,10 @@ mod tests {
             .port();
         let group: SocketAddr = format!("239.255.77.9:{port}").parse().unwrap();
         let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
-        let tap = GroupTap::with_capacity(TransportKind::Multicast, group, lo, None, 4).unwrap();
+        // A lag bound far off (250 s): this test is about the backlog, whatever the machine's stalls.
+        let tap = GroupTap::with_capacity(TransportKind::Multicast, group, lo, None, 4)
+            .unwrap()
+            .for_time_scale(1e-3);
         let mut ep = UdpSwarm::bind(lo, vec![], Identity::uav(1), None)
             .await
             .unwrap();
@@ -184,26 +255,17 @@ mod tests {
         let mut probe = tap.subscribe();
         let stop = CancellationToken::new();
         let running = tokio::spawn(tap.run(stop.clone()));
-        // UAV 7 sends 20 states to the group while the endpoint reads nothing.
+        // UAV 7 sends 20 states to the group while the endpoint reads nothing; each is sent
+        // once the probe (reading along) has seen the one before handed out, so each is a
+        // batch of its own.
         let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         tx.set_multicast_loop_v4(true).unwrap();
         let mut codec = SwarmCodec::new(Identity::uav(7), None);
-        for seq in 0..20 {
+        for seq in 0..20u32 {
             tx.send_to(&codec.encode(&state(seq)), group).unwrap();
+            let b = timeout(LONG, probe.recv()).await.unwrap().unwrap();
+            assert_eq!((b.first_seq, b.datagrams.len()), (u64::from(seq), 1));
         }
-        // The probe (as far behind) sees the tap hand out all 20.
-        let mut seen = 0u64;
-        timeout(LONG, async {
-            while seen < 20 {
-                match probe.recv().await {
-                    Ok(_) => seen += 1,
-                    Err(broadcast::error::RecvError::Lagged(n)) => seen += n,
-                    Err(e) => panic!("{e}"),
-                }
-            }
-        })
-        .await
-        .expect("the tap read the 20 datagrams");
         let mut got = Vec::new();
         for _ in 0..4 {
             let m = timeout(LONG, ep.recv()).await.unwrap().unwrap();
@@ -226,6 +288,129 @@ mod tests {
         assert_eq!(read, 20);
     }
 
+    /// Datagrams queued on the group by the time the tap runs go out as one batch: every
+    /// endpoint is woken once for all of them, and gets each, in order, with no overrun.
+    #[tokio::test]
+    async fn what_is_queued_is_handed_out_in_one_batch() {
+        let port = std::net::UdpSocket::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let group: SocketAddr = format!("239.255.77.11:{port}").parse().unwrap();
+        let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
+        let tap = GroupTap::open(TransportKind::Multicast, group, lo, None)
+            .unwrap()
+            .for_time_scale(1e-3);
+        let mut ep = UdpSwarm::bind(lo, vec![], Identity::uav(1), None)
+            .await
+            .unwrap();
+        ep.join_group_via(&tap).unwrap();
+        let mut probe = tap.subscribe();
+        // A second hearing of the group, read blocking (this test's one thread: the tap cannot
+        // run meanwhile): once it has all ten, the kernel has queued them for the tap too.
+        let witness = super::open_hearing(TransportKind::Multicast, group, lo)
+            .unwrap()
+            .into_std()
+            .unwrap();
+        witness.set_nonblocking(false).unwrap();
+        witness.set_read_timeout(Some(LONG)).unwrap();
+        let stop = CancellationToken::new();
+        let running = tokio::spawn(tap.run(stop.clone()));
+        let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        tx.set_multicast_loop_v4(true).unwrap();
+        let mut codec = SwarmCodec::new(Identity::uav(7), None);
+        for seq in 0..10 {
+            tx.send_to(&codec.encode(&state(seq)), group).unwrap();
+        }
+        let mut buf = [0u8; 512];
+        for _ in 0..10 {
+            witness
+                .recv_from(&mut buf)
+                .expect("the witness hears all ten");
+        }
+        let b = timeout(LONG, probe.recv()).await.unwrap().unwrap();
+        assert_eq!((b.first_seq, b.datagrams.len()), (0, 10));
+        for seq in 0..10 {
+            let m = timeout(LONG, ep.recv()).await.unwrap().unwrap();
+            let SwarmMsg::State { time_boot_ms, .. } = m else {
+                panic!("{m:?}")
+            };
+            assert_eq!(time_boot_ms, seq);
+        }
+        let st = ep.stats();
+        assert_eq!(
+            (st.overruns, st.received, st.datagrams_in),
+            (0, 10, 10),
+            "{st:?}"
+        );
+        stop.cancel();
+        assert_eq!(timeout(LONG, running).await.unwrap().unwrap().unwrap(), 10);
+    }
+
+    /// What an endpoint takes from the tap after the lag bound is lost, counted as overruns,
+    /// not taken for fresh: five states wait while the endpoint's thread stalls past the
+    /// bound; the next one, read after the stall, is the first the endpoint gets.
+    #[tokio::test]
+    async fn batches_older_than_the_lag_bound_are_skipped_and_counted() {
+        let port = std::net::UdpSocket::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let group: SocketAddr = format!("239.255.77.12:{port}").parse().unwrap();
+        let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
+        // Time scale 0.1: the bound is 2.5 s of this test's wall time.
+        let tap = GroupTap::open(TransportKind::Multicast, group, lo, None)
+            .unwrap()
+            .for_time_scale(0.1);
+        assert_eq!(tap.max_lag(), Duration::from_secs_f64(2.5));
+        let mut ep = UdpSwarm::bind(lo, vec![], Identity::uav(1), None)
+            .await
+            .unwrap();
+        ep.join_group_via(&tap).unwrap();
+        let mut probe = tap.subscribe();
+        let stop = CancellationToken::new();
+        let running = tokio::spawn(tap.run(stop.clone()));
+        let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        tx.set_multicast_loop_v4(true).unwrap();
+        let mut codec = SwarmCodec::new(Identity::uav(7), None);
+        let mut handed = 0;
+        for seq in 0..5 {
+            tx.send_to(&codec.encode(&state(seq)), group).unwrap();
+        }
+        while handed < 5 {
+            handed += timeout(LONG, probe.recv())
+                .await
+                .unwrap()
+                .unwrap()
+                .datagrams
+                .len();
+        }
+        // The stall: the whole runtime (one thread) stands still past the bound.
+        std::thread::sleep(Duration::from_secs(3));
+        tx.send_to(&codec.encode(&state(5)), group).unwrap();
+        let m = timeout(LONG, ep.recv()).await.unwrap().unwrap();
+        assert!(
+            matches!(
+                m,
+                SwarmMsg::State {
+                    time_boot_ms: 5,
+                    ..
+                }
+            ),
+            "{m:?}"
+        );
+        let st = ep.stats();
+        assert_eq!(
+            (st.overruns, st.received, st.datagrams_in),
+            (5, 1, 1),
+            "{st:?}"
+        );
+        stop.cancel();
+        timeout(LONG, running).await.unwrap().unwrap().unwrap();
+    }
+
     /// Two endpoints hosted on one tap of a signed fleet: the tap's one check stands for both.
     /// A frame signed with another key and a replay of a valid one are dropped by each, counted
     /// under their reasons; the valid frames before and after reach both.
@@ -239,7 +424,9 @@ mod tests {
             .port();
         let group: SocketAddr = format!("239.255.77.10:{port}").parse().unwrap();
         let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
-        let tap = GroupTap::open(TransportKind::Multicast, group, lo, Some(key)).unwrap();
+        let tap = GroupTap::open(TransportKind::Multicast, group, lo, Some(key))
+            .unwrap()
+            .for_time_scale(1e-3);
         let mut eps = Vec::new();
         for id in [1, 2] {
             let mut ep = UdpSwarm::bind(lo, vec![], Identity::uav(id), Some(key))

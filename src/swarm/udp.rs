@@ -18,7 +18,7 @@ use super::faults::{FaultStage, NetFaults};
 use super::group::{Group, GroupError, GroupRx};
 use super::msg::{SwarmMsg, SwarmTransport, TransportError};
 use super::stats::{DropLog, SwarmStats, SwarmStatsSnapshot};
-use super::tap::{GroupTap, TapDatagram};
+use super::tap::{GroupTap, TapBatch};
 use super::wire::{Datagram, DropReason, Header, Identity, SwarmCodec, COMP_ONBOARD_COMPUTER};
 use crate::fleet::config::TransportKind;
 use std::collections::{HashSet, VecDeque};
@@ -61,6 +61,8 @@ pub struct UdpSwarm {
     tlog: Option<crate::tlog::TlogSink>,
     /// Injected network faults on receive (testing through the whole stack), when asked.
     faults: Option<FaultStage<(Header, SwarmMsg)>>,
+    /// The sequence number of the next datagram expected from the host's tap.
+    tap_next: u64,
 }
 
 impl UdpSwarm {
@@ -90,6 +92,7 @@ impl UdpSwarm {
             allowlist: None,
             drop_log: DropLog::new(),
             tlog: None,
+            tap_next: 0,
         })
     }
 
@@ -292,46 +295,37 @@ impl UdpSwarm {
                 tokio::task::yield_now().await;
             }
             let next_due = self.faults.as_ref().and_then(|f| f.next_due());
-            // A datagram through the host's tap comes with its frames already checked.
-            let mut tapped: Option<Arc<TapDatagram>> = None;
-            let (received, via_group) = match (next_due, &mut self.group) {
+            let got = match (next_due, &mut self.group) {
                 (Some(due), None) => tokio::select! {
-                    r = self.socket.recv_from(&mut self.buf) => (r, false),
+                    r = self.socket.recv_from(&mut self.buf) => Got::Own(r, false),
                     _ = tokio::time::sleep_until(due) => continue,
                 },
-                (None, None) => (self.socket.recv_from(&mut self.buf).await, false),
+                (None, None) => Got::Own(self.socket.recv_from(&mut self.buf).await, false),
                 (due, Some(g)) => match &mut g.rx {
                     GroupRx::Socket(gs) => tokio::select! {
-                        r = self.socket.recv_from(&mut self.buf) => (r, false),
-                        r = gs.recv_from(&mut self.group_buf) => (r, true),
+                        r = self.socket.recv_from(&mut self.buf) => Got::Own(r, false),
+                        r = gs.recv_from(&mut self.group_buf) => Got::Own(r, true),
                         _ = sleep_until_some(due) => continue,
                     },
-                    GroupRx::Tap(rx) => tokio::select! {
-                        r = self.socket.recv_from(&mut self.buf) => (r, false),
+                    GroupRx::Tap(rx, max_lag) => tokio::select! {
+                        r = self.socket.recv_from(&mut self.buf) => Got::Own(r, false),
                         r = rx.recv() => match r {
-                            Ok(d) => {
-                                let got = (d.bytes.len(), d.from);
-                                tapped = Some(d);
-                                (Ok(got), true)
-                            }
-                            Err(RecvError::Lagged(lost)) => {
-                                // Fell behind the host's tap: the oldest datagrams are gone,
-                                // as from a full socket buffer.
-                                self.stats.add_overruns(lost);
-                                if let Some(suppressed) =
-                                    self.drop_log.allow_overrun(std::time::Instant::now())
-                                {
-                                    tracing::warn!(lost, suppressed,
-                                        "swarm group datagrams lost: this endpoint fell behind \
-                                         the host's tap (rate-limited log)");
-                                }
-                                continue;
-                            }
+                            Ok(batch) => Got::Tapped(batch, *max_lag),
+                            // Fell behind the host's tap: the oldest batches are gone, as from
+                            // a full socket buffer; the next batch's number says how much.
+                            Err(RecvError::Lagged(_)) => continue,
                             Err(RecvError::Closed) => return Err(TransportError::Closed),
                         },
                         _ = sleep_until_some(due) => continue,
                     },
                 },
+            };
+            let (received, via_group) = match got {
+                Got::Own(r, via_group) => (r, via_group),
+                Got::Tapped(batch, max_lag) => {
+                    self.on_batch(&batch, max_lag);
+                    continue;
+                }
             };
             let (n, from) = match received {
                 Ok(r) => r,
@@ -341,33 +335,71 @@ impl UdpSwarm {
                 }
                 Err(e) => return Err(TransportError::Io(e)),
             };
-            self.since_yield += 1;
-            if via_group && from == self.local {
-                // Our own datagram, looped back by the group (multicast loop, broadcast).
-                self.stats.add_own_echo();
+            if !self.admit_datagram(n, from, via_group) {
                 continue;
             }
-            self.stats.add_datagram_in(n);
-            if self.faults.as_mut().is_some_and(|f| f.lose()) {
-                continue;
+            // Taken out for the call (no allocation) and put back.
+            let buf = std::mem::take(if via_group {
+                &mut self.group_buf
+            } else {
+                &mut self.buf
+            });
+            let frames = self.codec.decode(&buf[..n]);
+            self.on_checked(&buf[..n], &frames, from, via_group);
+            if via_group {
+                self.group_buf = buf;
+            } else {
+                self.buf = buf;
             }
-            match tapped {
-                Some(d) => self.on_checked(&d.bytes, &d.frames, from, true),
-                None => {
-                    // Taken out for the call (no allocation) and put back.
-                    let buf = std::mem::take(if via_group {
-                        &mut self.group_buf
-                    } else {
-                        &mut self.buf
-                    });
-                    let frames = self.codec.decode(&buf[..n]);
-                    self.on_checked(&buf[..n], &frames, from, via_group);
-                    if via_group {
-                        self.group_buf = buf;
-                    } else {
-                        self.buf = buf;
-                    }
-                }
+        }
+    }
+
+    /// Counts a datagram of `n` bytes read from `from` and says whether its frames are to be
+    /// looked at: not when it is our own looped back by the group, nor when an injected fault
+    /// loses it.
+    fn admit_datagram(&mut self, n: usize, from: SocketAddr, via_group: bool) -> bool {
+        self.since_yield += 1;
+        if via_group && from == self.local {
+            // Our own datagram, looped back by the group (multicast loop, broadcast).
+            self.stats.add_own_echo();
+            return false;
+        }
+        self.stats.add_datagram_in(n);
+        !self.faults.as_mut().is_some_and(|f| f.lose())
+    }
+
+    /// A batch from the host's tap: what the batches lost before it (this endpoint fell behind)
+    /// counted as overruns, then each datagram as if read from an own group socket; or, when
+    /// the tap read it more than `max_lag` ago, the whole batch too (see [`super::tap`]).
+    fn on_batch(&mut self, batch: &TapBatch, max_lag: std::time::Duration) {
+        let late = batch.read_at.elapsed() > max_lag;
+        let lost = batch.first_seq.saturating_sub(self.tap_next)
+            + if late {
+                batch.datagrams.len() as u64
+            } else {
+                0
+            };
+        if lost > 0 {
+            self.stats.add_overruns(lost);
+            if let Some(suppressed) = self.drop_log.allow_overrun(std::time::Instant::now()) {
+                tracing::warn!(
+                    lost,
+                    suppressed,
+                    late_ms = batch.read_at.elapsed().as_secs_f64() * 1e3,
+                    "swarm group datagrams lost: this endpoint fell behind the host's tap \
+                     (rate-limited log)"
+                );
+            }
+        }
+        self.tap_next = self
+            .tap_next
+            .max(batch.first_seq + batch.datagrams.len() as u64);
+        if late {
+            return;
+        }
+        for d in &batch.datagrams {
+            if self.admit_datagram(d.bytes.len(), d.from, true) {
+                self.on_checked(&d.bytes, &d.frames, d.from, true);
             }
         }
     }
@@ -424,6 +456,14 @@ impl UdpSwarm {
             }
         }
     }
+}
+
+/// What one wait of [`UdpSwarm::recv_with_header`] brought.
+enum Got {
+    /// A receive on a socket of the endpoint's own (true: its group socket).
+    Own(std::io::Result<(usize, SocketAddr)>, bool),
+    /// A batch from the host's tap, its frames checked, and how late it may be taken.
+    Tapped(Arc<TapBatch>, std::time::Duration),
 }
 
 /// An error a UDP receive reports for an ICMP answer to an earlier send (a peer not up yet, on

@@ -191,7 +191,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 // States go to every other daemon and to the coordinator, or once to the group.
                 let own = fleet.uav(id).expect("checked above").swarm_addr;
                 if share_group && !taps.contains_key(&own.ip()) {
-                    match fleet_udp::open_tap(&fleet, own) {
+                    match fleet_udp::open_tap(&fleet, own, args.time_scale) {
                         Ok(Some(tap)) => {
                             taps.insert(own.ip(), tap);
                         }
