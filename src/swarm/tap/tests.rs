@@ -1,0 +1,252 @@
+//! The tap over real loopback multicast: backlog, batches, the lag bound, the one check.
+
+use super::*;
+use crate::geom::Vec3;
+use crate::swarm::{DropReason, Identity, SwarmCodec, SwarmMsg, SwarmTransport, UdpSwarm};
+use std::time::Duration;
+use tokio::time::timeout;
+
+const LONG: Duration = Duration::from_secs(30);
+
+fn state(seq: u32) -> SwarmMsg {
+    SwarmMsg::State {
+        uav_id: 7,
+        time_boot_ms: seq,
+        pos_enu_m: Vec3::new(seq as f64, 0.0, 5.0),
+        vel_enu_mps: Vec3::zeros(),
+    }
+}
+
+fn time_boot_ms(m: &SwarmMsg) -> u32 {
+    match m {
+        SwarmMsg::State { time_boot_ms, .. } => *time_boot_ms,
+        other => panic!("not a state: {other:?}"),
+    }
+}
+
+/// A tap on a fresh loopback multicast group (`239.255.77.<octet>`, a free port), endpoints
+/// of UAVs `ids` hosted on it, a probe reading along, and UAV 7's sender (a socket and its
+/// codec) on the group.
+struct Rig {
+    group: SocketAddr,
+    tap: Option<GroupTap>,
+    eps: Vec<UdpSwarm>,
+    probe: TapReceiver,
+    tx: std::net::UdpSocket,
+    uav7: SwarmCodec,
+}
+
+impl Rig {
+    /// `time_scale` sets the lag bound (1e-3: 250 s, out of any test's way); `capacity` the
+    /// backlog in batches.
+    async fn new(
+        octet: u8,
+        key: Option<[u8; 32]>,
+        time_scale: f64,
+        capacity: usize,
+        ids: &[u8],
+    ) -> Rig {
+        let port = std::net::UdpSocket::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let group: SocketAddr = format!("239.255.77.{octet}:{port}").parse().unwrap();
+        let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
+        let tap = GroupTap::with_capacity(TransportKind::Multicast, group, lo, key, capacity)
+            .unwrap()
+            .for_time_scale(time_scale);
+        let mut eps = Vec::new();
+        for &id in ids {
+            let mut ep = UdpSwarm::bind(lo, vec![], Identity::uav(id), key)
+                .await
+                .unwrap();
+            ep.join_group_via(&tap).unwrap();
+            eps.push(ep);
+        }
+        let probe = tap.subscribe();
+        let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        tx.set_multicast_loop_v4(true).unwrap();
+        Rig {
+            group,
+            tap: Some(tap),
+            eps,
+            probe,
+            tx,
+            uav7: SwarmCodec::new(Identity::uav(7), key),
+        }
+    }
+
+    /// Starts the tap; the handle answers how many datagrams it read once `stop` is cancelled.
+    fn run(&mut self, stop: &CancellationToken) -> tokio::task::JoinHandle<std::io::Result<u64>> {
+        tokio::spawn(self.tap.take().expect("runs once").run(stop.clone()))
+    }
+
+    fn send(&mut self, seq: u32) {
+        let bytes = self.uav7.encode(&state(seq));
+        self.send_bytes(&bytes);
+    }
+
+    fn send_bytes(&self, bytes: &[u8]) {
+        self.tx.send_to(bytes, self.group).unwrap();
+    }
+
+    /// The next batch the tap handed out, as the probe saw it.
+    async fn next_batch(&mut self) -> Arc<TapBatch> {
+        timeout(LONG, self.probe.recv()).await.unwrap().unwrap()
+    }
+}
+
+async fn stop_and_count(
+    stop: CancellationToken,
+    running: tokio::task::JoinHandle<std::io::Result<u64>>,
+) -> u64 {
+    stop.cancel();
+    timeout(LONG, running).await.unwrap().unwrap().unwrap()
+}
+
+/// An endpoint that falls behind loses the oldest batches, their datagrams counted as its
+/// overruns, and then gets the newest ones whole; the tap itself read every datagram once.
+#[tokio::test]
+async fn an_endpoint_behind_the_tap_counts_what_it_lost_and_reads_on() {
+    let mut rig = Rig::new(9, None, 1e-3, 4, &[1]).await;
+    let stop = CancellationToken::new();
+    let running = rig.run(&stop);
+    // UAV 7 sends 20 states while the endpoint reads nothing; each is sent once the probe has
+    // seen the one before handed out, so each is a batch of its own.
+    for seq in 0..20u32 {
+        rig.send(seq);
+        let b = rig.next_batch().await;
+        assert_eq!((b.first_seq, b.datagrams.len()), (u64::from(seq), 1));
+    }
+    let ep = &mut rig.eps[0];
+    let mut got = Vec::new();
+    for _ in 0..4 {
+        got.push(time_boot_ms(
+            &timeout(LONG, ep.recv()).await.unwrap().unwrap(),
+        ));
+    }
+    assert_eq!(
+        got,
+        vec![16, 17, 18, 19],
+        "the newest four, whole and in order"
+    );
+    let st = ep.stats();
+    assert_eq!(
+        (st.overruns, st.received, st.dropped_total()),
+        (16, 4, 0),
+        "{st:?}"
+    );
+    assert_eq!(stop_and_count(stop, running).await, 20);
+}
+
+/// Datagrams queued on the group by the time the tap runs go out as one batch: every
+/// endpoint is woken once for all of them, and gets each, in order, with no overrun.
+#[tokio::test]
+async fn what_is_queued_is_handed_out_in_one_batch() {
+    let mut rig = Rig::new(11, None, 1e-3, TAP_CAPACITY, &[1]).await;
+    // A second hearing of the group, read blocking (this test's one thread: the tap cannot
+    // run meanwhile): once it has all ten, the kernel has queued them for the tap too.
+    let lo: SocketAddr = "127.0.0.1:0".parse().unwrap();
+    let witness = super::open_hearing(TransportKind::Multicast, rig.group, lo)
+        .unwrap()
+        .into_std()
+        .unwrap();
+    witness.set_nonblocking(false).unwrap();
+    witness.set_read_timeout(Some(LONG)).unwrap();
+    let stop = CancellationToken::new();
+    let running = rig.run(&stop);
+    for seq in 0..10 {
+        rig.send(seq);
+    }
+    let mut buf = [0u8; 512];
+    for _ in 0..10 {
+        witness
+            .recv_from(&mut buf)
+            .expect("the witness hears all ten");
+    }
+    let b = rig.next_batch().await;
+    assert_eq!((b.first_seq, b.datagrams.len()), (0, 10));
+    let ep = &mut rig.eps[0];
+    for seq in 0..10 {
+        assert_eq!(
+            time_boot_ms(&timeout(LONG, ep.recv()).await.unwrap().unwrap()),
+            seq
+        );
+    }
+    let st = ep.stats();
+    assert_eq!(
+        (st.overruns, st.received, st.datagrams_in),
+        (0, 10, 10),
+        "{st:?}"
+    );
+    assert_eq!(stop_and_count(stop, running).await, 10);
+}
+
+/// What an endpoint takes from the tap after the lag bound is lost, counted as overruns,
+/// not taken for fresh: five states wait while the endpoint's thread stalls past the
+/// bound; the next one, read after the stall, is the first the endpoint gets.
+#[tokio::test]
+async fn batches_older_than_the_lag_bound_are_skipped_and_counted() {
+    // Time scale 0.1: the bound is 2.5 s of this test's wall time.
+    let mut rig = Rig::new(12, None, 0.1, TAP_CAPACITY, &[1]).await;
+    assert_eq!(
+        rig.tap.as_ref().unwrap().max_lag(),
+        Duration::from_secs_f64(2.5)
+    );
+    let stop = CancellationToken::new();
+    let running = rig.run(&stop);
+    for seq in 0..5 {
+        rig.send(seq);
+    }
+    let mut handed = 0;
+    while handed < 5 {
+        handed += rig.next_batch().await.datagrams.len();
+    }
+    // The stall: the whole runtime (one thread) stands still past the bound.
+    std::thread::sleep(Duration::from_secs(3));
+    rig.send(5);
+    let ep = &mut rig.eps[0];
+    assert_eq!(
+        time_boot_ms(&timeout(LONG, ep.recv()).await.unwrap().unwrap()),
+        5
+    );
+    let st = ep.stats();
+    assert_eq!(
+        (st.overruns, st.received, st.datagrams_in),
+        (5, 1, 1),
+        "{st:?}"
+    );
+    assert_eq!(stop_and_count(stop, running).await, 6);
+}
+
+/// Two endpoints hosted on one tap of a signed fleet: the tap's one check stands for both.
+/// A frame signed with another key and a replay of a valid one are dropped by each, counted
+/// under their reasons; the valid frames before and after reach both.
+#[tokio::test]
+async fn the_taps_one_check_drops_forgeries_and_replays_for_every_endpoint() {
+    let key = [7u8; 32];
+    let mut rig = Rig::new(10, Some(key), 1e-3, TAP_CAPACITY, &[1, 2]).await;
+    let stop = CancellationToken::new();
+    let running = rig.run(&stop);
+    let mut forger = SwarmCodec::new(Identity::uav(7), Some([8u8; 32]));
+    let first = rig.uav7.encode(&state(1));
+    rig.send_bytes(&first);
+    rig.send_bytes(&forger.encode(&state(2)));
+    rig.send_bytes(&first); // the replay
+    rig.send(3);
+    for ep in &mut rig.eps {
+        let mut got = Vec::new();
+        for _ in 0..2 {
+            got.push(time_boot_ms(
+                &timeout(LONG, ep.recv()).await.unwrap().unwrap(),
+            ));
+        }
+        assert_eq!(got, vec![1, 3], "uav {}", ep.identity().system_id);
+        let st = ep.stats();
+        assert_eq!(st.dropped(DropReason::BadSignature), 1, "{st:?}");
+        assert_eq!(st.dropped(DropReason::Replay), 1, "{st:?}");
+        assert_eq!((st.dropped_total(), st.datagrams_in), (2, 4), "{st:?}");
+    }
+    assert_eq!(stop_and_count(stop, running).await, 4);
+}
