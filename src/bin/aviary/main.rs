@@ -27,6 +27,10 @@ enum Command {
     /// The formation coordinator: receives UAV states, sends each UAV its CVT goal.
     Coordinator(coordinator::Args),
     /// The whole stack on loopback: sitl_mock, the coordinator and one daemon per UAV as processes.
+    ///
+    /// Exit codes: 0 the flight passed its checks, 1 it failed them or the run was interrupted
+    /// (SIGINT/SIGTERM at any point stops the stack the normal way: the daemons leave their
+    /// vehicles holding, then the mock stops), 2 bad input.
     Sitl(sitl::SitlArgs),
     /// The daemon on UAV N's companion computer: MAVLink to its PX4/ArduPilot, swarm over UDP.
     ///

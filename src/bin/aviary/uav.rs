@@ -44,9 +44,10 @@ pub struct Args {
     #[arg(long, value_name = "T", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
     pub host_threads: u16,
     /// With several ids on a multicast or broadcast fleet: give each daemon its own socket on
-    /// the group (the kernel then delivers every datagram once per daemon) instead of the
-    /// host's one hearing of the group handed to all of them (once per host, as one companion
-    /// computer would hear it). For comparison only.
+    /// the group (the kernel then delivers every datagram once per daemon, and each daemon
+    /// checks every frame itself) instead of the host's one hearing of the group, its frames
+    /// checked once and handed to all of them (once per host, as one companion computer would
+    /// hear it). For comparison only.
     #[arg(long)]
     pub own_group_sockets: bool,
     #[command(flatten)]

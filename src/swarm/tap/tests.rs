@@ -17,9 +17,10 @@ fn state(seq: u32) -> SwarmMsg {
     }
 }
 
-fn time_boot_ms(m: &SwarmMsg) -> u32 {
-    match m {
-        SwarmMsg::State { time_boot_ms, .. } => *time_boot_ms,
+/// The sequence number (`time_boot_ms`) of the next state `ep` receives.
+async fn next_seq(ep: &mut UdpSwarm) -> u32 {
+    match timeout(LONG, ep.recv()).await.unwrap().unwrap() {
+        SwarmMsg::State { time_boot_ms, .. } => time_boot_ms,
         other => panic!("not a state: {other:?}"),
     }
 }
@@ -122,9 +123,7 @@ async fn an_endpoint_behind_the_tap_counts_what_it_lost_and_reads_on() {
     let ep = &mut rig.eps[0];
     let mut got = Vec::new();
     for _ in 0..4 {
-        got.push(time_boot_ms(
-            &timeout(LONG, ep.recv()).await.unwrap().unwrap(),
-        ));
+        got.push(next_seq(ep).await);
     }
     assert_eq!(
         got,
@@ -169,10 +168,7 @@ async fn what_is_queued_is_handed_out_in_one_batch() {
     assert_eq!((b.first_seq, b.datagrams.len()), (0, 10));
     let ep = &mut rig.eps[0];
     for seq in 0..10 {
-        assert_eq!(
-            time_boot_ms(&timeout(LONG, ep.recv()).await.unwrap().unwrap()),
-            seq
-        );
+        assert_eq!(next_seq(ep).await, seq);
     }
     let st = ep.stats();
     assert_eq!(
@@ -207,10 +203,7 @@ async fn batches_older_than_the_lag_bound_are_skipped_and_counted() {
     std::thread::sleep(Duration::from_secs(3));
     rig.send(5);
     let ep = &mut rig.eps[0];
-    assert_eq!(
-        time_boot_ms(&timeout(LONG, ep.recv()).await.unwrap().unwrap()),
-        5
-    );
+    assert_eq!(next_seq(ep).await, 5);
     let st = ep.stats();
     assert_eq!(
         (st.overruns, st.received, st.datagrams_in),
@@ -238,9 +231,7 @@ async fn the_taps_one_check_drops_forgeries_and_replays_for_every_endpoint() {
     for ep in &mut rig.eps {
         let mut got = Vec::new();
         for _ in 0..2 {
-            got.push(time_boot_ms(
-                &timeout(LONG, ep.recv()).await.unwrap().unwrap(),
-            ));
+            got.push(next_seq(ep).await);
         }
         assert_eq!(got, vec![1, 3], "uav {}", ep.identity().system_id);
         let st = ep.stats();
