@@ -14,6 +14,11 @@ use crate::world::Obstacle;
 const MAX_CELLS_PER_UAV: usize = 8;
 const MIN_CELLS: usize = 64;
 
+/// Up to this many UAVs a neighbour look-up scans the whole fleet instead of the grid's cells:
+/// the scan is a few dozen flops, where the cells' spans, runs and bit set cost ~100 ns a
+/// look-up (17 % of case 3's flight with its 12 UAVs). The obstacles still go by cell.
+pub const SCAN_ALL_UP_TO: usize = 32;
+
 /// The answer of [`FleetGrid::neighbours_within`] and its buffer (a caller keeps one per
 /// thread, reused from call to call).
 #[derive(Debug, Clone, Default)]
@@ -37,6 +42,11 @@ pub struct FleetGrid {
     uav_ids: Vec<u32>,
     /// Cell of every UAV (`u32::MAX` for a non-finite position).
     cell_of_uav: Vec<u32>,
+    /// A fleet of at most [`SCAN_ALL_UP_TO`]: its look-ups scan `by_id`, and the UAVs are not
+    /// sorted into cells (`uav_start`, `uav_ids` and `slot_pos` are empty).
+    scan_all: bool,
+    /// Every UAV's position by index, when `scan_all`.
+    by_id: Vec<Vec3>,
     /// The positions of `uav_ids`, slot by slot, one array per axis: a row of cells is one
     /// contiguous run to test against the range.
     slot_pos: [Vec<f64>; 3],
@@ -89,10 +99,7 @@ impl FleetGrid {
         self.dims = dims;
         let n_cells = dims[0] * dims[1] * dims[2];
 
-        // UAVs: counting sort by cell (stable, so ascending within a cell).
         self.cell_of_uav.clear();
-        self.uav_start.clear();
-        self.uav_start.resize(n_cells + 1, 0);
         for p in pos {
             let c = if crate::geom::is_finite(p) {
                 self.flat(self.cell(p)) as u32
@@ -100,6 +107,25 @@ impl FleetGrid {
                 u32::MAX
             };
             self.cell_of_uav.push(c);
+        }
+        self.by_id.clear();
+        self.uav_start.clear();
+        self.scan_all = pos.len() <= SCAN_ALL_UP_TO;
+        if self.scan_all {
+            self.by_id.extend_from_slice(pos);
+            self.uav_ids.clear();
+            self.slot_pos.iter_mut().for_each(Vec::clear);
+        } else {
+            self.sort_uavs(pos, n_cells);
+        }
+        self.bin_obstacles(range_m, t_s, buildings, obstacles, n_cells);
+    }
+
+    /// The UAVs into `uav_start`, `uav_ids` and `slot_pos`: a counting sort by cell (stable, so
+    /// ascending within a cell).
+    fn sort_uavs(&mut self, pos: &[Vec3], n_cells: usize) {
+        self.uav_start.resize(n_cells + 1, 0);
+        for &c in &self.cell_of_uav {
             if c != u32::MAX {
                 self.uav_start[c as usize + 1] += 1;
             }
@@ -128,7 +154,17 @@ impl FleetGrid {
             self.uav_start[c] = self.uav_start[c - 1];
         }
         self.uav_start[0] = 0;
+    }
 
+    /// Every building and obstacle at `t_s` into the cells its box grown by `range_m` meets.
+    fn bin_obstacles(
+        &mut self,
+        range_m: f64,
+        t_s: f64,
+        buildings: &[Obstacle],
+        obstacles: &[Obstacle],
+        n_cells: usize,
+    ) {
         // Obstacles: the cells their grown boxes meet, in scenario order.
         self.obs_cells.clear();
         for o in buildings.iter().chain(obstacles) {
@@ -144,7 +180,7 @@ impl FleetGrid {
         }
         self.obs_start.clear();
         self.obs_start.resize(n_cells + 1, 0);
-        let [nx, ny, _] = dims;
+        let [nx, ny, _] = self.dims;
         for r in &self.obs_cells {
             for z in r[2][0]..=r[2][1] {
                 for y in r[1][0]..=r[1][1] {
@@ -214,7 +250,8 @@ impl FleetGrid {
     /// state. Of the rest, those clearly inside (squared distance below the range's square
     /// shrunk by 1e-9) pass without the square root, whose correctly rounded result is then
     /// below the range too; only a candidate at the very edge takes the exact test. The ids
-    /// come out ascending through a bit set over the fleet, not a sort.
+    /// come out ascending through a bit set over the fleet, not a sort. A fleet of at most
+    /// [`SCAN_ALL_UP_TO`] is scanned whole instead, by the same tests.
     pub fn neighbours_within(
         &self,
         i: usize,
@@ -224,6 +261,18 @@ impl FleetGrid {
     ) {
         out.ids.clear();
         if !crate::geom::is_finite(centre_enu_m) || !(range_m > 0.0) {
+            return;
+        }
+        if self.scan_all {
+            // A small fleet: all of it, ascending, by the same exact test.
+            let r2 = range_m * range_m;
+            let sure2 = r2 * (1.0 - 1e-9);
+            for (j, p) in self.by_id.iter().enumerate() {
+                let d = p - centre_enu_m;
+                if j != i && (d.norm_squared() < sure2 || d.norm() < range_m) {
+                    out.ids.push(j as u32);
+                }
+            }
             return;
         }
         let [nx, ny, _] = self.dims;
@@ -348,6 +397,10 @@ mod tests {
             .collect();
         let mut grid = FleetGrid::default();
         let mut cand = InRange::default();
+        // An empty fleet, in either kind of look-up, finds nobody.
+        grid.build(&[], range, 0.0, &buildings, &obstacles);
+        grid.neighbours_within(0, &Vec3::zeros(), range, &mut cand);
+        assert!(cand.ids.is_empty());
         for round in 0..20 {
             let n = 1 + round * 7;
             let mut pos: Vec<Vec3> = (0..n)
@@ -359,7 +412,8 @@ mod tests {
                     )
                 })
                 .collect();
-            if round == 5 {
+            // A non-finite and a far position in a fleet scanned whole and in one in cells.
+            if round == 2 || round == 5 {
                 pos[0] = Vec3::new(f64::NAN, 0.0, 0.0);
                 pos.push(Vec3::new(5000.0, 0.0, 0.0)); // far away: bigger cells
             }

@@ -4,6 +4,7 @@
 pub mod churn;
 pub mod closest;
 pub mod faults;
+mod feed;
 pub mod grid;
 mod law;
 pub mod metrics;
@@ -14,5 +15,5 @@ pub mod run;
 pub mod trajectory;
 
 pub use metrics::{summarize, Summary};
-pub use run::{simulate, SimResult};
+pub use run::{simulate, simulate_among_others, SimResult};
 pub use trajectory::{Sample, Trajectory};

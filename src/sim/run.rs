@@ -3,13 +3,13 @@
 
 use super::churn::GoalChurn;
 use super::faults::{gaussian, Gusts, Links};
+use super::feed::GoalFeed;
 use super::grid::FleetGrid;
 use super::law::{LawInputs, Scratch};
 use super::metrics::{summarize, Summary};
 use super::planning::Planning;
 use super::trajectory::{Sample, Trajectory};
 use crate::control::{AvoidanceMemory, Goal, UavState};
-use crate::cvt::barrier::BarrierStop;
 use crate::geom::Vec3;
 use crate::uav::admission::GoalRamp;
 use crate::uav::core::delay_margin_m;
@@ -119,16 +119,62 @@ pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Result<Vec<Vec3>, La
 /// [`Scenario::parse`] does): its launch pad then always has room. `progress` is called with the fraction done after every
 /// sample. Deterministic: the same scenario and seed give the same flight.
 pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> SimResult {
-    simulate_with(scn, seed, progress, PARALLEL_FROM)
+    simulate_with(
+        scn,
+        seed,
+        progress,
+        Threads {
+            laws_parallel_from: PARALLEL_FROM,
+            planner_ahead: true,
+        },
+    )
 }
 
-/// [`simulate`] with the control laws on rayon from `parallel_from` UAVs on.
+/// [`simulate`] for a flight among others that already keep the cores busy (Monte-Carlo runs):
+/// the planner stays in the flight's loop. The same flight to the bit.
+pub fn simulate_among_others(
+    scn: &Scenario,
+    seed: u64,
+    progress: &mut dyn FnMut(f64),
+) -> SimResult {
+    simulate_with(
+        scn,
+        seed,
+        progress,
+        Threads {
+            laws_parallel_from: PARALLEL_FROM,
+            planner_ahead: false,
+        },
+    )
+}
+
+/// How one flight spreads over threads. Neither choice changes the flight by a bit.
+#[derive(Debug, Clone, Copy)]
+struct Threads {
+    /// The control laws step on rayon from this many UAVs on.
+    laws_parallel_from: usize,
+    /// A centralised planner runs on a thread of its own, ahead of the flight ([`GoalFeed`]).
+    planner_ahead: bool,
+}
+
 fn simulate_with(
     scn: &Scenario,
     seed: u64,
     progress: &mut dyn FnMut(f64),
-    parallel_from: usize,
+    threads: Threads,
 ) -> SimResult {
+    std::thread::scope(|scope| fly(scope, scn, seed, progress, threads))
+}
+
+/// The flight itself, with the planner's thread (if any) in `scope`.
+fn fly<'scope, 'env>(
+    scope: &'scope std::thread::Scope<'scope, 'env>,
+    scn: &'env Scenario,
+    seed: u64,
+    progress: &mut dyn FnMut(f64),
+    threads: Threads,
+) -> SimResult {
+    let parallel_from = threads.laws_parallel_from;
     let f = &scn.file;
     let n = f.swarm.n_uavs;
     let dt = f.dt_s;
@@ -140,7 +186,15 @@ fn simulate_with(
     let start = start_positions(scn, &mut rng).expect("a validated scenario has a launch pad");
     let mut noise_rng = StdRng::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15);
 
-    let mut planner = Planning::new(scn, &start, seed.wrapping_add(1));
+    let planning = Planning::new(scn, &start, seed.wrapping_add(1));
+    let (mut feed, mut planned) = GoalFeed::start(
+        scope,
+        planning,
+        &scn.buildings,
+        steps,
+        dt,
+        threads.planner_ahead,
+    );
     let mut pos: Vec<Vec3> = start;
     let mut vel: Vec<Vec3> = vec![Vec3::zeros(); n];
     let mut acc: Vec<Vec3> = vec![Vec3::zeros(); n];
@@ -187,7 +241,6 @@ fn simulate_with(
         n_uavs: n,
         samples: Vec::with_capacity(steps + 1),
     };
-    let mut planned: Vec<Goal> = planner.goals();
     // The goals the UAVs are to reach: the planner's, or with churn the planner's exchanged.
     let mut goals: Vec<Goal> = planned.clone();
     if let Some(c) = churn.as_mut() {
@@ -201,7 +254,6 @@ fn simulate_with(
         goal_enu_m: Some(goals.iter().map(|g| g.pos_enu_m).collect()),
     };
     traj.samples.push(record(0.0, &pos, &vel, &goals));
-    let mut stopped: Option<BarrierStop> = None;
 
     for k in 0..steps {
         for s in 0..sub {
@@ -294,17 +346,7 @@ fn simulate_with(
             }
         }
         let t = (k + 1) as f64 * dt;
-        planner.step(t, &pos, &scn.buildings);
-        if let Some(s) = planner.barrier().stop() {
-            // The first stop, with its latest reason (waiting can turn into no gap).
-            if stopped
-                .as_ref()
-                .is_none_or(|r: &BarrierStop| r.t_s == s.t_s)
-            {
-                stopped = Some(s.clone());
-            }
-        }
-        planner.goals_into(&mut planned);
+        feed.next_into(t, &pos, &mut planned);
         match churn.as_mut() {
             None => std::mem::swap(&mut goals, &mut planned),
             Some(c) => c.targets_into(t, &planned, &mut goals),
@@ -314,7 +356,7 @@ fn simulate_with(
     }
     let mut summary = summarize(scn, &traj);
     summary.seed = seed;
-    summary.barrier_stopped = stopped;
+    summary.barrier_stopped = feed.finish();
     SimResult { traj, summary }
 }
 
@@ -322,12 +364,13 @@ fn simulate_with(
 mod tests {
     use super::*;
 
-    /// The laws on rayon give the very flight the serial loop gives, sample for sample (noise,
-    /// lag and link delays included: their draws and queues stay serial).
+    /// The laws on rayon and the planner on its own thread give the very flight the serial loop
+    /// gives, sample for sample (noise, lag and link delays included: their draws and queues
+    /// stay serial), goals and the barrier's stop included.
     #[test]
-    fn parallel_laws_fly_the_serial_flight() {
+    fn parallel_laws_and_the_planner_ahead_fly_the_serial_flight() {
         let text = r#"
-duration_s = 3.0
+duration_s = 12.0
 dt_s = 0.1
 [swarm]
 n_uavs = 70
@@ -348,15 +391,45 @@ swarm_latency_s = 0.1
 shape = "sphere"
 center = [3.0, 1.0, 2.0]
 radius = 1.0
+# A wall with a slit no formation fits through: the barrier stops before it.
+[[buildings]]
+min = [14.0, -40.0, 0.0]
+max = [16.0, 0.5, 20.0]
+[[buildings]]
+min = [14.0, 1.5, 0.0]
+max = [16.0, 40.0, 20.0]
 "#;
         let scn = Scenario::parse(text, std::path::Path::new("t.toml")).expect("scenario");
-        let serial = simulate_with(&scn, 3, &mut |_| {}, usize::MAX);
-        let parallel = simulate_with(&scn, 3, &mut |_| {}, 1);
+        let serial = simulate_with(
+            &scn,
+            3,
+            &mut |_| {},
+            Threads {
+                laws_parallel_from: usize::MAX,
+                planner_ahead: false,
+            },
+        );
+        let parallel = simulate_with(
+            &scn,
+            3,
+            &mut |_| {},
+            Threads {
+                laws_parallel_from: 1,
+                planner_ahead: true,
+            },
+        );
         assert_eq!(serial.traj.samples.len(), parallel.traj.samples.len());
         for (a, b) in serial.traj.samples.iter().zip(&parallel.traj.samples) {
             assert_eq!(a.pos_enu_m, b.pos_enu_m, "t = {}", a.t_s);
             assert_eq!(a.vel_enu_mps, b.vel_enu_mps, "t = {}", a.t_s);
+            assert_eq!(a.goal_enu_m, b.goal_enu_m, "t = {}", a.t_s);
         }
+        let stop = serial.summary.barrier_stopped.as_ref().expect("stopped");
+        assert!(stop.reason.contains("no free gap"), "{}", stop.reason);
+        assert_eq!(
+            serial.summary.barrier_stopped,
+            parallel.summary.barrier_stopped
+        );
         // The flight moved: the comparison is of something.
         let last = &serial.traj.samples.last().unwrap().pos_enu_m;
         assert!(last
