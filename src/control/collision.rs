@@ -113,6 +113,9 @@ pub fn braking_magnitude(d_m: f64, closing_mps: f64, r_s_m: f64, max: f64) -> f6
 /// The unit vector from us to the other vehicle and the distance. Coincident vehicles get a
 /// fixed axis rather than a division by zero: deterministic, and opposite for the two of them
 /// (the tie is broken by position ordering).
+// Into `pair_terms` (and so into the neighbour loop): out of line it was a tenth of the control
+// step, and inline the difference and squared norm `pair_terms` already took are shared.
+#[inline(always)]
 fn pair_direction(own_pos_enu_m: &Vec3, other_pos_enu_m: &Vec3) -> (Vec3, f64) {
     let p_ij = other_pos_enu_m - own_pos_enu_m;
     let d = p_ij.norm();

@@ -7,11 +7,15 @@ use crate::geom::Vec3;
 /// Clamps an acceleration into the limit set: horizontal norm, then vertical interval.
 pub fn clamp_accel(a: &Vec3, l: &Limits) -> Vec3 {
     let h = Vec3::new(a.x, a.y, 0.0);
-    let hn = h.norm();
-    let h = if hn > l.accel_hor_max_mps2 {
-        h * (l.accel_hor_max_mps2 / hn)
-    } else {
+    let h = if surely_within(a.x * a.x + a.y * a.y, l.accel_hor_max_mps2) {
         h
+    } else {
+        let hn = h.norm();
+        if hn > l.accel_hor_max_mps2 {
+            h * (l.accel_hor_max_mps2 / hn)
+        } else {
+            h
+        }
     };
     Vec3::new(
         h.x,
@@ -20,8 +24,19 @@ pub fn clamp_accel(a: &Vec3, l: &Limits) -> Vec3 {
     )
 }
 
+/// True when `sqrt(sq) <= max` for sure (`sq` a squared norm, `max >= 0`): `sq` is well below
+/// `max^2`, so the exact root is below `max` and its correctly rounded value cannot exceed
+/// `max`. The usual command is far inside the limits, and this spares its square roots; a
+/// `false` decides nothing (the caller takes the root). The 1e-12 margin dwarfs the products'
+/// rounding (1e-16 relative).
+#[inline]
+fn surely_within(sq: f64, max: f64) -> bool {
+    sq <= max * max * (1.0 - 1e-12)
+}
+
 fn fits(a: &Vec3, l: &Limits) -> bool {
-    (a.x * a.x + a.y * a.y).sqrt() <= l.accel_hor_max_mps2 * (1.0 + 1e-12)
+    let sq = a.x * a.x + a.y * a.y;
+    (surely_within(sq, l.accel_hor_max_mps2) || sq.sqrt() <= l.accel_hor_max_mps2 * (1.0 + 1e-12))
         && a.z <= l.accel_up_max_mps2 * (1.0 + 1e-12)
         && a.z >= -l.accel_down_max_mps2 * (1.0 + 1e-12)
 }
@@ -170,6 +185,67 @@ mod tests {
         // Formation perpendicular to a 3 m/s^2 repulsion: the share fills the 5 m/s^2 circle.
         let (a, lam) = mix(&Vec3::new(3.0, 0.0, 0.0), &Vec3::new(0.0, 8.0, 0.0), &l);
         assert!((lam - 0.5).abs() < 1e-9 && (a.norm() - 5.0).abs() < 1e-9);
+    }
+
+    /// The square-root shortcuts change nothing: `clamp_accel` and `fits` against their plain
+    /// formulas over random commands, most of them within a few ulps of the horizontal limit.
+    #[test]
+    fn shortcuts_agree_with_the_plain_formulas_to_the_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+        let plain_clamp = |a: &Vec3, l: &Limits| {
+            let h = Vec3::new(a.x, a.y, 0.0);
+            let hn = h.norm();
+            let h = if hn > l.accel_hor_max_mps2 {
+                h * (l.accel_hor_max_mps2 / hn)
+            } else {
+                h
+            };
+            Vec3::new(
+                h.x,
+                h.y,
+                a.z.clamp(-l.accel_down_max_mps2, l.accel_up_max_mps2),
+            )
+        };
+        let plain_fits = |a: &Vec3, l: &Limits| {
+            (a.x * a.x + a.y * a.y).sqrt() <= l.accel_hor_max_mps2 * (1.0 + 1e-12)
+                && a.z <= l.accel_up_max_mps2 * (1.0 + 1e-12)
+                && a.z >= -l.accel_down_max_mps2 * (1.0 + 1e-12)
+        };
+        for k in 0..200_000 {
+            let l = Limits {
+                accel_hor_max_mps2: rng.random_range(0.5..20.0),
+                ..Limits::default()
+            };
+            let angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            // Radii at the limit give or take a few ulps (or 1e-12 relative), or anywhere.
+            let max = l.accel_hor_max_mps2;
+            let r = match k % 4 {
+                0 => max * (1.0 + rng.random_range(-8.0..8.0) * f64::EPSILON),
+                1 => max * (1.0 + rng.random_range(-2e-12..2e-12)),
+                2 => max * (1.0 - 1e-12) * (1.0 + rng.random_range(-8.0..8.0) * f64::EPSILON),
+                _ => rng.random_range(0.0..3.0 * max),
+            };
+            let a = Vec3::new(
+                r * angle.cos(),
+                r * angle.sin(),
+                rng.random_range(-5.0..5.0),
+            );
+            assert_eq!(clamp_accel(&a, &l), plain_clamp(&a, &l), "{a:?} {max}");
+            assert_eq!(fits(&a, &l), plain_fits(&a, &l), "{a:?} {max}");
+        }
+        let l = Limits::default();
+        for a in [
+            Vec3::new(f64::NAN, 0.0, 0.0),
+            Vec3::new(f64::INFINITY, 1.0, 0.0),
+        ] {
+            assert_eq!(fits(&a, &l), plain_fits(&a, &l));
+            let (c, p) = (clamp_accel(&a, &l), plain_clamp(&a, &l));
+            assert!(c
+                .iter()
+                .zip(p.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
     }
 
     #[test]

@@ -129,6 +129,9 @@ impl Obstacle {
     }
 
     /// Nearest surface point to `p_enu_m` at time `t_s`, with the signed clearance.
+    // Inline into the obstacle look-ups (one call per obstacle per control step): out of line
+    // the caller stalled reading the returned point back from the stack.
+    #[inline]
     pub fn nearest(&self, p_enu_m: &Vec3, t_s: f64) -> SurfacePoint {
         let c = self.center_at(t_s);
         let d = p_enu_m - c;
@@ -176,6 +179,7 @@ pub fn rotate_z(v: &Vec3, yaw_rad: f64) -> Vec3 {
     Vec3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
 }
 
+#[inline]
 fn nearest_cylinder(c: &Vec3, d: &Vec3, r: f64, hz: f64) -> SurfacePoint {
     let radial = Vec3::new(d.x, d.y, 0.0);
     let rho = radial.norm();
