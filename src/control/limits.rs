@@ -193,6 +193,7 @@ mod tests {
     fn shortcuts_agree_with_the_plain_formulas_to_the_bit() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+        // The formulas as they were before the shortcuts: the reference, repeated on purpose.
         let plain_clamp = |a: &Vec3, l: &Limits| {
             let h = Vec3::new(a.x, a.y, 0.0);
             let hn = h.norm();

@@ -52,7 +52,8 @@ impl Batch {
 pub(super) enum GoalFeed<'scope, 'env> {
     /// Planned in the flight's loop (a distributed planner needs the UAVs' positions).
     InLoop {
-        planning: Planning,
+        // Boxed: a planner is far larger than the other variant.
+        planning: Box<Planning>,
         buildings: &'env [Obstacle],
         stopped: Option<BarrierStop>,
     },
@@ -85,7 +86,7 @@ impl<'scope, 'env> GoalFeed<'scope, 'env> {
             Planning::Centralised(p) if ahead && steps > 0 => p,
             planning => {
                 let feed = GoalFeed::InLoop {
-                    planning,
+                    planning: Box::new(planning),
                     buildings,
                     stopped: None,
                 };

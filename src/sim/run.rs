@@ -119,15 +119,7 @@ pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Result<Vec<Vec3>, La
 /// [`Scenario::parse`] does): its launch pad then always has room. `progress` is called with the fraction done after every
 /// sample. Deterministic: the same scenario and seed give the same flight.
 pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> SimResult {
-    simulate_with(
-        scn,
-        seed,
-        progress,
-        Threads {
-            laws_parallel_from: PARALLEL_FROM,
-            planner_ahead: true,
-        },
-    )
+    simulate_with(scn, seed, progress, Threads::ALONE)
 }
 
 /// [`simulate`] for a flight among others that already keep the cores busy (Monte-Carlo runs):
@@ -137,15 +129,7 @@ pub fn simulate_among_others(
     seed: u64,
     progress: &mut dyn FnMut(f64),
 ) -> SimResult {
-    simulate_with(
-        scn,
-        seed,
-        progress,
-        Threads {
-            laws_parallel_from: PARALLEL_FROM,
-            planner_ahead: false,
-        },
-    )
+    simulate_with(scn, seed, progress, Threads::AMONG_OTHERS)
 }
 
 /// How one flight spreads over threads. Neither choice changes the flight by a bit.
@@ -155,6 +139,19 @@ struct Threads {
     laws_parallel_from: usize,
     /// A centralised planner runs on a thread of its own, ahead of the flight ([`GoalFeed`]).
     planner_ahead: bool,
+}
+
+impl Threads {
+    /// A flight alone on the machine: the planner on a thread of its own.
+    const ALONE: Threads = Threads {
+        laws_parallel_from: PARALLEL_FROM,
+        planner_ahead: true,
+    };
+    /// A flight among others: the planner in the loop.
+    const AMONG_OTHERS: Threads = Threads {
+        planner_ahead: false,
+        ..Threads::ALONE
+    };
 }
 
 fn simulate_with(
