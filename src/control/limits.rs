@@ -128,7 +128,10 @@ pub fn limit_speed(a: &Vec3, vel: &Vec3, dt_s: f64, l: &Limits) -> Vec3 {
     let mut out = *a;
     let vh = Vec3::new(vel.x, vel.y, 0.0);
     let vhn = vh.norm();
-    if vhn > 1e-9 {
+    // Far from the limit (twice the command fits in the margin's rate) nothing is taken, and
+    // the direction, the turn and their divisions are spared (see `surely_far_below`).
+    let margin_rate = (l.speed_hor_max_mps - vhn) / horizon;
+    if vhn > 1e-9 && !surely_far_below(out.x * out.x + out.y * out.y, margin_rate) {
         let u = vh / vhn;
         let along = out.dot(&u);
         // Turning, a lagging vehicle gains speed: its achieved acceleration still points where
@@ -144,16 +147,41 @@ pub fn limit_speed(a: &Vec3, vel: &Vec3, dt_s: f64, l: &Limits) -> Vec3 {
         // defaults settles 0.44 m/s under the limit.
         let across = (Vec3::new(out.x, out.y, 0.0) - u * along).norm();
         let turn_gain = ((2.0 * tau + 0.5 * dt) * across * across / vhn).min(across);
-        let allowed = (l.speed_hor_max_mps - vhn) / horizon - turn_gain;
+        let allowed = margin_rate - turn_gain;
         if along > allowed {
             out -= u * (along - allowed);
         }
     }
-    // The interval is never empty: its width is (up + down limits) / horizon > 0.
-    let up_allowed = (l.speed_up_max_mps - vel.z) / horizon;
-    let down_allowed = (l.speed_down_max_mps + vel.z) / horizon;
-    out.z = out.z.clamp(-down_allowed, up_allowed);
+    let up_margin = l.speed_up_max_mps - vel.z;
+    let down_margin = l.speed_down_max_mps + vel.z;
+    if !(surely_at_most(out.z, up_margin, horizon) && surely_at_most(-out.z, down_margin, horizon))
+    {
+        // The interval is never empty: its width is (up + down limits) / horizon > 0.
+        let up_allowed = up_margin / horizon;
+        let down_allowed = down_margin / horizon;
+        out.z = out.z.clamp(-down_allowed, up_allowed);
+    }
     out
+}
+
+/// True when `x <= num / den` for sure, as computed (`den > 0`), without the division: `x` is
+/// at most 0 and `num` at least 0, or `x den`, grown by 1e-9, is at most `num` (then exactly
+/// `x < num / den`, and rounding the quotient cannot bring it below `x`, which is a double).
+/// A `false` decides nothing.
+#[inline]
+fn surely_at_most(x: f64, num: f64, den: f64) -> bool {
+    (x <= 0.0 && num >= 0.0) || (x > 0.0 && x * den * (1.0 + 1e-9) <= num)
+}
+
+/// True when a horizontal command of squared norm `sq` surely takes nothing off in
+/// [`limit_speed`], whose speed margin allows `rate` along the velocity: `sqrt(2) |a| <= rate`
+/// (with 1e-9 to spare). The turn's gain is capped at the command's part across the velocity,
+/// so the part along plus the gain is at most `along + across <= sqrt(2) |a|`: the part along
+/// is within the allowance `rate - gain`, each as computed, the rounding of a few operations
+/// far inside the 1e-9.
+#[inline]
+fn surely_far_below(sq: f64, rate: f64) -> bool {
+    rate > 0.0 && 2.0 * sq * (1.0 + 1e-9) <= rate * rate
 }
 
 #[cfg(test)]
@@ -246,6 +274,86 @@ mod tests {
                 .iter()
                 .zip(p.iter())
                 .all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+    }
+
+    /// `limit_speed`'s shortcuts change nothing: against the plain formulas over random
+    /// commands and velocities, many at or near the speed limits, to the bit.
+    #[test]
+    fn speed_limit_shortcuts_agree_with_the_plain_formulas_to_the_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(13);
+        // The function as it was before the shortcuts: the reference, repeated on purpose.
+        let plain = |a: &Vec3, vel: &Vec3, dt: f64, l: &Limits| {
+            let tau = l.accel_lag_tau_s.max(0.0);
+            let horizon = 4.0 * tau + dt;
+            let mut out = *a;
+            let vh = Vec3::new(vel.x, vel.y, 0.0);
+            let vhn = vh.norm();
+            if vhn > 1e-9 {
+                let u = vh / vhn;
+                let along = out.dot(&u);
+                let across = (Vec3::new(out.x, out.y, 0.0) - u * along).norm();
+                let turn_gain = ((2.0 * tau + 0.5 * dt) * across * across / vhn).min(across);
+                let allowed = (l.speed_hor_max_mps - vhn) / horizon - turn_gain;
+                if along > allowed {
+                    out -= u * (along - allowed);
+                }
+            }
+            let up_allowed = (l.speed_up_max_mps - vel.z) / horizon;
+            let down_allowed = (l.speed_down_max_mps + vel.z) / horizon;
+            out.z = out.z.clamp(-down_allowed, up_allowed);
+            out
+        };
+        let bits = |v: Vec3| v.map(f64::to_bits);
+        for k in 0..300_000 {
+            let l = Limits {
+                accel_lag_tau_s: [0.0, 0.1, rng.random_range(0.0..0.3)][k % 3],
+                ..Limits::default()
+            };
+            let dt = [0.02, 0.1, rng.random_range(0.001..0.2)][k % 3];
+            let horizon = 4.0 * l.accel_lag_tau_s + dt;
+            let angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let speed = match k % 5 {
+                0 => l.speed_hor_max_mps * (1.0 + rng.random_range(-1e-6..1e-6)),
+                1 => rng.random_range(0.0..1.5 * l.speed_hor_max_mps),
+                _ => rng.random_range(0.0..l.speed_hor_max_mps),
+            };
+            let vz = match k % 4 {
+                0 => l.speed_up_max_mps * (1.0 + rng.random_range(-1e-6..1e-6)),
+                1 => -l.speed_down_max_mps * (1.0 + rng.random_range(-1e-6..1e-6)),
+                _ => rng.random_range(-1.5 * l.speed_down_max_mps..1.5 * l.speed_up_max_mps),
+            };
+            let vel = Vec3::new(speed * angle.cos(), speed * angle.sin(), vz);
+            // Commands at the boundary of the shortcuts, each give or take 1e-9 relative:
+            // sqrt(2) times the command at the margin's rate, 45 degrees off the velocity (its
+            // parts along and across equal: where the slower the UAV, the more the turn's gain
+            // is capped at the part across), and a vertical command at the allowed rate.
+            let rate = (l.speed_hor_max_mps - vel.xy().norm()) / horizon;
+            let (mag, heading) = match k % 3 {
+                0 => (
+                    rate.abs() / 2f64.sqrt() * (1.0 + rng.random_range(-3e-9..3e-9)),
+                    angle + [-1.0, 1.0][k % 2] * std::f64::consts::FRAC_PI_4,
+                ),
+                _ => (
+                    rng.random_range(0.0..20.0),
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                ),
+            };
+            let up = (l.speed_up_max_mps - vz) / horizon;
+            let down = (l.speed_down_max_mps + vz) / horizon;
+            let az = match k % 4 {
+                0 => up * (1.0 + rng.random_range(-3e-9..3e-9)),
+                1 => -down * (1.0 + rng.random_range(-3e-9..3e-9)),
+                _ => rng.random_range(-20.0..20.0),
+            };
+            let a = Vec3::new(mag * heading.cos(), mag * heading.sin(), az);
+            assert_eq!(
+                bits(limit_speed(&a, &vel, dt, &l)),
+                bits(plain(&a, &vel, dt, &l)),
+                "a {a:?} vel {vel:?} dt {dt} tau {}",
+                l.accel_lag_tau_s
+            );
         }
     }
 
