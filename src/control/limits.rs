@@ -24,15 +24,20 @@ pub fn clamp_accel(a: &Vec3, l: &Limits) -> Vec3 {
     )
 }
 
-/// True when `sqrt(sq) <= max` for sure (`sq` a squared norm, `max >= 0`): `sq` is well below
-/// `max^2`, so the exact root is below `max` and its correctly rounded value cannot exceed
-/// `max`. The usual command is far inside the limits, and this spares its square roots; a
-/// `false` decides nothing (the caller takes the root). The 1e-12 margin dwarfs the products'
-/// rounding (1e-16 relative).
+/// True when `sqrt(sq) <= max` for sure (`sq` a squared norm): `sq` is well below `max^2`, so
+/// the exact root is below `max` and its correctly rounded value cannot exceed `max`. The usual
+/// command is far inside the limits, and this spares its square roots; a `false` decides nothing
+/// (the caller takes the root). The 1e-12 margin dwarfs the products' rounding (1e-16 relative),
+/// which holds while `max` is within [`SHORTCUT_RANGE`]: no square under- or overflows.
 #[inline]
 fn surely_within(sq: f64, max: f64) -> bool {
-    sq <= max * max * (1.0 - 1e-12)
+    SHORTCUT_RANGE.contains(&max) && sq <= max * max * (1.0 - 1e-12)
 }
+
+/// The magnitudes for which the shortcuts' rounding arguments hold: their products stay normal
+/// doubles, so every rounding is relative. Limits, speeds and rates of any flight are far inside;
+/// outside, the plain formulas decide.
+const SHORTCUT_RANGE: std::ops::RangeInclusive<f64> = 1e-100..=1e100;
 
 fn fits(a: &Vec3, l: &Limits) -> bool {
     let sq = a.x * a.x + a.y * a.y;
@@ -167,10 +172,13 @@ pub fn limit_speed(a: &Vec3, vel: &Vec3, dt_s: f64, l: &Limits) -> Vec3 {
 /// True when `x <= num / den` for sure, as computed (`den > 0`), without the division: `x` is
 /// at most 0 and `num` at least 0, or `x den`, grown by 1e-9, is at most `num` (then exactly
 /// `x < num / den`, and rounding the quotient cannot bring it below `x`, which is a double).
-/// A `false` decides nothing.
+/// The second needs `num` within [`SHORTCUT_RANGE`]: a product that underflowed (5e-324 x 0.42
+/// is 0) is then still far below `num`, where `num = 0` would have let `x = 5e-324` pass a
+/// bound of 0. A `false` decides nothing.
 #[inline]
 fn surely_at_most(x: f64, num: f64, den: f64) -> bool {
-    (x <= 0.0 && num >= 0.0) || (x > 0.0 && x * den * (1.0 + 1e-9) <= num)
+    (x <= 0.0 && num >= 0.0)
+        || (x > 0.0 && SHORTCUT_RANGE.contains(&num) && x * den * (1.0 + 1e-9) <= num)
 }
 
 /// True when a horizontal command of squared norm `sq` surely takes nothing off in
@@ -178,10 +186,11 @@ fn surely_at_most(x: f64, num: f64, den: f64) -> bool {
 /// (with 1e-9 to spare). The turn's gain is capped at the command's part across the velocity,
 /// so the part along plus the gain is at most `along + across <= sqrt(2) |a|`: the part along
 /// is within the allowance `rate - gain`, each as computed, the rounding of a few operations
-/// far inside the 1e-9.
+/// far inside the 1e-9 while `rate` is within [`SHORTCUT_RANGE`] (no square under- or
+/// overflows).
 #[inline]
 fn surely_far_below(sq: f64, rate: f64) -> bool {
-    rate > 0.0 && 2.0 * sq * (1.0 + 1e-9) <= rate * rate
+    SHORTCUT_RANGE.contains(&rate) && 2.0 * sq * (1.0 + 1e-9) <= rate * rate
 }
 
 #[cfg(test)]
@@ -216,7 +225,8 @@ mod tests {
     }
 
     /// The square-root shortcuts change nothing: `clamp_accel` and `fits` against their plain
-    /// formulas over random commands, most of them within a few ulps of the horizontal limit.
+    /// formulas over random commands, half of them within a few ulps of the horizontal limit and
+    /// a quarter within 2e-12 relative of it.
     #[test]
     fn shortcuts_agree_with_the_plain_formulas_to_the_bit() {
         use rand::{Rng, SeedableRng};
@@ -307,11 +317,12 @@ mod tests {
         };
         let bits = |v: Vec3| v.map(f64::to_bits);
         for k in 0..300_000 {
+            // (k / 3: every kind of command below meets every lag and period.)
             let l = Limits {
-                accel_lag_tau_s: [0.0, 0.1, rng.random_range(0.0..0.3)][k % 3],
+                accel_lag_tau_s: [0.0, 0.1, rng.random_range(0.0..0.3)][(k / 3) % 3],
                 ..Limits::default()
             };
-            let dt = [0.02, 0.1, rng.random_range(0.001..0.2)][k % 3];
+            let dt = [0.02, 0.1, rng.random_range(0.001..0.2)][(k / 3) % 3];
             let horizon = 4.0 * l.accel_lag_tau_s + dt;
             let angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
             let speed = match k % 5 {
@@ -319,9 +330,13 @@ mod tests {
                 1 => rng.random_range(0.0..1.5 * l.speed_hor_max_mps),
                 _ => rng.random_range(0.0..l.speed_hor_max_mps),
             };
-            let vz = match k % 4 {
+            // At a vertical limit exactly, too: a margin of 0, which a subnormal command below
+            // must not slip past.
+            let vz = match k % 6 {
                 0 => l.speed_up_max_mps * (1.0 + rng.random_range(-1e-6..1e-6)),
                 1 => -l.speed_down_max_mps * (1.0 + rng.random_range(-1e-6..1e-6)),
+                2 => l.speed_up_max_mps,
+                3 => -l.speed_down_max_mps,
                 _ => rng.random_range(-1.5 * l.speed_down_max_mps..1.5 * l.speed_up_max_mps),
             };
             let vel = Vec3::new(speed * angle.cos(), speed * angle.sin(), vz);
@@ -342,9 +357,10 @@ mod tests {
             };
             let up = (l.speed_up_max_mps - vz) / horizon;
             let down = (l.speed_down_max_mps + vz) / horizon;
-            let az = match k % 4 {
+            let az = match k % 5 {
                 0 => up * (1.0 + rng.random_range(-3e-9..3e-9)),
                 1 => -down * (1.0 + rng.random_range(-3e-9..3e-9)),
+                2 => [5e-324, -5e-324, 1e-310, -1e-310][(k / 5) % 4],
                 _ => rng.random_range(-20.0..20.0),
             };
             let a = Vec3::new(mag * heading.cos(), mag * heading.sin(), az);

@@ -23,7 +23,9 @@ pub const STEPS_PER_BATCH: usize = 16;
 
 /// How many batches the planner thread may run ahead of the flight: enough that the flight
 /// seldom waits for it (a step of Lloyd is uneven: the cell index is rebuilt now and then), few
-/// enough that the buffers stay small (64 steps of goals, 3 MB at 1,000 UAVs).
+/// enough that the buffers stay small. With the batch being flown and the one being filled, at
+/// most 6 batches exist, 96 steps of goals: 4.6 MB at 1,000 UAVs. They are allocated over the
+/// first batches, then go round (no step allocates after that).
 pub const BATCHES_AHEAD: usize = 4;
 
 /// Consecutive steps' goals, planned ahead.
@@ -63,7 +65,7 @@ pub(super) enum GoalFeed<'scope, 'env> {
         /// The batch being flown, and the next of its steps.
         current: Batch,
         next: usize,
-        /// Used batches go back to the planner, so no step allocates.
+        /// Used batches go back to the planner, to be filled again.
         spare: Sender<Batch>,
         thread: ScopedJoinHandle<'scope, Option<BarrierStop>>,
     },
