@@ -15,5 +15,5 @@ pub mod run;
 pub mod trajectory;
 
 pub use metrics::{summarize, Summary};
-pub use run::{simulate, simulate_among_others, SimResult};
+pub use run::{simulate, SimResult};
 pub use trajectory::{Sample, Trajectory};

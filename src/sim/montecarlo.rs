@@ -1,7 +1,7 @@
 //! Seeded Monte-Carlo runs of one scenario, in parallel, and their `montecarlo.json`.
 
 use super::metrics::Summary;
-use super::run::simulate_among_others;
+use super::run::simulate;
 use crate::world::scenario::{NoiseSpec, Scenario};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -79,7 +79,7 @@ pub fn run_many(
     let results: Vec<RunFigures> = (0..runs as u64)
         .into_par_iter()
         .map(|k| {
-            let r = simulate_among_others(scn, first_seed + k, &mut |_| {});
+            let r = simulate(scn, first_seed + k, &mut |_| {});
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
             RunFigures::from(&r.summary)
         })

@@ -119,25 +119,16 @@ pub fn start_positions(scn: &Scenario, rng: &mut StdRng) -> Result<Vec<Vec3>, La
 /// [`Scenario::parse`] does): its launch pad then always has room. `progress` is called with the fraction done after every
 /// sample. Deterministic: the same scenario and seed give the same flight.
 pub fn simulate(scn: &Scenario, seed: u64, progress: &mut dyn FnMut(f64)) -> SimResult {
-    // On a rayon worker (flights in a `par_iter`) the planner stays in the loop: a flight
-    // waiting for its planner would hold a worker the planner's own Lloyd jobs may need, and
-    // with every worker so held, nobody would run them.
+    // On a rayon worker (flights in a `par_iter`, as Monte-Carlo runs fly) the planner stays in
+    // the loop: the runs already keep the cores busy, and a flight waiting for its planner
+    // would hold a worker the planner's own Lloyd jobs may need; with every worker so held,
+    // nobody would run them.
     let threads = if rayon::current_thread_index().is_some() {
         Threads::AMONG_OTHERS
     } else {
         Threads::ALONE
     };
     simulate_with(scn, seed, progress, threads)
-}
-
-/// [`simulate`] for a flight among others that already keep the cores busy (Monte-Carlo runs):
-/// the planner stays in the flight's loop. The same flight to the bit.
-pub fn simulate_among_others(
-    scn: &Scenario,
-    seed: u64,
-    progress: &mut dyn FnMut(f64),
-) -> SimResult {
-    simulate_with(scn, seed, progress, Threads::AMONG_OTHERS)
 }
 
 /// How one flight spreads over threads. Neither choice changes the flight by a bit.
