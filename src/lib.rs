@@ -20,6 +20,7 @@ pub mod plot;
 pub mod preflight;
 pub mod sim;
 pub mod sitl;
+pub mod spool;
 pub mod swarm;
 pub mod tlog;
 pub mod uav;

@@ -6,22 +6,27 @@
 //! with one warning; it is not rotated, so the recording keeps the start of the flight, which the
 //! flight replayer needs. The swarm transport records only the frames it accepts (and every frame
 //! it sends), so junk, forged or replayed traffic does not reach the log at all. Recording never
-//! blocks a sender: when the writer falls more than [`QUEUE_RECORDS`] records behind, records are
+//! blocks a sender: when the writer falls more than [`QUEUE_BYTES`] behind, records are
 //! lost, counted and warned about once. The writer gathers records for [`FLUSH_PERIOD`] before it
 //! writes them, so a busy link costs a write a tenth of a second, not one a frame.
 
-use std::io::Write;
+use crate::spool::{Spool, SpoolOptions};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
 
 /// The size cap of a log opened with [`open`]: 256 MiB.
 pub const DEFAULT_CAP_BYTES: u64 = 256 * 1024 * 1024;
-/// Records waiting for the writer at most.
-pub const QUEUE_RECORDS: usize = 65_536;
+/// Bytes waiting for the writer at most (some 100,000 swarm frames).
+pub const QUEUE_BYTES: usize = 8 * 1024 * 1024;
 /// The writer gathers records this long (wall time) before it writes and flushes them: a
 /// killed process loses at most this much of its log.
 pub const FLUSH_PERIOD: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// The wall clock as a record's time: µs since the Unix epoch (0 before it).
+pub fn now_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
+}
 
 /// Appends one record: `t_us` big-endian, then the frame.
 pub fn encode_record(t_us: u64, frame: &[u8], out: &mut Vec<u8>) {
@@ -65,16 +70,6 @@ fn records_of(bytes: &[u8]) -> impl Iterator<Item = (u64, &[u8])> {
     })
 }
 
-fn write_batch(
-    w: &mut std::io::BufWriter<std::fs::File>,
-    bytes: &[u8],
-    path: &Path,
-) -> std::io::Result<()> {
-    w.write_all(bytes).inspect_err(|e| {
-        tracing::error!(path = %path.display(), error = %e, "tlog write failed");
-    })
-}
-
 /// The MAVLink 2 wire bytes of a decoded message (for links whose transport hands over messages,
 /// not bytes: the autopilot link). A frame that arrived signed is logged unsigned.
 pub fn mavlink2_bytes(
@@ -96,83 +91,33 @@ pub struct TlogError {
 }
 
 /// Where transports send the frames they see. Cheap to clone; recording never blocks a sender
-/// for longer than appending the record's bytes to the writer's next batch.
+/// for longer than appending the record's bytes to the writer's next batch ([`crate::spool`]).
 #[derive(Debug, Clone)]
 pub struct TlogSink {
-    shared: Arc<Shared>,
-    /// Held by every sink clone: when the last one goes, the writer writes what is left and
-    /// ends.
-    _alive: Arc<Alive>,
-}
-
-/// What the sinks and the writer share.
-#[derive(Debug, Default)]
-struct Shared {
-    batch: Mutex<Batch>,
-    /// Wakes the writer when a record goes into an empty batch, or the last sink goes.
-    wake: Condvar,
-    /// Set by the writer once the cap is reached: records are not even gathered any more.
-    full: AtomicBool,
-    /// Records lost because the writer was behind.
-    lost: AtomicU64,
-}
-
-/// The records gathered for the writer's next write, already encoded.
-#[derive(Debug, Default)]
-struct Batch {
-    bytes: Vec<u8>,
-    records: usize,
-    /// The last sink is gone.
-    closed: bool,
-}
-
-#[derive(Debug)]
-struct Alive(Arc<Shared>);
-
-impl Drop for Alive {
-    fn drop(&mut self) {
-        let mut b = self.0.batch.lock().unwrap_or_else(|p| p.into_inner());
-        b.closed = true;
-        drop(b);
-        self.0.wake.notify_one();
-    }
+    spool: Spool,
 }
 
 impl TlogSink {
     /// Records every frame of `datagram`, stamped with the wall clock now.
     pub fn record(&self, datagram: &[u8]) {
-        let shared = &self.shared;
-        if shared.full.load(Ordering::Relaxed) {
-            return;
-        }
-        let t_us = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_micros() as u64);
-        let mut b = shared.batch.lock().unwrap_or_else(|p| p.into_inner());
-        let was_empty = b.records == 0;
+        self.record_at(now_us(), datagram);
+    }
+
+    /// Records every frame of `datagram`, stamped `t_us` (µs since the Unix epoch, as
+    /// [`now_us`] gives): for frames taken in at one moment, one reading of the clock.
+    pub fn record_at(&self, t_us: u64, datagram: &[u8]) {
         let mut rest = datagram;
         while let Some(n) = frame_len(rest) {
-            if b.records >= QUEUE_RECORDS {
-                if shared.lost.fetch_add(1, Ordering::Relaxed) == 0 {
-                    tracing::warn!("tlog writer behind: records lost (counted at the end)");
-                }
-            } else {
-                encode_record(t_us, &rest[..n], &mut b.bytes);
-                b.records += 1;
+            if !self.spool.append(|b| encode_record(t_us, &rest[..n], b)) && self.spool.stopped() {
+                return;
             }
             rest = &rest[n..];
-        }
-        let wake = was_empty && b.records > 0;
-        drop(b);
-        if wake {
-            // The writer waits only on an empty batch: one wake-up per batch, not per frame.
-            shared.wake.notify_one();
         }
     }
 
     /// Records lost so far because the writer was behind.
     pub fn lost(&self) -> u64 {
-        self.shared.lost.load(Ordering::Relaxed)
+        self.spool.lost()
     }
 }
 
@@ -195,73 +140,22 @@ pub fn open_capped(
         path: path.to_path_buf(),
         source,
     })?;
-    let shared = Arc::new(Shared::default());
-    let sink = TlogSink {
-        shared: Arc::clone(&shared),
-        _alive: Arc::new(Alive(Arc::clone(&shared))),
-    };
-    let path = path.to_path_buf();
+    let (spool, writer) = Spool::new(
+        SpoolOptions {
+            what: "tlog",
+            cap_bytes,
+            queue_bytes: QUEUE_BYTES,
+            gather: Some(FLUSH_PERIOD),
+        },
+        path.display().to_string(),
+    );
     // The writer's warnings carry the opener's span (a hosted daemon's `uav=N`).
     let span = tracing::Span::current();
     let handle = tokio::task::spawn_blocking(move || {
         let _span = span.enter();
-        let mut w = std::io::BufWriter::with_capacity(64 * 1024, file);
-        let mut n = 0u64;
-        let mut bytes = 0u64;
-        let mut spare = Vec::new();
-        loop {
-            // Wait for a record (or the end), then take the whole batch.
-            let mut b = shared.batch.lock().unwrap_or_else(|p| p.into_inner());
-            while b.records == 0 && !b.closed {
-                b = shared.wake.wait(b).unwrap_or_else(|p| p.into_inner());
-            }
-            let closed = b.closed;
-            let records = std::mem::take(&mut b.records) as u64;
-            std::mem::swap(&mut b.bytes, &mut spare);
-            drop(b);
-            if !shared.full.load(Ordering::Relaxed) && records > 0 {
-                let len = spare.len() as u64;
-                if bytes + len > cap_bytes {
-                    // Whole records up to the cap, then no more.
-                    let mut keep = 0usize;
-                    let mut kept = 0u64;
-                    for (_, frame) in records_of(&spare) {
-                        if bytes + (keep + 8 + frame.len()) as u64 > cap_bytes {
-                            break;
-                        }
-                        keep += 8 + frame.len();
-                        kept += 1;
-                    }
-                    write_batch(&mut w, &spare[..keep], &path)?;
-                    bytes += keep as u64;
-                    n += kept;
-                    shared.full.store(true, Ordering::Relaxed);
-                    tracing::warn!(path = %path.display(), cap_bytes, records = n,
-                        "tlog reached its size cap: recording stopped");
-                } else {
-                    write_batch(&mut w, &spare, &path)?;
-                    bytes += len;
-                    n += records;
-                }
-                w.flush()?;
-            }
-            spare.clear();
-            if closed {
-                break;
-            }
-            // Gather for a while before the next write: a writer woken for every record costs
-            // each sender a thread wake-up and the file a write per frame, which for a host of
-            // many daemons was most of its time.
-            std::thread::sleep(FLUSH_PERIOD);
-        }
-        w.flush()?;
-        let lost = shared.lost.load(Ordering::Relaxed);
-        if lost > 0 {
-            tracing::warn!(path = %path.display(), lost, "tlog records lost (writer behind)");
-        }
-        Ok(n)
+        writer.run(std::io::BufWriter::with_capacity(64 * 1024, file))
     });
-    Ok((sink, handle))
+    Ok((TlogSink { spool }, handle))
 }
 
 #[cfg(test)]

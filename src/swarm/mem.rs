@@ -154,6 +154,10 @@ impl SwarmTransport for MemSwarm {
     async fn recv(&mut self) -> Result<SwarmMsg, TransportError> {
         self.recv_with_header().await.map(|(_, m)| m)
     }
+
+    fn try_recv(&mut self) -> Option<SwarmMsg> {
+        self.rx.try_recv().ok().map(|(_, m)| m)
+    }
 }
 
 #[cfg(test)]

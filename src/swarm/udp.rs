@@ -305,6 +305,10 @@ impl SwarmTransport for UdpSwarm {
         self.recv_with_header().await.map(|(_, m)| m)
     }
 
+    fn try_recv(&mut self) -> Option<SwarmMsg> {
+        self.try_recv_with_header().map(|(_, m)| m)
+    }
+
     fn stats(&self) -> Option<SwarmStatsSnapshot> {
         Some(self.stats.snapshot())
     }

@@ -135,22 +135,39 @@ impl<T: SwarmTransport> SwarmTransport for Lossy<T> {
         loop {
             // The inner recv is cancel-safe; nothing is held across it.
             let m = self.inner.recv().await?;
-            if self.loss > 0.0 && self.rng.random::<f64>() < self.loss {
-                continue;
+            if let Some(m) = self.received(m) {
+                return Ok(m);
             }
-            if let SwarmMsg::Goal {
-                uav_id,
-                pos_enu_m,
-                vel_enu_mps,
-                ..
-            } = m
-            {
-                if uav_id == self.uav_id {
-                    *self.tap.lock().unwrap() = Some((Instant::now(), pos_enu_m, vel_enu_mps));
-                }
-            }
-            return Ok(m);
         }
+    }
+    fn try_recv(&mut self) -> Option<SwarmMsg> {
+        while let Some(m) = self.inner.try_recv() {
+            if let Some(m) = self.received(m) {
+                return Some(m);
+            }
+        }
+        None
+    }
+}
+
+impl<T: SwarmTransport> Lossy<T> {
+    /// A message the inner transport received, unless it is lost; a goal for this UAV is noted.
+    fn received(&mut self, m: SwarmMsg) -> Option<SwarmMsg> {
+        if self.loss > 0.0 && self.rng.random::<f64>() < self.loss {
+            return None;
+        }
+        if let SwarmMsg::Goal {
+            uav_id,
+            pos_enu_m,
+            vel_enu_mps,
+            ..
+        } = m
+        {
+            if uav_id == self.uav_id {
+                *self.tap.lock().unwrap() = Some((Instant::now(), pos_enu_m, vel_enu_mps));
+            }
+        }
+        Some(m)
     }
 }
 

@@ -95,14 +95,7 @@ fn main() -> ExitCode {
             };
         }
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
-        )
-        .with_writer(std::io::stderr)
-        // Colour on a terminal only: `aviary sitl` sends its children's logs to files.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    let log = log_to_stderr();
     let result = match cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Coordinator(args) => coordinator::run(args),
@@ -110,6 +103,8 @@ fn main() -> ExitCode {
         Command::Uav(args) => uav::run(args),
         Command::Preflight(args) => preflight::run(args),
     };
+    // Every log line is out before the process's last words and its exit.
+    log.sync(LOG_SYNC);
     match result {
         Ok(code) => code,
         Err(e) => {
@@ -121,5 +116,61 @@ fn main() -> ExitCode {
                 || e.downcast_ref::<BadInput>().is_some();
             ExitCode::from(if bad_input { 2 } else { 1 })
         }
+    }
+}
+
+/// How long the end of the process (or a panic) waits for its log lines to be written.
+const LOG_SYNC: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Log lines waiting for the writer thread at most, bytes; lines beyond are lost and counted.
+const LOG_QUEUE_BYTES: usize = 4 * 1024 * 1024;
+
+/// The tracing subscriber (filter from `RUST_LOG`, default `warn`), writing to stderr from a
+/// thread of its own ([`aviary::spool`]): a log line never makes a control loop wait on a slow
+/// disk or a full pipe. Returns the spool, to be synced before the process exits; a panic syncs
+/// it before its message.
+fn log_to_stderr() -> aviary::spool::Spool {
+    use aviary::spool::{Spool, SpoolOptions};
+    let (spool, writer) = Spool::new(
+        SpoolOptions {
+            what: "log",
+            cap_bytes: u64::MAX,
+            queue_bytes: LOG_QUEUE_BYTES,
+            gather: None,
+        },
+        "stderr",
+    );
+    // If the thread cannot start, lines wait in the queue up to its bound and are lost after.
+    let _ = std::thread::Builder::new()
+        .name("log-writer".into())
+        .spawn(move || writer.run(std::io::stderr()));
+    let lines = spool.clone();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(move || SpoolLines(lines.clone()))
+        // Colour on a terminal only: `aviary sitl` sends its children's logs to files.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    let on_panic = spool.clone();
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        on_panic.sync(LOG_SYNC);
+        default_hook(info);
+    }));
+    spool
+}
+
+/// One log line (the subscriber writes each event whole) into the log's spool.
+struct SpoolLines(aviary::spool::Spool);
+
+impl std::io::Write for SpoolLines {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.append(|b| b.extend_from_slice(buf));
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
     }
 }

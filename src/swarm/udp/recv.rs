@@ -4,24 +4,14 @@
 
 use super::*;
 use crate::swarm::tap::TapBatch;
+use tokio::sync::broadcast::error::TryRecvError;
 
 impl UdpSwarm {
     /// Waits for the next valid message and its sender. A datagram holding anything else is
     /// one drop, counted under its first reason and logged (rate-limited) with its source.
     pub async fn recv_with_header(&mut self) -> Result<(Header, SwarmMsg), TransportError> {
         loop {
-            if let Some(stage) = &mut self.faults {
-                // Decoded frames wait out their injected delay.
-                let now = tokio::time::Instant::now();
-                while let Some(m) = self.pending.pop_front() {
-                    stage.hold(now, m);
-                }
-                if let Some(m) = stage.pop_due(now) {
-                    self.stats.add_received();
-                    return Ok(m);
-                }
-            } else if let Some(m) = self.pending.pop_front() {
-                self.stats.add_received();
+            if let Some(m) = self.take_pending() {
                 return Ok(m);
             }
             if self.since_yield >= RECV_BUDGET {
@@ -80,13 +70,61 @@ impl UdpSwarm {
                 &mut self.buf
             });
             let frames = self.codec.decode(&buf[..n]);
-            self.on_checked(&buf[..n], &frames, from, via_group);
+            self.on_checked(&buf[..n], &frames, from, via_group, &mut None);
             if via_group {
                 self.group_buf = buf;
             } else {
                 self.buf = buf;
             }
         }
+    }
+
+    /// The next valid message already at hand, without waiting (see
+    /// [`SwarmTransport::try_recv`]): what the datagrams read so far still hold, then the
+    /// batches the host's tap has already handed out, within the receive budget. Its own
+    /// sockets are left to [`UdpSwarm::recv_with_header`], which also yields once the budget is
+    /// spent.
+    pub fn try_recv_with_header(&mut self) -> Option<(Header, SwarmMsg)> {
+        loop {
+            if let Some(m) = self.take_pending() {
+                return Some(m);
+            }
+            if self.since_yield >= RECV_BUDGET {
+                return None;
+            }
+            let Some(Group {
+                rx: GroupRx::Tap(rx, max_lag),
+                ..
+            }) = &mut self.group
+            else {
+                return None;
+            };
+            let max_lag = *max_lag;
+            match rx.try_recv() {
+                Ok(batch) => self.on_batch(&batch, max_lag),
+                // Fell behind: the next batch's number says how much was lost.
+                Err(TryRecvError::Lagged(_)) => {}
+                Err(TryRecvError::Empty | TryRecvError::Closed) => return None,
+            }
+        }
+    }
+
+    /// The next decoded message that is due: in order, or after its injected delay.
+    fn take_pending(&mut self) -> Option<(Header, SwarmMsg)> {
+        let m = if let Some(stage) = &mut self.faults {
+            // Decoded frames wait out their injected delay.
+            let now = tokio::time::Instant::now();
+            while let Some(m) = self.pending.pop_front() {
+                stage.hold(now, m);
+            }
+            stage.pop_due(now)
+        } else {
+            self.pending.pop_front()
+        };
+        if m.is_some() {
+            self.stats.add_received();
+        }
+        m
     }
 
     /// Counts a datagram of `n` bytes read from `from` and says whether its frames are to be
@@ -107,7 +145,9 @@ impl UdpSwarm {
     /// counted as overruns, then each datagram as if read from an own group socket; or, when
     /// the tap read it more than `max_lag` ago, the whole batch too (see [`super::tap`]).
     fn on_batch(&mut self, batch: &TapBatch, max_lag: std::time::Duration) {
-        let late = batch.read_at.elapsed() > max_lag;
+        // One reading of each clock for the whole batch (it is handled at one moment).
+        let lag = batch.read_at.elapsed();
+        let late = lag > max_lag;
         let lost = batch.first_seq.saturating_sub(self.tap_next)
             + if late {
                 batch.datagrams.len() as u64
@@ -120,7 +160,7 @@ impl UdpSwarm {
                 tracing::warn!(
                     lost,
                     suppressed,
-                    late_ms = batch.read_at.elapsed().as_secs_f64() * 1e3,
+                    late_ms = lag.as_secs_f64() * 1e3,
                     "swarm group datagrams lost: this endpoint fell behind the host's tap \
                      (rate-limited log)"
                 );
@@ -132,21 +172,25 @@ impl UdpSwarm {
         if late {
             return;
         }
+        let mut stamp = None;
         for d in &batch.datagrams {
             if self.admit_datagram(d.bytes.len(), d.from, true) {
-                self.on_checked(&d.bytes, &d.frames, d.from, true);
+                self.on_checked(&d.bytes, &d.frames, d.from, true, &mut stamp);
             }
         }
     }
 
     /// What this endpoint takes from `datagram`, whose frames were checked (decoded, CRC,
     /// signature, replay) into `checked`: by its own codec, or once for a whole host by its tap.
+    /// `tlog_us` is the .tlog time of what is taken in at this moment, read from the clock at
+    /// the first frame recorded.
     fn on_checked(
         &mut self,
         datagram: &[u8],
         checked: &Datagram,
         from: SocketAddr,
         via_group: bool,
+        tlog_us: &mut Option<u64>,
     ) {
         let n = datagram.len();
         let me = self.codec.identity();
@@ -179,7 +223,10 @@ impl UdpSwarm {
                 continue;
             }
             if let Some(t) = &self.tlog {
-                t.record(&datagram[a.frame.clone()]);
+                t.record_at(
+                    *tlog_us.get_or_insert_with(crate::tlog::now_us),
+                    &datagram[a.frame.clone()],
+                );
             }
             self.pending.push_back((a.header, a.msg));
         }

@@ -25,6 +25,10 @@ use tracing::{info, instrument, warn};
 /// is slower than `rates.control_hz` or stops).
 pub const FLOOR_PERIODS: f64 = 1.25;
 
+/// Swarm messages admitted in one turn of the loop at most, before it looks at its other
+/// inputs again (the swarm task's receive budget).
+const ADMIT_BUDGET: u32 = crate::swarm::udp::RECV_BUDGET;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Mode {
     Control(GoalSource),
@@ -44,7 +48,6 @@ pub(super) async fn control_task(
     mut out: ControlOutputs,
     cancel: CancellationToken,
 ) {
-    let mut goal_log_flushed_s = 0.0f64;
     let period = clock.wall(1.0 / control_hz);
     // The floor: a step after FLOOR_PERIODS control periods without one. A little over one
     // period, so a fix stream at the control rate with ordinary jitter is followed fix for fix
@@ -132,14 +135,25 @@ pub(super) async fn control_task(
                 let route = out.route.borrow_and_update().clone();
                 core.set_route(route);
             }
-            Some((t_s, msg)) = swarm.recv() => {
-                input_wait_s = input_wait_s.max(clock.now_s() - t_s);
-                if let Err(reason) = core.admit(t_s, None, &msg) {
-                    // Rate-limited: the 1st, 2nd, 4th, ... refusal of each reason (goals meant
-                    // for other UAVs are routine and only counted).
-                    let n = core.drops().get(reason);
-                    if n.is_power_of_two() && reason != Refusal::NotForUs {
-                        warn!(reason = reason.as_str(), count = n, msg = ?msg, "swarm message refused");
+            Some(first) = swarm.recv() => {
+                // What the swarm task queued besides is admitted in the same turn, within a
+                // budget (a fresh fix waits for at most that many admissions).
+                let now_s = clock.now_s();
+                let mut next = Some(first);
+                let mut admitted = 0u32;
+                while let Some((t_s, msg)) = next.take() {
+                    input_wait_s = input_wait_s.max(now_s - t_s);
+                    if let Err(reason) = core.admit(t_s, None, &msg) {
+                        // Rate-limited: the 1st, 2nd, 4th, ... refusal of each reason (goals
+                        // meant for other UAVs are routine and only counted).
+                        let n = core.drops().get(reason);
+                        if n.is_power_of_two() && reason != Refusal::NotForUs {
+                            warn!(reason = reason.as_str(), count = n, msg = ?msg, "swarm message refused");
+                        }
+                    }
+                    admitted += 1;
+                    if admitted < ADMIT_BUDGET {
+                        next = swarm.try_recv().ok();
                     }
                 }
             }
@@ -324,10 +338,6 @@ pub(super) async fn control_task(
                 );
                 if flown && mission_s > 0.0 {
                     l.write(mission_s, &g);
-                }
-                if now - goal_log_flushed_s >= 1.0 {
-                    goal_log_flushed_s = now;
-                    l.flush();
                 }
             }
             // A LAND commanded: the autopilot lands the vehicle where it is; we stop commanding it

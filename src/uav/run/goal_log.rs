@@ -1,55 +1,66 @@
 //! The daemon's flown-goal record (`aviary uav --goals-csv`): the formation target of every
 //! control step once the mission clock runs, before the goal ramp, in the coordinator's goals
 //! CSV format (`t,id,x,y,z,vx,vy,vz`, `t` the daemon's mission time), so `aviary sitl` can
-//! check a formation without a coordinator and measure the goals around a hand-over.
+//! check a formation without a coordinator and measure the goals around a hand-over. Written
+//! through a [`crate::spool`]: the control loop never waits on the disk.
 
 use crate::control::Goal;
+use crate::spool::{Spool, SpoolOptions};
 use std::io::Write;
 use std::path::PathBuf;
-use tracing::error;
+
+/// How long the writer gathers rows before it writes them (a killed daemon loses at most
+/// this much of its record).
+const GATHER: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Rows waiting for the writer at most, bytes (some 90 s of rows at 50 Hz).
+const QUEUE_BYTES: usize = 256 * 1024;
 
 /// The open record; a write error is logged once and ends the record (never the flight).
 pub(super) struct GoalLog {
-    path: PathBuf,
-    w: Option<std::io::BufWriter<std::fs::File>>,
+    spool: Spool,
     id: u8,
 }
 
 impl GoalLog {
-    /// Creates `path` with its header; an error there is the caller's to report.
+    /// Creates `path` with its header and starts its writer (on the runtime's blocking
+    /// threads); an error creating it is the caller's to report.
     pub fn create(path: PathBuf, id: u8) -> std::io::Result<GoalLog> {
-        let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
-        writeln!(w, "t,id,x,y,z,vx,vy,vz")?;
-        Ok(GoalLog {
-            path,
-            w: Some(w),
-            id,
-        })
+        let mut file = std::fs::File::create(&path)?;
+        writeln!(file, "t,id,x,y,z,vx,vy,vz")?;
+        let (spool, writer) = Spool::new(
+            SpoolOptions {
+                what: "goals csv",
+                cap_bytes: u64::MAX,
+                queue_bytes: QUEUE_BYTES,
+                gather: Some(GATHER),
+            },
+            path.display().to_string(),
+        );
+        // Its warnings carry the opener's span (a hosted daemon's `uav=N`).
+        let span = tracing::Span::current();
+        tokio::task::spawn_blocking(move || {
+            let _span = span.enter();
+            writer.run(file)
+        });
+        Ok(GoalLog { spool, id })
     }
 
     /// One row: the target at mission time `mission_s`.
     pub fn write(&mut self, mission_s: f64, g: &Goal) {
         let (p, v) = (g.pos_enu_m, g.vel_enu_mps);
-        let r = self.w.as_mut().map(|w| {
-            writeln!(
-                w,
+        self.spool.append(|b| {
+            let _ = writeln!(
+                b,
                 "{mission_s:.3},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
                 self.id, p.x, p.y, p.z, v.x, v.y, v.z
-            )
+            );
         });
-        if let Some(Err(e)) = r {
-            self.fail(e);
-        }
     }
 
+    /// Waits (a little) until every row so far is in the file: at the daemon's end, so the
+    /// record is whole when its process exits.
     pub fn flush(&mut self) {
-        if let Some(Err(e)) = self.w.as_mut().map(|w| w.flush()) {
-            self.fail(e);
-        }
-    }
-
-    fn fail(&mut self, e: std::io::Error) {
-        error!(path = %self.path.display(), error = %e, "goals csv: write failed; no more rows");
-        self.w = None;
+        self.spool.sync(std::time::Duration::from_secs(2));
     }
 }

@@ -110,24 +110,38 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
                 }
             }
             r = transport.recv(), if receiving => {
-                received_in_a_row += 1;
-                match r {
-                    Ok(SwarmMsg::Mission { from_system_id, to, msg })
-                        if mission.share.takes(from_system_id, to) =>
-                    {
-                        let step = mission.share.on_message(&msg, clock.now_s());
-                        mission.apply(step, &mut out);
+                // What the transport already holds besides (the rest of a datagram, of a
+                // host's batches) is taken in the same turn, within the budget: a burst costs
+                // this task and the control task one wake-up, not one a message.
+                let now_s = clock.now_s();
+                let mut next = Some(r);
+                while let Some(r) = next.take() {
+                    received_in_a_row += 1;
+                    match r {
+                        Ok(SwarmMsg::Mission { from_system_id, to, msg })
+                            if mission.share.takes(from_system_id, to) =>
+                        {
+                            let step = mission.share.on_message(&msg, now_s);
+                            mission.apply(step, &mut out);
+                        }
+                        Ok(SwarmMsg::Mission { from_system_id, msg, .. })
+                            if mission.share.ignores(from_system_id, &msg) => {}
+                        Ok(msg) => match to_control.try_send((now_s, msg)) {
+                            Ok(()) | Err(mpsc::error::TrySendError::Closed(_)) => {}
+                            // The control task is behind: wait for it, as a full queue should.
+                            Err(mpsc::error::TrySendError::Full(m)) => {
+                                let _ = to_control.send(m).await;
+                            }
+                        },
+                        Err(TransportError::Closed) => {
+                            error!("swarm transport closed: no more goals or neighbours");
+                            receiving = false;
+                        }
+                        Err(e) => warn!(error = %e, "swarm receive failed"),
                     }
-                    Ok(SwarmMsg::Mission { from_system_id, msg, .. })
-                        if mission.share.ignores(from_system_id, &msg) => {}
-                    Ok(msg) => {
-                        let _ = to_control.send((clock.now_s(), msg)).await;
+                    if receiving && received_in_a_row < RECV_BUDGET {
+                        next = transport.try_recv().map(Ok);
                     }
-                    Err(TransportError::Closed) => {
-                        error!("swarm transport closed: no more goals or neighbours");
-                        receiving = false;
-                    }
-                    Err(e) => warn!(error = %e, "swarm receive failed"),
                 }
             }
         }
