@@ -90,6 +90,8 @@ pub struct GroupTap {
     max_lag: Duration,
     group: SocketAddr,
     kind: TransportKind,
+    /// Where every frame the tap accepts is recorded once for the whole host, when asked.
+    tlog: Option<crate::tlog::TlogSink>,
 }
 
 impl GroupTap {
@@ -124,7 +126,17 @@ impl GroupTap {
             max_lag: Duration::from_secs_f64(MAX_LAG_S),
             group,
             kind,
+            tlog: None,
         })
+    }
+
+    /// Records every frame the tap accepts (valid, signed with the fleet's key when it has
+    /// one, not replayed), stamped when it read the datagram: the host's one recording of the
+    /// group, in place of a copy in each hosted endpoint's .tlog (see
+    /// [`super::UdpSwarm::join_group_via`]). At 249 UAVs those copies were 66 MB/s, and the
+    /// machine's writeback of them stalled every daemon.
+    pub fn set_tlog(&mut self, sink: crate::tlog::TlogSink) {
+        self.tlog = Some(sink);
     }
 
     /// The group heard.
@@ -174,6 +186,7 @@ impl GroupTap {
                 r = self.socket.recv_from(&mut buf) => r,
             };
             let mut batch = Vec::new();
+            let mut tlog_us = None;
             let mut received = Some(first);
             while let Some(r) = received.take() {
                 match r {
@@ -182,10 +195,17 @@ impl GroupTap {
                         since_yield += 1;
                         // With no endpoint subscribed (yet or any more) nobody needs it checked.
                         if self.tx.receiver_count() > 0 {
+                            let frames = self.checker.decode(&buf[..n]);
+                            if let Some(t) = &self.tlog {
+                                let t_us = *tlog_us.get_or_insert_with(crate::tlog::now_us);
+                                for a in &frames.accepted {
+                                    t.record_at(t_us, &buf[a.frame.clone()]);
+                                }
+                            }
                             batch.push(TapDatagram {
                                 from,
                                 bytes: buf[..n].into(),
-                                frames: self.checker.decode(&buf[..n]),
+                                frames,
                             });
                         }
                     }

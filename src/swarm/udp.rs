@@ -62,6 +62,9 @@ pub struct UdpSwarm {
     drop_log: DropLog,
     /// Where every datagram sent and every frame accepted is recorded, when asked.
     tlog: Option<crate::tlog::TlogSink>,
+    /// Whether frames heard on the group go to `tlog` too: not through a host's tap, which
+    /// records them once for all its endpoints.
+    tlog_group: bool,
     /// Injected network faults on receive (testing through the whole stack), when asked.
     faults: Option<FaultStage<(Header, SwarmMsg)>>,
     /// The sequence number of the next datagram expected from the host's tap.
@@ -95,6 +98,7 @@ impl UdpSwarm {
             allowlist: None,
             drop_log: DropLog::new(),
             tlog: None,
+            tlog_group: true,
             tap_next: 0,
         })
     }
@@ -112,9 +116,12 @@ impl UdpSwarm {
     /// [`UdpSwarm::join_group`] for an endpoint hosted beside others: the group is heard
     /// through the host's `tap` (one socket and one check of every frame for all of them)
     /// instead of a socket of its own; every datagram is then handled as if read and checked
-    /// by this endpoint's own group socket and codec.
+    /// by this endpoint's own group socket and codec. Its .tlog then records what it sends and
+    /// what its own socket receives; what it hears on the group the tap's records, once for the
+    /// host ([`GroupTap::set_tlog`]).
     pub fn join_group_via(&mut self, tap: &GroupTap) -> Result<(), GroupError> {
         let g = Group::via_tap(tap, self.local, &self.socket)?;
+        self.tlog_group = false;
         tracing::info!(local = %self.local, group = %g.dest, transport = g.kind.as_str(),
             "swarm group joined through the host's tap");
         self.group = Some(g);

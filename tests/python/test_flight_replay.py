@@ -108,6 +108,35 @@ def test_replay_reproduces_the_recorded_setpoints(recording, tmp_path):
     assert rep["daemon_exit_code"] == 0, rep["daemon_exit_code"]
 
 
+def test_a_hosted_daemon_on_a_multicast_group_replays_from_its_hosts_group_tlog(tmp_path):
+    # All four daemons in one process on a multicast group: the host hears the group once and
+    # records it once (uav-host-1-4.tlog); each daemon's own tlog holds none of the others'
+    # frames. The replayer merges the two and the replay (over unicast) reproduces the flight.
+    out = tmp_path / "hosted"
+    proc = subprocess.run(
+        [str(aviary_bin()), "sitl", str(SCENARIO), "--out", str(out), "--time-scale", str(TIME_SCALE),
+         "--no-plots", "--unsigned", "--uav-processes", "1", "--swarm-transport", "multicast"],
+        cwd=REPO_ROOT, capture_output=True, text=True, timeout=RECORD_TIMEOUT_S,
+    )
+    assert proc.returncode in (0, 1) and (out / "summary.json").is_file(), proc.stdout + proc.stderr
+    host = out / "tlogs" / "uav-host-1-4.tlog"
+    assert host.is_file(), sorted(p.name for p in (out / "tlogs").iterdir())
+    from aviary_replay.recording import Recording  # on the path once the replayer is loaded
+    rec = Recording(out / "tlogs" / f"uav-{UAV}.tlog", UAV)
+    assert not rec.swarm, "the group's frames are in the host's tlog, not in each daemon's"
+    merged = Recording(out / "tlogs" / f"uav-{UAV}.tlog", UAV, [host])
+    senders = {f.src[0] for f in merged.swarm}
+    assert {1, 3, 4, 250} <= senders and UAV not in senders, senders
+    assert [f.t_wall_s for f in merged.frames] == sorted(f.t_wall_s for f in merged.frames)
+    code, rep, log = replay(out, tmp_path / "work")
+    assert code == 0, log
+    assert rep["passed"], rep["comparison"]["failures"]
+    assert rep["comparison"]["compared"] >= 1000, rep["comparison"]
+    # The replay ran over unicast: every frame the daemon took in came from the replayer.
+    swarm = tomllib.loads((tmp_path / "work" / "replay-fleet.toml").read_text())["swarm"]
+    assert swarm["transport"] == "unicast" and "group_addr" not in swarm, swarm
+
+
 def test_a_daemon_with_other_gains_is_reported_as_a_mismatch(recording, tmp_path):
     fleet = fleet_variant(recording, tmp_path / "half-kv.toml", "kv = [5.0, 5.0, 5.0]", "kv = [2.5, 2.5, 2.5]")
     code, rep, out = replay(recording, tmp_path / "work", "--fleet", str(fleet))

@@ -12,7 +12,7 @@ from pathlib import Path
 from . import BadInput
 from .compare import ACCEL_ONLY, compare, stats, travel
 from .fleet import load_fleet
-from .recording import Recording, clock_fit, input_arrivals, unique_states, windows
+from .recording import Recording, clock_fit, host_tlogs, input_arrivals, unique_states, windows
 from .replay import run_replay
 
 EXIT_PASS, EXIT_MISMATCH, EXIT_BAD_INPUT = 0, 1, 2
@@ -151,7 +151,7 @@ def main(argv=None, description=None):
         if not tlog.is_file():
             raise BadInput(f"{tlog}: no such file")
         args.control_hz = float(rec_fleet.get("rates", {}).get("control_hz", 50.0))
-        rec = Recording(tlog, args.uav)
+        rec = Recording(tlog, args.uav, host_tlogs(tlog.parent, args.uav))
         uav = next(u for u in rec_fleet["uav"] if u["id"] == args.uav)
         takeoff_alt = uav.get("takeoff_alt_m") or max(rec_fleet["barrier"]["center"][2], 1.0)
         takeoff, window = windows(rec, unique_states(rec), takeoff_alt, args.end_margin_s)

@@ -53,6 +53,11 @@ def replay_fleet(fleet, uav_id, ap_port, daemon_swarm_port, peer_ports, coord_po
     """The fleet dict with UAV uav_id's links on the replayer's sockets."""
     fleet = json.loads(json.dumps(fleet))  # deep copy (plain TOML data)
     fleet["swarm"]["coordinator_addr"] = f"127.0.0.1:{coord_port}"
+    # The replayer stands in for every other sender on a socket of its own: a recording flown
+    # on a multicast or broadcast group is replayed over unicast, so every frame comes from it.
+    if fleet["swarm"].get("transport", "unicast") != "unicast":
+        fleet["swarm"]["transport"] = "unicast"
+        fleet["swarm"].pop("group_addr", None)
     for u in fleet["uav"]:
         if u["id"] == uav_id:
             u["link"] = f"udpout:127.0.0.1:{ap_port}"

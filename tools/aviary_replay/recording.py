@@ -102,25 +102,51 @@ def clock_fit(pairs):
     return k, min(w - tau / k for w, tau in pairs), rms
 
 
-class Recording:
-    """One daemon's tlog, split by sender and put on the recorded daemon's clock."""
+def host_tlogs(tlogs_dir, uav_id):
+    """The host recordings of the swarm group that daemon `uav_id` heard through its host's tap
+    (`uav-host-A-B[-IP].tlog`, A <= uav_id <= B): `aviary uav` hosting several daemons on a
+    multicast or broadcast fleet records the group once for all of them, not in each daemon's
+    own .tlog."""
+    found = []
+    for p in sorted(Path(tlogs_dir).glob("uav-host-*.tlog")):
+        parts = p.stem.split("-")
+        try:
+            lo, hi = int(parts[2]), int(parts[3])
+        except (IndexError, ValueError):
+            continue
+        if lo <= uav_id <= hi:
+            found.append(p)
+    return found
 
-    def __init__(self, tlog_path, uav_id):
+
+class Recording:
+    """One daemon's tlog, split by sender and put on the recorded daemon's clock; with
+    `group_tlogs` (see `host_tlogs`), what others sent on the group, heard by its host."""
+
+    def __init__(self, tlog_path, uav_id, group_tlogs=()):
         self.uav = uav_id
         self.undecodable = 0
         self.frames = []
         codec = new_codec()
-        try:
-            records = read_tlog(tlog_path)
-        except OSError as e:
-            raise BadInput(f"{tlog_path}: cannot read: {e.strerror}") from e
-        for t_us, raw in records:
+        sources = [(tlog_path, True)] + [(p, False) for p in group_tlogs]
+        for path, own in sources:
             try:
-                msg = codec.decode(bytearray(raw))
-            except Exception:  # noqa: BLE001 - pymavlink raises MAVError and struct errors
-                self.undecodable += 1
-                continue
-            self.frames.append(Frame(t_us / 1e6, (msg.get_srcSystem(), msg.get_srcComponent()), msg, raw))
+                records = read_tlog(path)
+            except OSError as e:
+                raise BadInput(f"{path}: cannot read: {e.strerror}") from e
+            for t_us, raw in records:
+                try:
+                    msg = codec.decode(bytearray(raw))
+                except Exception:  # noqa: BLE001 - pymavlink raises MAVError and struct errors
+                    self.undecodable += 1
+                    continue
+                src = (msg.get_srcSystem(), msg.get_srcComponent())
+                # The host heard this daemon's own frames too (the group loops them back): its
+                # own .tlog is their record.
+                if own or src[0] != uav_id:
+                    self.frames.append(Frame(t_us / 1e6, src, msg, raw))
+        # In time order across the files (each is in order on its own).
+        self.frames.sort(key=lambda f: f.t_wall_s)
         if not self.frames:
             raise BadInput(f"{tlog_path}: no MAVLink frames")
         self.daemon = [f for f in self.frames if f.src == (uav_id, COMP_ONBOARD)]

@@ -31,7 +31,10 @@ pub struct Args {
     pub time_scale: f64,
     /// Record every MAVLink frame of the autopilot link and the swarm link to this .tlog
     /// (8-byte big-endian microseconds before each frame; pymavlink's mavlogdump reads it).
-    /// `{id}` in the path is replaced by the UAV's id.
+    /// `{id}` in the path is replaced by the UAV's id. A host of several daemons on a
+    /// multicast or broadcast fleet hears the group once and records it once, in the same
+    /// path with `{id}` = `host-A-B` (its lowest and highest id): each daemon's own .tlog then
+    /// holds its autopilot link, what it sends and what its own socket receives.
     #[arg(long, value_name = "PATH")]
     pub tlog: Option<String>,
     /// Write the formation target of every control step (the coordinator's goal carried on,
@@ -184,6 +187,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let mut taps = std::collections::BTreeMap::<std::net::IpAddr, GroupTap>::new();
         let mut daemons = tokio::task::JoinSet::new();
         let mut writers = Vec::new();
+        let mut tap_writers = Vec::new();
         let mut failed: Option<anyhow::Error> = None;
         for ((&id, (tlog_path, goals_csv)), offset) in ids.iter().zip(paths).zip(offsets) {
             // Lines logged while setting daemon `id` up (its tlog writer's too) carry its id.
@@ -193,7 +197,24 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 let own = fleet.uav(id).expect("checked above").swarm_addr;
                 if share_group && !taps.contains_key(&own.ip()) {
                     match fleet_udp::open_tap(&fleet, own, args.time_scale) {
-                        Ok(Some(tap)) => {
+                        Ok(Some(mut tap)) => {
+                            // The group heard once, recorded once: `{id}` = host-A-B (its
+                            // daemons' ids), the interface too when the host has several.
+                            if let Some(t) = &args.tlog {
+                                let lo = ids.iter().min().expect("one id at least");
+                                let hi = ids.iter().max().expect("one id at least");
+                                let mut name = format!("host-{lo}-{hi}");
+                                if !taps.is_empty() {
+                                    name.push_str(&format!("-{}", own.ip()));
+                                }
+                                let path = PathBuf::from(t.replace("{id}", &name));
+                                // Its writer's lines are the host's, not this daemon's.
+                                let (sink, w) = tracing::info_span!(parent: None, "tap")
+                                    .in_scope(|| aviary::tlog::open(&path))
+                                    .map_err(|e| anyhow::Error::from(BadInput(format!("{e:#}"))))?;
+                                tap.set_tlog(sink);
+                                tap_writers.push((path, w));
+                            }
                             taps.insert(own.ip(), tap);
                         }
                         Ok(None) => {}
@@ -313,6 +334,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 .and_then(|r| r.with_context(|| format!("uav {id}: writing the tlog")));
             if let Err(e) = written {
                 tracing::error!(uav = id, error = %format!("{e:#}"), "tlog not complete");
+                failed.get_or_insert(e);
+            }
+        }
+        // The taps have ended, their sinks with them.
+        for (path, w) in tap_writers {
+            let written = w
+                .await
+                .with_context(|| format!("{}: tlog writer", path.display()))
+                .and_then(|r| r.with_context(|| format!("{}: writing the tlog", path.display())));
+            if let Err(e) = written {
+                tracing::error!(error = %format!("{e:#}"), "tlog not complete");
                 failed.get_or_insert(e);
             }
         }

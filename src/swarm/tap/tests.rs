@@ -241,3 +241,69 @@ async fn the_taps_one_check_drops_forgeries_and_replays_for_every_endpoint() {
     }
     assert_eq!(stop_and_count(stop, running).await, 4);
 }
+
+/// A host records the group once: the tap's .tlog holds every frame it accepted, once (not
+/// the forgery, not the replay), and the hosted endpoints' own .tlogs none of what they heard
+/// through it, only what they sent.
+#[tokio::test]
+async fn the_tap_records_the_group_once_for_its_endpoints() {
+    let key = [7u8; 32];
+    let dir = tempfile::tempdir().unwrap();
+    let mut rig = Rig::new(13, Some(key), 1e-3, TAP_CAPACITY, &[1, 2]).await;
+    let (host_sink, host_writer) = crate::tlog::open(&dir.path().join("host.tlog")).unwrap();
+    rig.tap.as_mut().unwrap().set_tlog(host_sink);
+    let mut own = Vec::new();
+    for ep in &mut rig.eps {
+        let path = dir
+            .path()
+            .join(format!("uav-{}.tlog", ep.identity().system_id));
+        let (sink, writer) = crate::tlog::open(&path).unwrap();
+        ep.set_tlog(sink);
+        own.push((path, writer));
+    }
+    let stop = CancellationToken::new();
+    let running = rig.run(&stop);
+    let mut forger = SwarmCodec::new(Identity::uav(7), Some([8u8; 32]));
+    let first = rig.uav7.encode(&state(1));
+    rig.send_bytes(&first);
+    rig.send_bytes(&forger.encode(&state(2)));
+    rig.send_bytes(&first); // the replay
+    rig.send(3);
+    for ep in &mut rig.eps {
+        assert_eq!(next_seq(ep).await, 1);
+        assert_eq!(next_seq(ep).await, 3);
+    }
+    // UAV 1 sends once: the group loops it back to the tap, which records it too.
+    rig.eps[0].send(&state(9)).await.unwrap();
+    let mut handed = 0;
+    while handed < 5 {
+        handed += rig.next_batch().await.datagrams.len();
+    }
+    assert_eq!(stop_and_count(stop, running).await, 5);
+    drop(rig);
+    assert_eq!(
+        timeout(LONG, host_writer).await.unwrap().unwrap().unwrap(),
+        3
+    );
+    let host = std::fs::read(dir.path().join("host.tlog")).unwrap();
+    let senders: Vec<(u8, u8)> = crate::tlog::records(&host)
+        .iter()
+        .map(|(_, f)| (f[5], f[6]))
+        .collect();
+    assert_eq!(senders, vec![(7, 191), (7, 191), (1, 191)]);
+    for (i, (path, writer)) in own.into_iter().enumerate() {
+        let n = timeout(LONG, writer).await.unwrap().unwrap().unwrap();
+        let recs = std::fs::read(&path).unwrap();
+        let recs = crate::tlog::records(&recs);
+        assert_eq!(n as usize, recs.len());
+        assert!(
+            recs.iter().all(|(_, f)| f[5] == i as u8 + 1),
+            "only its own frames"
+        );
+        assert_eq!(
+            recs.len(),
+            usize::from(i == 0),
+            "UAV 1 sent one frame, UAV 2 none"
+        );
+    }
+}

@@ -222,7 +222,7 @@ impl UdpSwarm {
                 self.stats.add_others_goal();
                 continue;
             }
-            if let Some(t) = &self.tlog {
+            if let Some(t) = self.tlog.as_ref().filter(|_| self.tlog_group || !via_group) {
                 t.record_at(
                     *tlog_us.get_or_insert_with(crate::tlog::now_us),
                     &datagram[a.frame.clone()],

@@ -27,7 +27,7 @@ pub const FLOOR_PERIODS: f64 = 1.25;
 
 /// Swarm messages admitted in one turn of the loop at most, before it looks at its other
 /// inputs again (the swarm task's receive budget).
-const ADMIT_BUDGET: u32 = crate::swarm::udp::RECV_BUDGET;
+const ADMIT_BUDGET: usize = crate::swarm::udp::RECV_BUDGET as usize;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Mode {
@@ -72,6 +72,9 @@ pub(super) async fn control_task(
     // Swarm inputs lost in our queues, as far as the last step saw.
     let mut inputs_lost_seen = 0u64;
     let mut event_log = EventLog::new();
+    // Swarm messages taken in one turn (reused), and whether the swarm task still sends.
+    let mut swarm_in = Vec::with_capacity(ADMIT_BUDGET);
+    let mut swarm_open = true;
     // The loop's busy share of its period (smoothed over ~50 steps).
     let mut load = 0.0f64;
     loop {
@@ -135,13 +138,12 @@ pub(super) async fn control_task(
                 let route = out.route.borrow_and_update().clone();
                 core.set_route(route);
             }
-            Some(first) = swarm.recv() => {
-                // What the swarm task queued besides is admitted in the same turn, within a
-                // budget (a fresh fix waits for at most that many admissions).
+            // What the swarm task queued is admitted in one turn, within a budget (a fresh fix
+            // waits for at most that many admissions).
+            n = swarm.recv_many(&mut swarm_in, ADMIT_BUDGET), if swarm_open => {
+                swarm_open = n > 0;
                 let now_s = clock.now_s();
-                let mut next = Some(first);
-                let mut admitted = 0u32;
-                while let Some((t_s, msg)) = next.take() {
+                for (t_s, msg) in swarm_in.drain(..) {
                     input_wait_s = input_wait_s.max(now_s - t_s);
                     if let Err(reason) = core.admit(t_s, None, &msg) {
                         // Rate-limited: the 1st, 2nd, 4th, ... refusal of each reason (goals
@@ -150,10 +152,6 @@ pub(super) async fn control_task(
                         if n.is_power_of_two() && reason != Refusal::NotForUs {
                             warn!(reason = reason.as_str(), count = n, msg = ?msg, "swarm message refused");
                         }
-                    }
-                    admitted += 1;
-                    if admitted < ADMIT_BUDGET {
-                        next = swarm.try_recv().ok();
                     }
                 }
             }
