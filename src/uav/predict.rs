@@ -28,6 +28,7 @@
 
 use crate::control::UavState;
 use crate::geom::Vec3;
+use std::cell::Cell;
 use std::collections::VecDeque;
 
 /// Seconds of sent commands kept (longer than any lead the daemon acts on).
@@ -49,6 +50,13 @@ pub const DISTURBANCE_MAX_MPS2: f64 = 2.0;
 pub struct Predictor {
     /// (sent at, commanded acceleration; None for a zero-velocity hold).
     sent: VecDeque<(f64, Option<Vec3>)>,
+    /// Beside each of `sent`: the lag's decay `e^(-h / tau)` over the span `h` its segment was
+    /// last taken for. The segments of the commands before a prediction's start are taken
+    /// whole, so every prediction asks for the same spans again: with the decay remembered a
+    /// prediction costs no exponential for them (it was 150 per prediction, three predictions a
+    /// step, a tenth of a host of 125 daemons). Same span, same decay: the results are the
+    /// same to the bit.
+    decay: VecDeque<Cell<(f64, f64)>>,
     /// Recent fixes: (measured at, velocity).
     fixes: VecDeque<(f64, Vec3)>,
     /// Acceleration the commands do not explain, m/s^2 (zero until a window of fixes is in).
@@ -65,8 +73,8 @@ const MIN_LAG_S: f64 = 1e-4;
 /// and the position added as seen `seen_s` after the segment's start (`seen_s >= h`).
 /// `a(s) = c + (a0 - c) e^(-s / tau)`; the position seen at `seen_s` is `int_0^h a(s) (seen_s -
 /// s) ds`.
-fn lagged_segment(a0: Vec3, c: Vec3, h: f64, tau: f64, seen_s: f64) -> (Vec3, Vec3, Vec3) {
-    let e = (-h / tau).exp();
+/// `e` is the segment's decay `e^(-h / tau)`.
+fn lagged_segment(a0: Vec3, c: Vec3, h: f64, e: f64, tau: f64, seen_s: f64) -> (Vec3, Vec3, Vec3) {
     // int_0^h e^(-s/tau) ds and int_0^h s e^(-s/tau) ds.
     let i0 = tau * (1.0 - e);
     let i1 = tau * tau * (1.0 - e) - tau * h * e;
@@ -151,9 +159,12 @@ impl Predictor {
     pub fn on_sent(&mut self, t_s: f64, accel_enu_mps2: Option<Vec3>) {
         while self.sent.front().is_some_and(|(t, _)| *t < t_s - HISTORY_S) {
             self.sent.pop_front();
+            self.decay.pop_front();
         }
         let a = accel_enu_mps2.filter(|a| a.iter().all(|c| c.is_finite()));
         self.sent.push_back((t_s, a));
+        // No span taken yet (NaN equals none).
+        self.decay.push_back(Cell::new((f64::NAN, f64::NAN)));
     }
 
     /// The acceleration acting at the vehicle at `tau` (the last command sent by
@@ -190,6 +201,18 @@ impl Predictor {
             return self.commanded_at_once(from_s, to_s, uplink_s);
         }
         let tau = self.lag_tau_s;
+        // The decay over `h` of command k's segment, remembered for the next prediction.
+        let decay = |k: usize, h: f64| {
+            let cell = &self.decay[k];
+            let (h_was, e_was) = cell.get();
+            if h_was == h {
+                e_was
+            } else {
+                let e = (-h / tau).exp();
+                cell.set((h, e));
+                e
+            }
+        };
         // The achieved acceleration is the lag's response to every command kept (the oldest
         // is `HISTORY_S` back: what came before has decayed by e^-30), zero before the first.
         let mut a = Vec3::zeros();
@@ -210,7 +233,7 @@ impl Predictor {
             if s0 < from_s {
                 let h = end.min(from_s) - s0;
                 if h > 0.0 {
-                    a = lagged_segment(a, c, h, tau, h).0;
+                    a = lagged_segment(a, c, h, decay(k, h), tau, h).0;
                 }
                 if end <= from_s {
                     continue;
@@ -219,7 +242,7 @@ impl Predictor {
             }
             let h = end.min(to_s) - s0;
             if h > 0.0 {
-                let (a_end, v, p) = lagged_segment(a, c, h, tau, to_s - s0);
+                let (a_end, v, p) = lagged_segment(a, c, h, decay(k, h), tau, to_s - s0);
                 a = a_end;
                 dv += v;
                 dp += p;
@@ -489,5 +512,54 @@ mod tests {
         );
         p.on_sent(10.0, None);
         assert_eq!(p.sent.len(), 1);
+    }
+
+    /// The remembered decays change no prediction by a bit: every query of a warm predictor
+    /// (its decays taken for other queries, other uplinks, a trimmed history) equals the same
+    /// query of a copy that remembers none.
+    #[test]
+    fn remembered_decays_change_no_prediction_by_a_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+        let mut p = Predictor::with_lag(0.1);
+        let mut t = 0.0f64;
+        let mut checked = 0;
+        for step in 0..2_000 {
+            t += rng.random_range(0.015..0.025);
+            let cmd = (step % 97 != 0).then(|| {
+                Vec3::new(
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-3.0..4.0),
+                )
+            });
+            p.on_sent(t, cmd);
+            let up = [0.0, 0.015, 0.1][step / 700];
+            let meas = t - rng.random_range(0.0..0.3);
+            let st = UavState {
+                pos_enu_m: Vec3::new(1.0, 2.0, 3.0),
+                vel_enu_mps: Vec3::new(0.5, -0.2, 0.1),
+            };
+            for to in [t + up, t, meas + 0.5] {
+                let warm = p.state_at(meas, st, to, up);
+                let cold = p.clone();
+                for c in &cold.decay {
+                    c.set((f64::NAN, f64::NAN));
+                }
+                let fresh = cold.state_at(meas, st, to, up);
+                assert_eq!(
+                    warm.pos_enu_m.map(f64::to_bits),
+                    fresh.pos_enu_m.map(f64::to_bits)
+                );
+                assert_eq!(
+                    warm.vel_enu_mps.map(f64::to_bits),
+                    fresh.vel_enu_mps.map(f64::to_bits)
+                );
+                checked += 1;
+            }
+            p.on_fix(meas, st.vel_enu_mps, up);
+        }
+        assert_eq!(checked, 6_000);
+        assert_eq!(p.sent.len(), p.decay.len());
     }
 }

@@ -202,12 +202,14 @@ pub(super) async fn control_task(
             }
             let uplink_s = 0.5 * rtt_s.unwrap_or(0.0);
             let act_s = now + uplink_s;
-            let own_at = |t: f64| {
-                core.own()
-                    .map(|(s, m)| predictor.state_at(m, s, t, uplink_s))
+            // (The predictor is borrowed only here: it is not `Sync`, and the loop awaits.)
+            let (own_at_act, own_now) = {
+                let own_at = |t: f64| {
+                    core.own()
+                        .map(|(s, m)| predictor.state_at(m, s, t, uplink_s))
+                };
+                (own_at(act_s), own_at(now))
             };
-            let own_at_act = own_at(act_s);
-            let own_now = own_at(now);
             let too_slow = rtt_s.is_some_and(|r| r > MAX_LINK_RTT_S);
             let decision = core.step_at(now, act_s, own_at_act);
             // Beyond the delay it flies across, the daemon holds; its fix is still fresh.
