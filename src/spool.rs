@@ -56,7 +56,8 @@ struct Shared {
     /// Where the warnings say the records go (a path, "stderr").
     dest: String,
     batch: Mutex<Batch>,
-    /// Wakes the writer when a record goes into an empty batch, or the last clone goes.
+    /// Wakes the writer when a record comes while it waits for one, a sync waits, or the last
+    /// clone goes.
     wake: Condvar,
     /// Wakes [`Spool::sync`] after each write.
     written: Condvar,
@@ -80,6 +81,9 @@ struct Batch {
     closed: bool,
     /// A [`Spool::sync`] waits: the writer cuts its gathering short.
     hurry: bool,
+    /// The writer waits for a record (not while it gathers or writes): only then does an
+    /// append wake it, so a busy recording costs no wake-up per batch.
+    idle: bool,
     /// The writer has ended.
     finished: bool,
 }
@@ -153,10 +157,11 @@ impl Spool {
         b.kept_bytes += len;
         b.appended += 1;
         b.records += 1;
-        let wake = b.records == 1;
+        let wake = b.idle;
+        b.idle = false;
         drop(b);
         if wake {
-            // The writer waits only on an empty batch: one wake-up per batch, not per record.
+            // Only a writer waiting for a record is woken: one wake-up per batch at most.
             shared.wake.notify_one();
         }
         true
@@ -209,8 +214,10 @@ impl SpoolWriter {
                 // Wait for a record (or the end), then take the whole batch.
                 let mut b = shared.lock();
                 while b.records == 0 && !b.closed {
+                    b.idle = true;
                     b = shared.wake.wait(b).unwrap_or_else(|p| p.into_inner());
                 }
+                b.idle = false;
                 let closed = b.closed;
                 b.hurry = false;
                 let records = std::mem::take(&mut b.records);

@@ -246,21 +246,14 @@ pub async fn run_with<T: SwarmTransport + 'static>(
     Ok(())
 }
 
-/// Where daemon `id`'s periodic sends fall within their periods, a fraction in [0, 1): ids
-/// spread evenly (by the golden ratio, for any fleet size), so daemons started together do
-/// not all send at the same instant. A host of 125 daemons otherwise got every state, and once
-/// a second every heartbeat and counters report of the fleet, in one burst per period.
+/// Where daemon `id`'s counters log falls within its period, a fraction in [0, 1): ids spread
+/// evenly (by the golden ratio, for any fleet size), so daemons started together do not all log
+/// at the same instant (a host of 125 daemons wrote 250 lines at each 10 s mark, and its
+/// overloads clustered there). The state and heartbeat sends stay aligned on purpose: spread
+/// out, every datagram reaches a host's tap alone and wakes each of its endpoints, where aligned
+/// ones arrive together and go out in one batch (35 % more CPU at 249 UAVs spread).
 fn send_phase(id: u8) -> f64 {
     (f64::from(id) * 0.618_033_988_749_895).fract()
-}
-
-/// [`interval`] whose ticks fall `phase` of a period later (its first too).
-fn phased_interval(clock: &ScaledClock, period_s: f64, phase: f64) -> tokio::time::Interval {
-    let period = clock.wall(period_s);
-    let first = tokio::time::Instant::now() + period.mul_f64(phase.clamp(0.0, 1.0));
-    let mut i = tokio::time::interval_at(first, period);
-    i.set_missed_tick_behavior(MissedTickBehavior::Skip);
-    i
 }
 
 fn interval(clock: &ScaledClock, period_s: f64) -> tokio::time::Interval {

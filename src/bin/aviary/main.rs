@@ -105,6 +105,12 @@ fn main() -> ExitCode {
     };
     // Every log line is out before the process's last words and its exit.
     log.sync(LOG_SYNC);
+    if log.lost() > 0 {
+        eprintln!(
+            "aviary: {} log lines lost (the log writer was {LOG_QUEUE_BYTES} bytes behind)",
+            log.lost()
+        );
+    }
     match result {
         Ok(code) => code,
         Err(e) => {

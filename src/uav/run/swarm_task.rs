@@ -4,7 +4,7 @@
 //! receives to the control task.
 
 use super::status::{ControlCounters, ControlStatus};
-use super::{phased_interval, send_phase};
+use super::{interval, send_phase};
 use crate::clock::ScaledClock;
 use crate::control::UavState;
 use crate::swarm::{Counters, StatusText, SwarmMsg, SwarmTransport, TransportError};
@@ -34,11 +34,11 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
 ) {
     use crate::swarm::stats::{CountersLog, COUNTERS_LOG_EVERY};
     use crate::swarm::udp::RECV_BUDGET;
-    let phase = send_phase(id);
-    let mut state_tick = phased_interval(&clock, 1.0 / state_hz, 0.0);
-    let mut hb_tick = phased_interval(&clock, 1.0 / heartbeat_hz, 0.0);
+    let mut state_tick = interval(&clock, 1.0 / state_hz);
+    let mut hb_tick = interval(&clock, 1.0 / heartbeat_hz);
+    // The first log a period in, at this daemon's own phase of it (see `send_phase`).
     let mut counters_tick = tokio::time::interval_at(
-        tokio::time::Instant::now() + COUNTERS_LOG_EVERY.mul_f64(1.0 + phase),
+        tokio::time::Instant::now() + COUNTERS_LOG_EVERY.mul_f64(1.0 + send_phase(id)),
         COUNTERS_LOG_EVERY,
     );
     counters_tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
