@@ -38,11 +38,21 @@ impl DaemonMission {
         DaemonMission {
             uav_id,
             coordinator_id: fleet.swarm.coordinator_system_id,
-            members: fleet.uav.iter().map(|u| u.id).collect(),
+            members: {
+                // Sorted, for `is_member`'s binary search.
+                let mut ids: Vec<u8> = fleet.uav.iter().map(|u| u.id).collect();
+                ids.sort_unstable();
+                ids
+            },
             server: MissionServer::new(ServerConfig::default(), PlanRules::for_fleet(fleet)),
             fleet_route: route.clone(),
             route,
         }
+    }
+
+    /// True for a UAV of the fleet (ourselves included).
+    pub fn is_member(&self, id: u8) -> bool {
+        self.members.binary_search(&id).is_ok()
     }
 
     /// True for the messages this share takes: from the coordinator, for us.
@@ -54,7 +64,7 @@ impl DaemonMission {
     /// requests and acknowledgements reach every peer): ignored, not counted as refused.
     pub fn ignores(&self, from: u8, msg: &MissionIn) -> bool {
         from != self.uav_id
-            && self.members.contains(&from)
+            && self.is_member(from)
             && matches!(
                 msg,
                 MissionIn::Current { .. }

@@ -149,3 +149,15 @@ fn only_the_coordinators_mission_for_us_is_taken_and_other_members_reports_are_i
         "a member uploading is counted"
     );
 }
+
+#[test]
+fn members_are_known_whatever_the_order_of_the_fleet_file() {
+    let mut f = fleet();
+    let ids: Vec<u8> = f.uav.iter().map(|u| u.id).collect();
+    assert!(ids.len() >= 2, "{ids:?}");
+    f.uav.reverse();
+    let d = DaemonMission::from_fleet(&f, ids[0]);
+    for id in 0..=255u8 {
+        assert_eq!(d.is_member(id), ids.contains(&id), "id {id}");
+    }
+}

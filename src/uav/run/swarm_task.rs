@@ -129,6 +129,15 @@ pub(super) async fn swarm_task<T: SwarmTransport>(
                         }
                         Ok(SwarmMsg::Mission { from_system_id, msg, .. })
                             if mission.share.ignores(from_system_id, &msg) => {}
+                        // Another member's heartbeat, status line or counters is for the
+                        // coordinator and the operator: the core admits it and does nothing
+                        // with it, so it stops here (at 249 UAVs a sixth of what a daemon
+                        // hears). Anyone else's goes on, to be refused and counted.
+                        Ok(
+                            SwarmMsg::Heartbeat { system_id, .. }
+                            | SwarmMsg::Status { system_id, .. }
+                            | SwarmMsg::Counters { system_id, .. },
+                        ) if system_id != id && mission.share.is_member(system_id) => {}
                         Ok(msg) => match to_control.try_send((now_s, msg)) {
                             Ok(()) | Err(mpsc::error::TrySendError::Closed(_)) => {}
                             // The control task is behind: wait for it, as a full queue should.
