@@ -178,8 +178,8 @@ impl Spool {
     }
 
     /// Waits until everything appended before the call is written (or the writer has ended, or
-    /// `timeout` passed): before a process exits, or prints past its log.
-    pub fn sync(&self, timeout: Duration) {
+    /// `timeout` passed): before a process exits, or prints past its log. True when it was.
+    pub fn sync(&self, timeout: Duration) -> bool {
         let shared = &*self.shared;
         let mut b = shared.lock();
         let target = b.appended;
@@ -188,10 +188,11 @@ impl Spool {
             shared.wake.notify_one();
         }
         let deadline = std::time::Instant::now() + timeout;
-        while b.done < target && !b.finished && !shared.stopped.load(Ordering::Relaxed) {
+        // (Past its cap the spool still writes what it kept: wait for that too.)
+        while b.done < target && !b.finished {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             if left.is_zero() {
-                return;
+                return false;
             }
             b = shared
                 .written
@@ -199,6 +200,7 @@ impl Spool {
                 .unwrap_or_else(|p| p.into_inner())
                 .0;
         }
+        b.done >= target
     }
 }
 
@@ -310,7 +312,7 @@ mod tests {
             let s = if i % 2 == 0 { &spool } else { &copy };
             assert!(s.append(|b| b.extend_from_slice(format!("{i};").as_bytes())));
         }
-        spool.sync(Duration::from_secs(10));
+        assert!(spool.sync(Duration::from_secs(10)));
         let expect: String = (0..1000).map(|i| format!("{i};")).collect();
         assert_eq!(
             String::from_utf8(out.lock().unwrap().clone()).unwrap(),
@@ -332,10 +334,10 @@ mod tests {
         };
         let t = std::thread::spawn(move || writer.run(sink));
         assert!(spool.append(|b| b.push(1)));
-        spool.sync(Duration::from_secs(60));
+        assert!(spool.sync(Duration::from_secs(60)));
         // The writer now gathers for an hour; a sync does not wait for it.
         assert!(spool.append(|b| b.push(2)));
-        spool.sync(Duration::from_secs(60));
+        assert!(spool.sync(Duration::from_secs(60)));
         assert_eq!(*out.lock().unwrap(), [1, 2]);
         assert!(spool.append(|b| b.push(3)));
         drop(spool);
@@ -400,6 +402,36 @@ mod tests {
     }
 
     #[test]
+    fn past_its_cap_a_sync_still_waits_for_what_was_kept() {
+        let (spool, writer) = Spool::new(opts(25, 1 << 20), "mem");
+        let out = Arc::new(Mutex::new(Vec::new()));
+        let gate = Arc::new((Mutex::new(false), Condvar::new()));
+        let sink = Gate {
+            out: Arc::clone(&out),
+            open: Arc::clone(&gate),
+        };
+        let t = std::thread::spawn(move || writer.run(sink));
+        assert!(spool.append(|b| b.extend_from_slice(&[1; 10])));
+        assert!(spool.append(|b| b.extend_from_slice(&[2; 10])));
+        assert!(
+            !spool.append(|b| b.extend_from_slice(&[3; 10])),
+            "beyond the cap"
+        );
+        assert!(spool.stopped());
+        // The writer is held in its write: the kept records are not out yet.
+        assert!(!spool.sync(Duration::from_millis(20)));
+        *gate.0.lock().unwrap() = true;
+        gate.1.notify_all();
+        assert!(
+            spool.sync(Duration::from_secs(60)),
+            "the kept records are written"
+        );
+        assert_eq!(out.lock().unwrap().len(), 20);
+        drop(spool);
+        assert_eq!(t.join().unwrap().unwrap(), 2);
+    }
+
+    #[test]
     fn a_write_error_stops_the_spool_and_is_returned() {
         struct Broken;
         impl Write for Broken {
@@ -413,7 +445,10 @@ mod tests {
         let (spool, writer) = Spool::new(opts(u64::MAX, 1 << 20), "mem");
         let t = std::thread::spawn(move || writer.run(Broken));
         assert!(spool.append(|b| b.push(1)));
-        spool.sync(Duration::from_secs(10));
+        assert!(
+            !spool.sync(Duration::from_secs(10)),
+            "not written: the writer ended"
+        );
         assert!(!spool.append(|b| b.push(2)), "nothing more is gathered");
         drop(spool);
         assert_eq!(t.join().unwrap().unwrap_err().to_string(), "disk gone");

@@ -5,7 +5,8 @@
 //! Bounded: a log stops growing at its size cap ([`DEFAULT_CAP_BYTES`], 256 MiB, for `--tlog`)
 //! with one warning; it is not rotated, so the recording keeps the start of the flight, which the
 //! flight replayer needs. The swarm transport records only the frames it accepts (and every frame
-//! it sends), so junk, forged or replayed traffic does not reach the log at all. Recording never
+//! it sends), so junk, forged or replayed traffic does not reach the log at all; a host's tap
+//! records the group's accepted frames once for the daemons it serves. Recording never
 //! blocks a sender: when the writer falls more than [`QUEUE_BYTES`] behind, records are
 //! lost, counted and warned about once. The writer gathers records for [`FLUSH_PERIOD`] before it
 //! writes them, so a busy link costs a write a tenth of a second, not one a frame.

@@ -150,12 +150,13 @@ pub async fn run_with<T: SwarmTransport + 'static>(
     LinkAddress::parse(&uav.link)?;
     let driver_cfg = DriverConfig::from_fleet(fleet, id).ok_or(RunError::UnknownUav(id))?;
     let core = UavCore::new(CoreConfig::from_fleet(fleet, id));
-    let goal_log = match goals_csv {
-        Some(path) => Some(
-            goal_log::GoalLog::create(path.clone(), id)
-                .map_err(|source| RunError::GoalsCsv { path, source })?,
-        ),
-        None => None,
+    let (goal_log, goal_writer) = match goals_csv {
+        Some(path) => {
+            let (log, writer) = goal_log::GoalLog::create(path.clone(), id)
+                .map_err(|source| RunError::GoalsCsv { path, source })?;
+            (Some(log), Some(writer))
+        }
+        None => (None, None),
     };
     let signing = if fleet.fleet.sign_autopilot_links {
         fleet.signing_key()
@@ -242,6 +243,11 @@ pub async fn run_with<T: SwarmTransport + 'static>(
     ));
     tracker.close();
     tracker.wait().await;
+    // The goal record is whole once its writer (a blocking thread, not this runtime's) has
+    // written what the control task left; a write error was logged by the writer.
+    if let Some(w) = goal_writer {
+        let _ = w.await;
+    }
     info!(uav = id, "uav daemon stopped");
     Ok(())
 }

@@ -102,11 +102,18 @@ def clock_fit(pairs):
     return k, min(w - tau / k for w, tau in pairs), rms
 
 
+def is_goal_for_another(msg, uav_id):
+    """A swarm goal (SET_POSITION_TARGET_LOCAL_NED) addressed to another UAV."""
+    return msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and msg.target_system != uav_id
+
+
 def host_tlogs(tlogs_dir, uav_id):
     """The host recordings of the swarm group that daemon `uav_id` heard through its host's tap
     (`uav-host-A-B[-IP].tlog`, A <= uav_id <= B): `aviary uav` hosting several daemons on a
     multicast or broadcast fleet records the group once for all of them, not in each daemon's
-    own .tlog."""
+    own .tlog. Such a recording is what the host's tap accepted, stamped when the tap read it:
+    a daemon that fell behind its tap lost some of it (counted as overruns in its log), and it
+    took the rest in a little later."""
     found = []
     for p in sorted(Path(tlogs_dir).glob("uav-host-*.tlog")):
         parts = p.stem.split("-")
@@ -141,10 +148,12 @@ class Recording:
                     self.undecodable += 1
                     continue
                 src = (msg.get_srcSystem(), msg.get_srcComponent())
-                # The host heard this daemon's own frames too (the group loops them back): its
-                # own .tlog is their record.
-                if own or src[0] != uav_id:
-                    self.frames.append(Frame(t_us / 1e6, src, msg, raw))
+                if not own and (src[0] == uav_id or is_goal_for_another(msg, uav_id)):
+                    # The host heard this daemon's own frames too (the group loops them back):
+                    # its own .tlog is their record. Goals for the other UAVs its endpoint
+                    # skipped (counted, not recorded) before they reached the daemon.
+                    continue
+                self.frames.append(Frame(t_us / 1e6, src, msg, raw))
         # In time order across the files (each is in order on its own).
         self.frames.sort(key=lambda f: f.t_wall_s)
         if not self.frames:
@@ -253,8 +262,9 @@ def frame_key(f):
 
 def input_arrivals(rec, replay_tlog):
     """Every input frame the replayed daemon took in: (link, recorded daemon time, replayed daemon
-    time), from both daemons' tlogs (each stamps a frame when the daemon handles it). None when
-    the replay's tlog cannot be read."""
+    time), from both daemons' tlogs (each stamps a frame when the daemon handles it; a hosted
+    recording's group frames when its host's tap read them, see `host_tlogs`). None when the
+    replay's tlog cannot be read."""
     try:
         rep = Recording(replay_tlog, rec.uav)
     except BadInput:

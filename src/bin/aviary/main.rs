@@ -104,7 +104,7 @@ fn main() -> ExitCode {
         Command::Preflight(args) => preflight::run(args),
     };
     // Every log line is out before the process's last words and its exit.
-    log.sync(LOG_SYNC);
+    let _ = log.sync(LOG_SYNC);
     if log.lost() > 0 {
         eprintln!(
             "aviary: {} log lines lost (the log writer was {LOG_QUEUE_BYTES} bytes behind)",
@@ -162,7 +162,7 @@ fn log_to_stderr() -> aviary::spool::Spool {
     let on_panic = spool.clone();
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        on_panic.sync(LOG_SYNC);
+        let _ = on_panic.sync(LOG_SYNC);
         default_hook(info);
     }));
     spool

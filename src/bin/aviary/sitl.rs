@@ -383,6 +383,18 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
     // Every link is recorded: each daemon's autopilot and swarm links, the coordinator's swarm.
     let tlogs = out.join("tlogs");
     std::fs::create_dir_all(&tlogs).with_context(|| format!("creating {}", tlogs.display()))?;
+    // A host's group recording of an earlier run into the same folder (other hosts, or none)
+    // would be merged into this one's by the flight replayer: gone before the run.
+    for entry in
+        std::fs::read_dir(&tlogs).with_context(|| format!("reading {}", tlogs.display()))?
+    {
+        let path = entry?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if name.starts_with("uav-host-") && name.ends_with(".tlog") {
+            std::fs::remove_file(&path)
+                .with_context(|| format!("removing the stale {}", path.display()))?;
+        }
+    }
     let seed = args.seed.unwrap_or(scn.file.seed);
     let n = scn.n_uavs();
     let k = args.time_scale;

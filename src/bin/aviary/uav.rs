@@ -208,6 +208,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                                     name.push_str(&format!("-{}", own.ip()));
                                 }
                                 let path = PathBuf::from(t.replace("{id}", &name));
+                                // `{id}` may name a folder of its own (one per daemon).
+                                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                                    std::fs::create_dir_all(dir).map_err(|e| {
+                                        BadInput(format!("{}: cannot create: {e}", dir.display()))
+                                    })?;
+                                }
                                 // Its writer's lines are the host's, not this daemon's.
                                 let (sink, w) = tracing::info_span!(parent: None, "tap")
                                     .in_scope(|| aviary::tlog::open(&path))

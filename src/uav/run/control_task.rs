@@ -94,9 +94,7 @@ pub(super) async fn control_task(
                     load_permille = (load * 1000.0).round() as u64,
                     "control loop deadlines (scaled time)"
                 );
-                if let Some(l) = &mut out.goal_log {
-                    l.flush();
-                }
+                // (The goal record's writer ends once the record is dropped with this task.)
                 return;
             }
             Some(ev) = link.recv() => match ev {

@@ -24,8 +24,12 @@ pub(super) struct GoalLog {
 
 impl GoalLog {
     /// Creates `path` with its header and starts its writer (on the runtime's blocking
-    /// threads); an error creating it is the caller's to report.
-    pub fn create(path: PathBuf, id: u8) -> std::io::Result<GoalLog> {
+    /// threads), which ends, the file whole, once the log is dropped: await the handle. An
+    /// error creating it is the caller's to report.
+    pub fn create(
+        path: PathBuf,
+        id: u8,
+    ) -> std::io::Result<(GoalLog, tokio::task::JoinHandle<std::io::Result<u64>>)> {
         let mut file = std::fs::File::create(&path)?;
         writeln!(file, "t,id,x,y,z,vx,vy,vz")?;
         let (spool, writer) = Spool::new(
@@ -39,11 +43,11 @@ impl GoalLog {
         );
         // Its warnings carry the opener's span (a hosted daemon's `uav=N`).
         let span = tracing::Span::current();
-        tokio::task::spawn_blocking(move || {
+        let handle = tokio::task::spawn_blocking(move || {
             let _span = span.enter();
             writer.run(file)
         });
-        Ok(GoalLog { spool, id })
+        Ok((GoalLog { spool, id }, handle))
     }
 
     /// One row: the target at mission time `mission_s`.
@@ -56,11 +60,5 @@ impl GoalLog {
                 self.id, p.x, p.y, p.z, v.x, v.y, v.z
             );
         });
-    }
-
-    /// Waits (a little) until every row so far is in the file: at the daemon's end, so the
-    /// record is whole when its process exits.
-    pub fn flush(&mut self) {
-        self.spool.sync(std::time::Duration::from_secs(2));
     }
 }

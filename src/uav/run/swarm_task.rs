@@ -1,7 +1,8 @@
 //! The daemon's swarm task: sends our State (and our CVT generator beside it, when the
 //! fleet's formation mode has the daemons publish one), Heartbeat and Counters on their timers and a
 //! Heartbeat plus a Status line at once when the control status changes; hands what it
-//! receives to the control task.
+//! receives to the control task, but for the mission traffic it answers itself and the other
+//! members' heartbeats, status lines and counters (for the coordinator and the operator).
 
 use super::status::{ControlCounters, ControlStatus};
 use super::{interval, send_phase};
