@@ -283,6 +283,24 @@ mod tests {
         open: Arc<(Mutex<bool>, Condvar)>,
     }
 
+    impl Gate {
+        /// A writer, open or held, with what it wrote and its switch.
+        fn new(open: bool) -> (Gate, Arc<Mutex<Vec<u8>>>, Arc<(Mutex<bool>, Condvar)>) {
+            let out = Arc::new(Mutex::new(Vec::new()));
+            let switch = Arc::new((Mutex::new(open), Condvar::new()));
+            let gate = Gate {
+                out: Arc::clone(&out),
+                open: Arc::clone(&switch),
+            };
+            (gate, out, switch)
+        }
+
+        fn open(switch: &(Mutex<bool>, Condvar)) {
+            *switch.0.lock().unwrap() = true;
+            switch.1.notify_all();
+        }
+    }
+
     impl Write for Gate {
         fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
             let (m, c) = &*self.open;
@@ -301,11 +319,7 @@ mod tests {
     #[test]
     fn records_arrive_whole_in_order_and_sync_waits_for_them() {
         let (spool, writer) = Spool::new(opts(u64::MAX, 1 << 20), "mem");
-        let out = Arc::new(Mutex::new(Vec::new()));
-        let sink = Gate {
-            out: Arc::clone(&out),
-            open: Arc::new((Mutex::new(true), Condvar::new())),
-        };
+        let (sink, out, _) = Gate::new(true);
         let t = std::thread::spawn(move || writer.run(sink));
         let copy = spool.clone();
         for i in 0..1000u32 {
@@ -327,11 +341,7 @@ mod tests {
         let mut o = opts(u64::MAX, 1 << 20);
         o.gather = Some(Duration::from_secs(3600));
         let (spool, writer) = Spool::new(o, "mem");
-        let out = Arc::new(Mutex::new(Vec::new()));
-        let sink = Gate {
-            out: Arc::clone(&out),
-            open: Arc::new((Mutex::new(true), Condvar::new())),
-        };
+        let (sink, out, _) = Gate::new(true);
         let t = std::thread::spawn(move || writer.run(sink));
         assert!(spool.append(|b| b.push(1)));
         assert!(spool.sync(Duration::from_secs(60)));
@@ -353,12 +363,7 @@ mod tests {
         // The writer is stuck in its write (a disk under writeback): appends go on, and those
         // past the queue bound are lost and counted, not waited for.
         let (spool, writer) = Spool::new(opts(u64::MAX, 100), "mem");
-        let out = Arc::new(Mutex::new(Vec::new()));
-        let gate = Arc::new((Mutex::new(false), Condvar::new()));
-        let sink = Gate {
-            out: Arc::clone(&out),
-            open: Arc::clone(&gate),
-        };
+        let (sink, out, gate) = Gate::new(false);
         let t = std::thread::spawn(move || writer.run(sink));
         assert!(spool.append(|b| b.extend_from_slice(&[1; 10])));
         // Wait until the writer holds the first batch (its queue is empty again).
@@ -370,8 +375,7 @@ mod tests {
             .count();
         assert_eq!(kept, 10, "100 bytes wait at most");
         assert_eq!(spool.lost(), 40);
-        *gate.0.lock().unwrap() = true;
-        gate.1.notify_all();
+        Gate::open(&gate);
         drop(spool);
         assert_eq!(t.join().unwrap().unwrap(), 11);
         let out = out.lock().unwrap();
@@ -382,11 +386,7 @@ mod tests {
     #[test]
     fn the_cap_keeps_whole_records_below_it_and_stops() {
         let (spool, writer) = Spool::new(opts(35, 1 << 20), "mem");
-        let out = Arc::new(Mutex::new(Vec::new()));
-        let sink = Gate {
-            out: Arc::clone(&out),
-            open: Arc::new((Mutex::new(true), Condvar::new())),
-        };
+        let (sink, out, _) = Gate::new(true);
         let t = std::thread::spawn(move || writer.run(sink));
         let kept = (0..10)
             .filter(|_| spool.append(|b| b.extend_from_slice(&[7; 10])))
@@ -404,12 +404,7 @@ mod tests {
     #[test]
     fn past_its_cap_a_sync_still_waits_for_what_was_kept() {
         let (spool, writer) = Spool::new(opts(25, 1 << 20), "mem");
-        let out = Arc::new(Mutex::new(Vec::new()));
-        let gate = Arc::new((Mutex::new(false), Condvar::new()));
-        let sink = Gate {
-            out: Arc::clone(&out),
-            open: Arc::clone(&gate),
-        };
+        let (sink, out, gate) = Gate::new(false);
         let t = std::thread::spawn(move || writer.run(sink));
         assert!(spool.append(|b| b.extend_from_slice(&[1; 10])));
         assert!(spool.append(|b| b.extend_from_slice(&[2; 10])));
@@ -420,8 +415,7 @@ mod tests {
         assert!(spool.stopped());
         // The writer is held in its write: the kept records are not out yet.
         assert!(!spool.sync(Duration::from_millis(20)));
-        *gate.0.lock().unwrap() = true;
-        gate.1.notify_all();
+        Gate::open(&gate);
         assert!(
             spool.sync(Duration::from_secs(60)),
             "the kept records are written"

@@ -92,6 +92,17 @@ impl Rig {
         self.tx.send_to(bytes, self.group).unwrap();
     }
 
+    /// UAV 7's state 1, a state 2 signed with another key, state 1 again (a replay), state 3:
+    /// of the four, a signed fleet's endpoints get states 1 and 3.
+    fn send_with_forgery_and_replay(&mut self) {
+        let mut forger = SwarmCodec::new(Identity::uav(7), Some([8u8; 32]));
+        let first = self.uav7.encode(&state(1));
+        self.send_bytes(&first);
+        self.send_bytes(&forger.encode(&state(2)));
+        self.send_bytes(&first);
+        self.send(3);
+    }
+
     /// The next batch the tap handed out, as the probe saw it.
     async fn next_batch(&mut self) -> Arc<TapBatch> {
         timeout(LONG, self.probe.recv()).await.unwrap().unwrap()
@@ -222,12 +233,7 @@ async fn the_taps_one_check_drops_forgeries_and_replays_for_every_endpoint() {
     let mut rig = Rig::new(10, Some(key), 1e-3, TAP_CAPACITY, &[1, 2]).await;
     let stop = CancellationToken::new();
     let running = rig.run(&stop);
-    let mut forger = SwarmCodec::new(Identity::uav(7), Some([8u8; 32]));
-    let first = rig.uav7.encode(&state(1));
-    rig.send_bytes(&first);
-    rig.send_bytes(&forger.encode(&state(2)));
-    rig.send_bytes(&first); // the replay
-    rig.send(3);
+    rig.send_with_forgery_and_replay();
     for ep in &mut rig.eps {
         let mut got = Vec::new();
         for _ in 0..2 {
@@ -263,12 +269,7 @@ async fn the_tap_records_the_group_once_for_its_endpoints() {
     }
     let stop = CancellationToken::new();
     let running = rig.run(&stop);
-    let mut forger = SwarmCodec::new(Identity::uav(7), Some([8u8; 32]));
-    let first = rig.uav7.encode(&state(1));
-    rig.send_bytes(&first);
-    rig.send_bytes(&forger.encode(&state(2)));
-    rig.send_bytes(&first); // the replay
-    rig.send(3);
+    rig.send_with_forgery_and_replay();
     for ep in &mut rig.eps {
         assert_eq!(next_seq(ep).await, 1);
         assert_eq!(next_seq(ep).await, 3);
