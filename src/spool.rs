@@ -276,16 +276,19 @@ mod tests {
         }
     }
 
+    /// Whether a [`Gate`] lets writes through, and its wake-up.
+    type Switch = Arc<(Mutex<bool>, Condvar)>;
+
     /// A writer that holds every write until the test lets it go.
     #[derive(Clone)]
     struct Gate {
         out: Arc<Mutex<Vec<u8>>>,
-        open: Arc<(Mutex<bool>, Condvar)>,
+        open: Switch,
     }
 
     impl Gate {
         /// A writer, open or held, with what it wrote and its switch.
-        fn new(open: bool) -> (Gate, Arc<Mutex<Vec<u8>>>, Arc<(Mutex<bool>, Condvar)>) {
+        fn new(open: bool) -> (Gate, Arc<Mutex<Vec<u8>>>, Switch) {
             let out = Arc::new(Mutex::new(Vec::new()));
             let switch = Arc::new((Mutex::new(open), Condvar::new()));
             let gate = Gate {
