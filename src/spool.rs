@@ -205,6 +205,20 @@ impl Spool {
 }
 
 impl SpoolWriter {
+    /// [`SpoolWriter::run`] on the tokio runtime's blocking threads, its warnings under the
+    /// caller's span (a hosted daemon's `uav=N`); the handle answers once the last [`Spool`]
+    /// clone is gone and everything is written.
+    pub fn spawn(
+        self,
+        w: impl Write + Send + 'static,
+    ) -> tokio::task::JoinHandle<std::io::Result<u64>> {
+        let span = tracing::Span::current();
+        tokio::task::spawn_blocking(move || {
+            let _span = span.enter();
+            self.run(w)
+        })
+    }
+
     /// Writes every batch to `w` until the last [`Spool`] clone is gone; returns the records
     /// written. A write error is logged, stops the spool and is returned.
     pub fn run(self, mut w: impl Write) -> std::io::Result<u64> {

@@ -150,12 +150,7 @@ pub fn open_capped(
         },
         path.display().to_string(),
     );
-    // The writer's warnings carry the opener's span (a hosted daemon's `uav=N`).
-    let span = tracing::Span::current();
-    let handle = tokio::task::spawn_blocking(move || {
-        let _span = span.enter();
-        writer.run(std::io::BufWriter::with_capacity(64 * 1024, file))
-    });
+    let handle = writer.spawn(std::io::BufWriter::with_capacity(64 * 1024, file));
     Ok((TlogSink { spool }, handle))
 }
 

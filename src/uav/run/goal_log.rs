@@ -41,13 +41,7 @@ impl GoalLog {
             },
             path.display().to_string(),
         );
-        // Its warnings carry the opener's span (a hosted daemon's `uav=N`).
-        let span = tracing::Span::current();
-        let handle = tokio::task::spawn_blocking(move || {
-            let _span = span.enter();
-            writer.run(file)
-        });
-        Ok((GoalLog { spool, id }, handle))
+        Ok((GoalLog { spool, id }, writer.spawn(file)))
     }
 
     /// One row: the target at mission time `mission_s`.
