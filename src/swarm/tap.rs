@@ -26,6 +26,13 @@
 //! to `uav::core::MAX_STATE_AGE_S` only, so one that sat in a host's queue for longer would be
 //! taken for fresher than it is (at 249 UAVs an unbounded queue let two vehicles pass at
 //! 0.18 m); skipped, the neighbour goes silent and is avoided as such.
+//!
+//! An endpoint found behind the bound then skips every batch down to
+//! [`CATCH_UP_LAG_FRACTION`] of it before it takes one again. Without that margin, a host that
+//! only just keeps up after a stall stays at the bound: each endpoint takes the batches just
+//! inside it, loses those just beyond, and holds as overloaded for as long as that lasts (in a
+//! 249-UAV run, up to 10 s, the daemons' lag 250-280 ms throughout). What it skips is older
+//! than what follows it: the same neighbours' states, a state period or so later.
 
 use super::group::{open_hearing, GroupError};
 use super::udp::{is_icmp_report, RECV_BUDGET};
@@ -48,6 +55,10 @@ pub const TAP_CAPACITY: usize = 4_096;
 /// time (the host's wall time times its time scale): half of `uav::core::MAX_STATE_AGE_S`, so
 /// with the network's own delay a state's age stays within what the daemon can judge.
 pub const MAX_LAG_S: f64 = 0.25;
+
+/// Once an endpoint was behind the lag bound, the share of it a batch must be within for the
+/// endpoint to take it again: it resumes half a bound ahead of the edge, not at it.
+pub const CATCH_UP_LAG_FRACTION: f64 = 0.5;
 
 /// Most datagrams in one batch: one receive budget ([`RECV_BUDGET`]), after which the tap
 /// yields to the endpoints anyway.

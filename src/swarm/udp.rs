@@ -69,6 +69,9 @@ pub struct UdpSwarm {
     faults: Option<FaultStage<(Header, SwarmMsg)>>,
     /// The sequence number of the next datagram expected from the host's tap.
     tap_next: u64,
+    /// Whether this endpoint was last behind the tap's lag bound: it then skips batches down
+    /// to [`crate::swarm::tap::CATCH_UP_LAG_FRACTION`] of the bound (see there).
+    tap_catching_up: bool,
 }
 
 impl UdpSwarm {
@@ -100,6 +103,7 @@ impl UdpSwarm {
             tlog: None,
             tlog_group: true,
             tap_next: 0,
+            tap_catching_up: false,
         })
     }
 

@@ -224,6 +224,45 @@ async fn batches_older_than_the_lag_bound_are_skipped_and_counted() {
     assert_eq!(stop_and_count(stop, running).await, 6);
 }
 
+/// An endpoint found behind the lag bound catches up with a margin: a batch inside the bound
+/// but beyond `CATCH_UP_LAG_FRACTION` of it is skipped too, counted; a fresh one is taken.
+/// With the bound 2.5 s: states 0-4 wait 3 s (beyond it), state 5 waits 1.5 s (inside it,
+/// beyond half of it). The endpoint then gets 6 first, not 5.
+#[tokio::test]
+async fn an_endpoint_behind_the_lag_bound_catches_up_with_a_margin() {
+    let mut rig = Rig::new(13, None, 0.1, TAP_CAPACITY, &[1]).await;
+    let bound = rig.tap.as_ref().unwrap().max_lag();
+    assert_eq!(bound, Duration::from_secs_f64(2.5));
+    let stop = CancellationToken::new();
+    let running = rig.run(&stop);
+    for seq in 0..5 {
+        rig.send(seq);
+    }
+    let mut handed = 0;
+    while handed < 5 {
+        handed += rig.next_batch().await.datagrams.len();
+    }
+    // The stalls: the whole runtime (one thread) stands still, the tap reads 5 between them.
+    std::thread::sleep(Duration::from_millis(1_500));
+    rig.send(5);
+    assert_eq!(rig.next_batch().await.datagrams.len(), 1);
+    std::thread::sleep(Duration::from_millis(1_500));
+    rig.send(6);
+    let ep = &mut rig.eps[0];
+    assert_eq!(next_seq(ep).await, 6);
+    let st = ep.stats();
+    assert_eq!(
+        (st.overruns, st.received, st.datagrams_in),
+        (6, 1, 1),
+        "{st:?}"
+    );
+    // Caught up: the next batch, fresh, is taken.
+    rig.send(7);
+    let ep = &mut rig.eps[0];
+    assert_eq!(next_seq(ep).await, 7);
+    assert_eq!(stop_and_count(stop, running).await, 8);
+}
+
 /// Two endpoints hosted on one tap of a signed fleet: the tap's one check stands for both.
 /// A frame signed with another key and a replay of a valid one are dropped by each, counted
 /// under their reasons; the valid frames before and after reach both.

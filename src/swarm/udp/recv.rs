@@ -3,7 +3,7 @@
 //! their log, overruns behind the tap, injected faults, the yield after a budget.
 
 use super::*;
-use crate::swarm::tap::TapBatch;
+use crate::swarm::tap::{TapBatch, CATCH_UP_LAG_FRACTION};
 use tokio::sync::broadcast::error::TryRecvError;
 
 impl UdpSwarm {
@@ -143,11 +143,16 @@ impl UdpSwarm {
 
     /// A batch from the host's tap: what the batches lost before it (this endpoint fell behind)
     /// counted as overruns, then each datagram as if read from an own group socket; or, when
-    /// the tap read it more than `max_lag` ago, the whole batch too (see [`super::tap`]).
+    /// the tap read it more than `max_lag` ago, the whole batch too, and so on for every batch
+    /// until one is within [`CATCH_UP_LAG_FRACTION`] of `max_lag` (see [`super::tap`]).
     fn on_batch(&mut self, batch: &TapBatch, max_lag: std::time::Duration) {
         // One reading of each clock for the whole batch (it is handled at one moment).
         let lag = batch.read_at.elapsed();
-        let late = lag > max_lag;
+        // Behind the bound once, the endpoint catches up with a margin (see [`super::tap`]).
+        let late = lag > max_lag
+            || (self.tap_catching_up
+                && lag.as_secs_f64() > max_lag.as_secs_f64() * CATCH_UP_LAG_FRACTION);
+        self.tap_catching_up = late;
         let lost = batch.first_seq.saturating_sub(self.tap_next)
             + if late {
                 batch.datagrams.len() as u64
