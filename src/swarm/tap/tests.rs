@@ -107,6 +107,37 @@ impl Rig {
     async fn next_batch(&mut self) -> Arc<TapBatch> {
         timeout(LONG, self.probe.recv()).await.unwrap().unwrap()
     }
+
+    /// Waits until the probe saw `n` more datagrams handed out, in however many batches.
+    async fn handed_out(&mut self, n: usize) {
+        let mut handed = 0;
+        while handed < n {
+            handed += self.next_batch().await.datagrams.len();
+        }
+    }
+
+    /// A rig at time scale 0.1 (a lag bound of 2.5 s of the test's wall time) with UAV 1
+    /// hosted, running, and states 0-4 handed out: the lag tests' start.
+    async fn lagging(
+        system_id: u8,
+    ) -> (
+        Rig,
+        CancellationToken,
+        tokio::task::JoinHandle<std::io::Result<u64>>,
+    ) {
+        let mut rig = Rig::new(system_id, None, 0.1, TAP_CAPACITY, &[1]).await;
+        assert_eq!(
+            rig.tap.as_ref().unwrap().max_lag(),
+            Duration::from_secs_f64(2.5)
+        );
+        let stop = CancellationToken::new();
+        let running = rig.run(&stop);
+        for seq in 0..5 {
+            rig.send(seq);
+        }
+        rig.handed_out(5).await;
+        (rig, stop, running)
+    }
 }
 
 async fn stop_and_count(
@@ -195,21 +226,7 @@ async fn what_is_queued_is_handed_out_in_one_batch() {
 /// bound; the next one, read after the stall, is the first the endpoint gets.
 #[tokio::test]
 async fn batches_older_than_the_lag_bound_are_skipped_and_counted() {
-    // Time scale 0.1: the bound is 2.5 s of this test's wall time.
-    let mut rig = Rig::new(12, None, 0.1, TAP_CAPACITY, &[1]).await;
-    assert_eq!(
-        rig.tap.as_ref().unwrap().max_lag(),
-        Duration::from_secs_f64(2.5)
-    );
-    let stop = CancellationToken::new();
-    let running = rig.run(&stop);
-    for seq in 0..5 {
-        rig.send(seq);
-    }
-    let mut handed = 0;
-    while handed < 5 {
-        handed += rig.next_batch().await.datagrams.len();
-    }
+    let (mut rig, stop, running) = Rig::lagging(12).await;
     // The stall: the whole runtime (one thread) stands still past the bound.
     std::thread::sleep(Duration::from_secs(3));
     rig.send(5);
@@ -230,18 +247,7 @@ async fn batches_older_than_the_lag_bound_are_skipped_and_counted() {
 /// beyond half of it). The endpoint then gets 6 first, not 5.
 #[tokio::test]
 async fn an_endpoint_behind_the_lag_bound_catches_up_with_a_margin() {
-    let mut rig = Rig::new(13, None, 0.1, TAP_CAPACITY, &[1]).await;
-    let bound = rig.tap.as_ref().unwrap().max_lag();
-    assert_eq!(bound, Duration::from_secs_f64(2.5));
-    let stop = CancellationToken::new();
-    let running = rig.run(&stop);
-    for seq in 0..5 {
-        rig.send(seq);
-    }
-    let mut handed = 0;
-    while handed < 5 {
-        handed += rig.next_batch().await.datagrams.len();
-    }
+    let (mut rig, stop, running) = Rig::lagging(13).await;
     // The stalls: the whole runtime (one thread) stands still, the tap reads 5 between them.
     std::thread::sleep(Duration::from_millis(1_500));
     rig.send(5);
@@ -315,10 +321,7 @@ async fn the_tap_records_the_group_once_for_its_endpoints() {
     }
     // UAV 1 sends once: the group loops it back to the tap, which records it too.
     rig.eps[0].send(&state(9)).await.unwrap();
-    let mut handed = 0;
-    while handed < 5 {
-        handed += rig.next_batch().await.datagrams.len();
-    }
+    rig.handed_out(5).await;
     assert_eq!(stop_and_count(stop, running).await, 5);
     drop(rig);
     assert_eq!(
