@@ -148,10 +148,9 @@ impl UdpSwarm {
     fn on_batch(&mut self, batch: &TapBatch, max_lag: std::time::Duration) {
         // One reading of each clock for the whole batch (it is handled at one moment).
         let lag = batch.read_at.elapsed();
-        // Behind the bound once, the endpoint catches up with a margin (see [`super::tap`]).
-        let late = lag > max_lag
-            || (self.tap_catching_up
-                && lag.as_secs_f64() > max_lag.as_secs_f64() * CATCH_UP_LAG_FRACTION);
+        // Behind the bound once, the endpoint catches up with a margin (see `swarm::tap`).
+        let late =
+            lag > max_lag || (self.tap_catching_up && lag > max_lag.mul_f64(CATCH_UP_LAG_FRACTION));
         self.tap_catching_up = late;
         let lost = batch.first_seq.saturating_sub(self.tap_next)
             + if late {
