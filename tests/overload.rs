@@ -1,10 +1,10 @@
 //! A daemon that cannot keep its deadlines, on the one stack rig (`tests/common/stack.rs`:
 //! sitl_mock PX4 at time scale 5, three `aviary uav` daemons, the coordinator, real loopback
 //! UDP): its control task is starved (after each step it waits 0.45 s of scaled time before it
-//! takes its next input), it says it is overloaded (log, STATUSTEXT, SYS_STATUS counters), holds
-//! where it is with avoidance on (velocity setpoints, no faster than the hold speed) while the
-//! others fly on, and rejoins the formation when it is
-//! fed again; no pair comes under r_s. Every wait is a condition with a timeout.
+//! takes its next input), it says it is overloaded (log, STATUSTEXT, SYS_STATUS counters), slows
+//! to a hold with avoidance on (velocity setpoints, at the hold speed once stopped) while the
+//! others fly on, and rejoins the formation when it is fed again; no pair comes under r_s.
+//! Every wait is a condition with a timeout.
 
 #[path = "common/stack.rs"]
 mod stack;
@@ -64,7 +64,7 @@ async fn a_starved_daemon_says_so_holds_with_avoidance_on_and_rejoins_when_fed()
     // Its hold goes out as velocity setpoints no faster than the hold speed, which the
     // vehicle keeps through each 0.45 s stall without gaining speed.
     assert!(
-        fastest_held <= aviary::uav::deadline::HOLD_SPEED_MPS + 0.1,
+        fastest_held <= aviary::uav::hold::HOLD_SPEED_MPS + 0.1,
         "daemon 2 reached {fastest_held:.2} m/s while holding"
     );
     assert!(

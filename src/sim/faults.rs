@@ -124,10 +124,16 @@ impl Links {
         self.predictors[i].state_at(t_s - d, fix, t_s + d, d)
     }
 
+    /// How far a neighbour's state is carried on, s: from when it was measured
+    /// (`swarm_latency_s` ago) to when our setpoint acts (one autopilot delay from now).
+    pub fn neighbour_span_s(&self) -> f64 {
+        self.swarm_latency_s() + self.autopilot_latency_s()
+    }
+
     /// A neighbour's state (`swarm_latency_s` old) carried on with its velocity to when our
     /// setpoint acts, as the daemon's neighbour table does.
     pub fn neighbour_at_act(&self, state: UavState) -> UavState {
-        let span = self.swarm_latency_s() + self.autopilot_latency_s();
+        let span = self.neighbour_span_s();
         UavState {
             pos_enu_m: state.pos_enu_m + state.vel_enu_mps * span,
             vel_enu_mps: state.vel_enu_mps,

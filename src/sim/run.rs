@@ -209,7 +209,8 @@ fn fly<'scope, 'env>(
     // crossed each other at up to 10 m/s closing and came to 0.43 m; with it 1.44 m.
     let mut ramps = vec![GoalRamp::default(); n];
     let delay_params = links.as_ref().map(|l| {
-        let margin_m = delay_margin_m(l.own_lead_s(), &f.limits);
+        // Over the longer of the two spans the predictions cover, as the daemon's core.
+        let margin_m = delay_margin_m(l.own_lead_s().max(l.neighbour_span_s()), &f.limits);
         let mut p = f.control;
         p.safety_range_m += margin_m;
         p.detection_range_m += margin_m;

@@ -45,6 +45,7 @@
 
 use super::admission::{Admission, Drops, GoalRamp, GoalRole, Refusal};
 use super::formation::{Formation, FormationConfig, HANDOVER_COUNTER};
+use super::hold::BrakingHold;
 use super::live_obstacles::LiveObstacles;
 use super::neighbours::{NeighbourEvent, Neighbours};
 use crate::control::collision::BRAKING_RANGE_FACTOR;
@@ -200,8 +201,9 @@ pub struct UavCore {
     events: Vec<NeighbourEvent>,
     hold: Option<Vec3>,
     /// Holding with avoidance on while the daemon's loop is overloaded: `Some(None)` until the
-    /// next step fixes the point (where the UAV is then), `Some(Some(p))` after.
-    overload_hold: Option<Option<Vec3>>,
+    /// next step starts the hold's course (where the UAV is then, as it flies), `Some(Some(h))`
+    /// after.
+    overload_hold: Option<Option<BrakingHold>>,
     memory: AvoidanceMemory,
     live: LiveObstacles,
     ramp: GoalRamp,
@@ -301,15 +303,29 @@ impl UavCore {
         }
     }
 
-    /// While `on`, the UAV holds where it is at the next step (zero velocity, the control law
-    /// and so avoidance on) whatever its goals say; the formation and the mission clock run on,
-    /// so it rejoins through the goal ramp when it is off again. For a daemon that cannot keep
-    /// its deadlines ([`crate::uav::deadline`]).
+    /// While `on`, the UAV holds from the next step on, whatever its goals say: it slows to a
+    /// stop along its course ([`BrakingHold`]), with the control law and so avoidance on; the
+    /// formation and the mission clock run on, so it rejoins through the goal ramp when it is
+    /// off again. For a daemon that cannot keep its deadlines ([`crate::uav::deadline`]).
     pub fn set_overload_hold(&mut self, on: bool) {
         match (on, self.overload_hold) {
             (true, None) => self.overload_hold = Some(None),
             (false, _) => self.overload_hold = None,
             _ => {}
+        }
+    }
+
+    /// The overload hold's velocity setpoint at `t_s` for the law's `accel_enu_mps2` and a
+    /// vehicle at `vel_enu_mps` ([`BrakingHold::velocity`]); before the hold's first step (or
+    /// without one) capped at [`crate::uav::hold::HOLD_SPEED_MPS`].
+    pub fn overload_velocity(&self, t_s: f64, vel_enu_mps: Vec3, accel_enu_mps2: Vec3) -> Vec3 {
+        match self.overload_hold {
+            Some(Some(h)) => h.velocity(t_s, vel_enu_mps, accel_enu_mps2),
+            _ => crate::uav::hold::hold_velocity(
+                vel_enu_mps,
+                accel_enu_mps2,
+                crate::uav::hold::HOLD_SPEED_MPS,
+            ),
         }
     }
 
@@ -719,13 +735,9 @@ impl UavCore {
         }
         let (target, source) = self.goal_at(now_s, own.pos_enu_m);
         let (target, source) = match self.overload_hold.as_mut() {
-            Some(point) => {
-                let p = *point.get_or_insert(own.pos_enu_m);
-                let hold = Goal {
-                    pos_enu_m: p,
-                    vel_enu_mps: Vec3::zeros(),
-                };
-                (Some(hold), GoalSource::Hold)
+            Some(hold) => {
+                let h = *hold.get_or_insert(BrakingHold::new(&own, now_s));
+                (Some(h.goal_at(now_s)), GoalSource::Hold)
             }
             None => (target, source),
         };
@@ -749,22 +761,25 @@ impl UavCore {
                 target
             }
         };
-        // What the delay can hide: across the lead the prediction spans, a neighbour (or the
-        // vehicle itself) accelerating at the limit ends up to a t^2 / 2 from where it was
-        // predicted. The safety and detection ranges grow by that much.
-        let margin_m = delay_margin_m(lead, &self.cfg.limits);
+        // Only the neighbours the law can react to: its collision and braking terms are zero
+        // from `BRAKING_RANGE_FACTOR r_d` on, so the sums are the same without the others (r_d
+        // as widened below, at most by MAX_DELAY_MARGIN_M).
+        let reach_m =
+            BRAKING_RANGE_FACTOR * (self.cfg.control.detection_range_m + MAX_DELAY_MARGIN_M);
+        let neighbour_span_s =
+            self.neighbours
+                .states_within_into(now_s, &own.pos_enu_m, reach_m, &mut self.near);
+        // What the delay can hide: across the span a prediction covers (our own fix carried
+        // on to when the setpoint acts, a neighbour's state from when it was sent), a vehicle
+        // accelerating at the limit ends up to a t^2 / 2 from where it was predicted. The
+        // safety and detection ranges grow by that much. (A neighbour's states a tap's lag
+        // old, 0.3 s and a state period: 0.4 m. Without it a follower behind a held leader
+        // it saw 0.3-0.5 s late came to 0.79 m: `overload_flight_tests`.)
+        let margin_m = delay_margin_m(lead.max(neighbour_span_s), &self.cfg.limits);
         let mut params = self.cfg.control;
         params.safety_range_m += margin_m;
         params.detection_range_m += margin_m;
         let p = &params;
-        // Only the neighbours the law can react to: its collision and braking terms are zero
-        // from `BRAKING_RANGE_FACTOR r_d` on, so the sums are the same without the others.
-        self.neighbours.states_within_into(
-            now_s,
-            &own.pos_enu_m,
-            BRAKING_RANGE_FACTOR * p.detection_range_m,
-            &mut self.near,
-        );
         let range = 2.0 * p.detection_range_m + p.shell_range_m;
         // Buildings and scripted obstacles on the mission clock (as in the scenario); live
         // obstacles on our own clock (their reports are timed by it).
@@ -815,6 +830,8 @@ impl UavCore {
 mod fallback_tests;
 #[cfg(test)]
 mod goal_sequence_tests;
+#[cfg(test)]
+mod overload_flight_tests;
 #[cfg(test)]
 mod overload_tests;
 #[cfg(test)]

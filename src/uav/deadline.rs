@@ -7,41 +7,12 @@
 //! sends setpoints the vehicle holds for longer than a period. Flown on, that ends in
 //! collisions that look like a control-law failure (120 UAVs through `aviary sitl` at x1 on two
 //! cores came to 0.75 m). So the daemon measures its own timeliness and, past the bounds below,
-//! holds where it is with avoidance on until it has kept its deadlines again for a while.
+//! slows to a hold with avoidance on until it has kept its deadlines again for a while.
 //!
-//! While it holds, its commands go out as velocity setpoints ([`hold_velocity`]), not
-//! accelerations: an overloaded loop stalls, and the autopilot keeps the last setpoint until
-//! the next one (PX4 for up to COM_OF_LOSS_T, 1 s by default). A held acceleration keeps adding
-//! speed for all that time (249 UAVs at x1: a hold's 5 m/s² kept for a 1 s stall brought one
-//! vehicle to 3.2 m/s and within 0.89 m of another); a held velocity only brings the vehicle to
-//! that velocity, and the hold's is small.
+//! While it holds, the core flies a [`crate::uav::hold::BrakingHold`] and its commands go out as
+//! velocity setpoints (see there).
 
-use crate::geom::Vec3;
 use std::collections::VecDeque;
-
-/// A held command's look-ahead, s: the velocity setpoint of a hold is the velocity the law's
-/// acceleration would reach this much later.
-pub const HOLD_HORIZON_S: f64 = 0.25;
-/// The fastest a hold's velocity setpoint asks for, m/s: what a stall of COM_OF_LOSS_T (1 s)
-/// can carry the vehicle at most, a metre.
-pub const HOLD_SPEED_MPS: f64 = 1.0;
-
-/// The velocity setpoint (fleet ENU, m/s) that carries out `accel_enu_mps2`, the law's command
-/// for a vehicle moving at `vel_enu_mps`, while the loop is overloaded: where that acceleration
-/// takes the velocity in [`HOLD_HORIZON_S`], no faster than [`HOLD_SPEED_MPS`]. Zero for
-/// non-finite inputs.
-pub fn hold_velocity(vel_enu_mps: Vec3, accel_enu_mps2: Vec3) -> Vec3 {
-    let v = vel_enu_mps + accel_enu_mps2 * HOLD_HORIZON_S;
-    if !v.iter().all(|c| c.is_finite()) {
-        return Vec3::zeros();
-    }
-    let speed = v.norm();
-    if speed > HOLD_SPEED_MPS {
-        v * (HOLD_SPEED_MPS / speed)
-    } else {
-        v
-    }
-}
 
 /// The span the monitor judges over, s.
 pub const WINDOW_S: f64 = 1.0;
@@ -281,37 +252,6 @@ mod tests {
             "{cleared:?}"
         );
         assert!(!m.overloaded());
-    }
-
-    #[test]
-    fn a_hold_asks_for_a_small_velocity_in_the_laws_direction() {
-        // At rest, braking or escaping: the law's acceleration over the horizon.
-        let v = hold_velocity(Vec3::zeros(), Vec3::new(2.0, 0.0, 0.0));
-        assert!((v - Vec3::new(0.5, 0.0, 0.0)).norm() < 1e-12);
-        let v = hold_velocity(Vec3::new(0.4, 0.0, 0.0), Vec3::new(-1.6, 0.0, 0.0));
-        assert!(v.norm() < 1e-12, "a braking law asks for a stop: {v:?}");
-        // A 5 m/s² escape on top of 0.75 m/s: capped at the hold speed, same direction.
-        let a = Vec3::new(0.0, 5.0, -1.0);
-        let v = hold_velocity(Vec3::new(0.0, 0.75, 0.0), a);
-        assert!((v.norm() - HOLD_SPEED_MPS).abs() < 1e-12);
-        assert!(
-            v.normalize()
-                .dot(&(Vec3::new(0.0, 0.75, 0.0) + a * HOLD_HORIZON_S).normalize())
-                > 0.999
-        );
-        // Already fast (a stall before the hold began): asked back down to the cap at once.
-        let v = hold_velocity(Vec3::new(3.2, 0.0, 0.0), Vec3::zeros());
-        assert!((v.norm() - HOLD_SPEED_MPS).abs() < 1e-12);
-        for bad in [f64::NAN, f64::INFINITY] {
-            assert_eq!(
-                hold_velocity(Vec3::new(bad, 0.0, 0.0), Vec3::zeros()),
-                Vec3::zeros()
-            );
-            assert_eq!(
-                hold_velocity(Vec3::zeros(), Vec3::new(0.0, bad, 0.0)),
-                Vec3::zeros()
-            );
-        }
     }
 
     const P: f64 = 0.02;

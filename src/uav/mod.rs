@@ -7,6 +7,7 @@ pub mod autopilot_clock;
 pub mod core;
 pub mod deadline;
 pub mod formation;
+pub mod hold;
 pub mod live_obstacles;
 pub mod mission;
 pub mod neighbours;

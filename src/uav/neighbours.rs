@@ -121,26 +121,29 @@ impl Neighbours {
     /// [`Neighbours::states_at`], only those within `range_m` of `own_enu_m` (inclusive), into
     /// `out` (cleared first; no allocation once it holds 256). A vehicle farther than the range
     /// the control law reacts to adds nothing to its sums, so leaving it out changes nothing
-    /// but the work.
+    /// but the work. Returns the longest span, s, over which a live state handed out was
+    /// carried on (from when it was sent): what its prediction can miss grows with it.
     pub fn states_within_into(
         &self,
         now_s: f64,
         own_enu_m: &Vec3,
         range_m: f64,
         out: &mut Vec<UavState>,
-    ) {
+    ) -> f64 {
         out.clear();
         let range2 = range_m * range_m;
         let near = |s: &UavState| (s.pos_enu_m - own_enu_m).norm_squared() <= range2;
+        let mut longest_s = 0.0f64;
         for slot in self.slots.iter() {
             if let Slot::Live(s, heard) = slot {
+                let span_s = (now_s - heard).clamp(0.0, self.stale_s);
                 let s = UavState {
-                    pos_enu_m: s.pos_enu_m
-                        + s.vel_enu_mps * (now_s - heard).clamp(0.0, self.stale_s),
+                    pos_enu_m: s.pos_enu_m + s.vel_enu_mps * span_s,
                     vel_enu_mps: s.vel_enu_mps,
                 };
                 if near(&s) {
                     out.push(s);
+                    longest_s = longest_s.max(span_s);
                 }
             }
         }
@@ -155,6 +158,7 @@ impl Neighbours {
                 }
             }
         }
+        longest_s
     }
 
     /// Ids of the live neighbours.

@@ -25,34 +25,14 @@ fn barrier() -> BarrierSpec {
 
 /// UAV 2 of 1..=4 (coordinator 250, operator 255) flying `mode`.
 fn core(mode: FormationMode) -> UavCore {
-    let limits = Limits::default();
-    UavCore::new(CoreConfig {
-        uav_id: 2,
-        control: ControlParams::default(),
-        limits,
-        timeouts: Timeouts::default(),
-        dt_s: 0.05,
-        buildings: Vec::new(),
-        obstacles: Vec::new(),
-        admission: Admission::new(
-            2,
-            vec![1, 2, 3, 4],
-            250,
-            255,
-            &limits,
-            barrier(),
-            10_000.0,
-            10.0,
-            2.0,
-            15.0,
-        ),
-        formation: FormationConfig {
-            mode,
-            step_hz: 10.0,
-            seed: 7,
-            ..FormationConfig::centralised(barrier())
-        },
-    })
+    let mut cfg = super::tests::config_on(2, vec![1, 2, 3, 4], barrier(), 0.05);
+    cfg.formation = FormationConfig {
+        mode,
+        step_hz: 10.0,
+        seed: 7,
+        ..FormationConfig::centralised(barrier())
+    };
+    UavCore::new(cfg)
 }
 
 /// The four UAVs' cells of the planar barrier at mission time `t`: a 2 x 2 grid (y -3 / +3,

@@ -53,6 +53,30 @@ fn admission() -> Admission {
     )
 }
 
+/// The config of UAV `uav_id` of `members` (coordinator 250, operator 255, default limits,
+/// timeouts and bounds) on `barrier`, centralised, stepping every `dt_s`.
+pub(super) fn config_on(
+    uav_id: u8,
+    members: Vec<u8>,
+    barrier: crate::cvt::barrier::BarrierSpec,
+    dt_s: f64,
+) -> CoreConfig {
+    let limits = Limits::default();
+    CoreConfig {
+        uav_id,
+        control: ControlParams::default(),
+        limits,
+        timeouts: Timeouts::default(),
+        dt_s,
+        buildings: Vec::new(),
+        obstacles: Vec::new(),
+        admission: Admission::new(
+            uav_id, members, 250, 255, &limits, barrier, 10_000.0, 10.0, 2.0, 15.0,
+        ),
+        formation: super::FormationConfig::centralised(barrier),
+    }
+}
+
 pub(super) fn state(p: [f64; 3], v: [f64; 3]) -> UavState {
     UavState {
         pos_enu_m: Vec3::from(p),

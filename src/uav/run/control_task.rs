@@ -171,7 +171,7 @@ pub(super) async fn control_task(
                     warn!(
                         why = %reason.describe(),
                         late_steps = deadlines.late_steps(),
-                        "overloaded: the loop cannot keep its deadlines; holding here with avoidance on"
+                        "overloaded: the loop cannot keep its deadlines; slowing to a hold with avoidance on"
                     );
                     core.set_overload_hold(true);
                 }
@@ -239,13 +239,15 @@ pub(super) async fn control_task(
                     SetpointCmd::ZeroVelocity,
                     Mode::Hold("autopilot link too slow"),
                 ),
-                // Overloaded, the law's command goes out as a small velocity, which the
-                // autopilot may keep through the next stall without gaining speed.
+                // Overloaded, the law's command goes out as a velocity within the hold's
+                // speed, which the autopilot may keep through the next stall without gaining
+                // any.
                 Decision::Accel {
                     command, source, ..
                 } if deadlines.overloaded() => (
                     match &own_now {
-                        Some(s) => SetpointCmd::Velocity(crate::uav::deadline::hold_velocity(
+                        Some(s) => SetpointCmd::Velocity(core.overload_velocity(
+                            act_s,
                             s.vel_enu_mps,
                             command.accel_enu_mps2,
                         )),
