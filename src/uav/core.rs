@@ -831,6 +831,8 @@ mod fallback_tests;
 #[cfg(test)]
 mod goal_sequence_tests;
 #[cfg(test)]
+mod obstacle_flight_tests;
+#[cfg(test)]
 mod overload_flight_tests;
 #[cfg(test)]
 mod overload_tests;
