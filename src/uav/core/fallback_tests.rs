@@ -10,17 +10,7 @@ const V: f64 = 1.0;
 
 /// A 6 m x 12 m planar barrier at 5 m moving at 1 m/s in x from mission time 0.
 fn barrier() -> BarrierSpec {
-    BarrierSpec {
-        center: Some([0.0, 0.0, 5.0]),
-        size: [6.0, 12.0, 0.0],
-        velocity: [V, 0.0, 0.0],
-        start_s: 0.0,
-        margin_m: 1.5,
-        lookahead_m: 15.0,
-        resize_rate_mps: 1.0,
-        max_stretch: 3.0,
-        min_width_m: 2.0,
-    }
+    super::tests::moving_barrier([0.0, 0.0, 5.0], [6.0, 12.0, 0.0], [V, 0.0, 0.0])
 }
 
 /// UAV 2 of 1..=4 (coordinator 250, operator 255) flying `mode`.

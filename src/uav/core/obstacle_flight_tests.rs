@@ -6,7 +6,7 @@
 //! stopped for 0.5 s) kept a "towards the ball" command for the whole stall, into the ball. The
 //! flips are not fixed (README, "Fleet scale in SITL"): the figure is printed, not asserted.
 
-use super::tests::{config_on, state};
+use super::tests::{config_on, moving_barrier, state};
 use super::*;
 use crate::world::{Obstacle, Shape};
 use sitl_mock::dynamics::{self, DynParams, Input, State};
@@ -35,17 +35,7 @@ struct Flown {
 }
 
 fn fly(start_enu_m: [f64; 3], vel_enu_mps: [f64; 3], goal_off_enu_m: [f64; 3]) -> Flown {
-    let barrier = crate::cvt::barrier::BarrierSpec {
-        center: Some([40.0, 4.0, 10.0]),
-        size: [60.0, 20.0, 10.0],
-        velocity: [BARRIER_MPS, 0.0, 0.0],
-        start_s: 0.0,
-        margin_m: 1.5,
-        lookahead_m: 15.0,
-        resize_rate_mps: 1.0,
-        max_stretch: 3.0,
-        min_width_m: 2.0,
-    };
+    let barrier = moving_barrier(BALL_ENU_M, [60.0, 20.0, 10.0], [BARRIER_MPS, 0.0, 0.0]);
     let mut config = config_on(1, vec![1], barrier, PHYS_DT_S * CONTROL_EVERY as f64);
     config.control.avoidance = crate::control::params::AvoidanceMode::ThreeD;
     config.obstacles = vec![Obstacle {

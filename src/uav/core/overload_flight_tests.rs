@@ -5,7 +5,7 @@
 //! leader held at 2.8 m/s, a follower 2.9 m behind at 3.4 m/s saw it a second late and came to
 //! 0.754 m. The hold must not be run into.
 
-use super::tests::{config_on, state};
+use super::tests::{config_on, moving_barrier, state};
 use super::*;
 use crate::uav::deadline::{DeadlineMonitor, Transition};
 use sitl_mock::dynamics::{self, DynParams, Input, State};
@@ -53,17 +53,11 @@ struct Flown {
 /// UAV `uav_id` of 1 and 2, on a planar barrier at 5 m moving at [`BARRIER_MPS`] in x (at
 /// x = 0 at [`MISSION0_S`]), wide enough for the whole flight.
 fn core_for(uav_id: u8) -> UavCore {
-    let barrier = crate::cvt::barrier::BarrierSpec {
-        center: Some([-BARRIER_MPS * MISSION0_S, 0.0, 5.0]),
-        size: [60.0, 20.0, 0.0],
-        velocity: [BARRIER_MPS, 0.0, 0.0],
-        start_s: 0.0,
-        margin_m: 1.5,
-        lookahead_m: 15.0,
-        resize_rate_mps: 1.0,
-        max_stretch: 3.0,
-        min_width_m: 2.0,
-    };
+    let barrier = moving_barrier(
+        [-BARRIER_MPS * MISSION0_S, 0.0, 5.0],
+        [60.0, 20.0, 0.0],
+        [BARRIER_MPS, 0.0, 0.0],
+    );
     UavCore::new(config_on(
         uav_id,
         vec![1, 2],

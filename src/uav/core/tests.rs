@@ -53,6 +53,26 @@ fn admission() -> Admission {
     )
 }
 
+/// A barrier centred at `center` (fleet ENU m) of `size` (m), moving at `velocity` (m/s) from
+/// mission time 0, with the margins, look-ahead and resize bounds the core tests share.
+pub(super) fn moving_barrier(
+    center: [f64; 3],
+    size: [f64; 3],
+    velocity: [f64; 3],
+) -> crate::cvt::barrier::BarrierSpec {
+    crate::cvt::barrier::BarrierSpec {
+        center: Some(center),
+        size,
+        velocity,
+        start_s: 0.0,
+        margin_m: 1.5,
+        lookahead_m: 15.0,
+        resize_rate_mps: 1.0,
+        max_stretch: 3.0,
+        min_width_m: 2.0,
+    }
+}
+
 /// The config of UAV `uav_id` of `members` (coordinator 250, operator 255, default limits,
 /// timeouts and bounds) on `barrier`, centralised, stepping every `dt_s`.
 pub(super) fn config_on(
