@@ -10,6 +10,7 @@ use crate::world::scenario::Scenario;
 use std::net::SocketAddr;
 
 pub mod hosts;
+pub mod ports;
 pub mod timing;
 
 /// Home of the fleet (sitl_mock's default, PX4 SITL's Zurich home): lat, lon (deg), alt (m AMSL).

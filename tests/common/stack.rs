@@ -313,8 +313,14 @@ impl Stack {
                 .unwrap(),
             );
         }
-        // The coordinator binds its own socket (and must get the same address on restart).
-        let coordinator = SocketAddr::from(([127, 0, 0, 1], spare_port()));
+        // The coordinator binds its own socket (and must get the same address on restart), and
+        // the group port is bound by every member: both from below the ephemeral range, where
+        // no port-0 bind of a test beside this one takes them before they are bound (seen once:
+        // "coordinator bound: RecvError", its bind refused). Free now, the probes closed.
+        let spare = aviary::sitl::ports::PortProbes::bind(2)
+            .expect("free UDP ports")
+            .addrs();
+        let (coordinator, group_port) = (spare[0], spare[1].port());
         let addrs = SitlAddrs {
             autopilots: (1..=N as u8).map(|id| sitl.addr(id).unwrap()).collect(),
             coordinator,
@@ -330,7 +336,6 @@ impl Stack {
         }
         fleet.formation.mode = o.mode;
         fleet.gcs = o.gcs;
-        let group_port = spare_port();
         aviary::sitl::set_loopback_transport(&mut fleet, o.transport, group_port);
         let mut stack = Stack {
             sitl,
@@ -609,33 +614,6 @@ impl Stack {
 }
 
 /// Polls `f` every 10 ms of wall time until it is true; panics with `what` after `d`.
-/// A loopback UDP port that is free now and that no port-0 bind will be handed meanwhile: one
-/// below Linux's ephemeral range (32768-60999 by default), from a per-process sequence started
-/// at an offset drawn from the process id. A port the rig learns by binding port 0 and closing
-/// the socket again can be handed to the next port-0 bind of a test running beside it before
-/// the coordinator binds it (seen once: "coordinator bound: RecvError", its bind refused).
-pub fn spare_port() -> u16 {
-    use std::sync::atomic::{AtomicU32, Ordering};
-    const FROM: u32 = 20_000;
-    const SPAN: u32 = 12_000;
-    static NEXT: AtomicU32 = AtomicU32::new(u32::MAX);
-    let _ = NEXT.compare_exchange(
-        u32::MAX,
-        (std::process::id() % 1_000) * 12,
-        Ordering::SeqCst,
-        Ordering::SeqCst,
-    );
-    for _ in 0..SPAN {
-        let port = (FROM + NEXT.fetch_add(1, Ordering::SeqCst) % SPAN) as u16;
-        // Free for a wildcard bind (a multicast group's) means free for a loopback one too.
-        let free = std::net::UdpSocket::bind(("0.0.0.0", port)).is_ok();
-        if free {
-            return port;
-        }
-    }
-    panic!("no free UDP port in {FROM}..{}", FROM + SPAN);
-}
-
 pub async fn until(d: Duration, what: &str, mut f: impl FnMut() -> bool) {
     let r = timeout(d, async {
         let mut tick = tokio::time::interval(Duration::from_millis(10));

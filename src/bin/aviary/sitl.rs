@@ -8,11 +8,12 @@ use aviary::cvt::distributed::FormationMode;
 use aviary::fleet::TransportKind;
 use aviary::sim::output::write_flight;
 use aviary::sim::Trajectory;
+use aviary::sitl::ports::PortProbes;
 use aviary::sitl::{derive_fleet, set_loopback_transport, spawn_file, summarize_sitl, SitlAddrs};
 use aviary::world::scenario::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::{ExitCode, Stdio};
 use std::time::Duration;
@@ -240,65 +241,6 @@ impl Stack {
     }
 }
 
-/// `n` distinct free UDP ports on 127.0.0.1, each held by a bound probe socket until the
-/// process that will own it is about to start ([`PortProbes::release`]).
-///
-/// The ports come from below the kernel's ephemeral range (`ip_local_port_range`) where it
-/// leaves room: a port handed from a released probe to a child that binds it a moment later
-/// could otherwise be taken in between by anything on the machine binding port 0 (parallel
-/// tests do, by the hundred), and the child then failed to start (a `uav 3 exited early`
-/// seen once in a test run). Below that range only a program choosing the same fixed port in
-/// the same few milliseconds can take it.
-struct PortProbes {
-    held: Vec<(SocketAddr, Option<UdpSocket>)>,
-}
-
-impl PortProbes {
-    fn bind(n: usize) -> anyhow::Result<PortProbes> {
-        let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
-            .ok()
-            .and_then(|t| t.split_whitespace().next()?.parse::<u16>().ok())
-            .unwrap_or(32768);
-        const FIXED_FROM: u16 = 20000;
-        let mut held = Vec::with_capacity(n);
-        if low > FIXED_FROM + 2048 {
-            // Start at a random port, then walk on: a taken port is skipped.
-            let span = low - FIXED_FROM;
-            let mut port = FIXED_FROM + rand::random_range(0..span);
-            for _ in 0..span {
-                if held.len() == n {
-                    break;
-                }
-                if let Ok(s) = UdpSocket::bind(("127.0.0.1", port)) {
-                    held.push((s.local_addr()?, Some(s)));
-                }
-                port = if port + 1 >= low {
-                    FIXED_FROM
-                } else {
-                    port + 1
-                };
-            }
-        }
-        // A machine with no room below its ephemeral range: the kernel's choice.
-        while held.len() < n {
-            let s = UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port")?;
-            held.push((s.local_addr()?, Some(s)));
-        }
-        Ok(PortProbes { held })
-    }
-
-    fn addrs(&self) -> Vec<SocketAddr> {
-        self.held.iter().map(|(a, _)| *a).collect()
-    }
-
-    /// Frees `addr` for the process about to bind it.
-    fn release(&mut self, addr: SocketAddr) {
-        if let Some((_, s)) = self.held.iter_mut().find(|(a, _)| *a == addr) {
-            s.take();
-        }
-    }
-}
-
 /// The last lines of a child's log, for an error that says why it stopped.
 /// The formation mode the run's fleet file flew, for summary.json.
 fn fleet_mode(path: &Path) -> String {
@@ -509,7 +451,7 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             .collect::<Result<_, _>>()?;
 
         // 2. The fleet file, kept for the user.
-        let mut probes = PortProbes::bind(n + 2)?;
+        let mut probes = PortProbes::bind(n + 2).context("finding free UDP ports")?;
         let mut free = probes.addrs();
         let group_probe = free.pop().expect("n + 2 ports");
         let group_port = group_probe.port();
