@@ -23,7 +23,7 @@ DURATION_S="${DURATION_S:-20}"
 cargo build --workspace --bins --profile "$PROFILE" -q
 dir="$CARGO_TARGET_DIR/$([ "$PROFILE" = dev ] && echo debug || echo "$PROFILE")"
 AVIARY="$dir/aviary"
-export SITL_MOCK_BIN="$dir/sitl_mock" RUST_LOG=info NO_COLOR=1
+export SITL_MOCK_BIN="${SITL_MOCK_BIN:-$dir/sitl_mock}" RUST_LOG=info NO_COLOR=1
 out_root="${OUT:-/tmp/aviary-bench-fleet}"
 mkdir -p "$out_root"
 printf '%5s %8s %6s %9s %12s %12s %10s %14s %10s %s\n' N result rtf overloads min_ctrl_hz max_late_% max_gap_ms mock_rx/veh/s mock_ovr verdict

@@ -325,6 +325,11 @@ impl Autopilot {
         self.tuning = self.params.tuning();
     }
 
+    /// Simulated time the next telemetry message is due, s; None if every stream is off.
+    pub fn next_telemetry_due(&self) -> Option<f64> {
+        self.streams.next_due()
+    }
+
     /// Appends the telemetry due at `now` (from the estimate `est`).
     pub fn telemetry(&mut self, now: f64, est: &State, out: &mut Vec<Out>) {
         let snap = Snapshot {

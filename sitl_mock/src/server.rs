@@ -1,5 +1,9 @@
 //! The tokio adapter: one task per vehicle that moves bytes between its UDP socket and its
-//! sans-io core, and steps the core on a timer that maps wall time to simulated time.
+//! sans-io core, and advances the core to the simulated time of wall time now whenever a
+//! datagram arrives or the core has something due ([`VehicleCore::next_wake`]). The physics
+//! steps in between run in a batch at the next wake-up, not on a timer of their own: the
+//! flight is the same, and a 249-vehicle fleet wakes about 100 times a second per vehicle
+//! instead of 250.
 //! Sockets only move bytes; every socket error is logged and counted, never swallowed.
 
 use crate::stats::VehicleStats;
@@ -9,7 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::UdpSocket;
 use tokio::sync::{mpsc, watch};
-use tokio::time::{Instant, MissedTickBehavior};
+use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 use tracing::{debug, info, warn};
 
@@ -27,6 +31,10 @@ impl SimClock {
     pub fn now(&self) -> f64 {
         self.start.elapsed().as_secs_f64() * self.scale
     }
+    /// The wall-clock instant of simulated time `sim_s`.
+    pub fn instant_at(&self, sim_s: f64) -> Instant {
+        self.start + Duration::from_secs_f64((sim_s / self.scale).clamp(0.0, 1e9))
+    }
 }
 
 /// What a vehicle task needs besides its core.
@@ -39,7 +47,8 @@ pub struct VehicleIo {
     pub truth_now: watch::Sender<TruthSample>,
     /// Ground-truth samples for the CSV writer, if any.
     pub truth_csv: Option<mpsc::UnboundedSender<TruthSample>>,
-    /// Wall time between ticks.
+    /// Wall time of one physics step: a wake-up later than this past its time counts as a
+    /// tick overrun.
     pub tick: Duration,
     /// The simulation clock.
     pub clock: SimClock,
@@ -51,16 +60,18 @@ pub struct VehicleIo {
 pub async fn run_vehicle(mut core: VehicleCore, io: VehicleIo) {
     let id = core.id();
     let mut buf = vec![0u8; 65_536];
-    let mut ticker = tokio::time::interval_at(io.clock.start, io.tick);
-    ticker.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut last_err_log: Option<Instant> = None;
     debug!(vehicle = id, addr = ?io.socket.local_addr().ok(), "vehicle task started");
     loop {
+        let wake = io.clock.instant_at(core.next_wake());
         tokio::select! {
             biased;
             _ = io.cancel.cancelled() => break,
             r = io.socket.recv_from(&mut buf) => match r {
-                Ok((n, from)) => core.on_datagram(from, &buf[..n]),
+                Ok((n, from)) => {
+                    advance(&mut core, &io);
+                    core.on_datagram(from, &buf[..n]);
+                }
                 Err(e) => {
                     // On Linux an ICMP "port unreachable" from a vanished client surfaces here.
                     VehicleStats::inc(&io.stats.recv_errors);
@@ -70,23 +81,13 @@ pub async fn run_vehicle(mut core: VehicleCore, io: VehicleIo) {
                     }
                 }
             },
-            scheduled = ticker.tick() => {
-                let late = scheduled.elapsed();
+            () = tokio::time::sleep_until(wake) => {
+                let late = wake.elapsed();
                 if late > io.tick {
                     VehicleStats::inc(&io.stats.tick_overruns);
                 }
                 io.stats.max_lag_us.fetch_max(late.as_micros() as u64, Relaxed);
-                if !core.advance_to(io.clock.now()) {
-                    VehicleStats::inc(&io.stats.tick_overruns);
-                }
-                for s in core.take_truth() {
-                    if let Some(tx) = &io.truth_csv {
-                        if tx.send(s).is_err() {
-                            warn!(vehicle = id, "ground-truth writer gone");
-                        }
-                    }
-                }
-                io.truth_now.send_replace(core.truth_now());
+                advance(&mut core, &io);
             }
         }
         send_ready(&mut core, &io, &mut last_err_log).await;
@@ -97,6 +98,21 @@ pub async fn run_vehicle(mut core: VehicleCore, io: VehicleIo) {
         }
     }
     info!(vehicle = id, stats = ?io.stats.snapshot(), "vehicle stopped");
+}
+
+/// Steps the core to the simulated time of now and hands on its ground truth.
+fn advance(core: &mut VehicleCore, io: &VehicleIo) {
+    if !core.advance_to(io.clock.now()) {
+        VehicleStats::inc(&io.stats.tick_overruns);
+    }
+    for s in core.take_truth() {
+        if let Some(tx) = &io.truth_csv {
+            if tx.send(s).is_err() {
+                warn!(vehicle = core.id(), "ground-truth writer gone");
+            }
+        }
+    }
+    io.truth_now.send_replace(core.truth_now());
 }
 
 async fn send_ready(core: &mut VehicleCore, io: &VehicleIo, last_err_log: &mut Option<Instant>) {

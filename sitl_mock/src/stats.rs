@@ -57,7 +57,8 @@ counters! {
     recv_errors,
     /// Socket send errors.
     send_errors,
-    /// Ticks that ran late by more than one physics step.
+    /// Wake-ups (a telemetry message or delayed datagram due) that ran late by more than one
+    /// physics step, and advances cut short by `MAX_STEPS_PER_ADVANCE`.
     tick_overruns,
     /// Largest lag of the simulation behind the wall clock, microseconds of wall time.
     max_lag_us,

@@ -131,16 +131,26 @@ impl Streams {
         Some(e.interval.map(|i| (i * 1e6).round() as i32).unwrap_or(-1))
     }
 
-    /// Calls `f` with each message id due at `now` and reschedules it.
+    /// Simulated time the earliest enabled stream is next due, s; None if every stream is off.
+    pub fn next_due(&self) -> Option<f64> {
+        self.entries
+            .iter()
+            .filter(|e| e.interval.is_some())
+            .map(|e| e.next_due)
+            .min_by(f64::total_cmp)
+    }
+
+    /// Calls `f` with each message id due at `now` and reschedules it to the next multiple of
+    /// its interval in simulated time. Every stream of every vehicle sharing a clock thus falls
+    /// due on one grid whenever its rate was set (a newly set stream fires once at once, then
+    /// joins the grid): a 10 Hz stream goes out with every fifth 50 Hz one in one datagram, and
+    /// a process hosting many vehicles wakes once for all of them, not once for each.
     pub fn for_each_due(&mut self, now: f64, mut f: impl FnMut(u32)) {
         for e in &mut self.entries {
             if let Some(iv) = e.interval {
                 if now + 1e-9 >= e.next_due {
                     f(e.id);
-                    e.next_due += iv;
-                    if e.next_due < now {
-                        e.next_due = now + iv;
-                    }
+                    e.next_due = (((now + 1e-9) / iv).floor() + 1.0) * iv;
                 }
             }
         }
@@ -356,6 +366,46 @@ mod tests {
         // 5 s of time: 1 Hz heartbeat, 10 Hz position (both fire at t = 0).
         assert_eq!(n_hb, 6);
         assert_eq!(n_pos, 51);
+    }
+
+    #[test]
+    fn streams_set_at_different_times_fall_due_together() {
+        // Two vehicles whose daemons asked for 50 Hz at 1.2345 s and 2.0071 s: after the
+        // first message each, both stream on the same 20 ms grid, and the 10 Hz streams go
+        // out on every fifth of its instants.
+        let (mut a, mut b) = (
+            Streams::new(&StreamRates::default()),
+            Streams::new(&StreamRates::default()),
+        );
+        a.set_interval_us(ID_GLOBAL_POSITION_INT, 20_000.0, 1.2345);
+        b.set_interval_us(ID_GLOBAL_POSITION_INT, 20_000.0, 2.0071);
+        let due = |st: &mut Streams, t: f64| {
+            let mut ids = Vec::new();
+            st.for_each_due(t, |id| ids.push(id));
+            ids
+        };
+        let (mut ta, mut tb) = (Vec::new(), Vec::new());
+        for k in 0..=600 {
+            let t = k as f64 * 0.005;
+            for (st, out) in [(&mut a, &mut ta), (&mut b, &mut tb)] {
+                let ids = due(st, t);
+                if t > 2.1 && ids.contains(&ID_GLOBAL_POSITION_INT) {
+                    out.push((k, ids.contains(&ID_LOCAL_POSITION_NED)));
+                }
+            }
+        }
+        assert_eq!(ta, tb);
+        assert_eq!(ta.len(), 45, "50 Hz from 2.1 s to 3.0 s");
+        assert!(
+            ta.iter().all(|(k, _)| k % 4 == 0),
+            "on the 20 ms grid: {ta:?}"
+        );
+        let with_local: Vec<_> = ta.iter().filter(|(_, l)| *l).map(|(k, _)| k % 20).collect();
+        assert_eq!(
+            with_local,
+            vec![0; 9],
+            "the 10 Hz stream on every fifth: {ta:?}"
+        );
     }
 
     #[test]

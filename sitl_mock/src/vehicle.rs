@@ -22,6 +22,10 @@ pub const MAX_PEERS: usize = 16;
 pub const MAX_DATAGRAM: usize = 1200;
 /// Most physics steps one `advance_to` call runs (beyond it the simulation falls behind).
 pub const MAX_STEPS_PER_ADVANCE: u64 = 4000;
+/// Longest a core waits for its next advance while nothing is due, simulated s: it bounds how
+/// late a message the autopilot raises by itself between two telemetry messages (a
+/// failsafe's STATUSTEXT) goes out. Default 0.05.
+pub const MAX_IDLE_S: f64 = 0.05;
 
 /// One ground-truth sample in the fleet ENU frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -160,7 +164,8 @@ impl VehicleCore {
         }
     }
 
-    /// A datagram arrived from `from`.
+    /// A datagram arrived from `from`; it is handled at the core's current time, so advance the
+    /// core to the arrival time first ([`VehicleCore::advance_to`]).
     pub fn on_datagram(&mut self, from: SocketAddr, bytes: &[u8]) {
         VehicleStats::inc(&self.stats.rx_datagrams);
         let now = self.now();
@@ -244,6 +249,32 @@ impl VehicleCore {
         }
         self.flush_outs();
         true
+    }
+
+    /// Simulated time by which the caller should next advance the core, s: the physics step at
+    /// which a telemetry message falls due or a delayed datagram (in or out) is released, at
+    /// most [`MAX_IDLE_S`] ahead. Between two such times stepping is only computation, so it
+    /// may wait and run in one batch: every step still processes what was due at its own
+    /// time, so the flight is the same as stepped one by one, as long as the caller advances
+    /// to the arrival time before handing over a datagram ([`VehicleCore::on_datagram`]).
+    pub fn next_wake(&self) -> f64 {
+        let now = self.now();
+        // The first step whose end time reaches `t`.
+        let end_step =
+            |t: f64| ((t - 1e-9) / self.dt).ceil().max(self.steps as f64 + 1.0) * self.dt;
+        let mut wake = now + MAX_IDLE_S;
+        if let Some(t) = self.ap.next_telemetry_due() {
+            // Telemetry goes out after the step that ends at or past its due time.
+            wake = wake.min(end_step(t));
+        }
+        if let Some((t, _, _)) = self.inbox.front() {
+            // A held datagram is processed at the start of the first step at or past its time.
+            wake = wake.min(end_step(*t) + self.dt);
+        }
+        if let Some((t, _)) = self.delayed.front() {
+            wake = wake.min(end_step(*t));
+        }
+        wake
     }
 
     fn step_once(&mut self) {
