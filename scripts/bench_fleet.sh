@@ -5,15 +5,15 @@
 # For each N it writes a short planar scenario (no buildings, hovering formation, barrier area
 # ~9 m^2 per UAV), runs `aviary sitl` and reads the logs:
 #   - every daemon's "control loop timing" line (achieved control rate, late ticks > 1.5 periods),
-#   - sitl_mock's final stats (frames received per vehicle per second, physics tick overruns),
+#   - sitl_mock's final stats (frames received per vehicle per second, late wake-ups),
 #   - the flight's PASSED/FAILED checks.
 # "Real time" = flight PASSED, no daemon overloaded (summary.json's kept_real_time) and every
-# daemon's real-time factor (its loop's achieved rate over 50 Hz x TIME_SCALE, wall) >= 0.95. Late ticks (> 1.5 periods apart) are shown beside it. Stops at the first N
+# daemon's real-time factor (its loop's achieved rate over LOOP_HZ x TIME_SCALE, wall) >= 0.95. Late ticks (> 1.5 periods apart) are shown beside it. Stops at the first N
 # that fails (see OUT/nN.stdout for the failed check). Launch spacing: SPACING_M (default 1.5 m, as the cases).
 #
 # Usage: scripts/bench_fleet.sh [N ...]        (default: 8 16 32 64 96)
 #   env: PROFILE=release to build and run release binaries (default: dev), DURATION_S=20,
-#        TIME_SCALE=K (default 1), TRANSPORT=unicast|multicast|broadcast (default unicast), UAV_PROCESSES=auto|P (default
+#        TIME_SCALE=K (default 1), LOOP_HZ=HZ (the daemons' control and telemetry rate, default 50), TRANSPORT=unicast|multicast|broadcast (default unicast), UAV_PROCESSES=auto|P (default
 #        auto: one process per daemon up to 16 UAVs, one host per core beyond).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -51,7 +51,8 @@ require_past_buildings = false
 TOML
   out="$out_root/n$n"; rm -rf "$out"
   if "$AVIARY" sitl "$scn" --out "$out" --time-scale "${TIME_SCALE:-1}" --no-plots \
-      --swarm-transport "${TRANSPORT:-unicast}" --uav-processes "${UAV_PROCESSES:-auto}" >"$out.stdout" 2>"$out.stderr"; then res=PASSED; else res=FAILED; fi
+      --swarm-transport "${TRANSPORT:-unicast}" --uav-processes "${UAV_PROCESSES:-auto}" \
+      --control-hz "${LOOP_HZ:-50}" --telemetry-hz "${LOOP_HZ:-50}" >"$out.stdout" 2>"$out.stderr"; then res=PASSED; else res=FAILED; fi
   stats=$(cat "$out"/logs/uav-*.log | grep "control loop timing" || true)
   min_hz=$(grep -o 'rate_hz=[0-9.]*' <<<"$stats" | cut -d= -f2 | sort -g | head -1)
   max_late=$(grep -o 'ticks=[0-9]* late=[0-9]*' <<<"$stats" | awk -F'[= ]' '{p=100*$4/$2; if(p>m)m=p} END{printf "%.2f", m}')

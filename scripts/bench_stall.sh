@@ -8,7 +8,9 @@
 #
 # Usage: scripts/bench_stall.sh [RUNS]         (default: 1)
 #   env: PROFILE=release (default; dev for debug binaries), OUT=/tmp/aviary-bench-stall,
-#        STOP_S=0.5, EVERY_S=7, STALL_FROM_S=35, STALLS=13, SCENARIO=config/scale249.toml
+#        STOP_S=0.5, EVERY_S=7, STALL_FROM_S=35, STALLS=13, SCENARIO=config/scale249.toml,
+#        LOOP_HZ=50 (the daemons' control and telemetry rate, aviary sitl's --control-hz and
+#        --telemetry-hz)
 # A flight takes about 2.5 min of wall time; with less than ~2 idle cores the machine's own
 # stalls add to the ones made here.
 set -euo pipefail
@@ -28,7 +30,8 @@ mkdir -p "$out_root"
 for run in $(seq 1 "$RUNS"); do
   out="$out_root/run$run"; rm -rf "$out"
   "$dir/aviary" sitl "$SCENARIO" --time-scale 1 --swarm-transport multicast --uav-processes 2 \
-    --no-plots --out "$out" >"$out.stdout" 2>"$out.stderr" &
+    --no-plots --control-hz "${LOOP_HZ:-50}" --telemetry-hz "${LOOP_HZ:-50}" \
+    --out "$out" >"$out.stdout" 2>"$out.stderr" &
   pid=$!
   sleep "$STALL_FROM_S"
   k=0

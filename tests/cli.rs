@@ -403,6 +403,28 @@ fn sitl_refuses_a_bad_ground_station_link_before_starting_anything() {
     assert_eq!(out.status.code(), Some(2), "needs --kill-coordinator-at");
 }
 
+/// `aviary sitl --control-hz/--telemetry-hz` go into the fleet file: a rate out of its range,
+/// or one too slow for the default position timeout, is exit 2 naming the flags and the key,
+/// before anything starts.
+#[test]
+fn sitl_refuses_rates_the_fleet_file_would_refuse() {
+    for (args, key) in [
+        (["--control-hz", "5"], "rates.control_hz"),
+        (["--telemetry-hz", "NaN"], "rates.telemetry_hz"),
+        (["--telemetry-hz", "1"], "timeouts.position_stale_s"),
+    ] {
+        let out = aviary(&["sitl", "config/case1.toml", args[0], args[1]]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains("--control-hz")
+                && stderr.contains("--telemetry-hz")
+                && stderr.contains(key),
+            "{args:?}: {stderr}"
+        );
+    }
+}
+
 /// `aviary uav --id` takes one id, a range or a list; a bad list, an id the fleet file does not
 /// have, one log path for several daemons or a wrong count of clock offsets is exit 2 naming
 /// what is wrong, before any socket opens.

@@ -203,6 +203,38 @@ fn case2_px4() {
     check("case2.toml", "px4");
 }
 
+/// Case 1 with the daemons' loop at 25 Hz (`--control-hz 25 --telemetry-hz 25`, what a large
+/// fleet on a small machine flies at): the rates reach the fleet file, every daemon's loop ran
+/// at 25 Hz of simulated time (125 Hz of wall time at x5; its steps come from the position
+/// fixes the autopilot now sends at 25 Hz), and every check of the 50 Hz flight holds.
+#[test]
+fn case1_px4_loop_at_25_hz() {
+    let scn = load("case1.toml");
+    let (traj, summary, fleet) = sitl_with(
+        "case1.toml",
+        "px4",
+        &["--control-hz", "25", "--telemetry-hz", "25"],
+    );
+    assert_eq!(
+        (fleet.rates.control_hz, fleet.rates.telemetry_hz),
+        (25.0, 25.0)
+    );
+    check_csv_whole_flight(&scn, &traj, &summary);
+    check_kinematics(&scn, &traj, "case1.toml", "px4");
+    let timing = summary.timing.expect("timing in summary.json");
+    assert_eq!(timing.daemons.len(), scn.n_uavs(), "{timing:?}");
+    let wall_hz = 25.0 * TIME_SCALE.parse::<f64>().unwrap();
+    for d in &timing.daemons {
+        // Not 50 Hz (the default) and not far below 25: the rate the fleet file asked for.
+        assert!(
+            d.rate_hz > 0.8 * wall_hz && d.rate_hz < 1.1 * wall_hz,
+            "uav {}: {} Hz of wall time, {wall_hz} asked",
+            d.id,
+            d.rate_hz
+        );
+    }
+}
+
 /// Case 2 with the swarm on a loopback multicast group: every state, heartbeat and goal goes
 /// out once to 239.255.77.1 (fleet.toml says so), and every check of the unicast flight holds.
 #[test]

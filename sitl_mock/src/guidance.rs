@@ -341,4 +341,79 @@ mod tests {
         assert!(dist(s.pos, [3.0, -2.0, 5.0]) < 0.05, "{s:?}");
         assert!(s.speed() < 0.05);
     }
+
+    /// What a stalled companion leaves behind: its last setpoint, kept by the autopilot until
+    /// the loss timeout. A vehicle at 2 m/s forward is being pushed sideways at 4.5 m/s^2 (an
+    /// avoidance command) when its daemon stops; the setpoint is kept for `stall_s`. Flown on
+    /// this controller and the vehicle model for the setpoint as acceleration only (what the
+    /// daemon sends), as velocity with the acceleration as feed-forward, and as position,
+    /// velocity and feed-forward, each set for the 20 ms the next setpoint would have taken.
+    /// Returns the sideways drift, m, and speed, m/s.
+    fn kept(kind: usize, stall_s: f64) -> (f64, f64) {
+        let t = Params::new(AutopilotKind::Px4, 1).tuning();
+        let p = crate::dynamics::DynParams::default();
+        let (v0, a, d) = ([2.0, 0.0, 0.0], [0.0, 4.5, 0.0], 0.02);
+        let mut s = State {
+            pos: [0.0, 0.0, 10.0],
+            vel: v0,
+            acc: a,
+            ..Default::default()
+        };
+        let along = |k: usize, dt: f64| s.pos[k] + v0[k] * dt + a[k] * dt * dt / 2.0;
+        let sp = match kind {
+            0 => Setpoint {
+                acc: Some(a),
+                ..Default::default()
+            },
+            1 => Setpoint {
+                vel: Some([v0[0], a[1] * d / 2.0, 0.0]),
+                acc: Some(a),
+                ..Default::default()
+            },
+            _ => Setpoint {
+                pos: Some([along(0, d), along(1, d), along(2, d)]),
+                vel: Some([v0[0], a[1] * d, 0.0]),
+                acc: Some(a),
+                ..Default::default()
+            },
+        };
+        for _ in 0..(stall_s / 0.005).round() as usize {
+            let (acc_cmd, r) = control(&sp, &s, &t);
+            let inp = crate::dynamics::Input {
+                acc_cmd,
+                yaw_rate_cmd: r,
+                motors_on: true,
+                ..Default::default()
+            };
+            s = crate::dynamics::step(&s, &inp, &p, 0.005);
+        }
+        (s.pos[1], s.vel[1])
+    }
+
+    #[test]
+    fn no_setpoint_type_makes_a_half_second_stall_safe() {
+        // The autopilot's loops answer in about 1 / KV_VEL = 0.4 s, so within a 0.5 s stall a
+        // kept velocity or position setpoint brakes little more than a kept acceleration.
+        for stall_s in [0.25, 0.5, 1.0] {
+            let (acc, vel, pva) = (kept(0, stall_s), kept(1, stall_s), kept(2, stall_s));
+            println!(
+                "stall {stall_s} s: acceleration {:.3} m ({:.2} m/s), velocity + feed-forward \
+                 {:.3} m ({:.2} m/s), position + velocity + feed-forward {:.3} m ({:.2} m/s)",
+                acc.0, acc.1, vel.0, vel.1, pva.0, pva.1
+            );
+            let free = 4.5 * stall_s * stall_s / 2.0;
+            assert!(
+                (acc.0 - free).abs() < 0.02 * free + 1e-3,
+                "kept acceleration: {acc:?}"
+            );
+            for other in [vel, pva] {
+                assert!(other.0 < acc.0, "{other:?} against {acc:?}");
+                if stall_s <= 0.5 {
+                    assert!(other.0 > 0.75 * acc.0, "{other:?} against {acc:?}");
+                } else {
+                    assert!(other.0 < 0.65 * acc.0, "{other:?} against {acc:?}");
+                }
+            }
+        }
+    }
 }

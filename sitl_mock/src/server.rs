@@ -2,8 +2,8 @@
 //! sans-io core, and advances the core to the simulated time of wall time now whenever a
 //! datagram arrives or the core has something due ([`VehicleCore::next_wake`]). The physics
 //! steps in between run in a batch at the next wake-up, not on a timer of their own: the
-//! flight is the same, and a 249-vehicle fleet wakes about 100 times a second per vehicle
-//! instead of 250.
+//! flight is the same, and with 50 Hz of telemetry and of setpoints a vehicle wakes about 100
+//! times a second instead of 250.
 //! Sockets only move bytes; every socket error is logged and counted, never swallowed.
 
 use crate::stats::VehicleStats;

@@ -268,6 +268,15 @@ pub struct Rates {
     pub heartbeat_hz: f64,
 }
 
+impl Rates {
+    /// Checks every rate against its range, and the timeouts `t` against the rates' periods,
+    /// as a fleet file's are: the error is (key, reason), e.g. `rates.control_hz`.
+    pub fn check(&self, t: &Timeouts) -> Result<(), (String, String)> {
+        validate::validate_rates(self)?;
+        validate::validate_timeouts(self, t)
+    }
+}
+
 impl Default for Rates {
     fn default() -> Self {
         Rates {

@@ -54,6 +54,14 @@ pub struct SitlArgs {
     /// `broadcast` (once to 127.255.255.255 on a free port). Written into DIR/fleet.toml.
     #[arg(long, default_value = "unicast", value_parser = ["unicast", "multicast", "broadcast"])]
     pub swarm_transport: String,
+    /// The daemons' control floor, Hz, [10, 1000] (the fleet file's `rates.control_hz`). Each
+    /// daemon also steps on every position fix, so a slower loop needs `--telemetry-hz` too.
+    #[arg(long, value_name = "HZ", default_value_t = aviary::fleet::config::Rates::default().control_hz)]
+    pub control_hz: f64,
+    /// Position telemetry each daemon asks of its autopilot, Hz, [1, 1000] (the fleet file's
+    /// `rates.telemetry_hz`).
+    #[arg(long, value_name = "HZ", default_value_t = aviary::fleet::config::Rates::default().telemetry_hz)]
+    pub telemetry_hz: f64,
     /// Fault: added one-way latency on every autopilot link, each direction, ms of simulated
     /// time (sitl_mock's --latency-ms).
     #[arg(long, default_value_t = 0.0, value_parser = crate::faults::non_negative_ms)]
@@ -302,6 +310,20 @@ pub fn run(args: SitlArgs) -> anyhow::Result<ExitCode> {
             Err(e) => return Err(crate::BadInput(format!("--gcs: {e}")).into()),
         }
     }
+    let rates = aviary::fleet::config::Rates {
+        control_hz: args.control_hz,
+        telemetry_hz: args.telemetry_hz,
+        ..Default::default()
+    };
+    // The rates go into the fleet file with the default timeouts: checked as its validation
+    // will, before anything starts.
+    if let Err((key, msg)) = rates.check(&aviary::fleet::config::Timeouts::default()) {
+        return Err(crate::BadInput(format!(
+            "--control-hz {} --telemetry-hz {}: {key}: {msg}",
+            args.control_hz, args.telemetry_hz
+        ))
+        .into());
+    }
     let scn = Scenario::load(&args.scenario)?;
     if scn.n_uavs() > 249 {
         return Err(crate::BadInput(format!(
@@ -462,6 +484,8 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             daemons: free,
         };
         let mut fleet = derive_fleet(&scn, &addrs, key_hex.clone());
+        fleet.rates.control_hz = args.control_hz;
+        fleet.rates.telemetry_hz = args.telemetry_hz;
         // Without a coordinator the daemons fly distributed; with one, the scenario's
         // centralised formation (when it says so) or the fleet default, the fallback.
         fleet.formation.mode = Some(if args.no_coordinator {

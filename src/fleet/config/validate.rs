@@ -32,6 +32,15 @@ fn unicast(a: &SocketAddr) -> bool {
     crate::link::is_unicast(&a.ip())
 }
 
+/// Every rate of `[rates]` in its range (see the fields' docs).
+pub(super) fn validate_rates(r: &super::Rates) -> Check {
+    in_range(r.control_hz, 10.0, 1000.0, "rates.control_hz", "Hz")?;
+    in_range(r.state_hz, 1.0, 100.0, "rates.state_hz", "Hz")?;
+    in_range(r.goal_hz, 1.0, 100.0, "rates.goal_hz", "Hz")?;
+    in_range(r.telemetry_hz, 1.0, 1000.0, "rates.telemetry_hz", "Hz")?;
+    in_range(r.heartbeat_hz, 0.2, 10.0, "rates.heartbeat_hz", "Hz")
+}
+
 pub(super) fn validate(c: &FleetConfig) -> Check {
     let f = &c.fleet;
     in_range(f.origin_lat_deg, -90.0, 90.0, "fleet.origin_lat_deg", "deg")?;
@@ -50,13 +59,8 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
             "must be exactly 64 hex digits [0-9a-fA-F]",
         )?;
     }
-    let r = &c.rates;
-    in_range(r.control_hz, 10.0, 1000.0, "rates.control_hz", "Hz")?;
-    in_range(r.state_hz, 1.0, 100.0, "rates.state_hz", "Hz")?;
-    in_range(r.goal_hz, 1.0, 100.0, "rates.goal_hz", "Hz")?;
-    in_range(r.telemetry_hz, 1.0, 1000.0, "rates.telemetry_hz", "Hz")?;
-    in_range(r.heartbeat_hz, 0.2, 10.0, "rates.heartbeat_hz", "Hz")?;
-    validate_timeouts(c)?;
+    validate_rates(&c.rates)?;
+    validate_timeouts(&c.rates, &c.timeouts)?;
     validate_swarm(c)?;
     need(!c.uav.is_empty(), "uav", "at least one [[uav]] is required")?;
     let mut links: Vec<LinkAddress> = Vec::with_capacity(c.uav.len());
@@ -144,8 +148,7 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
 }
 
 /// Each timeout in its range, and above the period of the messages it waits for.
-fn validate_timeouts(c: &FleetConfig) -> Check {
-    let (r, t) = (&c.rates, &c.timeouts);
+pub(super) fn validate_timeouts(r: &super::Rates, t: &super::Timeouts) -> Check {
     // (value, key, upper bound s, the period it must exceed s, what that period is)
     for (v, key, hi, period, of) in [
         (
