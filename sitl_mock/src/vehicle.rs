@@ -24,7 +24,7 @@ pub const MAX_DATAGRAM: usize = 1200;
 pub const MAX_STEPS_PER_ADVANCE: u64 = 4000;
 /// Longest a core waits for its next advance while nothing is due, simulated s: it bounds how
 /// late a message the autopilot raises by itself between two telemetry messages (a
-/// failsafe's STATUSTEXT) goes out. Default 0.05.
+/// failsafe's STATUSTEXT) goes out.
 pub const MAX_IDLE_S: f64 = 0.05;
 
 /// One ground-truth sample in the fleet ENU frame.
