@@ -212,7 +212,8 @@ pub fn report(label: &str, s: &aviary::sim::Summary, files: &[PathBuf]) -> ExitC
         } else {
             println!(
                 "  REAL TIME NOT KEPT: {} overload(s) over the daemons, real-time factor {:.3} (the slowest daemon's loop), worst gap between steps {:.0} ms{}: \
-                 the machine could not run the stack at this time scale, so the figures are the machine's as much as the controller's",
+                 the machine could not run the stack at this time scale, so the figures are the machine's as much as the controller's \
+                 (a smaller --time-scale, or a slower daemon loop, --control-hz and --telemetry-hz, asks less of it)",
                 t.overloads,
                 t.real_time_factor,
                 t.worst_gap_ms,
