@@ -124,6 +124,17 @@ pub struct SitlArgs {
 /// and the daemons' late steps from 2.2 % to 0.8 % (scripts/bench_fleet.sh).
 const DAEMON_NICE: i32 = 5;
 
+impl SitlArgs {
+    /// The fleet file's `[rates]`: the defaults with the daemons' loop as asked.
+    fn rates(&self) -> aviary::fleet::config::Rates {
+        aviary::fleet::config::Rates {
+            control_hz: self.control_hz,
+            telemetry_hz: self.telemetry_hz,
+            ..Default::default()
+        }
+    }
+}
+
 /// `--uav-processes`: None for `auto`.
 #[derive(Debug, Clone, Copy)]
 pub struct UavProcesses(Option<usize>);
@@ -310,14 +321,12 @@ pub fn run(args: SitlArgs) -> anyhow::Result<ExitCode> {
             Err(e) => return Err(crate::BadInput(format!("--gcs: {e}")).into()),
         }
     }
-    let rates = aviary::fleet::config::Rates {
-        control_hz: args.control_hz,
-        telemetry_hz: args.telemetry_hz,
-        ..Default::default()
-    };
     // The rates go into the fleet file with the default timeouts: checked as its validation
     // will, before anything starts.
-    if let Err((key, msg)) = rates.check(&aviary::fleet::config::Timeouts::default()) {
+    if let Err((key, msg)) = args
+        .rates()
+        .check(&aviary::fleet::config::Timeouts::default())
+    {
         return Err(crate::BadInput(format!(
             "--control-hz {} --telemetry-hz {}: {key}: {msg}",
             args.control_hz, args.telemetry_hz
@@ -484,8 +493,7 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             daemons: free,
         };
         let mut fleet = derive_fleet(&scn, &addrs, key_hex.clone());
-        fleet.rates.control_hz = args.control_hz;
-        fleet.rates.telemetry_hz = args.telemetry_hz;
+        fleet.rates = args.rates();
         // Without a coordinator the daemons fly distributed; with one, the scenario's
         // centralised formation (when it says so) or the fleet default, the fallback.
         fleet.formation.mode = Some(if args.no_coordinator {
