@@ -17,6 +17,15 @@
 #        auto: one process per daemon up to 16 UAVs, one host per core beyond).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ "${1:-}" = -h ] || [ "${1:-}" = --help ]; then sed -n '2,/^[^#]/p' "$0" | sed '$d; s/^# \{0,1\}//'; exit 0; fi
+for n in ${@:-}; do
+  case "$n" in
+    ''|*[!0-9]*) echo "bench_fleet.sh: $n: not a fleet size (a whole number of UAVs, 1-249); see --help" >&2; exit 2 ;;
+  esac
+  if [ "$n" -lt 1 ] || [ "$n" -gt 249 ]; then
+    echo "bench_fleet.sh: $n: a fleet size is 1-249 UAVs (one MAVLink network)" >&2; exit 2
+  fi
+done
 : "${CARGO_TARGET_DIR:=target}"
 PROFILE="${PROFILE:-dev}"
 DURATION_S="${DURATION_S:-20}"
