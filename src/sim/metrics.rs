@@ -53,9 +53,14 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Time on the trajectory's clock at which the scenario's own clock (the barrier's, which
     /// moves the scripted obstacles) read 0, s: 0 in `aviary sim`; in `aviary sitl` the mock's
-    /// time at which the coordinator started the barrier.
+    /// time at which the coordinator started the barrier, as the daemons recorded it (the
+    /// median over them).
     #[serde(default)]
     pub mission_start_s: f64,
+    /// `aviary sitl`: the largest difference between two daemons' mission clocks at one mock
+    /// time once every one ran, s (the clocks the scripted obstacles were placed on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission_clock_spread_s: Option<f64>,
     /// When the barrier first stood before a block, and why (absent when it never did).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub barrier_stopped: Option<BarrierStop>,
@@ -78,6 +83,21 @@ pub struct Summary {
 
 /// Computes the summary of a flight of `scn`.
 pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
+    let last = traj.samples.len().saturating_sub(1);
+    summarize_on(scn, traj, &|_, t_s| t_s, last)
+}
+
+/// [`summarize`] for a flight whose scripted obstacles moved on another clock than the
+/// trajectory's: `obstacle_s(i, t_s)` is the time UAV `i + 1` placed them at when the
+/// trajectory reads `t_s` (its daemon's mission clock, in a SITL flight); the final formation
+/// error is taken at sample `final_sample` (the one holding the final goals; the flight may
+/// go on past it, e.g. landing).
+pub fn summarize_on(
+    scn: &Scenario,
+    traj: &Trajectory,
+    obstacle_s: &dyn Fn(usize, f64) -> f64,
+    final_sample: usize,
+) -> Summary {
     let f = &scn.file;
     let r_s = f.control.safety_range_m;
     let mut min_pair = f64::INFINITY;
@@ -102,9 +122,10 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         for j in 1..p.len() {
             min_uav1 = min_uav1.min((p[0] - p[j]).norm());
         }
-        for q in p {
+        for (i, q) in p.iter().enumerate() {
+            let t_obs = obstacle_s(i, s.t_s);
             for o in &scn.obstacles {
-                min_obs = min_obs.min(o.clearance(q, s.t_s));
+                min_obs = min_obs.min(o.clearance(q, t_obs));
             }
             for b in &scn.buildings {
                 min_bld = min_bld.min(b.clearance(q, s.t_s));
@@ -127,7 +148,9 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
     // Over the UAVs that have a final goal: one that joined late or left the formation has
     // none (NaN) and is named in `formation_excluded_ids`, not averaged in as NaN.
     let mut excluded = Vec::new();
-    let rms = last
+    let rms = traj
+        .samples
+        .get(final_sample)
         .and_then(|s| s.goal_enu_m.as_ref().map(|g| (s, g)))
         .and_then(|(s, g)| {
             let mut sum = 0.0;
@@ -195,6 +218,7 @@ pub fn summarize(scn: &Scenario, traj: &Trajectory) -> Summary {
         failures,
         wall_time_s: 0.0,
         mission_start_s: 0.0,
+        mission_clock_spread_s: None,
         barrier_stopped: None,
         faults: None,
         formation_excluded_ids: excluded,

@@ -14,6 +14,6 @@ pub mod planning;
 pub mod run;
 pub mod trajectory;
 
-pub use metrics::{summarize, Summary};
+pub use metrics::{summarize, summarize_on, Summary};
 pub use run::{simulate, SimResult};
 pub use trajectory::{Sample, Trajectory};

@@ -42,6 +42,7 @@ use tracing::info;
 mod control_task;
 mod event_log;
 mod goal_log;
+pub use goal_log::CLOCK_ROW_PERIOD_S;
 mod link_task;
 mod loop_stats;
 mod status;
@@ -56,6 +57,11 @@ pub enum RunError {
     Link(#[from] LinkError),
     #[error("goals csv {path}: {source}")]
     GoalsCsv {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("mission clock csv {path}: {source}")]
+    MissionClockCsv {
         path: std::path::PathBuf,
         source: std::io::Error,
     },
@@ -106,6 +112,10 @@ pub struct DaemonOptions {
     /// Write the formation target of every control step once the mission clock runs to this
     /// CSV (`t,id,x,y,z,vx,vy,vz`, `t` = mission time).
     pub goals_csv: Option<std::path::PathBuf>,
+    /// Write the mission clock against the autopilot's clock to this CSV
+    /// (`t_autopilot_s,mission_s`, 10 rows per autopilot second): the clock the scenario's
+    /// scripted obstacles were placed on, for checks of the autopilot's ground truth.
+    pub mission_clock_csv: Option<std::path::PathBuf>,
     /// Fault injection (tests): after each step the control task waits this many scaled
     /// seconds before it takes its next input, as a task starved by other work would. 0 (or no
     /// channel): none.
@@ -144,6 +154,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
     let DaemonOptions {
         tlog,
         goals_csv,
+        mission_clock_csv,
         control_stall_s,
     } = opts;
     let uav = fleet.uav(id).ok_or(RunError::UnknownUav(id))?;
@@ -154,6 +165,14 @@ pub async fn run_with<T: SwarmTransport + 'static>(
         Some(path) => {
             let (log, writer) = goal_log::GoalLog::create(path.clone(), id)
                 .map_err(|source| RunError::GoalsCsv { path, source })?;
+            (Some(log), Some(writer))
+        }
+        None => (None, None),
+    };
+    let (clock_log, clock_writer) = match mission_clock_csv {
+        Some(path) => {
+            let (log, writer) = goal_log::MissionClockLog::create(path.clone())
+                .map_err(|source| RunError::MissionClockCsv { path, source })?;
             (Some(log), Some(writer))
         }
         None => (None, None),
@@ -234,6 +253,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
             status: status_tx,
             generator: generator_tx,
             goal_log,
+            clock_log,
             counters: counters_tx,
             stall_s: control_stall_s,
             route: route_rx,
@@ -245,7 +265,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
     tracker.wait().await;
     // The goal record is whole once its writer (a blocking thread, not this runtime's) has
     // written what the control task left; a write error was logged by the writer.
-    if let Some(w) = goal_writer {
+    for w in [goal_writer, clock_writer].into_iter().flatten() {
         let _ = w.await;
     }
     info!(uav = id, "uav daemon stopped");

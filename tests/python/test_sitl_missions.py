@@ -60,27 +60,37 @@ def final_centre(out: Path) -> tuple[float, float]:
     return (sum(p[0] for p in last.values()) / len(last), sum(p[1] for p in last.values()) / len(last))
 
 
-def plan_file(path: Path):
-    """Home, then 20 m east at 5 m, then 40 m north of that (QGC WPL 110, as `wp save` writes)."""
+def plan_file(path: Path, legs_m, land: bool = False):
+    """Home, then waypoints `legs_m` ((east, north) m from home, at 5 m), then NAV_LAND at the last
+    if `land` (QGC WPL 110, as `wp save` writes)."""
     lat, lon, alt = ORIGIN
     m_per_deg_lat = 111_195.0
     m_per_deg_lon = 111_195.0 * 0.677_26  # cos(47.4 deg)
-    rows = [(0, 1, 0, lat, lon, alt), (1, 0, 3, lat, lon + 20 / m_per_deg_lon, 5.0),
-            (2, 0, 3, lat + 40 / m_per_deg_lat, lon + 20 / m_per_deg_lon, 5.0)]
+    rows = [(0, 1, 0, 16, lat, lon, alt)] + [
+        (k + 1, 0, 3, 16, lat + n / m_per_deg_lat, lon + e / m_per_deg_lon, 5.0) for k, (e, n) in enumerate(legs_m)]
+    if land:
+        e, n = legs_m[-1]
+        rows.append((len(rows), 0, 3, 21, lat + n / m_per_deg_lat, lon + e / m_per_deg_lon, 0.0))
     text = "QGC WPL 110\n" + "".join(
-        f"{seq}\t{cur}\t{frame}\t16\t0\t0\t0\t0\t{la:.8f}\t{lo:.8f}\t{al:.6f}\t1\n"
-        for seq, cur, frame, la, lo, al in rows)
+        f"{seq}\t{cur}\t{frame}\t{cmd}\t0\t0\t0\t0\t{la:.8f}\t{lo:.8f}\t{al:.6f}\t1\n"
+        for seq, cur, frame, cmd, la, lo, al in rows)
     path.write_text(text)
+    return len(rows)
 
 
-def test_mavproxy_loads_a_plan_starts_it_and_the_swarm_flies_it_through_a_gap(tmp_path):
+def fly_with_mavproxy(tmp_path: Path, scenario: Path, legs_m, scale: float, land: bool = False,
+                      wait_s: float = 0.0):
+    """`aviary sitl SCENARIO --gcs`, with MAVProxy (the real program) as its ground station: `wp
+    load` of a plan flying `legs_m`, then, `wait_s` wall seconds later, `long MISSION_START`
+    repeated until the coordinator accepts it (it waits until every daemon holds the mission).
+    Returns the finished `aviary sitl` process and its output folder."""
     out = tmp_path / "flight"
     port = free_udp_base(1)
-    plan = tmp_path / "gap.waypoints"
-    plan_file(plan)
+    plan = tmp_path / "plan.waypoints"
+    n_items = plan_file(plan, legs_m, land)
     console = open(tmp_path / "sitl_console.txt", "w")
     sitl = subprocess.Popen(
-        [str(aviary_bin()), "sitl", str(SCENARIO), "--out", str(out), "--time-scale", str(SCALE),
+        [str(aviary_bin()), "sitl", str(scenario), "--out", str(out), "--time-scale", str(scale),
          "--gcs", f"udpin:127.0.0.1:{port}", "--gcs-wait-s", "240", "--no-plots"],
         stdout=console, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
@@ -108,19 +118,25 @@ def test_mavproxy_loads_a_plan_starts_it_and_the_swarm_flies_it_through_a_gap(tm
     try:
         wait_output(f"Detected vehicle {COORD}:1", 60)
         say(f"wp load {plan}")
-        wait_output("Sent all 3 waypoints", 30)
+        wait_output(f"Sent all {n_items} waypoints", 30)
+        time.sleep(wait_s)
         # The coordinator hands the plan on to every daemon first; until then it answers DENIED.
         end = deadline(60)
         while not any("Got COMMAND_ACK: MISSION_START: ACCEPTED" in l for l in lines):
             assert time.monotonic() < end, "MISSION_START never accepted:\n" + "".join(lines)
             say("long MISSION_START")
             time.sleep(1.0)
-        sitl.wait(timeout=180)
+        sitl.wait(timeout=240)
     finally:
         if mp.poll() is None:
             mp.kill()
             mp.wait(timeout=10)
         stop(sitl, console)
+    return sitl, out
+
+
+def test_mavproxy_loads_a_plan_starts_it_and_the_swarm_flies_it_through_a_gap(tmp_path):
+    sitl, out = fly_with_mavproxy(tmp_path, SCENARIO, [(20, 0), (20, 40)], SCALE)
     summary = passed_summary(tmp_path, sitl, out)
     assert summary["min_pair_distance_m"] >= summary["safety_range_m"]
     assert summary["min_building_clearance_m"] > 0.0
@@ -209,3 +225,94 @@ def test_pymavlink_pauses_and_continues_a_flying_mission_and_a_restarted_coordin
     assert "mission under way" in restarted or "taking over" in restarted, restarted[-2000:]
     cx, cy = final_centre(out)
     assert abs(cx - 20.0) < 2.0 and abs(cy - 40.0) < 2.0, (cx, cy)
+
+
+CROSSING = REPO_ROOT / "tests" / "python" / "scenarios" / "gcs_crossing.toml"
+
+
+def rows_by_uav(path: Path) -> dict[int, list[tuple[float, float, float, float]]]:
+    """(t, x, y, z) rows of a `t,id,x,y,z,...` CSV, by UAV id."""
+    by: dict[int, list] = {}
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            by.setdefault(int(r["id"]), []).append((float(r["t"]), float(r["x"]), float(r["y"]), float(r["z"])))
+    return by
+
+
+def mission_start_from_tracks(out: Path) -> float:
+    """Outside the stack's own records: the mock time at which the coordinator's mission clock read
+    0, as the shift of its goals (goals.csv, mission time) that best matches the vehicles'
+    ground truth (trajectory.csv, mock time) over the mission's flying part (0.1 s grid)."""
+    truth, goals = rows_by_uav(out / "trajectory.csv"), rows_by_uav(out / "goals.csv")
+
+    def err(shift):
+        s, n = 0.0, 0
+        for uav, g in goals.items():
+            tr = truth[uav]
+            for t, x, y, _ in g[::10]:
+                k = round((t + shift - tr[0][0]) / 0.1)
+                if 5.0 <= t <= 45.0 and 0 <= k < len(tr):
+                    s += (tr[k][1] - x) ** 2 + (tr[k][2] - y) ** 2
+                    n += 1
+        return s / n if n else float("inf")
+
+    return min((err(k * 0.1), k * 0.1) for k in range(0, 1500))[1]
+
+
+def clearance_and_pairs(out: Path, scenario: dict, mission_start_s: float) -> tuple[float, float]:
+    """The smallest obstacle clearance and pair distance of the ground truth, the scripted
+    obstacles moved on the mission clock started at mock time `mission_start_s`."""
+    per_t: dict[float, list] = {}
+    with open(out / "trajectory.csv") as f:
+        for r in csv.DictReader(f):
+            per_t.setdefault(float(r["t"]), []).append((float(r["x"]), float(r["y"]), float(r["z"])))
+    clearance, pair = float("inf"), float("inf")
+    for t, ps in per_t.items():
+        tm = t - mission_start_s
+        for o in scenario["obstacles"]:
+            dt = max(0.0, tm - o.get("start_s", 0.0))
+            v = o.get("velocity", [0.0, 0.0, 0.0])
+            c = [o["center"][k] + v[k] * dt for k in range(3)]
+            for p in ps:
+                if o["shape"] == "sphere":
+                    d = sum((p[k] - c[k]) ** 2 for k in range(3)) ** 0.5 - o["radius"]
+                else:
+                    d = ((p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2) ** 0.5 - o["radius"]
+                clearance = min(clearance, d)
+        for a in range(len(ps)):
+            for b in range(a + 1, len(ps)):
+                pair = min(pair, sum((ps[a][k] - ps[b][k]) ** 2 for k in range(3)) ** 0.5)
+    return clearance, pair
+
+
+def test_a_mission_started_after_a_wait_keeps_clear_of_a_moving_obstacle_as_the_scenario_route_does(tmp_path):
+    """MAVProxy uploads the scenario's own route as a plan ending in NAV_LAND and starts it 6 s
+    after the upload; a ball crosses the first leg on the mission clock. The flight must pass
+    aviary's checks with the obstacles placed where the daemons saw them (each daemon's recorded
+    mission clock), and an outside check of the ground truth agrees: the mission started where the
+    vehicles' tracks say it did, every clearance positive and every pair at r_s or more on that
+    clock, as `aviary sim` flies the same route from the scenario file. The landing at the end is
+    not taken for the final formation."""
+    import tomllib
+    scenario = tomllib.loads(CROSSING.read_text())
+    sim_out = tmp_path / "sim"
+    subprocess.run([str(aviary_bin()), "sim", str(CROSSING), "--out", str(sim_out), "--no-plots"],
+                   check=True, capture_output=True, timeout=120)
+    sim = json.loads((sim_out / "summary.json").read_text())
+    assert sim["passed"], sim["failures"]
+
+    sitl, out = fly_with_mavproxy(tmp_path, CROSSING, [(30, 0), (30, 20)], 2.0, land=True, wait_s=6.0)
+    summary = passed_summary(tmp_path, sitl, out)
+    start_s = mission_start_from_tracks(out)
+    clearance, pair = clearance_and_pairs(out, scenario, summary["mission_start_s"])
+    print(f"mission start (mock s): recorded {summary['mission_start_s']:.2f}, from the tracks {start_s:.2f}; "
+          f"obstacle clearance: sitl --gcs {summary['min_obstacle_clearance_m']:.3f} m (outside {clearance:.3f} m), "
+          f"sim from the scenario file {sim['min_obstacle_clearance_m']:.3f} m; min pair {pair:.3f} m; "
+          f"mission clocks apart at most {summary['mission_clock_spread_s']:.3f} s")
+    # The goals lead the vehicles by the stack's delay: the tracks put the start a little later.
+    assert -0.5 <= start_s - summary["mission_start_s"] <= 1.5, (start_s, summary["mission_start_s"])
+    assert summary["mission_clock_spread_s"] <= 0.2
+    assert summary["min_obstacle_clearance_m"] > 0.0 and clearance > 0.0
+    assert summary["min_pair_distance_m"] >= summary["safety_range_m"] and pair >= summary["safety_range_m"]
+    # The ball came within a few metres of the formation: the check had something to check.
+    assert summary["min_obstacle_clearance_m"] < 3.0

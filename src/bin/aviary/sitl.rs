@@ -393,6 +393,8 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
     let goals_path = out.join("goals.csv");
     let _ = std::fs::remove_file(&goals_path);
     let daemon_goals = out.join("daemon_goals");
+    // Each daemon's mission clock on its autopilot's: where it placed the scripted obstacles.
+    let daemon_clocks = out.join("mission_clock");
     let mut killed_at: Option<f64> = None;
     // The processes hosting the daemons, each a contiguous range of ids.
     let cores = std::thread::available_parallelism().map_or(2, |c| c.get());
@@ -569,8 +571,9 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
         if !args.no_coordinator {
             stack.spawn("coordinator", cmd, &logs.join("coordinator.log"))?;
         }
-        std::fs::create_dir_all(&daemon_goals)
-            .with_context(|| format!("creating {}", daemon_goals.display()))?;
+        for dir in [&daemon_goals, &daemon_clocks] {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
         for group in &hosts {
             let (a, b) = (*group.start() as usize, *group.end() as usize);
             let several = a != b;
@@ -606,6 +609,7 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
             .args(&swarm_fault_args)
             .arg(format!("--clock-offset-s={}", offsets.join(",")))
             .args(["--goals-csv", &file(&daemon_goals, "uav-N.csv")])
+            .args(["--mission-clock-csv", &file(&daemon_clocks, "uav-N.csv")])
             .stdout(Stdio::null());
             // The mock stands in for the vehicles' own processors: when the machine is short,
             // the daemons wait, not the physics and the telemetry (a lower priority is always
@@ -794,8 +798,19 @@ async fn fly(args: SitlArgs, mut scn: Scenario) -> anyhow::Result<ExitCode> {
     let goals = std::fs::read_to_string(final_from)
         .ok()
         .and_then(|t| aviary::sitl::final_goals(&t, n));
-    // The scenario's obstacles move on the mission clock: checked and drawn on the mock's.
-    let (mut summary, scn_mock) = summarize_sitl(&scn, &mut traj, goals.as_ref());
+    // The scenario's obstacles move on the mission clock: each UAV's checked where its daemon
+    // placed them, drawn on the mock's clock.
+    let clocks = aviary::sitl::mission_clock::FleetClocks::new(
+        (1..=n)
+            .map(|id| {
+                let path = daemon_clocks.join(format!("uav-{id}.csv"));
+                aviary::sitl::mission_clock::MissionClock::parse(
+                    &std::fs::read_to_string(path).unwrap_or_default(),
+                )
+            })
+            .collect(),
+    );
+    let (mut summary, scn_mock) = summarize_sitl(&scn, &mut traj, goals.as_ref(), &clocks);
     summary.seed = seed;
     summary.wall_time_s = started.elapsed().as_secs_f64();
     let faults = aviary::sitl::Faults {

@@ -43,6 +43,12 @@ pub struct Args {
     /// the path is replaced by the UAV's id.
     #[arg(long, value_name = "PATH")]
     pub goals_csv: Option<String>,
+    /// Write this daemon's mission clock against its autopilot's clock to this CSV
+    /// (`t_autopilot_s,mission_s`, 10 rows per autopilot second): the clock it places the
+    /// scenario's scripted obstacles on, so a check of the autopilot's ground truth places them
+    /// where this daemon saw them. `{id}` in the path is replaced by the UAV's id.
+    #[arg(long, value_name = "PATH")]
+    pub mission_clock_csv: Option<String>,
     /// With several ids: the threads of the runtime they share (1 = all on one thread).
     #[arg(long, value_name = "T", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
     pub host_threads: u16,
@@ -153,6 +159,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         paths.push((
             path_for("--tlog", &args.tlog, id, several)?,
             path_for("--goals-csv", &args.goals_csv, id, several)?,
+            path_for("--mission-clock-csv", &args.mission_clock_csv, id, several)?,
         ));
     }
     // One daemon keeps the two workers it always had. A host runs its daemons on one thread
@@ -189,7 +196,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let mut writers = Vec::new();
         let mut tap_writers = Vec::new();
         let mut failed: Option<anyhow::Error> = None;
-        for ((&id, (tlog_path, goals_csv)), offset) in ids.iter().zip(paths).zip(offsets) {
+        for ((&id, (tlog_path, goals_csv, mission_clock_csv)), offset) in ids.iter().zip(paths).zip(offsets) {
             // Lines logged while setting daemon `id` up (its tlog writer's too) carry its id.
             let span = tracing::info_span!("daemon", uav = id);
             let setup = async {
@@ -278,6 +285,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     aviary::uav::run::DaemonOptions {
                         tlog: sink,
                         goals_csv,
+                        mission_clock_csv,
                         control_stall_s: None,
                     },
                 )

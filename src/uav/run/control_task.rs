@@ -63,6 +63,8 @@ pub(super) async fn control_task(
     let mut drops_logged_s = 0.0f64;
     let mut drops_logged_total = 0u64;
     let mut autopilot_clock = AutopilotClock::default();
+    // The autopilot's clock minus ours at the last fix, s (for the mission-clock record).
+    let mut autopilot_ahead_s: Option<f64> = None;
     let mut predictor = Predictor::with_lag(core.limits().accel_lag_tau_s);
     // The autopilot link's round trip (TIMESYNC), s; half of it is the uplink delay.
     let mut rtt_s: Option<f64> = None;
@@ -111,6 +113,7 @@ pub(super) async fn control_task(
                         }
                         None => autopilot_clock.measured_at(t_s, fix.autopilot_time_s),
                     };
+                    autopilot_ahead_s = Some(fix.autopilot_time_s - measured_s);
                     predictor.on_fix(measured_s, fix.vel_enu_mps, 0.5 * rtt_s.unwrap_or(0.0));
                     core.on_own_state(measured_s, UavState {
                         pos_enu_m: fix.pos_enu_m,
@@ -339,6 +342,9 @@ pub(super) async fn control_task(
                 if flown && mission_s > 0.0 {
                     l.write(mission_s, &g);
                 }
+            }
+            if let (Some(l), Some(ahead_s)) = (&mut out.clock_log, autopilot_ahead_s) {
+                l.observe(now + ahead_s, mission_s);
             }
             // A LAND commanded: the autopilot lands the vehicle where it is; we stop commanding it
             // (and say so: the coordinator takes a UAV out of control out of the formation).

@@ -243,6 +243,8 @@ pub(super) struct ControlOutputs {
     pub generator: watch::Sender<Option<(crate::geom::Vec3, f64)>>,
     /// The flown-goal record (`--goals-csv`).
     pub goal_log: Option<super::goal_log::GoalLog>,
+    /// The mission-clock record (`--mission-clock-csv`).
+    pub clock_log: Option<super::goal_log::MissionClockLog>,
     pub counters: watch::Sender<ControlCounters>,
     /// Fault injection: the control task's stall after each step (scaled s), see
     /// `DaemonOptions::control_stall_s`.
