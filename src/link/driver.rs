@@ -17,8 +17,10 @@
 //! answers alike); a HEARTBEAT that already shows the wanted mode or armed state also completes a
 //! step. Startup `wait_for_pilot` only requests the telemetry, streams (PX4) and waits until the
 //! pilot arms and selects OFFBOARD / GUIDED. Once engaged, a mode change away from
-//! OFFBOARD/GUIDED or a disarm is the pilot's (or the autopilot's failsafe's) decision: the
-//! driver *releases* the vehicle and never takes it back by itself. A daemon (re)started with
+//! OFFBOARD/GUIDED or a disarm is the pilot's (or the autopilot's failsafe's) decision: once
+//! [`RELEASE_HEARTBEATS`] heartbeats in a row over [`RELEASE_S`] say so (one forged heartbeat
+//! is not the autopilot's word), the driver *releases* the vehicle and never takes it back by
+//! itself. A daemon (re)started with
 //! `auto` takes over a vehicle that is armed only while it is still in OFFBOARD/GUIDED; one
 //! armed in any other mode (a failsafe's Hold after the old daemon died, or a pilot's) is
 //! released at once.
@@ -47,6 +49,13 @@ pub const TYPE_MASK_ACCEL_ONLY: u16 = 0x0C3F;
 pub const TIMESYNC_PERIOD_S: f64 = 1.0;
 /// Type mask: velocity only.
 pub const TYPE_MASK_VELOCITY_ONLY: u16 = 0x0DC7;
+
+/// Heartbeats in a row that must say the vehicle left our control (disarmed, or another mode)
+/// before the driver lets go of it; one that says it is ours again starts over. A single
+/// forged HEARTBEAT from the autopilot's address releases nothing.
+pub const RELEASE_HEARTBEATS: u32 = 3;
+/// ... and the time they must span, s (three of PX4's and ArduPilot's 1 Hz heartbeats).
+pub const RELEASE_S: f64 = 2.0;
 
 /// PX4 main mode OFFBOARD.
 pub const PX4_MAIN_OFFBOARD: u8 = 6;
@@ -194,6 +203,9 @@ pub struct Fix {
     pub vel_enu_mps: Vec3,
     /// When the autopilot measured it, on its own clock (`time_boot_ms`), s.
     pub autopilot_time_s: f64,
+    /// The fix check saw other fixes refused around it: someone else may speak for the
+    /// autopilot (see [`crate::link::fix_check`]).
+    pub contested: bool,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -231,6 +243,9 @@ pub struct Driver {
     pending: Option<Pending>,
     was_armed_before_arm_step: bool,
     events: Vec<DriverEvent>,
+    /// While engaged: since when, and in how many heartbeats in a row, the autopilot has said
+    /// the vehicle left our control.
+    leaving: Option<(f64, u32)>,
 }
 
 impl Driver {
@@ -255,6 +270,7 @@ impl Driver {
             last_setpoint_s: f64::NEG_INFINITY,
             last_heartbeat_sent_s: f64::NEG_INFINITY,
             pending: None,
+            leaving: None,
             was_armed_before_arm_step: false,
             events: Vec::new(),
         }
@@ -407,17 +423,21 @@ impl Driver {
             self.drops.fix_speed += 1;
             return None;
         }
-        let fix = Fix {
+        let mut fix = Fix {
             pos_enu_m: pos,
             vel_enu_mps: vel,
             autopilot_time_s: time_boot_ms as f64 / 1000.0,
+            contested: false,
         };
         if let Some(check) = self.fix_check.as_mut() {
-            match check.check(Sample {
+            let verdict = check.check(Sample {
                 t_s: fix.autopilot_time_s,
+                rx_s: now_s,
                 pos_enu_m: pos,
                 vel_enu_mps: vel,
-            }) {
+            });
+            fix.contested = check.contested(now_s);
+            match verdict {
                 FixVerdict::Accepted => {}
                 FixVerdict::Reanchored => self.drops.reanchored += 1,
                 FixVerdict::ImplausibleSpeed => {
@@ -430,6 +450,10 @@ impl Driver {
                 }
                 FixVerdict::OutOfOrder => {
                     self.drops.fix_out_of_order += 1;
+                    return None;
+                }
+                FixVerdict::TimeAhead => {
+                    self.drops.fix_time_ahead += 1;
                     return None;
                 }
             }
@@ -506,13 +530,20 @@ impl Driver {
         if self.phase == Phase::WaitHeartbeat {
             self.phase = Phase::Telemetry;
         }
-        if self.phase == Phase::Engaged && (!self.armed || !kind.is_control_mode(self.custom_mode))
-        {
-            self.phase = Phase::Released;
-            self.events.push(DriverEvent::Released {
-                custom_mode: self.custom_mode,
-                armed: self.armed,
-            });
+        let ours = self.armed && kind.is_control_mode(self.custom_mode);
+        if self.phase == Phase::Engaged && !ours {
+            let (since_s, count) = self.leaving.get_or_insert((now_s, 0));
+            *count += 1;
+            if *count >= RELEASE_HEARTBEATS && now_s - *since_s >= RELEASE_S {
+                self.leaving = None;
+                self.phase = Phase::Released;
+                self.events.push(DriverEvent::Released {
+                    custom_mode: self.custom_mode,
+                    armed: self.armed,
+                });
+            }
+        } else {
+            self.leaving = None;
         }
         self.advance(now_s);
     }

@@ -18,11 +18,13 @@ pub struct LinkDrops {
     pub fix_out_of_order: u64,
     /// Times a new consistent telemetry stream replaced the old one (not a drop: a warning).
     pub reanchored: u64,
+    /// Fixes stamped ahead of the autopilot's clock as seen from ours (a forged future time).
+    pub fix_time_ahead: u64,
 }
 
 impl LinkDrops {
     /// Every count with its name, in a fixed order (for logs and reports).
-    pub fn fields(&self) -> [(&'static str, u64); 7] {
+    pub fn fields(&self) -> [(&'static str, u64); 8] {
         [
             ("other_system", self.other_system),
             ("other_component", self.other_component),
@@ -31,6 +33,7 @@ impl LinkDrops {
             ("fix_jump", self.fix_jump),
             ("fix_out_of_order", self.fix_out_of_order),
             ("reanchored", self.reanchored),
+            ("fix_time_ahead", self.fix_time_ahead),
         ]
     }
 

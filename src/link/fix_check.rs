@@ -1,10 +1,22 @@
-//! Plausibility of the vehicle's own telemetry (pure): a fix is taken only when its speed is
-//! physically possible and it follows from the fix before it by the motion both report. A fix
-//! that jumps (a forged GLOBAL_POSITION_INT, a GPS glitch, an EKF reset) is refused; a new,
-//! self-consistent stream is adopted only after it has been consistent on its own for
-//! [`REANCHOR_S`] of autopilot time. Two streams interleaved (a forger beside the real
-//! autopilot) are never consistent for that long, so neither is taken: the daemon's
-//! position-stale failsafe then holds the vehicle on the autopilot's own estimate.
+//! Plausibility of the vehicle's own telemetry (pure), judged on the receiver's clock: a fix is
+//! taken only when its speed is physically possible, its time is not ahead of ours, and it
+//! follows from the last trusted fix by the motion both report.
+//!
+//! - Time: each fix carries the autopilot's time (`time_boot_ms`) and its arrival on our clock.
+//!   The autopilot's clock minus ours is tracked as its running maximum (the least-delayed fix
+//!   bounds it; drift allowed as in `uav::autopilot_clock`). A fix stamped more than
+//!   [`AHEAD_TOLERANCE_S`] ahead of that ([`FixVerdict::TimeAhead`]) is refused and moves
+//!   nothing, so a forged frame claiming to be 100 s newer neither fits any position nor makes
+//!   the real stream look old.
+//! - Motion: the time between two fixes that bounds their difference is the autopilot's, capped
+//!   by the time between their arrivals plus [`AHEAD_TOLERANCE_S`]: a claim cannot widen it.
+//! - A fix that jumps (a forged GLOBAL_POSITION_INT, a GPS glitch, an EKF reset) is refused; a
+//!   new, self-consistent stream is adopted only after it has been consistent on its own for
+//!   [`REANCHOR_S`] of autopilot time. Two streams interleaved (a forger beside the real
+//!   autopilot) are never consistent for that long, so neither is taken.
+//! - Contested: [`CONTESTED_REFUSALS`] refusals within [`CONTESTED_WINDOW_S`] of our clock mean
+//!   someone else speaks for the autopilot; [`FixCheck::contested`] says so, and the daemon's
+//!   innovation check (`uav::innovation`) then holds the vehicle on the autopilot's own estimate.
 
 use crate::control::Limits;
 use crate::geom::Vec3;
@@ -14,6 +26,18 @@ use crate::geom::Vec3;
 pub const REANCHOR_S: f64 = 1.0;
 /// Fixes a new stream must hold before it is adopted.
 pub const REANCHOR_FIXES: u32 = 5;
+/// How far a fix's time may run ahead of the autopilot's clock as tracked on ours, s: the
+/// jitter of the least-delayed path (a fix delayed less than the best one so far).
+pub const AHEAD_TOLERANCE_S: f64 = 0.25;
+/// Relative drift allowed between the autopilot's clock and ours (1 ms per s).
+pub const CLOCK_DRIFT: f64 = 1e-3;
+/// A step back of the autopilot's clock of more than this, s, with fixes that follow one
+/// another again, is a reboot: the clock is tracked anew.
+pub const CLOCK_RESET_S: f64 = 1.0;
+/// Refusals within [`CONTESTED_WINDOW_S`] that make the link contested.
+pub const CONTESTED_REFUSALS: usize = 5;
+/// The window over which refusals are counted, s of our clock.
+pub const CONTESTED_WINDOW_S: f64 = 2.0;
 
 /// The bounds a fix is checked against, from the fleet's `[limits]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,6 +88,8 @@ pub enum FixVerdict {
     Jump,
     /// The same autopilot time as the previous fix with other values, or an older time.
     OutOfOrder,
+    /// Stamped ahead of the autopilot's clock as seen from ours (a forged future time).
+    TimeAhead,
 }
 
 impl FixVerdict {
@@ -73,10 +99,13 @@ impl FixVerdict {
     }
 }
 
-/// One fix as the check sees it: fleet ENU, autopilot time.
+/// One fix as the check sees it: fleet ENU, the autopilot's time and its arrival on ours.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
+    /// When the autopilot says it measured it (its clock), s.
     pub t_s: f64,
+    /// When it arrived (our clock), s.
+    pub rx_s: f64,
     pub pos_enu_m: Vec3,
     pub vel_enu_mps: Vec3,
 }
@@ -92,6 +121,10 @@ pub struct FixCheck {
     prev_verdict: FixVerdict,
     chain_since_s: f64,
     chain_len: u32,
+    /// The autopilot's clock minus ours (the least-delayed fix's), and our time it was set.
+    ahead: Option<(f64, f64)>,
+    /// Our times of the recent refusals (at most [`CONTESTED_REFUSALS`]).
+    refused_rx_s: std::collections::VecDeque<f64>,
 }
 
 impl FixCheck {
@@ -103,13 +136,49 @@ impl FixCheck {
             prev_verdict: FixVerdict::Jump,
             chain_since_s: 0.0,
             chain_len: 0,
+            ahead: None,
+            refused_rx_s: std::collections::VecDeque::with_capacity(CONTESTED_REFUSALS),
         }
     }
 
-    /// Judges `s` and updates the state.
+    /// True while someone else seems to speak for the autopilot: [`CONTESTED_REFUSALS`]
+    /// fixes refused within [`CONTESTED_WINDOW_S`] before `now_s` (our clock).
+    pub fn contested(&self, now_s: f64) -> bool {
+        self.refused_rx_s.len() >= CONTESTED_REFUSALS
+            && self
+                .refused_rx_s
+                .front()
+                .is_some_and(|&t| now_s - t <= CONTESTED_WINDOW_S)
+    }
+
+    fn note_refusal(&mut self, rx_s: f64) {
+        if self.refused_rx_s.len() == CONTESTED_REFUSALS {
+            self.refused_rx_s.pop_front();
+        }
+        self.refused_rx_s.push_back(rx_s);
+    }
+
+    /// The autopilot's clock minus ours as tracked at `rx_s`, if known: the largest offset
+    /// seen (the least-delayed fix's), let down by the drift allowed since (so a clock that runs
+    /// slower than ours is followed; one that runs faster raises it fix by fix).
+    fn ahead_at(&self, rx_s: f64) -> Option<f64> {
+        self.ahead
+            .map(|(off, at)| off - CLOCK_DRIFT * (rx_s - at).max(0.0))
+    }
+
+    /// Judges `s` and updates the state; a refusal is also noted for [`FixCheck::contested`].
     pub fn check(&mut self, s: Sample) -> FixVerdict {
+        let v = self.judge(s);
+        if !v.usable() {
+            self.note_refusal(s.rx_s);
+        }
+        v
+    }
+
+    fn judge(&mut self, s: Sample) -> FixVerdict {
         let b = &self.bounds;
         let finite = s.t_s.is_finite()
+            && s.rx_s.is_finite()
             && s.pos_enu_m.iter().all(|c| c.is_finite())
             && s.vel_enu_mps.iter().all(|c| c.is_finite());
         if !finite
@@ -117,6 +186,13 @@ impl FixCheck {
             || s.vel_enu_mps.z.abs() > b.speed_vert_max_mps
         {
             return FixVerdict::ImplausibleSpeed;
+        }
+        // Its time against the autopilot's clock as seen from ours.
+        let offset = s.t_s - s.rx_s;
+        if let Some(ahead) = self.ahead_at(s.rx_s) {
+            if offset > ahead + AHEAD_TOLERANCE_S {
+                return FixVerdict::TimeAhead;
+            }
         }
         // The stream this fix belongs to.
         let follows_prev = self.prev.map(|p| self.follows(&p, &s));
@@ -152,26 +228,37 @@ impl FixCheck {
         };
         if verdict.usable() {
             self.accepted = Some(s);
+            // A fix less delayed than any before lowers the offset; one after a reboot (the
+            // autopilot's clock far behind, and the stream adopted) starts it anew.
+            self.ahead = match self.ahead_at(s.rx_s) {
+                Some(a) if verdict == FixVerdict::Accepted || offset > a - CLOCK_RESET_S => {
+                    Some((a.max(offset), s.rx_s))
+                }
+                _ => Some((offset, s.rx_s)),
+            };
         }
         self.prev_verdict = verdict;
         verdict
     }
 
-    /// Does `b` follow from `a` by the motion both report?
+    /// Does `b` follow from `a` by the motion both report, within what the vehicle can have
+    /// done in the time between them (the autopilot's, capped by the arrivals' on our clock)?
     fn follows(&self, a: &Sample, b: &Sample) -> Follows {
         let dt = b.t_s - a.t_s;
         if dt == 0.0 {
-            return if a == b { Follows::Same } else { Follows::No };
+            let same = a.pos_enu_m == b.pos_enu_m && a.vel_enu_mps == b.vel_enu_mps;
+            return if same { Follows::Same } else { Follows::No };
         }
         if dt < 0.0 {
             return Follows::Older;
         }
         let bd = &self.bounds;
+        let dt_bound = dt.min((b.rx_s - a.rx_s).max(0.0) + AHEAD_TOLERANCE_S);
         let predicted = a.pos_enu_m + (a.vel_enu_mps + b.vel_enu_mps) * (0.5 * dt);
         let pos_err = (b.pos_enu_m - predicted).norm();
         let vel_err = (b.vel_enu_mps - a.vel_enu_mps).norm();
-        if pos_err <= bd.pos_slack_m + bd.accel_max_mps2 * dt * dt
-            && vel_err <= bd.vel_slack_mps + bd.accel_max_mps2 * dt
+        if pos_err <= bd.pos_slack_m + bd.accel_max_mps2 * dt_bound * dt_bound
+            && vel_err <= bd.vel_slack_mps + bd.accel_max_mps2 * dt_bound
         {
             Follows::Yes
         } else {
@@ -196,9 +283,11 @@ mod tests {
         FixBounds::from_limits(&Limits::default())
     }
 
+    /// A fix measured at `t` that arrived 30 ms later.
     fn s(t: f64, x: f64, vx: f64) -> Sample {
         Sample {
             t_s: t,
+            rx_s: t + 0.03,
             pos_enu_m: Vec3::new(x, 0.0, 5.0),
             vel_enu_mps: Vec3::new(vx, 0.0, 0.0),
         }
@@ -316,5 +405,61 @@ mod tests {
         assert!(c.check(s(0.0, 0.0, 1.0)).usable());
         // 3 s of link cut: 3 m flown plus a 10 m deviation is within 15 m/s² * 9 s².
         assert_eq!(c.check(s(3.0, 13.0, 1.0)), FixVerdict::Accepted);
+    }
+
+    #[test]
+    fn a_fix_stamped_ahead_of_the_autopilots_clock_is_refused_and_moves_nothing() {
+        let mut c = FixCheck::new(bounds());
+        for k in 0..50 {
+            let t = k as f64 * 0.02;
+            assert!(c.check(s(t, t, 1.0)).usable());
+        }
+        // A forged frame claiming to be 100 s newer, anywhere: refused as ahead of the clock.
+        let mut forged = s(101.0, 500.0, 1.0);
+        forged.rx_s = 1.0 + 0.03;
+        assert_eq!(c.check(forged), FixVerdict::TimeAhead);
+        // The real stream goes on, not taken for old.
+        assert_eq!(c.check(s(1.0, 1.0, 1.0)), FixVerdict::Accepted);
+        // A claim within the tolerance cannot widen the motion bound: 0.24 s "later" but
+        // arriving with the next real fix, 5 m off.
+        let mut near = s(1.26, 6.26, 1.0);
+        near.rx_s = 1.02 + 0.03;
+        assert_eq!(c.check(near), FixVerdict::Jump);
+        assert_eq!(c.check(s(1.02, 1.02, 1.0)), FixVerdict::Accepted);
+    }
+
+    #[test]
+    fn fixes_delayed_and_then_delivered_together_are_still_accepted() {
+        let mut c = FixCheck::new(bounds());
+        for k in 0..50 {
+            let t = k as f64 * 0.02;
+            assert!(c.check(s(t, t, 1.0)).usable());
+        }
+        // A 0.5 s stall of the link, then the 25 fixes it held arrive within 10 ms.
+        for k in 50..75 {
+            let t = k as f64 * 0.02;
+            let mut f = s(t, t, 1.0);
+            f.rx_s = 1.5 + 0.03 + (k - 50) as f64 * 0.0004;
+            assert_eq!(c.check(f), FixVerdict::Accepted, "t {t}");
+        }
+    }
+
+    #[test]
+    fn refusals_beside_the_accepted_stream_make_the_link_contested_for_a_while() {
+        let mut c = FixCheck::new(bounds());
+        for k in 0..50 {
+            let t = k as f64 * 0.02;
+            assert!(c.check(s(t, t, 1.0)).usable());
+            assert!(!c.contested(t + 0.03));
+        }
+        // A forger's stream 10 m away at the same rate, interleaved.
+        for k in 50..60 {
+            let t = k as f64 * 0.02;
+            assert!(!c.check(s(t + 0.001, 10.0 + t, 1.0)).usable());
+            assert!(c.check(s(t, t, 1.0)).usable());
+        }
+        assert!(c.contested(1.2 + 0.03));
+        // The forger gone, the contest ends with the window.
+        assert!(!c.contested(1.2 + CONTESTED_WINDOW_S + 0.1));
     }
 }

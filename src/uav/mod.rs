@@ -8,6 +8,7 @@ pub mod core;
 pub mod deadline;
 pub mod formation;
 pub mod hold;
+pub mod innovation;
 pub mod live_obstacles;
 pub mod mission;
 pub mod neighbours;

@@ -61,6 +61,9 @@ pub struct Predictor {
     fixes: VecDeque<(f64, Vec3)>,
     /// Acceleration the commands do not explain, m/s^2 (zero until a window of fixes is in).
     disturbance_mps2: Vec3,
+    /// Its size before the cap, m/s^2, when the last window was driven by our commands
+    /// throughout (None: not judged), for the innovation check (`uav::innovation`).
+    unexplained_mps2: Option<f64>,
     /// The autopilot's first-order acceleration lag, s (0: commands act at once).
     lag_tau_s: f64,
 }
@@ -112,6 +115,7 @@ impl Predictor {
             if self.fixes.back().is_some_and(|(t, _)| *t > meas_s) {
                 self.fixes.clear();
                 self.disturbance_mps2 = Vec3::zeros();
+                self.unexplained_mps2 = None;
             }
             return;
         }
@@ -138,11 +142,13 @@ impl Predictor {
             .any(|(t, a)| a.is_none() && *t + uplink_s > t0 - 0.1 && *t + uplink_s < meas_s);
         if !covered || holding {
             self.disturbance_mps2 = Vec3::zeros();
+            self.unexplained_mps2 = None;
             return;
         }
         let (dv, _) = self.commanded(t0, meas_s, uplink_s);
         let d = (vel_enu_mps - v0 - dv) / span;
         let n = d.norm();
+        self.unexplained_mps2 = Some(n);
         self.disturbance_mps2 = if n > DISTURBANCE_MAX_MPS2 {
             d * (DISTURBANCE_MAX_MPS2 / n)
         } else {
@@ -153,6 +159,12 @@ impl Predictor {
     /// The acceleration the fixes show beyond the commands, m/s^2.
     pub fn disturbance_mps2(&self) -> Vec3 {
         self.disturbance_mps2
+    }
+
+    /// How much acceleration the last window of fixes shows beyond the commands, m/s^2, before
+    /// the cap: None unless our commands drove the vehicle throughout it.
+    pub fn unexplained_mps2(&self) -> Option<f64> {
+        self.unexplained_mps2
     }
 
     /// A setpoint went out at `t_s`.

@@ -89,6 +89,9 @@ enum SetpointCmd {
     ZeroVelocity,
     /// Hand the vehicle to the autopilot's landing (MAV_CMD_NAV_LAND), stream no more.
     Land,
+    /// Hand the vehicle to the autopilot's configured hold mode (`[[uav]].shutdown`), stream
+    /// no more: our picture of it cannot be trusted (`uav::innovation`).
+    HoldMode,
 }
 
 /// Seconds (daemon clock) between two info-level summaries of the autopilot link's drops.

@@ -295,8 +295,12 @@ fn ardupilot_sequence_guided_arm_takeoff_then_engaged() {
             hold_enu_m: Vec3::new(12.0, 21.0, 4.8f32 as f64)
         }]
     );
-    // The pilot switches to LOITER: released, never taken back.
+    // The pilot switches to LOITER: released once three heartbeats over 2 s say so, never
+    // taken back.
+    d.on_message(5.0, &hdr(), &hb(ap, 5, true));
     d.on_message(6.0, &hdr(), &hb(ap, 5, true));
+    assert_eq!(d.phase(), Phase::Engaged);
+    d.on_message(7.0, &hdr(), &hb(ap, 5, true));
     assert_eq!(d.phase(), Phase::Released);
     assert!(!d.wants_setpoints());
     assert!(cmd_of(&d.poll(7.0)).is_none());

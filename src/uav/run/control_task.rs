@@ -15,6 +15,7 @@ use crate::uav::admission::Refusal;
 use crate::uav::autopilot_clock::AutopilotClock;
 use crate::uav::core::{Decision, GoalSource, HoldReason, UavCore};
 use crate::uav::deadline::{DeadlineMonitor, Transition};
+use crate::uav::innovation::{Cause, InnovationCheck, Verdict};
 use crate::uav::neighbours::NeighbourEvent;
 use crate::uav::predict::Predictor;
 use tokio::sync::{mpsc, watch};
@@ -66,6 +67,8 @@ pub(super) async fn control_task(
     // The autopilot's clock minus ours at the last fix, s (for the mission-clock record).
     let mut autopilot_ahead_s: Option<f64> = None;
     let mut predictor = Predictor::with_lag(core.limits().accel_lag_tau_s);
+    // Our commands against what the telemetry says happened (see `uav::innovation`).
+    let mut innovation = InnovationCheck::default();
     // The autopilot link's round trip (TIMESYNC), s; half of it is the uplink delay.
     let mut rtt_s: Option<f64> = None;
     let mut deadlines = DeadlineMonitor::new(1.0 / control_hz);
@@ -115,6 +118,25 @@ pub(super) async fn control_task(
                     };
                     autopilot_ahead_s = Some(fix.autopilot_time_s - measured_s);
                     predictor.on_fix(measured_s, fix.vel_enu_mps, 0.5 * rtt_s.unwrap_or(0.0));
+                    let following = out.status.borrow().active;
+                    match innovation.on_fix(
+                        t_s,
+                        fix.contested,
+                        predictor.unexplained_mps2().filter(|_| following),
+                        fix.vel_enu_mps.norm(),
+                    ) {
+                        Some(Cause::Contested) => warn!(
+                            trips = innovation.trips(),
+                            "telemetry contested: fixes of another stream refused beside ours; \
+                             holding on the autopilot's own estimate"
+                        ),
+                        Some(Cause::Unexplained { mps2 }) => warn!(
+                            trips = innovation.trips(),
+                            unexplained_mps2 = format_args!("{mps2:.1}"),
+                            "telemetry runs against our commands; holding on the autopilot's own estimate"
+                        ),
+                        None => {}
+                    }
                     core.on_own_state(measured_s, UavState {
                         pos_enu_m: fix.pos_enu_m,
                         vel_enu_mps: fix.vel_enu_mps,
@@ -237,7 +259,19 @@ pub(super) async fn control_task(
                     }
                 }
             }
+            innovation.tick(now);
+            let verdict = innovation.verdict();
             let (cmd, m) = match decision {
+                // Our picture is not to be trusted: the autopilot holds on its own estimate,
+                // and past the hold's time in its own hold mode (we let go of the vehicle).
+                _ if verdict == Verdict::HoldMode => (
+                    SetpointCmd::HoldMode,
+                    Mode::Hold("telemetry implausible: hold mode"),
+                ),
+                _ if matches!(verdict, Verdict::Hold { .. }) => (
+                    SetpointCmd::ZeroVelocity,
+                    Mode::Hold("telemetry implausible"),
+                ),
                 Decision::Accel { .. } if delay_hold => (
                     SetpointCmd::ZeroVelocity,
                     Mode::Hold("autopilot link too slow"),
@@ -348,6 +382,10 @@ pub(super) async fn control_task(
             }
             // A LAND commanded: the autopilot lands the vehicle where it is; we stop commanding it
             // (and say so: the coordinator takes a UAV out of control out of the formation).
+            if matches!(cmd, SetpointCmd::HoldMode) && out.status.borrow().active {
+                warn!("telemetry still implausible: the autopilot's hold mode takes the vehicle");
+                out.status.send_modify(|s| s.active = false);
+            }
             let cmd = if core.landing() {
                 if out.status.borrow().active {
                     warn!("landing: the autopilot lands the vehicle where it is");

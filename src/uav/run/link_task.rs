@@ -237,6 +237,10 @@ pub(super) async fn link_task(mut t: LinkTask) {
                             t.driver.land(now);
                             None
                         }
+                        Some(SetpointCmd::HoldMode) => {
+                            t.driver.begin_shutdown(now);
+                            None
+                        }
                         _ if !t.driver.wants_setpoints() => None,
                         Some(SetpointCmd::Accel(a)) => Some(t.driver.accel_setpoint(now, a)),
                         Some(SetpointCmd::ZeroVelocity) => Some(t.driver.zero_velocity_setpoint(now)),
