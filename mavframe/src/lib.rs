@@ -23,7 +23,7 @@ pub use encode::{EncodeError, Encoder};
 pub use frame::{frame_len, Decoder, Frame, Signature};
 pub use signing::{
     signing_units_from_unix_us, wall_timestamp, Signer, SigningClock, Verifier, FUTURE_TOLERANCE,
-    NEW_STREAM_SKEW, NEW_STREAM_WINDOW, SIGNING_UNITS_PER_S,
+    PAST_TOLERANCE, SIGNING_UNITS_PER_S,
 };
 
 /// The dialect every user of this crate speaks: CRC_EXTRA and message ids come from it.
@@ -58,8 +58,9 @@ pub enum DropReason {
     /// Signed with another key, or tampered with.
     #[error("bad signature")]
     BadSignature,
-    /// Correctly signed but not newer than its stream's last frame, or a new stream that starts
-    /// before the verifier did (see [`Verifier`]).
+    /// Correctly signed but not newer than its stream's last frame, more than
+    /// [`PAST_TOLERANCE`] behind our clock, or a new stream that starts before the verifier did
+    /// (see [`Verifier`]).
     #[error("replayed")]
     Replay,
     /// Correctly signed with a timestamp more than [`FUTURE_TOLERANCE`] ahead of our clock.

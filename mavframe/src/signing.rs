@@ -2,18 +2,31 @@
 //! timestamps, and signing outgoing frames.
 //!
 //! Timestamps count 10 µs units since 2015-01-01 UTC. A [`Verifier`] checks them against its
-//! [`SigningClock`] *after* the signature (so only a key holder can move its state):
-//! - more than [`FUTURE_TOLERANCE`] (10 s) ahead of our clock: refused
-//!   ([`DropReason::FutureTimestamp`]) and *nothing is stored*, so one such frame cannot make
-//!   every later legitimate frame of its stream look like a replay; a key holder whose clock was
-//!   ahead and steps back loses at most that much;
+//! [`SigningClock`] *after* the signature (so only a key holder can move its state). A frame's
+//! timestamp must lie within a window of our clock, from [`PAST_TOLERANCE`] (2 s) behind it to
+//! [`FUTURE_TOLERANCE`] (1 s) ahead of it:
+//! - more than [`FUTURE_TOLERANCE`] ahead: refused ([`DropReason::FutureTimestamp`]) and
+//!   *nothing is stored*;
+//! - more than [`PAST_TOLERANCE`] behind: refused ([`DropReason::Replay`]), whether its stream
+//!   is known here or not, so a frame sent to another receiver cannot be replayed here later;
 //! - a known (link id, system, component) stream: the timestamp must be newer than its last
 //!   accepted one ([`DropReason::Replay`]);
-//! - a new stream: the timestamp must be at least the verifier's creation (the process start)
-//!   minus [`NEW_STREAM_SKEW`] (5 s, for senders whose clock lags ours) and not more than
-//!   [`NEW_STREAM_WINDOW`] (60 s) behind our clock. So a frame captured before a restart cannot
-//!   be replayed to the restarted process; a sender lagging more than 5 s is accepted once its
-//!   clock passes our start minus 5 s.
+//! - a new stream: the timestamp must not be before the verifier's creation (the process
+//!   start; [`DropReason::Replay`]), so a frame captured before a restart is refused after it.
+//!
+//! The widths: the senders' clocks follow NTP or GPS (milliseconds apart), and an autopilot's
+//! signing clock moves up to the timestamps of the signed frames it accepts from us; the past
+//! side also covers the network's delay and a receiver that reads its socket late. What is left
+//! open is bounded by the window:
+//! - an accepted frame stamped ahead (by at most [`FUTURE_TOLERANCE`]) makes its stream's later
+//!   frames look like replays only until the sender's clock passes that stamp: at most
+//!   [`FUTURE_TOLERANCE`] after we accepted it for a sender in step with us (a sender lagging
+//!   by L, L longer);
+//! - a frame can be replayed to a receiver that has not heard its stream only within
+//!   [`PAST_TOLERANCE`] of its stamp, and never across the receiver's start;
+//! - a new stream whose clock lags ours by L is accepted L after our start; a sender whose clock
+//!   lags ours by more than [`PAST_TOLERANCE`] or leads it by more than [`FUTURE_TOLERANCE`] is
+//!   refused until the clocks agree.
 
 use crate::frame::Frame;
 use crate::{DropReason, MAX_FRAME};
@@ -24,13 +37,13 @@ use std::sync::Arc;
 
 /// Signing timestamp units per second (they count 10 µs).
 pub const SIGNING_UNITS_PER_S: u64 = 100_000;
-/// A new signed stream may start at most this long (one minute) before our clock.
-pub const NEW_STREAM_WINDOW: u64 = 60 * SIGNING_UNITS_PER_S;
-/// A new signed stream may start at most this long (5 s) before the verifier was created (the
-/// process start): the clock skew tolerated without delay between a sender and us.
-pub const NEW_STREAM_SKEW: u64 = 5 * SIGNING_UNITS_PER_S;
-/// A signed frame more than this far (10 s) ahead of our clock is refused, and stores nothing.
-pub const FUTURE_TOLERANCE: u64 = 10 * SIGNING_UNITS_PER_S;
+/// A signed frame more than this far (1 s) ahead of our clock is refused, and stores nothing;
+/// also the longest a stream is locked out by an accepted frame stamped ahead (see the module
+/// doc).
+pub const FUTURE_TOLERANCE: u64 = SIGNING_UNITS_PER_S;
+/// A signed frame more than this far (2 s) behind our clock is refused as a replay: clock
+/// offset, the network's delay and a receiver reading late fit in it.
+pub const PAST_TOLERANCE: u64 = 2 * SIGNING_UNITS_PER_S;
 
 /// Signing units for a Unix time in microseconds.
 pub fn signing_units_from_unix_us(unix_us: u128) -> u64 {
@@ -97,7 +110,7 @@ fn signature_of(key: &[u8; 32], frame: &[u8]) -> [u8; 6] {
 pub struct Verifier {
     key: [u8; 32],
     clock: SigningClock,
-    /// The clock when the verifier was made: new streams may not start (much) before it.
+    /// The clock when the verifier was made: new streams may not start before it.
     started: u64,
     /// Last accepted timestamp per (link id, system id, component id). Only correctly signed
     /// frames add entries, so only a key holder can grow it (at most 2^24 streams).
@@ -141,12 +154,12 @@ impl Verifier {
         if ts > now.saturating_add(FUTURE_TOLERANCE) {
             return Err(DropReason::FutureTimestamp);
         }
+        if ts.saturating_add(PAST_TOLERANCE) < now {
+            return Err(DropReason::Replay);
+        }
         let fresh = match self.streams.get(&stream) {
             Some(&last) => ts > last,
-            None => {
-                ts >= self.started.saturating_sub(NEW_STREAM_SKEW)
-                    && ts.saturating_add(NEW_STREAM_WINDOW) >= now
-            }
+            None => ts >= self.started,
         };
         if !fresh {
             return Err(DropReason::Replay);

@@ -1,5 +1,5 @@
 //! Framing and signing: lengths, every check with its reason, resynchronisation and its bound,
-//! and the timestamp rules on a manual clock.
+//! and (in [`window`]) the timestamp rules on a manual clock.
 
 use crate::dialect::{MavMessage, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA};
 use crate::*;
@@ -9,6 +9,8 @@ const KEY: [u8; 32] = [7u8; 32];
 /// Signing units of 2025-06-01 (a fixed "now" for the clock tests).
 const NOW: u64 = 328_000_000 * SIGNING_UNITS_PER_S;
 const S: u64 = SIGNING_UNITS_PER_S;
+
+mod window;
 
 fn pos() -> MavMessage {
     MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
@@ -205,67 +207,6 @@ fn signed_timestamps_are_our_clock_strictly_increasing() {
     let mut wall = Encoder::new(1, 191, Some(Signer::new(KEY, 0, SigningClock::Wall)));
     let w = ts(&frame(&mut wall, &pos()));
     assert!(w.abs_diff(wall_timestamp()) < 10 * S, "{w}");
-}
-
-#[test]
-fn a_frame_captured_before_a_restart_is_refused_after_it() {
-    let (mut op, op_clock) = signed_at(255, NOW);
-    let (mut rx, _) = verifying_at(NOW);
-    let captured = frame(&mut op, &pos());
-    assert!(one(&mut rx, &captured).is_ok());
-    // Restarted 20 s later: inside the 60 s window, but older than the start minus the skew.
-    let (mut restarted, _) = verifying_at(NOW + 20 * S);
-    assert_eq!(one(&mut restarted, &captured), Err(DropReason::Replay));
-    op_clock.set(NOW + 20 * S);
-    assert!(one(&mut restarted, &frame(&mut op, &pos())).is_ok());
-    // Lagging by the skew is accepted at once; lagging more, once the clock passes start - skew.
-    let (mut fresh, _) = verifying_at(NOW);
-    let (mut slow, _) = signed_at(4, NOW - NEW_STREAM_SKEW);
-    assert!(one(&mut fresh, &frame(&mut slow, &pos())).is_ok());
-    let (mut slower, slower_clock) = signed_at(5, NOW - 2 * NEW_STREAM_SKEW);
-    assert_eq!(
-        one(&mut fresh, &frame(&mut slower, &pos())),
-        Err(DropReason::Replay)
-    );
-    slower_clock.set(NOW - NEW_STREAM_SKEW + 1);
-    assert!(one(&mut fresh, &frame(&mut slower, &pos())).is_ok());
-}
-
-#[test]
-fn a_far_future_frame_is_refused_and_does_not_poison_its_stream() {
-    let (mut rx, rx_clock) = verifying_at(NOW);
-    let (mut tx, tx_clock) = signed_at(250, NOW);
-    assert!(one(&mut rx, &frame(&mut tx, &pos())).is_ok());
-    tx_clock.set(NOW + 86_400 * S);
-    let future = frame(&mut tx, &pos());
-    assert_eq!(one(&mut rx, &future), Err(DropReason::FutureTimestamp));
-    // A sender with its clock put right, on the same stream, is still accepted.
-    let (mut fixed, fixed_clock) = signed_at(250, NOW + S);
-    assert!(one(&mut rx, &frame(&mut fixed, &pos())).is_ok());
-    let (mut rx2, _) = verifying_at(NOW);
-    assert_eq!(one(&mut rx2, &future), Err(DropReason::FutureTimestamp));
-    assert!(one(&mut rx2, &frame(&mut fixed, &pos())).is_ok());
-    // Within the tolerance is accepted and then counts for the replay check.
-    fixed_clock.set(NOW + FUTURE_TOLERANCE);
-    let ahead = frame(&mut fixed, &pos());
-    assert!(one(&mut rx, &ahead).is_ok());
-    assert_eq!(one(&mut rx, &ahead), Err(DropReason::Replay));
-    // The rule is relative to our clock: a day on, the refused frame is an ordinary one.
-    rx_clock.set(NOW + 86_400 * S);
-    assert!(one(&mut rx, &future).is_ok());
-}
-
-#[test]
-fn a_long_running_verifier_refuses_new_streams_older_than_a_minute() {
-    let (mut rx, rx_clock) = verifying_at(NOW);
-    rx_clock.set(NOW + 3_600 * S);
-    let (mut old, old_clock) = signed_at(6, NOW + 3_600 * S - NEW_STREAM_WINDOW - 1);
-    assert_eq!(
-        one(&mut rx, &frame(&mut old, &pos())),
-        Err(DropReason::Replay)
-    );
-    old_clock.set(NOW + 3_600 * S - NEW_STREAM_WINDOW);
-    assert!(one(&mut rx, &frame(&mut old, &pos())).is_ok());
 }
 
 #[test]

@@ -23,11 +23,11 @@
 //! **Signing** (with a key): unsigned frames (MAVLink 1 included) and frames signed with another
 //! key are dropped; signature timestamps are checked against the codec's [`SigningClock`] (the
 //! wall clock, or a manual one in tests) by the rules of `mavframe::signing`: a frame more than
-//! [`FUTURE_TOLERANCE`] (10 s) ahead is refused without poisoning its stream
-//! ([`DropReason::FutureTimestamp`]); a known stream must move forward, and a new one may not
-//! start before the codec's creation (the process start) minus [`NEW_STREAM_SKEW`] nor more
-//! than [`NEW_STREAM_WINDOW`] behind our clock ([`DropReason::Replay`]), so a frame captured
-//! before a restart is refused by the restarted process.
+//! [`FUTURE_TOLERANCE`] (1 s) ahead is refused without poisoning its stream
+//! ([`DropReason::FutureTimestamp`]); one more than [`PAST_TOLERANCE`] (2 s) behind is refused,
+//! a known stream must move forward, and a new one may not start before the codec's creation
+//! (the process start) ([`DropReason::Replay`]), so a frame captured before a restart is refused
+//! by the restarted process, and one sent to another receiver cannot be replayed here later.
 //!
 //! Framing, CRC and signing are `mavframe`'s (shared with the mock autopilots and the .tlog
 //! reader); this module adds the datagram accounting and the swarm message mapping.
@@ -50,8 +50,8 @@ mod reason;
 pub use reason::DropReason;
 
 pub use mavframe::{
-    signing_units_from_unix_us, wall_timestamp, SigningClock, FUTURE_TOLERANCE, NEW_STREAM_SKEW,
-    NEW_STREAM_WINDOW, SIGNING_UNITS_PER_S,
+    signing_units_from_unix_us, wall_timestamp, SigningClock, FUTURE_TOLERANCE, PAST_TOLERANCE,
+    SIGNING_UNITS_PER_S,
 };
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER: the component of every UAV daemon.

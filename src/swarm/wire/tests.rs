@@ -451,14 +451,15 @@ fn the_codec_applies_the_signing_rules_on_its_clock() {
     assert_eq!(ts(&captured), NOW);
     assert!(one(&mut rx, &captured).is_ok());
     assert_eq!(one(&mut rx, &captured), Err(DropReason::Replay));
-    let (mut restarted, _) = codec_at(Identity::uav(3), NOW + 20 * S);
+    // Restarted a second later: the frame is within the past window but older than the start.
+    let (mut restarted, _) = codec_at(Identity::uav(3), NOW + S);
     assert_eq!(one(&mut restarted, &captured), Err(DropReason::Replay));
     tx_clock.set(NOW + 86_400 * S);
     let future = tx.encode(&goal());
     assert_eq!(one(&mut rx, &future), Err(DropReason::FutureTimestamp));
     let (mut fixed, _) = codec_at(Identity::coordinator(250), NOW + S);
     assert!(one(&mut rx, &fixed.encode(&goal())).is_ok(), "not poisoned");
-    let (mut old, _) = codec_at(Identity::uav(6), NOW - NEW_STREAM_WINDOW - 1);
+    let (mut old, _) = codec_at(Identity::uav(6), NOW - PAST_TOLERANCE - 1);
     assert_eq!(one(&mut rx, &old.encode(&state())), Err(DropReason::Replay));
     let mut wall = SwarmCodec::new(Identity::uav(1), Some(KEY));
     let w = ts(&wall.encode(&state()));
