@@ -4,9 +4,13 @@
 //!
 //! Bounded: a log stops growing at its size cap ([`DEFAULT_CAP_BYTES`], 256 MiB, for `--tlog`)
 //! with one warning; it is not rotated, so the recording keeps the start of the flight, which the
-//! flight replayer needs. The swarm transport records only the frames it accepts (and every frame
-//! it sends), so junk, forged or replayed traffic does not reach the log at all; a host's tap
-//! records the group's accepted frames once for the daemons it serves. Recording never
+//! flight replayer needs. Only frames that passed the receiver's checks are recorded (and every
+//! frame sent), so junk, forged, replayed or foreign traffic does not reach the log at all: the
+//! swarm transport records the frames it accepts (signature, replay, allowlist), a host's tap
+//! those of the group once for the daemons it serves, and the autopilot link the frames, as
+//! they arrived, that passed its checks (signature and timestamps on a signed link) and the
+//! driver's lock onto our autopilot; what was refused is counted by reason instead
+//! (`link::drops`, the swarm's drop counters). Recording never
 //! blocks a sender: when the writer falls more than [`QUEUE_BYTES`] behind, records are
 //! lost, counted and warned about once. The writer gathers records for [`FLUSH_PERIOD`] before it
 //! writes them, so a busy link costs a write a tenth of a second, not one a frame.
@@ -69,17 +73,6 @@ fn records_of(bytes: &[u8]) -> impl Iterator<Item = (u64, &[u8])> {
         rest = &rest[8 + n..];
         Some((t, frame))
     })
-}
-
-/// The MAVLink 2 wire bytes of a decoded message (for links whose transport hands over messages,
-/// not bytes: the autopilot link). A frame that arrived signed is logged unsigned.
-pub fn mavlink2_bytes(
-    header: mavlink::MavHeader,
-    msg: &mavlink::dialects::ardupilotmega::MavMessage,
-) -> Vec<u8> {
-    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
-    raw.serialize_message(header, msg);
-    raw.raw_bytes().to_vec()
 }
 
 /// Errors opening a log.
@@ -184,22 +177,6 @@ mod tests {
         assert_eq!(back.len(), 2);
         assert_eq!(back[1].0, 7);
         assert_eq!(back[1].1, frames[1]);
-    }
-
-    #[test]
-    fn decoded_messages_become_whole_frames() {
-        use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA};
-        let h = mavlink::MavHeader {
-            system_id: 3,
-            component_id: 191,
-            sequence: 9,
-        };
-        let bytes = mavlink2_bytes(h, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-        assert_eq!(frame_len(&bytes), Some(bytes.len()));
-        assert_eq!(
-            (bytes[0], bytes[4], bytes[5], bytes[6]),
-            (STX_V2, 9, 3, 191)
-        );
     }
 
     #[tokio::test]

@@ -1,26 +1,22 @@
 //! The MAVLink link to this companion's flight controller: connection strings, the connection
-//! itself (MAVLink 2, system id = UAV id, component MAV_COMP_ID_ONBOARD_COMPUTER, optional
-//! signing), the WGS-84 -> fleet ENU mapping, and the pure autopilot state machine
-//! ([`driver::Driver`]) that runs the startup and shutdown sequences.
+//! itself ([`conn`]: MAVLink 2, system id = UAV id, component MAV_COMP_ID_ONBOARD_COMPUTER,
+//! optional signing) and its frame checks ([`frames`], counted in [`drops`]), the WGS-84 ->
+//! fleet ENU mapping, and the pure autopilot state machine ([`driver::Driver`]) that runs the
+//! startup and shutdown sequences.
 
+pub mod conn;
 pub mod delay;
 pub mod driver;
 pub mod drops;
 pub mod fix_check;
+pub mod frames;
 pub mod geo;
 pub mod socket;
 
-use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{
-    AsyncConnectable, AsyncConnection, AsyncMavConnection, MavHeader, MavlinkVersion,
-    SigningConfig, UdpConfig, UdpMode,
-};
+pub use conn::{connect, AutopilotConnection, AutopilotLink, LinkReceiver, LinkSender, SendError};
 
 /// MAV_COMP_ID_ONBOARD_COMPUTER: the component id of this companion.
 pub const COMPANION_COMPONENT_ID: u8 = 191;
-
-/// The MAVLink connection to the autopilot (ardupilotmega dialect, a superset of common).
-pub type AutopilotConnection = AsyncConnection<MavMessage>;
 
 /// Why a connection string or a connection failed.
 #[derive(Debug, thiserror::Error)]
@@ -175,63 +171,6 @@ pub(crate) fn is_unicast(ip: &std::net::IpAddr) -> bool {
             !(v4.is_unspecified() || v4.is_broadcast() || v4.is_multicast())
         }
         std::net::IpAddr::V6(v6) => !(v6.is_unspecified() || v6.is_multicast()),
-    }
-}
-
-/// Opens the link of vehicle `vehicle_id`: MAVLink 2 only; with `signing_key`, everything sent
-/// is signed and only correctly signed frames are accepted. UDP links are locked onto the
-/// autopilot ([`socket`]): connected to its address, so nobody else's datagram reaches the
-/// daemon. TCP and serial links are point-to-point already. Returns the connection and, for
-/// UDP, the autopilot's address.
-pub async fn connect(
-    link: &str,
-    vehicle_id: u8,
-    signing_key: Option<[u8; 32]>,
-) -> Result<(AutopilotConnection, Option<std::net::SocketAddr>), LinkError> {
-    let addr = LinkAddress::parse(link)?;
-    let err = |source| LinkError::Connect {
-        link: link.to_string(),
-        source,
-    };
-    let (mut conn, peer) = match &addr {
-        LinkAddress::UdpIn { .. } | LinkAddress::UdpOut { .. } => {
-            let mut dropped = 0u64;
-            let locked = socket::open_locked(&addr, link, vehicle_id, signing_key, |from, why| {
-                dropped += 1;
-                // Rate-limited: 1, 2, 4, 8, ... (a flood before the lock writes a few lines).
-                if dropped.is_power_of_two() {
-                    tracing::warn!(%from, reason = ?why, dropped, "datagram before the autopilot's heartbeat dropped");
-                }
-            })
-            .await?;
-            let peer = locked.peer;
-            let cfg = UdpConfig::from_socket(locked.socket, UdpMode::Udpout).map_err(err)?;
-            (
-                cfg.connect_async::<MavMessage>().await.map_err(err)?,
-                Some(peer),
-            )
-        }
-        _ => (
-            mavlink::connect_async::<MavMessage>(&addr.to_mavlink())
-                .await
-                .map_err(err)?,
-            None,
-        ),
-    };
-    conn.set_protocol_version(MavlinkVersion::V2);
-    conn.set_allow_recv_any_version(false);
-    if let Some(key) = signing_key {
-        conn.setup_signing(Some(SigningConfig::new(key, 0, true, false)));
-    }
-    Ok((conn, peer))
-}
-
-/// The header of everything this companion sends (the connection fills in the sequence).
-pub fn header(uav_id: u8) -> MavHeader {
-    MavHeader {
-        system_id: uav_id as u32,
-        component_id: COMPANION_COMPONENT_ID,
-        sequence: 0,
     }
 }
 

@@ -7,14 +7,16 @@
 //!   local address its route to HOST uses, e.g. 127.0.0.1 for a loopback autopilot, not
 //!   0.0.0.0).
 //! - `udpin:HOST:PORT`: the socket is bound to HOST:PORT and waits for the first datagram that
-//!   holds a HEARTBEAT of a PX4 or ArduPilot autopilot with our vehicle's system id (correctly
-//!   signed on a signed link); it is then connected to that datagram's source. Everything
-//!   before it is dropped and counted. If the locked peer falls silent the link task
-//!   reconnects, and the lock is taken afresh.
+//!   holds a HEARTBEAT of a PX4 or ArduPilot autopilot with our vehicle's system id that passes
+//!   the link's checks ([`LinkDecoder`]: correctly signed and within the signing window on a
+//!   signed link); it is then connected to that datagram's source. Everything before it is
+//!   dropped and counted (the frames the checks refuse by their reason). If the locked peer
+//!   falls silent the link task reconnects, and the lock is taken afresh.
 
+use super::drops::DecoderDrops;
+use super::frames::LinkDecoder;
 use super::{LinkAddress, LinkError};
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
-use mavlink::{MavlinkReader, MavlinkVersion, SigningConfig, SigningData};
 use std::net::SocketAddr;
 use tokio::net::UdpSocket;
 
@@ -46,13 +48,16 @@ async fn resolve(host: &str, port: u16, link: &str) -> Result<SocketAddr, LinkEr
         })
 }
 
-/// Opens a UDP link (`udpin` or `udpout`) and locks it onto the autopilot of `vehicle_id`.
-/// `on_drop` is called for every datagram refused while waiting for the lock.
+/// Opens a UDP link (`udpin` or `udpout`) and locks it onto the autopilot of `vehicle_id`,
+/// checking what arrives before the lock with the link's own `decoder` (whose signing state
+/// the link then goes on with). `on_drop` is called for every datagram refused while waiting
+/// for the lock; the frames in it are counted in `drops`.
 pub async fn open_locked(
     addr: &LinkAddress,
     link: &str,
     vehicle_id: u8,
-    signing_key: Option<[u8; 32]>,
+    decoder: &mut LinkDecoder,
+    drops: &DecoderDrops,
     mut on_drop: impl FnMut(SocketAddr, DropBeforeLock),
 ) -> Result<LockedSocket, LinkError> {
     let io = |source| LinkError::Connect {
@@ -78,13 +83,11 @@ pub async fn open_locked(
         LinkAddress::UdpIn { host, port } => {
             let local = resolve(host, *port, link).await?;
             let socket = UdpSocket::bind(local).await.map_err(io)?;
-            let signing = signing_key
-                .map(|k| SigningData::from_config(SigningConfig::new(k, 0, true, false)));
             let mut buf = vec![0u8; 65_536];
             let mut dropped = 0u64;
             loop {
                 let (n, from) = socket.recv_from(&mut buf).await.map_err(io)?;
-                match autopilot_heartbeat_in(&buf[..n], vehicle_id, signing.as_ref()) {
+                match autopilot_heartbeat_in(&buf[..n], vehicle_id, decoder, drops) {
                     Ok(()) => {
                         socket.connect(from).await.map_err(io)?;
                         return Ok(LockedSocket {
@@ -95,6 +98,9 @@ pub async fn open_locked(
                     }
                     Err(reason) => {
                         dropped += 1;
+                        if reason == DropBeforeLock::NoAutopilotHeartbeat {
+                            drops.count_before_lock();
+                        }
                         on_drop(from, reason);
                     }
                 }
@@ -107,53 +113,56 @@ pub async fn open_locked(
 /// Why a datagram did not lock the link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DropBeforeLock {
-    /// No valid (CRC-correct, signed on a signed link) MAVLink 2 frame in it.
+    /// No frame in it passed the link's checks (each refusal is counted by its reason).
     NoFrame,
     /// Frames, but no autopilot HEARTBEAT of our vehicle's system id.
     NoAutopilotHeartbeat,
 }
 
 /// Ok when `datagram` holds a HEARTBEAT of a PX4 or ArduPilot autopilot from system
-/// `vehicle_id` (pure: the lock decision, tested without sockets).
+/// `vehicle_id` that passes `decoder`'s checks (pure: the lock decision, tested without
+/// sockets). Refused frames are counted in `drops`.
 pub fn autopilot_heartbeat_in(
     datagram: &[u8],
     vehicle_id: u8,
-    signing: Option<&SigningData>,
+    decoder: &mut LinkDecoder,
+    drops: &DecoderDrops,
 ) -> Result<(), DropBeforeLock> {
-    let mut reader = MavlinkReader::new(datagram);
     let mut any = false;
-    // The reader resynchronises past junk; it ends with an error at the datagram's end.
-    while let Ok((h, m)) = reader.read_message_signed::<MavMessage>(MavlinkVersion::V2, signing) {
+    let mut ours = false;
+    decoder.decode(datagram, drops, |a| {
         any = true;
-        if let MavMessage::HEARTBEAT(hb) = m {
+        if let MavMessage::HEARTBEAT(hb) = &a.msg {
             let autopilot = matches!(
                 hb.autopilot,
                 MavAutopilot::MAV_AUTOPILOT_PX4 | MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
             );
-            if autopilot && h.system_id == vehicle_id as u32 {
-                return Ok(());
-            }
+            ours |= autopilot && a.header.system_id == u32::from(vehicle_id);
         }
+    });
+    match (ours, any) {
+        (true, _) => Ok(()),
+        (false, true) => Err(DropBeforeLock::NoAutopilotHeartbeat),
+        (false, false) => Err(DropBeforeLock::NoFrame),
     }
-    Err(if any {
-        DropBeforeLock::NoAutopilotHeartbeat
-    } else {
-        DropBeforeLock::NoFrame
-    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::link::drops::LinkDrops;
+    use mavframe::{Encoder, Signer, SigningClock, SIGNING_UNITS_PER_S};
     use mavlink::dialects::ardupilotmega::{MavModeFlag, MavState, MavType, HEARTBEAT_DATA};
-    use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 
-    fn heartbeat(sysid: u8, autopilot: MavAutopilot, key: Option<[u8; 32]>) -> Vec<u8> {
-        let header = MavHeader {
-            system_id: sysid as u32,
-            component_id: 1,
-            sequence: 0,
-        };
+    const NOW: u64 = 328_000_000 * SIGNING_UNITS_PER_S;
+
+    /// A heartbeat of `sysid`, signed with `key` on `clock` when given.
+    fn heartbeat_at(
+        sysid: u8,
+        autopilot: MavAutopilot,
+        key: Option<[u8; 32]>,
+        clock: SigningClock,
+    ) -> Vec<u8> {
         let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 0,
             mavtype: MavType::MAV_TYPE_QUADROTOR,
@@ -162,73 +171,72 @@ mod tests {
             system_status: MavState::MAV_STATE_STANDBY,
             mavlink_version: 3,
         });
-        let mut raw = MAVLinkV2MessageRaw::new();
-        match key {
-            Some(k) => {
-                raw.serialize_message_for_signing(header, &msg);
-                SigningData::from_config(SigningConfig::new(k, 0, true, false))
-                    .sign_message(&mut raw);
-            }
-            None => raw.serialize_message(header, &msg),
-        }
-        raw.raw_bytes().to_vec()
+        let mut out = Vec::new();
+        Encoder::new(sysid, 1, key.map(|k| Signer::new(k, 0, clock))).encode(&msg, &mut out);
+        out
+    }
+
+    fn heartbeat(sysid: u8, autopilot: MavAutopilot, key: Option<[u8; 32]>) -> Vec<u8> {
+        heartbeat_at(sysid, autopilot, key, SigningClock::Wall)
+    }
+
+    /// The lock decision on an unsigned link, with its counts.
+    fn unsigned_check(d: &[u8]) -> (Result<(), DropBeforeLock>, String) {
+        let drops = DecoderDrops::default();
+        let mut dec = LinkDecoder::new(None, SigningClock::Wall);
+        let r = autopilot_heartbeat_in(d, 3, &mut dec, &drops);
+        (r, drops.add_to(LinkDrops::default()).to_string())
     }
 
     #[test]
     fn only_our_autopilots_heartbeat_locks() {
         let px4 = MavAutopilot::MAV_AUTOPILOT_PX4;
-        assert_eq!(
-            autopilot_heartbeat_in(&heartbeat(3, px4, None), 3, None),
-            Ok(())
-        );
+        let ok = |d: &[u8]| unsigned_check(d).0;
+        assert_eq!(ok(&heartbeat(3, px4, None)), Ok(()));
         let apm = MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA;
-        assert_eq!(
-            autopilot_heartbeat_in(&heartbeat(3, apm, None), 3, None),
-            Ok(())
-        );
+        assert_eq!(ok(&heartbeat(3, apm, None)), Ok(()));
         // Another vehicle, a GCS (no autopilot), junk, nothing.
         assert_eq!(
-            autopilot_heartbeat_in(&heartbeat(4, px4, None), 3, None),
+            ok(&heartbeat(4, px4, None)),
             Err(DropBeforeLock::NoAutopilotHeartbeat)
         );
         assert_eq!(
-            autopilot_heartbeat_in(
-                &heartbeat(3, MavAutopilot::MAV_AUTOPILOT_INVALID, None),
-                3,
-                None
-            ),
+            ok(&heartbeat(3, MavAutopilot::MAV_AUTOPILOT_INVALID, None)),
             Err(DropBeforeLock::NoAutopilotHeartbeat)
         );
         assert_eq!(
-            autopilot_heartbeat_in(&[0xFD; 300], 3, None),
-            Err(DropBeforeLock::NoFrame)
+            unsigned_check(&[0xFD; 300]),
+            (Err(DropBeforeLock::NoFrame), "malformed=300".to_string())
         );
-        assert_eq!(
-            autopilot_heartbeat_in(&[], 3, None),
-            Err(DropBeforeLock::NoFrame)
-        );
-        // Junk in front of a heartbeat: the reader resynchronises.
+        assert_eq!(ok(&[]), Err(DropBeforeLock::NoFrame));
+        // Junk in front of a heartbeat: the decoder resynchronises (and counts the junk).
         let mut d = vec![0xFD, 0x09, 0x00];
         d.extend(heartbeat(3, px4, None));
-        assert_eq!(autopilot_heartbeat_in(&d, 3, None), Ok(()));
+        assert_eq!(unsigned_check(&d), (Ok(()), "malformed=1".to_string()));
     }
 
     #[test]
-    fn on_a_signed_link_only_a_correctly_signed_heartbeat_locks() {
+    fn on_a_signed_link_only_a_correctly_signed_fresh_heartbeat_locks() {
         let key = [7u8; 32];
-        let sd = SigningData::from_config(SigningConfig::new(key, 0, true, false));
         let px4 = MavAutopilot::MAV_AUTOPILOT_PX4;
+        let drops = DecoderDrops::default();
+        let mut dec = LinkDecoder::new(Some(key), SigningClock::manual(NOW));
+        let mut check = |d: &[u8]| autopilot_heartbeat_in(d, 3, &mut dec, &drops);
+        let at = |k, t| heartbeat_at(3, px4, Some(k), SigningClock::manual(t));
         assert_eq!(
-            autopilot_heartbeat_in(&heartbeat(3, px4, None), 3, Some(&sd)),
+            check(&heartbeat(3, px4, None)),
             Err(DropBeforeLock::NoFrame)
         );
+        assert_eq!(check(&at([8u8; 32], NOW)), Err(DropBeforeLock::NoFrame));
+        // A heartbeat captured before the link was opened does not lock it.
         assert_eq!(
-            autopilot_heartbeat_in(&heartbeat(3, px4, Some([8u8; 32])), 3, Some(&sd)),
+            check(&at(key, NOW - SIGNING_UNITS_PER_S)),
             Err(DropBeforeLock::NoFrame)
         );
+        assert_eq!(check(&at(key, NOW)), Ok(()));
         assert_eq!(
-            autopilot_heartbeat_in(&heartbeat(3, px4, Some(key)), 3, Some(&sd)),
-            Ok(())
+            drops.add_to(LinkDrops::default()).to_string(),
+            "unsigned=1 bad_signature=1 replay=1"
         );
     }
 
@@ -248,9 +256,13 @@ mod tests {
         let link = format!("udpin:127.0.0.1:{port}");
         let open = tokio::spawn(async move {
             let mut drops = Vec::new();
-            let s = open_locked(&addr, &link, 3, None, |from, why| drops.push((from, why)))
-                .await
-                .unwrap();
+            let mut dec = LinkDecoder::new(None, SigningClock::Wall);
+            let counts = DecoderDrops::default();
+            let s = open_locked(&addr, &link, 3, &mut dec, &counts, |from, why| {
+                drops.push((from, why))
+            })
+            .await
+            .unwrap();
             (s, drops)
         });
         // Until the lock, send junk and another vehicle's heartbeat; then ours, repeated
@@ -301,9 +313,17 @@ mod tests {
             host: "127.0.0.1".into(),
             port,
         };
-        let s = open_locked(&addr, "udpout", 3, None, |_, _| {})
-            .await
-            .unwrap();
+        let mut dec = LinkDecoder::new(None, SigningClock::Wall);
+        let s = open_locked(
+            &addr,
+            "udpout",
+            3,
+            &mut dec,
+            &DecoderDrops::default(),
+            |_, _| {},
+        )
+        .await
+        .unwrap();
         assert_eq!(s.peer, autopilot.local_addr().unwrap());
         assert_eq!(s.socket.peer_addr().unwrap(), s.peer);
         // Bound to loopback, not to every interface.

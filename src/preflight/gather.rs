@@ -9,6 +9,10 @@
 //!
 //! Its clock is the Unix time, so its TIMESYNC requests, whose answers reach every client of a
 //! shared port, look like answers to nothing (a negative round trip) to a daemon that runs.
+//!
+//! What the link's checks refuse while preflight listens (unsigned frames on a signed link, a
+//! wrong key, timestamps outside the signing window) is counted by reason into
+//! [`LinkFacts::refused`], so the report can say why nothing was accepted.
 
 use super::judge::{LinkFacts, ModeTry};
 use super::session::{spawn_reader, Session};
@@ -18,8 +22,9 @@ use crate::fleet::FleetConfig;
 use crate::link;
 use crate::link::delay::LinkDelay;
 use crate::link::driver::{Autopilot, Driver, DriverConfig};
+use crate::link::drops::{DecoderDrops, LinkDrops};
 use mavlink::dialects::ardupilotmega::*;
-use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, Message, MessageData};
+use mavlink::{MavlinkVersion, MessageData};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -67,20 +72,22 @@ pub async fn gather_link(fleet: &FleetConfig, id: u8, opt: &GatherOptions) -> Li
     };
     cfg.startup = StartupMode::WaitForPilot;
     let wait = Duration::from_secs_f64(opt.heartbeat_wait_s);
-    let conn = match tokio::time::timeout(wait, link::connect(&uav.link, id, key)).await {
-        Err(_) => None,
-        Ok(Err(e)) => {
-            facts.open_error = Some(e.to_string());
-            return facts;
-        }
-        Ok(Ok((c, _))) => Some(c),
-    };
-    if let Some(conn) = conn {
-        let conn = Arc::new(conn);
-        let (frames, reader) = spawn_reader(conn.clone());
+    // Outlives the connection: a udpin link that never locks counts what it refused too.
+    let drops = Arc::new(DecoderDrops::default());
+    let conn =
+        match tokio::time::timeout(wait, link::connect(&uav.link, id, key, drops.clone())).await {
+            Err(_) => None,
+            Ok(Err(e)) => {
+                facts.open_error = Some(e.to_string());
+                return facts;
+            }
+            Ok(Ok(l)) => Some(l),
+        };
+    if let Some(l) = conn {
+        let (frames, reader) = spawn_reader(l.receiver);
         let mut s = Session {
             id,
-            conn,
+            sender: l.sender,
             frames,
             reader,
             driver: Driver::new(cfg),
@@ -133,51 +140,80 @@ pub async fn gather_link(fleet: &FleetConfig, id: u8, opt: &GatherOptions) -> Li
         s.reader.abort();
         facts = s.facts;
         if facts.heartbeat.is_some() {
+            facts.refused = drops.add_to(LinkDrops::default());
             return facts;
         }
     }
+    facts.refused = drops.add_to(LinkDrops::default());
     probe(&uav.link, id, opt, &mut facts).await;
     facts
 }
 
 /// No heartbeat on the link as the daemon opens it: listen again without the key and the
-/// version filter, to tell a wrong key, MAVLink 1 or another system id from silence.
+/// version filter, to tell a wrong key, MAVLink 1 or another system id from silence. Our
+/// HEARTBEAT goes out every second, so that an autopilot answering whoever sent last (a
+/// `udpout` link) answers the probe.
 async fn probe(link_str: &str, id: u8, opt: &GatherOptions, facts: &mut LinkFacts) {
     let wait = Duration::from_secs_f64(opt.heartbeat_wait_s.min(3.0));
-    let Ok(Ok((mut conn, _))) = tokio::time::timeout(wait, link::connect(link_str, id, None)).await
+    let drops = Arc::new(DecoderDrops::default());
+    let Ok(Ok(mut l)) = tokio::time::timeout(wait, link::connect(link_str, id, None, drops)).await
     else {
         return;
     };
-    conn.set_allow_recv_any_version(true);
     let deadline = tokio::time::Instant::now() + wait;
-    let mut v1 = false;
-    let mut v2 = false;
-    while let Ok(Ok(raw)) = tokio::time::timeout_at(deadline, conn.recv_raw()).await {
-        if raw.message_id() != HEARTBEAT_DATA::ID {
-            continue;
-        }
-        let Ok(MavMessage::HEARTBEAT(hb)) =
-            MavMessage::parse(raw.version(), raw.message_id(), raw.payload())
-        else {
-            continue;
+    let mut every = tokio::time::interval(Duration::from_secs(1));
+    let mut any = mavframe::Decoder::new(None);
+    let (mut v1, mut v2) = (false, false);
+    loop {
+        let bytes = tokio::select! {
+            _ = tokio::time::sleep_until(deadline) => break,
+            _ = every.tick() => {
+                let _ = l.sender.send(&probe_heartbeat()).await;
+                continue;
+            }
+            r = l.receiver.recv_bytes() => match r {
+                Ok(b) => b,
+                Err(_) => break,
+            },
         };
-        if Autopilot::from_heartbeat(hb.autopilot).is_none() {
-            continue;
-        }
-        if raw.system_id() != id as u32 {
-            facts.other_autopilots.insert(raw.system_id() as u8);
-            continue;
-        }
-        match &raw {
-            MAVLinkMessageRaw::V1(_) => v1 = true,
-            MAVLinkMessageRaw::V2(r) => {
-                v2 = true;
-                let signed = r.incompatibility_flags() & 1 != 0;
-                if facts.signed || signed {
-                    facts.heard_without_key = Some(signed);
+        any.decode(bytes, |r| {
+            let Ok(f) = r else { return };
+            if f.message_id != HEARTBEAT_DATA::ID {
+                return;
+            }
+            let Ok(MavMessage::HEARTBEAT(hb)) = f.parse() else {
+                return;
+            };
+            if Autopilot::from_heartbeat(hb.autopilot).is_none() {
+                return;
+            }
+            if f.system_id != id {
+                facts.other_autopilots.insert(f.system_id);
+                return;
+            }
+            match f.version {
+                MavlinkVersion::V1 => v1 = true,
+                MavlinkVersion::V2 => {
+                    v2 = true;
+                    let signed = f.signature().is_some();
+                    if facts.signed || signed {
+                        facts.heard_without_key = Some(signed);
+                    }
                 }
             }
-        }
+        });
     }
     facts.mavlink1_only = v1 && !v2;
+}
+
+/// The HEARTBEAT of an onboard controller, as the daemon sends it.
+fn probe_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
 }

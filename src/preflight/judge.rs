@@ -8,6 +8,7 @@ use crate::fleet::config::PositionSource;
 use crate::fleet::FleetConfig;
 use crate::geom::Vec3;
 use crate::link::driver::Autopilot;
+use crate::link::drops::LinkDrops;
 use crate::uav::run::MAX_LINK_RTT_S;
 use crate::world::obstacle::Obstacle;
 use std::collections::{BTreeMap, BTreeSet};
@@ -51,6 +52,9 @@ pub struct LinkFacts {
     pub heard_without_key: Option<bool>,
     /// Only MAVLink 1 heartbeats were heard (listening without the version filter).
     pub mavlink1_only: bool,
+    /// What the link's checks refused while preflight listened with the daemon's settings, by
+    /// reason (unsigned frames on a signed link counted even though none was accepted).
+    pub refused: LinkDrops,
     /// System ids of other PX4/ArduPilot autopilots heard on the link.
     pub other_autopilots: BTreeSet<u8>,
     /// AUTOPILOT_VERSION: flight_sw_version and capabilities.
@@ -79,6 +83,7 @@ impl LinkFacts {
             heartbeat: None,
             heard_without_key: None,
             mavlink1_only: false,
+            refused: LinkDrops::default(),
             other_autopilots: BTreeSet::new(),
             version: None,
             rtt: None,

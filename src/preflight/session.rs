@@ -6,20 +6,20 @@ use super::gather::unix_s;
 use super::judge::{Heartbeat, LinkFacts, ModeTry};
 use super::TIMESYNC_SAMPLES;
 use crate::link::driver::{px4_main_sub, Autopilot, Driver, COPTER_GUIDED, PX4_MAIN_OFFBOARD};
+use crate::link::frames::Accepted;
 use crate::link::geo::{geodetic_to_enu, GeoOrigin};
-use crate::link::{self, AutopilotConnection};
+use crate::link::{LinkReceiver, LinkSender};
 use mavlink::dialects::ardupilotmega::*;
-use mavlink::{AsyncMavConnection, MavHeader, MessageData};
-use std::sync::Arc;
+use mavlink::{MavHeader, MessageData};
 use std::time::Duration;
 use tokio::sync::mpsc;
 
-pub(super) type Frames = mpsc::Receiver<(MavHeader, MavMessage)>;
+pub(super) type Frames = mpsc::Receiver<Accepted>;
 
 /// The link of UAV `id` (which must be in `fleet`) and what it says.
 pub(super) struct Session {
     pub(super) id: u8,
-    pub(super) conn: Arc<AutopilotConnection>,
+    pub(super) sender: LinkSender,
     pub(super) frames: Frames,
     pub(super) reader: tokio::task::JoinHandle<()>,
     pub(super) driver: Driver,
@@ -31,7 +31,7 @@ pub(super) struct Session {
 
 impl Session {
     pub(super) async fn send(&self, m: &MavMessage) {
-        if let Err(e) = self.conn.send(&link::header(self.id), m).await {
+        if let Err(e) = self.sender.send(m).await {
             tracing::debug!(error = %e, "preflight send failed");
         }
     }
@@ -147,7 +147,7 @@ impl Session {
             tokio::select! {
                 _ = tokio::time::sleep_until(deadline) => return,
                 f = self.frames.recv() => match f {
-                    Some((h, m)) => self.on_frame(h, m),
+                    Some(a) => self.on_frame(a.header, a.msg),
                     None => return,
                 },
                 _ = every.tick() => {
@@ -289,22 +289,16 @@ impl Session {
     }
 }
 
-pub(super) fn spawn_reader(
-    conn: Arc<AutopilotConnection>,
-) -> (Frames, tokio::task::JoinHandle<()>) {
-    let (tx, rx) = mpsc::channel(1024);
+/// Forwards the frames that pass the link's checks (the refused ones are counted in the
+/// receiver's drops) until the link fails or the session ends.
+pub(super) fn spawn_reader(mut rx: LinkReceiver) -> (Frames, tokio::task::JoinHandle<()>) {
+    let (tx, frames) = mpsc::channel(1024);
     let h = tokio::spawn(async move {
-        loop {
-            match conn.recv().await {
-                Ok(f) => {
-                    if tx.send(f).await.is_err() {
-                        return;
-                    }
-                }
-                Err(mavlink::error::MessageReadError::Io(_)) => return,
-                Err(_) => {}
+        while let Ok(a) = rx.recv().await {
+            if tx.send(a).await.is_err() {
+                return;
             }
         }
     });
-    (rx, h)
+    (frames, h)
 }

@@ -85,9 +85,15 @@ pub fn open_tap(
     time_scale: f64,
 ) -> Result<Option<GroupTap>, FleetSwarmError> {
     match fleet.group() {
-        Some((kind, group)) => Ok(Some(
-            GroupTap::open(kind, group, own, fleet.signing_key())?.for_time_scale(time_scale),
-        )),
+        Some((kind, group)) => {
+            let mut tap =
+                GroupTap::open(kind, group, own, fleet.signing_key())?.for_time_scale(time_scale);
+            if fleet.signing_key().is_none() {
+                // What the endpoints would refuse is not recorded either (see `configure`).
+                tap.set_allowlist(SenderAllowlist::for_fleet(fleet));
+            }
+            Ok(Some(tap))
+        }
         None => Ok(None),
     }
 }

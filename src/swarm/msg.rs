@@ -136,7 +136,9 @@ pub struct Counters {
     pub swarm_dropped: u64,
     /// Dropped datagrams per 10,000 received since the previous report.
     pub swarm_drop_rate_cpct: u16,
-    /// Autopilot-link frames the daemon's driver dropped (other systems, implausible fixes...).
+    /// Autopilot-link frames the daemon dropped: refused by the link's checks (junk, CRC,
+    /// unsigned, bad signature, replayed, future timestamp) or by its driver (other systems,
+    /// implausible fixes...).
     pub link_dropped: u64,
     /// Swarm messages the daemon's core refused (outsiders, implausible states, goals outside
     /// the region...).

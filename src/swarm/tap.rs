@@ -34,6 +34,7 @@
 //! 249-UAV run, up to 10 s, the daemons' lag 250-280 ms throughout). What it skips is older
 //! than what follows it: the same neighbours' states, a state period or so later.
 
+use super::allowlist::SenderAllowlist;
 use super::group::{open_hearing, GroupError};
 use super::udp::{is_icmp_report, RECV_BUDGET};
 use super::wire::{Datagram, Identity, SwarmCodec};
@@ -103,6 +104,9 @@ pub struct GroupTap {
     kind: TransportKind,
     /// Where every frame the tap accepts is recorded once for the whole host, when asked.
     tlog: Option<crate::tlog::TlogSink>,
+    /// Who may send from where (an unsigned fleet): what it refuses is not recorded (each
+    /// endpoint applies its own as it always does).
+    allowlist: Option<SenderAllowlist>,
 }
 
 impl GroupTap {
@@ -138,7 +142,14 @@ impl GroupTap {
             group,
             kind,
             tlog: None,
+            allowlist: None,
         })
+    }
+
+    /// Records only the frames `allowlist` permits (the one the hosted endpoints of an
+    /// unsigned fleet apply), so a sender at the wrong address does not reach the .tlog.
+    pub fn set_allowlist(&mut self, allowlist: SenderAllowlist) {
+        self.allowlist = Some(allowlist);
     }
 
     /// Records every frame the tap accepts (valid, signed with the fleet's key when it has
@@ -209,7 +220,14 @@ impl GroupTap {
                             let frames = self.checker.decode(&buf[..n]);
                             if let Some(t) = &self.tlog {
                                 let t_us = *tlog_us.get_or_insert_with(crate::tlog::now_us);
-                                for a in &frames.accepted {
+                                let allowed = |sys| {
+                                    self.allowlist.as_ref().is_none_or(|l| l.permits(sys, from))
+                                };
+                                for a in frames
+                                    .accepted
+                                    .iter()
+                                    .filter(|a| allowed(a.header.system_id))
+                                {
                                     t.record_at(t_us, &buf[a.frame.clone()]);
                                 }
                             }

@@ -200,6 +200,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
         drops_summary: LinkDrops::default(),
         drops_summary_s: 0.0,
         drops_total: link_drops_tx,
+        decoder_drops: Default::default(),
     }));
     tracker.spawn(swarm_task(
         id,

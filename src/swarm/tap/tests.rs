@@ -350,3 +350,39 @@ async fn the_tap_records_the_group_once_for_its_endpoints() {
         );
     }
 }
+
+/// On an unsigned fleet the tap records only what the fleet's allowlist permits: UAV 7's state
+/// from its address is recorded, the same state in UAV 7's name from another address is not.
+#[tokio::test]
+async fn an_unsigned_taps_recording_leaves_out_senders_at_the_wrong_address() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rig = Rig::new(14, None, 1e-3, TAP_CAPACITY, &[1]).await;
+    let (sink, writer) = crate::tlog::open(&dir.path().join("host.tlog")).unwrap();
+    let tap = rig.tap.as_mut().unwrap();
+    tap.set_tlog(sink);
+    tap.set_allowlist(
+        crate::swarm::allowlist::SenderAllowlist::new().fixed(7, rig.tx.local_addr().unwrap()),
+    );
+    let stop = CancellationToken::new();
+    let running = rig.run(&stop);
+    let impostor = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    impostor.set_multicast_loop_v4(true).unwrap();
+    impostor
+        .send_to(&rig.uav7.encode(&state(1)), rig.group)
+        .unwrap();
+    rig.send(2);
+    rig.handed_out(2).await;
+    assert_eq!(stop_and_count(stop, running).await, 2);
+    drop(rig);
+    assert_eq!(timeout(LONG, writer).await.unwrap().unwrap().unwrap(), 1);
+    let host = std::fs::read(dir.path().join("host.tlog")).unwrap();
+    let recs = crate::tlog::records(&host);
+    let mut frames = SwarmCodec::new(Identity::uav(0), None).decode(recs[0].1);
+    assert!(matches!(
+        frames.accepted.pop().map(|a| a.msg),
+        Some(SwarmMsg::State {
+            time_boot_ms: 2,
+            ..
+        })
+    ));
+}

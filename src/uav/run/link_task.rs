@@ -1,18 +1,21 @@
 //! The daemon's link task: the MAVLink connection to the autopilot (a reader sub-task forwards
-//! frames), the driver's startup sequence, the latest setpoint streamed; reconnects a silent
-//! link; on cancellation the shutdown sequence.
+//! the frames that pass the link's checks), the driver's startup sequence, the latest setpoint
+//! streamed; reconnects a silent link; on cancellation the shutdown sequence. Every refused
+//! frame is counted by reason (the link's checks and the driver's lock) and logged
+//! rate-limited; the .tlog gets what was sent and the frames of our autopilot that passed both.
 
 use super::{interval, LinkEvent, SetpointCmd, DROPS_SUMMARY_S, SHUTDOWN_TIMEOUT_S};
 use crate::clock::ScaledClock;
 use crate::link::driver::{Driver, DriverEvent};
-use crate::link::drops::LinkDrops;
-use crate::link::{self, AutopilotConnection};
+use crate::link::drops::{DecoderDrops, LinkDrops};
+use crate::link::frames::Accepted;
+use crate::link::{self, LinkReceiver, LinkSender};
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{AsyncMavConnection, MavHeader};
+use mavlink::MavHeader;
 use std::sync::Arc;
 use tokio::sync::{mpsc, watch};
 use tokio_util::sync::CancellationToken;
-use tracing::{debug, info, instrument, warn};
+use tracing::{info, instrument, warn};
 
 pub(super) struct LinkTask {
     pub id: u8,
@@ -32,17 +35,18 @@ pub(super) struct LinkTask {
     pub drops_summary_s: f64,
     /// All drops so far, for the swarm task's Counters.
     pub drops_total: watch::Sender<u64>,
+    /// What the link's frame checks refused, counted by the reader (kept across reconnects).
+    pub decoder_drops: Arc<DecoderDrops>,
 }
 
-type Frames = mpsc::Receiver<(MavHeader, MavMessage)>;
+type Frames = mpsc::Receiver<Accepted>;
 
 impl LinkTask {
-    async fn send(&self, conn: &AutopilotConnection, msg: &MavMessage) {
-        let header = link::header(self.id);
-        match conn.send(&header, msg).await {
-            Ok(_) => {
+    async fn send(&self, link: &LinkSender, msg: &MavMessage) {
+        match link.send(msg).await {
+            Ok(bytes) => {
                 if let Some(t) = &self.tlog {
-                    t.record(&crate::tlog::mavlink2_bytes(header, msg));
+                    t.record(&bytes);
                 }
             }
             // The link task notices a dead link by its silence and reconnects; each failed send
@@ -68,17 +72,66 @@ impl LinkTask {
         }
     }
 
-    async fn on_frame(&mut self, h: MavHeader, m: MavMessage) {
-        if let Some(t) = &self.tlog {
-            t.record(&crate::tlog::mavlink2_bytes(h, &m));
+    /// Every drop count: the driver's and the link's frame checks'.
+    fn drops(&self) -> LinkDrops {
+        self.decoder_drops.add_to(self.driver.drops())
+    }
+
+    /// Logs the counts that became notable (rate-limited: at powers of two) and publishes the
+    /// total; `frame` is the frame just fed to the driver, if any.
+    fn note_drops(&mut self, frame: Option<&MavHeader>) {
+        let drops = self.drops();
+        if drops == self.drops_logged {
+            return;
         }
+        for (reason, count) in drops.newly_notable(&self.drops_logged) {
+            if reason == "reanchored" {
+                warn!(
+                    count,
+                    "own telemetry jumped and a new consistent stream was adopted"
+                );
+            } else if LinkDrops::DECODER_FIELDS.contains(&reason) {
+                warn!(
+                    reason,
+                    count,
+                    signed = self.signing.is_some(),
+                    "autopilot-link frame refused by the link's checks"
+                );
+            } else {
+                warn!(
+                    reason,
+                    count,
+                    system_id = frame.map(|h| h.system_id),
+                    component_id = frame.map(|h| h.component_id),
+                    "autopilot-link frame dropped"
+                );
+            }
+        }
+        self.drops_logged = drops;
+        self.drops_total.send_replace(drops.total());
+    }
+
+    async fn on_frame(&mut self, a: Accepted) {
+        let Accepted {
+            header: h,
+            msg: m,
+            bytes,
+        } = a;
         let now = self.clock.now_s();
         let before = (
             self.driver.phase(),
             self.driver.custom_mode(),
             self.driver.armed(),
         );
-        if let Some(fix) = self.driver.on_message(now, &h, &m) {
+        let lock_refused = self.driver.drops().lock_refused();
+        let fix = self.driver.on_message(now, &h, &m);
+        // Only our autopilot's frames are recorded: not those the driver's lock refused.
+        if self.driver.drops().lock_refused() == lock_refused {
+            if let Some(t) = &self.tlog {
+                t.record(&bytes);
+            }
+        }
+        if let Some(fix) = fix {
             let d = self.driver.delay();
             let timesync = d.offset_s().zip(d.rtt_s());
             let _ = self
@@ -90,27 +143,7 @@ impl LinkTask {
                 })
                 .await;
         }
-        let drops = self.driver.drops();
-        if drops != self.drops_logged {
-            for (reason, count) in drops.newly_notable(&self.drops_logged) {
-                if reason == "reanchored" {
-                    warn!(
-                        count,
-                        "own telemetry jumped and a new consistent stream was adopted"
-                    );
-                } else {
-                    warn!(
-                        reason,
-                        count,
-                        system_id = h.system_id,
-                        component_id = h.component_id,
-                        "autopilot-link frame dropped"
-                    );
-                }
-            }
-            self.drops_logged = drops;
-            self.drops_total.send_replace(drops.total());
-        }
+        self.note_drops(Some(&h));
         let after = (
             self.driver.phase(),
             self.driver.custom_mode(),
@@ -134,7 +167,7 @@ impl LinkTask {
             return;
         }
         self.drops_summary_s = now_s;
-        let d = self.driver.drops();
+        let d = self.drops();
         if d != self.drops_summary {
             info!(dropped = %d, "autopilot link drops");
             self.drops_summary = d;
@@ -142,7 +175,7 @@ impl LinkTask {
     }
 
     /// The shutdown sequence on an open connection.
-    async fn shutdown(&mut self, conn: &AutopilotConnection, frames: &mut Frames) {
+    async fn shutdown(&mut self, conn: &LinkSender, frames: &mut Frames) {
         let now = self.clock.now_s();
         self.driver.begin_shutdown(now);
         let deadline = tokio::time::Instant::now() + self.clock.wall(SHUTDOWN_TIMEOUT_S);
@@ -154,11 +187,12 @@ impl LinkTask {
                     warn!(phase = ?self.driver.phase(), "shutdown command not acknowledged in time");
                     return;
                 }
-                Some((h, m)) = frames.recv() => self.on_frame(h, m).await,
+                Some(a) = frames.recv() => self.on_frame(a).await,
                 _ = tick.tick() => {
                     for m in self.driver.poll(self.clock.now_s()) {
                         self.send(conn, &m).await;
                     }
+                    self.note_drops(None);
                 }
             }
         }
@@ -169,29 +203,28 @@ impl LinkTask {
     }
 }
 
-fn spawn_reader(conn: Arc<AutopilotConnection>) -> (Frames, tokio::task::JoinHandle<()>) {
-    let (tx, rx) = mpsc::channel(512);
+fn spawn_reader(mut rx: LinkReceiver) -> (Frames, tokio::task::JoinHandle<()>) {
+    let (tx, frames) = mpsc::channel(512);
     // The reader logs under the link task's span (the daemon's `uav=N`).
     let h = tokio::spawn(tracing::Instrument::instrument(
         async move {
             loop {
-                match conn.recv().await {
-                    Ok(frame) => {
-                        if tx.send(frame).await.is_err() {
+                match rx.recv().await {
+                    Ok(a) => {
+                        if tx.send(a).await.is_err() {
                             return;
                         }
                     }
-                    Err(mavlink::error::MessageReadError::Io(e)) => {
+                    Err(e) => {
                         warn!(error = %e, "autopilot link read failed");
                         return;
                     }
-                    Err(e) => debug!(error = %e, "undecodable autopilot frame dropped"),
                 }
             }
         },
         tracing::Span::current(),
     ));
-    (rx, h)
+    (frames, h)
 }
 
 #[instrument(name = "link", skip_all, fields(uav = t.id, link = %t.link))]
@@ -200,17 +233,17 @@ pub(super) async fn link_task(mut t: LinkTask) {
     loop {
         let conn = tokio::select! {
             _ = t.cancel.cancelled() => return,
-            c = link::connect(&t.link, t.id, t.signing) => c,
+            c = link::connect(&t.link, t.id, t.signing, t.decoder_drops.clone()) => c,
         };
-        let conn = match conn {
-            Ok((c, peer)) => {
-                match peer {
+        let (conn, rx) = match conn {
+            Ok(l) => {
+                match l.peer {
                     Some(p) => {
                         info!(autopilot_addr = %p, "autopilot link open, locked onto the autopilot's address")
                     }
                     None => info!("autopilot link open"),
                 }
-                Arc::new(c)
+                (l.sender, l.receiver)
             }
             Err(e) => {
                 attempt += 1;
@@ -221,14 +254,14 @@ pub(super) async fn link_task(mut t: LinkTask) {
                 }
             }
         };
-        let (mut frames, reader) = spawn_reader(conn.clone());
+        let (mut frames, reader) = spawn_reader(rx);
         let opened_s = t.clock.now_s();
         let mut tick = interval(&t.clock, 0.05);
         let lost = loop {
             tokio::select! {
                 biased;
                 _ = t.cancel.cancelled() => break false,
-                Some((h, m)) = frames.recv() => t.on_frame(h, m).await,
+                Some(a) = frames.recv() => t.on_frame(a).await,
                 Ok(()) = t.setpoints.changed() => {
                     let sp = *t.setpoints.borrow_and_update();
                     let now = t.clock.now_s();
@@ -254,6 +287,7 @@ pub(super) async fn link_task(mut t: LinkTask) {
                         t.send(&conn, &m).await;
                     }
                     t.forward_events().await;
+                    t.note_drops(None);
                     t.log_drops_summary(now);
                     let heard = t.driver.heard_s().map_or(opened_s, |h| h.max(opened_s));
                     if now - heard > t.link_lost_s {
