@@ -1,7 +1,8 @@
 //! `aviary preflight`'s library against in-process sitl_mock PX4 and ArduPilot vehicles over
 //! real loopback UDP (ephemeral ports): all OK with the values the fleet needs; every judged
 //! parameter wrong at once, each line naming itself and the value to set; no heartbeat, a wrong
-//! signing key, no EKF origin, a duplicate system id and no coordinator each on their own line.
+//! signing key, an unsigned autopilot on a signed fleet, no EKF origin, a duplicate system id
+//! and no coordinator each on their own line.
 //! A test coordinator and neighbour send real signed swarm frames to the UAV's swarm port.
 //! Everything waits on the gathering itself (bounded by its own timeouts), never on sleeps.
 
@@ -288,6 +289,37 @@ async fn no_heartbeat_and_a_wrong_signing_key() {
     let s = line(&r, "link.signing");
     assert_eq!(s.status, Status::Fail, "{:?}", r.lines());
     assert!(s.detail.contains("signed with another key"), "{s:?}");
+    m.shutdown().await;
+}
+
+/// The fleet signs its autopilot links, the autopilot does not: its frames arrive and are
+/// refused, and the report says so (not "nothing arrived") with both ways out.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_autopilot_answering_unsigned_on_a_signed_link_is_named() {
+    let m = mock(AutopilotKind::Px4, |c| {
+        c.signing_key = None;
+        c.vehicles = 1;
+    })
+    .await;
+    let l1 = format!("udpout:{}", m.addr(1).unwrap());
+    let f = fleet([&l1, "udpout:127.0.0.1:9"], [free_port(), free_port()], "");
+    let mut o = opts(false, false);
+    o.gather.heartbeat_wait_s = 2.0;
+    let r = preflight::check_uav(&f, 1, &o).await.unwrap();
+    let hb = line(&r, "link.heartbeat");
+    assert_eq!(hb.status, Status::Fail);
+    assert!(
+        hb.detail.contains("arrived unsigned") && !hb.detail.contains("nothing arrived"),
+        "{hb:?}"
+    );
+    assert!(hb.fix.contains("link.signing"), "{hb:?}");
+    let s = line(&r, "link.signing");
+    assert_eq!(s.status, Status::Fail, "{:?}", r.lines());
+    assert!(s.detail.contains("answers unsigned"), "{s:?}");
+    assert!(
+        s.fix.contains("signing setup") && s.fix.contains("sign_autopilot_links = false"),
+        "{s:?}"
+    );
     m.shutdown().await;
 }
 

@@ -117,7 +117,18 @@ pub fn judge_link(id: u8, f: &LinkFacts) -> Vec<Check> {
         return out;
     }
     let Some(hb) = f.heartbeat else {
-        let why = if f.heard_without_key.is_some() {
+        let r = &f.refused;
+        let why = if f.signed && r.unsigned > 0 {
+            format!(
+                "{} frames arrived unsigned and were refused (see link.signing)",
+                r.unsigned
+            )
+        } else if f.signed && r.signing_refused() > 0 {
+            format!(
+                "{} frames arrived and failed the signature or timestamp check (see link.signing)",
+                r.signing_refused()
+            )
+        } else if f.heard_without_key.is_some() {
             "one was heard, but it does not verify with the fleet key (see link.signing)"
                 .to_string()
         } else if !f.other_autopilots.is_empty() {
@@ -128,22 +139,17 @@ pub fn judge_link(id: u8, f: &LinkFacts) -> Vec<Check> {
         } else {
             "nothing arrived".to_string()
         };
+        let signing = super::signing::refusal(f);
         out.push(Check::fail(
             "link.heartbeat",
             format!("no HEARTBEAT of a PX4/ArduPilot system {id} on {link} in {HEARTBEAT_WAIT_S} s: {why}"),
-            "check the wiring / address, the autopilot's companion port (PX4 MAV_x_CONFIG, ArduPilot SERIALx_PROTOCOL = 2) and its system id",
+            if signing.is_some() {
+                "the autopilot answers: set up signing as link.signing says"
+            } else {
+                "check the wiring / address, the autopilot's companion port (PX4 MAV_x_CONFIG, ArduPilot SERIALx_PROTOCOL = 2) and its system id"
+            },
         ));
-        if let Some(signed) = f.heard_without_key {
-            out.push(Check::fail(
-                "link.signing",
-                if f.signed {
-                    format!("the autopilot's frames are {} and fail the fleet key", if signed { "signed with another key" } else { "unsigned" })
-                } else {
-                    "the autopilot signs, the fleet does not sign the autopilot link".into()
-                },
-                "set the fleet's signing_key_hex on the autopilot (QGroundControl / MAVProxy `signing setup`) and sign_autopilot_links = true",
-            ));
-        }
+        out.extend(signing);
         if f.mavlink1_only {
             out.push(Check::fail(
                 "link.mavlink2",
@@ -200,13 +206,7 @@ pub fn judge_link(id: u8, f: &LinkFacts) -> Vec<Check> {
         Some((_, caps)) if caps & CAP_MAVLINK2 == 0 => Check::warn("link.mavlink2", "MAVLink 2 frames, but AUTOPILOT_VERSION does not list MAV_PROTOCOL_CAPABILITY_MAVLINK2", "set MAV_PROTO_VER = 2 / SERIALx_PROTOCOL = 2"),
         _ => Check::ok("link.mavlink2", "MAVLink 2 (the link takes nothing else)"),
     });
-    out.push(if f.signed {
-        Check::ok("link.signing", "signed with the fleet key, both ways")
-    } else if f.serial {
-        Check::ok("link.signing", "unsigned serial link (point to point on the vehicle)")
-    } else {
-        Check::warn("link.signing", "unsigned network link: the flight controller takes commands from anyone who reaches its port", "set sign_autopilot_links = true and the fleet key on the autopilot")
-    });
+    out.push(super::signing::answered(f));
     out.push(match f.rtt {
         None => Check::warn("link.delay", "no TIMESYNC answer: the daemon cannot measure the link delay and flies as if there were none", "PX4 and ArduPilot answer TIMESYNC on a MAVLink 2 port; check the port's mode (not a minimal/telemetry-only profile)"),
         Some((med, max, n)) => {

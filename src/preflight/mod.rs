@@ -12,6 +12,7 @@ pub mod judge;
 pub mod listen;
 pub mod params;
 mod session;
+pub mod signing;
 pub mod swarm;
 #[cfg(test)]
 mod tests;

@@ -199,3 +199,58 @@ fn a_system_id_on_two_links_fails_both() {
     assert_eq!(dup.keys().copied().collect::<Vec<_>>(), vec![1, 2]);
     assert!(dup[&2].fix.contains("UAV 2 needs 2"));
 }
+
+/// What the signed link's checks refused says why nothing was accepted: unsigned frames (the
+/// autopilot does not sign: set it up, or sign_autopilot_links = false knowingly), another
+/// key, a signing clock ahead or behind; and a link that answered but also refused frames warns.
+#[test]
+fn refused_frames_on_a_signed_link_are_named_with_what_to_do() {
+    let signed_silent = |f: &dyn Fn(&mut crate::link::drops::LinkDrops)| {
+        let mut l = LinkFacts::new("udpout:127.0.0.1:14580");
+        l.signed = true;
+        f(&mut l.refused);
+        judge_link(1, &l)
+    };
+    let unsigned = signed_silent(&|r| r.unsigned = 42);
+    assert!(
+        unsigned[0].detail.contains("42 frames arrived unsigned"),
+        "{unsigned:?}"
+    );
+    let s = unsigned.iter().find(|c| c.name == "link.signing").unwrap();
+    assert_eq!(s.status, Status::Fail);
+    assert!(s.detail.contains("answers unsigned"), "{s:?}");
+    assert!(s.fix.contains("signing setup"), "{s:?}");
+    assert!(
+        s.fix.contains("sign_autopilot_links = false knowingly"),
+        "{s:?}"
+    );
+    for (set, says) in [
+        (
+            &(|r: &mut crate::link::drops::LinkDrops| r.bad_signature = 3) as &dyn Fn(&mut _),
+            "another key",
+        ),
+        (
+            &|r: &mut crate::link::drops::LinkDrops| r.future_timestamp = 3,
+            "ahead",
+        ),
+        (
+            &|r: &mut crate::link::drops::LinkDrops| r.replay = 3,
+            "behind",
+        ),
+    ] {
+        let c = signed_silent(set);
+        let s = c.iter().find(|c| c.name == "link.signing").unwrap();
+        assert_eq!(s.status, Status::Fail, "{says}");
+        assert!(s.detail.contains(says), "{says}: {s:?}");
+        assert!(c[0].detail.contains("failed the signature"), "{c:?}");
+    }
+    // Nothing refused, nothing heard: still plainly silence.
+    let silent = signed_silent(&|_| {});
+    assert!(silent[0].detail.contains("nothing arrived"));
+    assert!(silent.iter().all(|c| c.name != "link.signing"));
+    // Answered, but some frames were refused too.
+    let mut mixed = heard(Autopilot::Px4);
+    mixed.refused.unsigned = 5;
+    let s = judge_link(1, &mixed);
+    assert_eq!(status_of(&s, "link.signing"), Status::Warn);
+}
