@@ -5,7 +5,8 @@ flight, then checked on the mock's ground truth (trajectory.csv), the stack's lo
 attack, a forged DO_SET_MODE at one autopilot, takes that UAV out of the formation for the rest of
 the flight: the others must keep r_s from it and finish in formation without it.
 A small signed coordinator of our own checks the signed decoder (unsigned, forged, replayed and
-far-future frames).
+far-future frames) and its signing window: frames captured before a restart replayed after it,
+a frame replayed to a receiver that never heard its sender, and frames stamped ahead.
 
 Needs the built workspace: $SITL_MOCK_BIN and $AVIARY_BIN (default target/debug/...).
 """
@@ -510,10 +511,10 @@ def test_a_forged_command_at_an_autopilot_is_announced_and_the_others_fly_on(fli
 # ---------------------------------------------------------------------------------------------
 # 6. The signed decoder: a coordinator of a small signed fleet of our own
 
-def signed_fleet(tmp_path, key):
+def signed_fleet(tmp_path, key, name="fleet"):
     """A one-UAV signed fleet file whose coordinator and UAV 1 have free loopback ports."""
     base = free_udp_base(2)
-    fleet = tmp_path / "fleet.toml"
+    fleet = tmp_path / f"{name}.toml"
     fleet.write_text(
         "[fleet]\norigin_lat_deg = 47.397742\norigin_lon_deg = 8.545594\norigin_alt_m = 488.0\n"
         f'signing_key_hex = "{key.hex()}"\n[swarm]\ncoordinator_addr = "127.0.0.1:{base}"\n'
@@ -522,46 +523,82 @@ def signed_fleet(tmp_path, key):
     return fleet, base
 
 
-def run_signed_coordinator(tmp_path, name, fleet, base, frames, drop_lines):
-    """Starts `aviary coordinator` on the fleet, sends `frames` from UAV 1's address, waits for
-    `drop_lines` drop log lines, stops it and returns its final 'coordinator stopped' line."""
-    log_path = tmp_path / f"{name}.log"
-    log = open(log_path, "w")
-    proc = subprocess.Popen([str(aviary_bin()), "coordinator", "--config", str(fleet)],
-                            stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "info"})
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", base + 1))
-    try:
+class SignedCoordinator:
+    """`aviary coordinator` on a signed fleet file, up (its log says so), with a socket at UAV 1's
+    address to send from."""
+
+    def __init__(self, tmp_path, name, fleet, base):
+        self.log_path = tmp_path / f"{name}.log"
+        self.log = open(self.log_path, "w")
+        self.base = base
+        self.proc = subprocess.Popen([str(aviary_bin()), "coordinator", "--config", str(fleet)],
+                                     stdout=self.log, stderr=subprocess.STDOUT,
+                                     env={**os.environ, "RUST_LOG": "info"})
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", base + 1))
         end = deadline(15)
-        while "coordinator up" not in log_path.read_text():
-            assert proc.poll() is None and time.monotonic() < end, log_path.read_text()
+        while "coordinator up" not in self.log_path.read_text():
+            if self.proc.poll() is not None or time.monotonic() >= end:
+                self.stop()
+                raise AssertionError(self.log_path.read_text())
             time.sleep(0.05)
-        for f in frames:
-            s.sendto(f, ("127.0.0.1", base))
-            time.sleep(0.005)
-        # Every drop is logged (5 lines per reason before the rate limit).
+
+    def send(self, frame):
+        self.sock.sendto(frame, ("127.0.0.1", self.base))
+        time.sleep(0.005)  # pacing, not synchronisation: one datagram at a time in the log
+
+    def wait_drop_lines(self, n):
+        """Every drop is logged (5 lines per reason before the rate limit)."""
         end = deadline(10)
-        while log_path.read_text().count("swarm datagram dropped") < drop_lines:
-            assert time.monotonic() < end, log_path.read_text()
+        while self.log_path.read_text().count("swarm datagram dropped") < n:
+            assert time.monotonic() < end, self.log_path.read_text()
             time.sleep(0.02)
-    finally:
-        s.close()
-        proc.send_signal(signal.SIGTERM)
+
+    def stop(self):
+        """Stops it; returns its final 'coordinator stopped' line."""
+        self.sock.close()
+        self.proc.send_signal(signal.SIGTERM)
         try:
-            proc.wait(timeout=15)
+            self.proc.wait(timeout=15)
         finally:
-            if proc.poll() is None:
-                proc.kill()
-            log.close()
-    text = re.sub(r"\x1b\[[0-9;]*m", "", log_path.read_text())
-    stopped = [ln for ln in text.splitlines() if "coordinator stopped" in ln]
-    assert stopped, text
-    return stopped[0]
+            if self.proc.poll() is None:
+                self.proc.kill()
+            self.log.close()
+        text = re.sub(r"\x1b\[[0-9;]*m", "", self.log_path.read_text())
+        stopped = [ln for ln in text.splitlines() if "coordinator stopped" in ln]
+        assert stopped, text
+        return stopped[0]
+
+
+def run_signed_coordinator(tmp_path, name, fleet, base, play, drop_lines):
+    """Starts `aviary coordinator` on the fleet, calls play(send) once it is up (send(frame)
+    sends from UAV 1's address), waits for `drop_lines` drop log lines, stops it and returns its
+    final 'coordinator stopped' line."""
+    c = SignedCoordinator(tmp_path, name, fleet, base)
+    try:
+        play(c.send)
+        c.wait_drop_lines(drop_lines)
+    finally:
+        stopped = c.stop()
+    return stopped
+
+
+SIGNING_UNITS_PER_S = 100_000
+PAST_TOLERANCE_S = 2.0  # mavframe::PAST_TOLERANCE
+FUTURE_TOLERANCE_S = 1.0  # mavframe::FUTURE_TOLERANCE
 
 
 def signing_now():
     """MAVLink 2 signing time now: 10 us units since 2015-01-01 UTC."""
-    return int((time.time() - 1420070400) * 100_000)
+    return int((time.time() - 1420070400) * SIGNING_UNITS_PER_S)
+
+
+def wait_signing_clock_past(ts, timeout_s):
+    """Bounded wait until our signing clock reads more than `ts`."""
+    end = deadline(timeout_s)
+    while signing_now() <= ts:
+        assert time.monotonic() < end, "the clock did not move"
+        time.sleep(0.01)
 
 
 def signer(k, ts):
@@ -576,21 +613,32 @@ def state_frame_of(m):
     return mavlink.MAVLink_local_position_ned_message(1000, 0, 0, -5, 0, 0, 0).pack(m)
 
 
+def fresh_frame(key):
+    """A frame of UAV 1's stream stamped with our clock now."""
+    return state_frame_of(signer(key, signing_now()))
+
+
 def test_a_signed_coordinator_drops_unsigned_forged_replayed_and_far_future_frames(tmp_path):
     """Three frames each: unsigned, signed with another key, a replay of an accepted frame and
     one an hour ahead; then five fresh frames, all accepted (the far-future one locked nothing
     out). The coordinator's final counters say exactly that."""
     key = os.urandom(32)
     fleet, base = signed_fleet(tmp_path, key)
-    now_ts = signing_now()
-    good = signer(key, now_ts)
-    captured = state_frame_of(good)
-    frames = [captured] * 4  # the first one is accepted, then three replays
-    frames += [state_frame_of(signer(key, now_ts + 3600 * 100_000 + i)) for i in range(3)]
-    frames += [state_frame_of(good) for _ in range(5)]
-    frames += [state_frame_of(signer(os.urandom(32), now_ts + i)) for i in range(3)]
-    frames += [state_frame_of(signer(None, 0)) for _ in range(3)]
-    stopped = run_signed_coordinator(tmp_path, "coordinator", fleet, base, frames, 12)
+
+    def play(send):
+        # Stamped once the coordinator is up: a new stream may not start before its start.
+        now_ts = signing_now()
+        good = signer(key, now_ts)
+        captured = state_frame_of(good)
+        frames = [captured] * 4  # the first one is accepted, then three replays
+        frames += [state_frame_of(signer(key, now_ts + 3600 * SIGNING_UNITS_PER_S + i)) for i in range(3)]
+        frames += [state_frame_of(good) for _ in range(5)]
+        frames += [state_frame_of(signer(os.urandom(32), now_ts + i)) for i in range(3)]
+        frames += [state_frame_of(signer(None, 0)) for _ in range(3)]
+        for f in frames:
+            send(f)
+
+    stopped = run_signed_coordinator(tmp_path, "coordinator", fleet, base, play, 12)
     assert "received=6 " in stopped, stopped
     for r in ("unsigned=3", "bad_signature=3", "replay=3", "future_timestamp=3"):
         assert r in stopped, stopped
@@ -598,23 +646,93 @@ def test_a_signed_coordinator_drops_unsigned_forged_replayed_and_far_future_fram
 
 
 def test_a_frame_captured_before_a_restart_is_refused_after_it(tmp_path):
-    """A state frame from a sender whose clock lags 4 s (within the 5 s a new stream may lag
-    the receiver's start: the first coordinator accepts it) is captured and replayed to the
-    coordinator after a restart: the restarted process refuses a new stream older than its own
-    start minus 5 s, so it is a replay, while a fresh frame of the same sender still gets
-    through."""
+    """A sender's frames over the 2.5 s before the coordinator stops, each accepted, are replayed
+    to the coordinator as soon as it is up again: every one is refused as a replay, those still
+    within the 2 s a frame may lag our clock too (a new stream may not start before the
+    receiving process did), while a fresh frame of the same sender gets through."""
     key = os.urandom(32)
     fleet, base = signed_fleet(tmp_path, key)
-    ts = signing_now() - 4 * 100_000
-    old = state_frame_of(signer(key, ts))
-    first = run_signed_coordinator(tmp_path, "before", fleet, base, [old], 0)
-    assert "received=1 " in first and "dropped=none" in first, first
-    # The restart comes more than 5 s after the frame's time (bounded wait on the wall clock).
-    end = deadline(10)
-    while signing_now() < ts + 55 * 10_000:
-        assert time.monotonic() < end
-        time.sleep(0.05)
-    fresh = state_frame_of(signer(key, signing_now() + 100_000))
-    second = run_signed_coordinator(tmp_path, "after", fleet, base, [old, fresh], 1)
-    assert "received=1 " in second and "replay=1" in second, second
-    print("restart:", first.split("coordinator stopped")[1], "|", second.split("coordinator stopped")[1])
+    captured = []
+
+    def capture(send):
+        m = signer(key, 0)
+        end = time.monotonic() + 2.5
+        while time.monotonic() < end:
+            m.signing.timestamp = max(m.signing.timestamp, signing_now())
+            ts = m.signing.timestamp
+            f = state_frame_of(m)
+            captured.append((ts, f))
+            send(f)
+            time.sleep(0.1)
+
+    first = run_signed_coordinator(tmp_path, "before", fleet, base, capture, 0)
+    assert f"received={len(captured)} " in first and "dropped=none" in first, first
+    ages = []
+
+    def replay(send):
+        now = signing_now()
+        ages.extend((now - ts) / SIGNING_UNITS_PER_S for ts, _ in captured)
+        for _, f in captured:
+            send(f)
+        send(fresh_frame(key))
+
+    second = run_signed_coordinator(tmp_path, "after", fleet, base, replay, 5)
+    young = [a for a in ages if a < PAST_TOLERANCE_S]
+    assert young, f"the restart took longer than {PAST_TOLERANCE_S} s: replays aged {min(ages):.2f} s and more"
+    assert "received=1 " in second and f"replay={len(captured)}" in second, second
+    print(f"restart: {len(captured)} frames replayed aged {min(ages):.2f}-{max(ages):.2f} s "
+          f"({len(young)} within the past window), all refused |", second.split("coordinator stopped")[1])
+
+
+def test_a_frame_sent_to_one_receiver_is_refused_by_another_later(tmp_path):
+    """Two coordinators of two fleets with the same key, both up before the sender's frame: the
+    first accepts it; replayed to the second (which never heard that sender) once it is more than
+    2 s old, it is refused as a replay, while a fresh frame of the same sender gets through."""
+    key = os.urandom(32)
+    fleet_a, base_a = signed_fleet(tmp_path, key, "fleet-a")
+    fleet_b, base_b = signed_fleet(tmp_path, key, "fleet-b")
+    b = SignedCoordinator(tmp_path, "second", fleet_b, base_b)
+    try:
+        a = SignedCoordinator(tmp_path, "first", fleet_a, base_a)
+        try:
+            frame_ts = signing_now()
+            sent = state_frame_of(signer(key, frame_ts))
+            a.send(sent)
+        finally:
+            stopped_a = a.stop()
+        wait_signing_clock_past(frame_ts + int((PAST_TOLERANCE_S + 0.1) * SIGNING_UNITS_PER_S), 10)
+        b.send(sent)
+        b.send(fresh_frame(key))
+        b.wait_drop_lines(1)
+    finally:
+        stopped_b = b.stop()
+    assert "received=1 " in stopped_a and "dropped=none" in stopped_a, stopped_a
+    assert "received=1 " in stopped_b and "replay=1" in stopped_b, stopped_b
+    print("another receiver:", stopped_b.split("coordinator stopped")[1])
+
+
+def test_a_frame_stamped_ahead_does_not_lock_its_stream_out(tmp_path):
+    """A frame stamped 1.5 s ahead is refused and stores nothing: a fresh frame right after it is
+    accepted. One stamped 0.8 s ahead (within the 1 s tolerance) is accepted; a fresh frame right
+    after it looks like a replay, but once our clock passes its stamp (at most 1 s later) the
+    sender's fresh frames are accepted again."""
+    key = os.urandom(32)
+    fleet, base = signed_fleet(tmp_path, key)
+    waited = []
+
+    def play(send):
+        send(state_frame_of(signer(key, signing_now() + int(1.5 * SIGNING_UNITS_PER_S))))
+        send(fresh_frame(key))
+        ahead_ts = signing_now() + int(0.8 * SIGNING_UNITS_PER_S)
+        send(state_frame_of(signer(key, ahead_ts)))
+        send(fresh_frame(key))
+        t0 = time.monotonic()
+        wait_signing_clock_past(ahead_ts, FUTURE_TOLERANCE_S + 5)
+        waited.append(time.monotonic() - t0)
+        send(fresh_frame(key))
+
+    stopped = run_signed_coordinator(tmp_path, "coordinator", fleet, base, play, 2)
+    assert "received=3 " in stopped, stopped
+    assert "future_timestamp=1" in stopped and "replay=1" in stopped, stopped
+    assert waited[0] <= FUTURE_TOLERANCE_S, waited
+    print(f"locked out {waited[0]:.2f} s by a frame 0.8 s ahead |", stopped.split("coordinator stopped")[1])
