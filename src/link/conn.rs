@@ -222,3 +222,66 @@ pub async fn connect(
         peer,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::drops::LinkDrops;
+    use mavframe::{Decoder, Encoder, Verifier};
+    use mavlink::dialects::ardupilotmega::HEARTBEAT_DATA;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+    const KEY: [u8; 32] = [5; 32];
+
+    /// A TCP link (framed by the mavlink crate) gets the same checks as a UDP one: the
+    /// autopilot's signed frame passes, its unsigned and foreign-key ones are counted; what we
+    /// send is signed with the fleet key and numbered.
+    #[tokio::test]
+    async fn a_signed_tcp_link_checks_what_arrives_and_signs_what_it_sends() {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let port = listener.local_addr().unwrap().port();
+        // Before the link opens: a stream may not start before its verifier.
+        let mut check = Decoder::new(Some(Verifier::new(KEY, SigningClock::Wall)));
+        let drops = Arc::new(DecoderDrops::default());
+        let addr = format!("tcpout:127.0.0.1:{port}");
+        let (link, accepted) = tokio::join!(connect(&addr, 3, Some(KEY), drops.clone()), async {
+            listener.accept().await.unwrap().0
+        });
+        let (link, mut autopilot) = (link.unwrap(), accepted);
+        assert!(link.peer.is_none() && link.sender.is_signed());
+        let AutopilotLink {
+            sender,
+            mut receiver,
+            ..
+        } = link;
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        let mut frames = Vec::new();
+        for signer in [
+            None,
+            Some(Signer::new([6; 32], 0, SigningClock::Wall)),
+            Some(Signer::new(KEY, 0, SigningClock::Wall)),
+        ] {
+            Encoder::new(3, 1, signer).encode(&hb, &mut frames);
+        }
+        autopilot.write_all(&frames).await.unwrap();
+        let got = tokio::time::timeout(std::time::Duration::from_secs(10), receiver.recv())
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!((got.header.system_id, got.msg), (3, hb.clone()));
+        assert_eq!(
+            receiver.drops().add_to(LinkDrops::default()).to_string(),
+            "unsigned=1 bad_signature=1"
+        );
+        let a = sender.send(&hb).await.unwrap();
+        let b = sender.send(&hb).await.unwrap();
+        let mut buf = vec![0u8; a.len() + b.len()];
+        autopilot.read_exact(&mut buf).await.unwrap();
+        assert_eq!(buf, [a.clone(), b].concat());
+        let mut ok = Vec::new();
+        check.decode(&buf, |r| {
+            ok.push(r.map(|f| (f.sequence, f.system_id, f.component_id)))
+        });
+        assert_eq!(ok, vec![Ok((0, 3, 191)), Ok((1, 3, 191))]);
+    }
+}
