@@ -4,6 +4,7 @@
 pub mod core;
 pub mod gcs;
 pub mod run;
+pub mod status_log;
 
 pub use self::core::Coordinator;
 pub use run::{run, RunOptions};

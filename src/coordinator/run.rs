@@ -23,6 +23,11 @@
 //! one budget's worth of work. In an unsigned fleet the socket accepts each UAV only from its
 //! `swarm_addr` (see [`crate::swarm::SenderAllowlist`]) and warns at start that the fleet is
 //! unsigned (set up in [`fleet_udp`], as the daemon's).
+//!
+//! A member's status line (STATUSTEXT) becomes at most one log line, its text escaped (no
+//! newline or control character reaches the log) and within a budget per UAV (a burst of 10,
+//! then 2 a second); what is over it is counted and summarised once a second in one line per
+//! UAV, "N statustext lines suppressed from uav X" (see [`super::status_log`]).
 
 use super::core::{Coordinator, MissionDenied};
 use super::gcs::socket::GcsSocket;
@@ -33,11 +38,9 @@ use crate::mission::{MissionItem, MissionServer, PlanRules, ServerConfig};
 use crate::swarm::fleet_udp::{self, FleetSwarmError, Member};
 use crate::swarm::stats::{CountersLog, SwarmStats, COUNTERS_LOG_EVERY};
 use crate::swarm::udp::RECV_BUDGET;
-use crate::swarm::{
-    Counters, SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError, UdpSwarm,
-};
+use crate::swarm::{SwarmMsg, SwarmStatsSnapshot, SwarmTransport, TransportError, UdpSwarm};
 use mavframe::SigningClock;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::io::Write;
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -338,77 +341,10 @@ async fn report_stats(stats: Arc<SwarmStats>, cancel: CancellationToken) {
     }
 }
 
+mod fleet_status;
+use fleet_status::FleetStatus;
+
 type Csv = (PathBuf, std::io::BufWriter<std::fs::File>);
-
-/// What the UAVs report of themselves besides their states: their counters (logged at info
-/// every [`COUNTERS_LOG_EVERY`] when they changed) and failsafe holds (logged when they change).
-#[derive(Debug, Default)]
-struct FleetStatus {
-    counters: BTreeMap<u8, Counters>,
-    logged: BTreeMap<u8, Counters>,
-    holding: BTreeMap<u8, bool>,
-    /// The coordinator's transport totals at its previous report: (received, dropped).
-    reported: (u64, u64),
-}
-
-impl FleetStatus {
-    fn on_counters(&mut self, id: u8, c: Counters) {
-        self.counters.insert(id, c);
-    }
-
-    fn on_holding(&mut self, id: u8, holding: bool) {
-        if self.holding.insert(id, holding).unwrap_or(false) != holding {
-            if holding {
-                tracing::warn!(uav = id, "UAV in a failsafe hold (heartbeat CRITICAL)");
-            } else {
-                tracing::info!(uav = id, "UAV out of its failsafe hold");
-            }
-        }
-    }
-
-    fn log_if_changed(&mut self) {
-        // Only the totals matter here: a rate that moves alone is no news.
-        let key = |m: &BTreeMap<u8, Counters>| {
-            m.iter()
-                .map(|(i, c)| {
-                    (
-                        *i,
-                        c.swarm_dropped,
-                        c.link_dropped,
-                        c.refused,
-                        c.hold_ticks,
-                        c.late_steps,
-                    )
-                })
-                .collect::<Vec<_>>()
-        };
-        if key(&self.counters) == key(&self.logged) {
-            return;
-        }
-        let line: Vec<String> = self
-            .counters
-            .iter()
-            .filter(|(_, c)| {
-                c.swarm_dropped + c.link_dropped + c.refused + c.hold_ticks + c.late_steps > 0
-            })
-            .map(|(i, c)| {
-                format!(
-                    "{i}:swarm_dropped={},link_dropped={},refused={},hold_ticks={},late_steps={},load={}",
-                    c.swarm_dropped, c.link_dropped, c.refused, c.hold_ticks, c.late_steps,
-                    c.load_permille
-                )
-            })
-            .collect();
-        tracing::info!(uavs = self.counters.len(), counters = %if line.is_empty() { "none".into() } else { line.join(" ") },
-            "fleet counters (from the UAVs' SYS_STATUS)");
-        self.logged = self.counters.clone();
-    }
-
-    /// The coordinator's own counters: its transport's drops.
-    fn own_counters(&mut self, stats: Option<SwarmStatsSnapshot>) -> Counters {
-        Counters::from_transport(stats, &mut self.reported)
-    }
-}
 
 async fn coordinator_loop(
     cfg: FleetConfig,
@@ -548,6 +484,7 @@ async fn coordinator_loop(
                 g.send(frames);
             }
             _ = flush_timer.tick() => {
+                fleet.log_suppressed();
                 if let Some((path, w)) = &mut csv {
                     if let Err(e) = w.flush() {
                         break Err(csv_err(path, e));
@@ -574,12 +511,7 @@ async fn coordinator_loop(
                         fleet.on_holding(system_id, active && holding);
                     }
                     Ok((h, SwarmMsg::Status { system_id, severity, text })) if addrs.contains_key(&system_id) && h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
-                        let text = text.as_string();
-                        if severity <= 4 {
-                            tracing::warn!(uav = system_id, severity, text = %text, "UAV status");
-                        } else {
-                            tracing::info!(uav = system_id, severity, text = %text, "UAV status");
-                        }
+                        fleet.on_status(system_id, severity, &text.0, wall.now_s());
                     }
                     Ok((h, SwarmMsg::Counters { system_id, counters })) if addrs.contains_key(&system_id) && h.component_id == crate::swarm::wire::COMP_ONBOARD_COMPUTER => {
                         fleet.on_counters(system_id, counters);
