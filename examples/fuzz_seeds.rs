@@ -32,6 +32,7 @@ fn swarm_msgs() -> Vec<SwarmMsg> {
             vel_enu_mps: Vec3::new(1.0, 0.0, 0.0),
         },
         SwarmMsg::Obstacle {
+            from_system_id: 3,
             obstacle_id: 513,
             time_boot_ms: 7,
             pos_enu_m: Vec3::new(60.0, 0.3, 5.0),

@@ -98,6 +98,7 @@ async fn signed_traffic_flows_and_attacks_are_dropped_and_counted() {
     // Valid traffic still flows: UAV 2's state and an obstacle report arrive, the forged 9s never.
     u2.send(&state(Vec3::new(-1.0, -2.0, 3.0))).await.unwrap();
     u2.send(&SwarmMsg::Obstacle {
+        from_system_id: 2,
         obstacle_id: 4,
         time_boot_ms: 20,
         pos_enu_m: Vec3::new(60.0, 0.0, 5.0),
@@ -115,7 +116,14 @@ async fn signed_traffic_flows_and_attacks_are_dropped_and_counted() {
     })
     .await;
     assert!(seen_state);
-    assert!(matches!(got, SwarmMsg::Obstacle { obstacle_id: 4, .. }));
+    assert!(matches!(
+        got,
+        SwarmMsg::Obstacle {
+            from_system_id: 2,
+            obstacle_id: 4,
+            ..
+        }
+    ));
 
     // The datagrams were all read before UAV 2's (loopback keeps order per socket pair only, so
     // wait until every drop is counted).

@@ -83,8 +83,8 @@ impl SwarmTransport for MemSwarm {
             system_id: self.identity.system_id,
             component_id: self.identity.component_id,
         };
-        // As on the wire, a State's id, a Goal's sender and the system id of a Heartbeat, Status or
-        // Counters are the sender's.
+        // As on the wire, a State's id, the sender of a Goal, an Obstacle or a Mission message and
+        // the system id of a Heartbeat, Status or Counters are the sender's.
         let msg = match *msg {
             SwarmMsg::State {
                 time_boot_ms,
@@ -134,6 +134,19 @@ impl SwarmTransport for MemSwarm {
                 time_boot_ms,
                 pos_enu_m,
                 vel_enu_mps,
+            },
+            SwarmMsg::Obstacle {
+                obstacle_id,
+                time_boot_ms,
+                pos_enu_m,
+                radius_m,
+                ..
+            } => SwarmMsg::Obstacle {
+                from_system_id: header.system_id,
+                obstacle_id,
+                time_boot_ms,
+                pos_enu_m,
+                radius_m,
             },
             SwarmMsg::Mission { to, msg, .. } => SwarmMsg::Mission {
                 from_system_id: header.system_id,

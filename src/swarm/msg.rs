@@ -41,8 +41,12 @@ pub enum SwarmMsg {
         pos_enu_m: Vec3,
     },
     /// A dynamic obstacle seen by someone. On the wire: OBSTACLE_DISTANCE_3D (ardupilotmega),
-    /// obstacle id, fleet-frame position; the radius travels in `min_distance`.
+    /// obstacle id, fleet-frame position; the radius travels in `min_distance`. The daemons take
+    /// it from a fleet member, the coordinator or the operator only (`crate::uav::admission`).
     Obstacle {
+        /// The sender's system id (taken from the frame on receive; ignored on send, where the
+        /// codec's identity is the sender).
+        from_system_id: u8,
         obstacle_id: u16,
         time_boot_ms: u32,
         pos_enu_m: Vec3,

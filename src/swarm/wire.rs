@@ -5,7 +5,7 @@
 //! | `State` | LOCAL_POSITION_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED; `uav_id` = sender system id; `time_boot_ms` = the daemon's mission clock |
 //! | `Goal` | SET_POSITION_TARGET_LOCAL_NED | coordinator (or operator) | target (uav id, 191), MAV_FRAME_LOCAL_NED = fleet NED, type_mask 0x0DC0 (position + velocity); from the coordinator `time_boot_ms` = mission clock (ms since the barrier started) |
 //! | `Generator` | POSITION_TARGET_LOCAL_NED | (uav id, 191 ONBOARD_COMPUTER) | fleet NED, MAV_FRAME_LOCAL_NED, type_mask 0x0DF8 (position only); `uav_id` = sender system id; `time_boot_ms` = the mission time the generator is for |
-//! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone (unsigned fleets: a fleet member from its address, or the operator; see `UdpSwarm::set_allowlist`) | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`) |
+//! | `Obstacle` | OBSTACLE_DISTANCE_3D | anyone (unsigned fleets: a fleet member from its address, or the operator; see `UdpSwarm::set_allowlist`); the daemons take it from a member, the coordinator or the operator only | fleet NED, MAV_FRAME_LOCAL_NED, radius in `min_distance` (and `max_distance`); `from_system_id` = sender system id |
 //! | `Heartbeat` | HEARTBEAT | anyone | MAV_TYPE_ONBOARD_CONTROLLER from component 191, MAV_TYPE_GCS otherwise; `system_status` ACTIVE (in control), CRITICAL (in control, holding for a failsafe) or STANDBY |
 //! | `Status` | STATUSTEXT | anyone | severity and text; `id` 0, `chunk_seq` 0 (one line per frame) |
 //! | `Counters` | SYS_STATUS | anyone | `errors_comm`, `drop_rate_comm`, `errors_count1..3` (see [`Counters`]), saturating at 65,535 |
@@ -268,6 +268,7 @@ impl SwarmCodec {
                 time_boot_ms,
                 pos_enu_m,
                 radius_m,
+                ..
             } => {
                 let p = enu_to_ned(pos_enu_m);
                 MavMessage::OBSTACLE_DISTANCE_3D(OBSTACLE_DISTANCE_3D_DATA {
@@ -527,6 +528,7 @@ pub fn from_mavlink(header: Header, mav: &MavMessage) -> Result<SwarmMsg, DropRe
                 return Err(DropReason::Malformed);
             }
             Ok(SwarmMsg::Obstacle {
+                from_system_id: header.system_id,
                 obstacle_id: d.obstacle_id,
                 time_boot_ms: d.time_boot_ms,
                 pos_enu_m: vec_ned(d.x, d.y, d.z),

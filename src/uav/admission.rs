@@ -4,14 +4,20 @@
 //! is dropped by the core and counted by [`Refusal`] in [`Drops`]; a refusal never changes what
 //! the core holds (a bad State from a real member leaves that member's neighbour entry as it was).
 //!
-//! Roles (system ids from the fleet file):
-//! - `State`: from a configured UAV other than ourselves.
-//! - `Goal`: addressed to us, from `swarm.coordinator_system_id` or `swarm.operator_system_id`.
-//! - `Generator`: from a configured UAV other than ourselves.
-//! - `Obstacle`: from the operator, the coordinator or any configured UAV (when the sender is
-//!   known: [`SwarmMsg::Obstacle`] does not carry it yet, see [`Admission::obstacle`]).
-//! - `Heartbeat`, `Status`, `Counters`: from a configured UAV other than ourselves, or the
-//!   coordinator.
+//! Roles (system ids from the fleet file; every [`SwarmMsg`] names its sender, the frame's
+//! system id, see [`Admission::sender_of`]). Who may send each kind, and what the rest is
+//! refused as: a system the fleet does not know ([`Refusal::NotMember`]), or one of the fleet
+//! (a member, ourselves, the coordinator, the operator) without the role ([`Refusal::WrongRole`]):
+//!
+//! | kind | may send it | notes |
+//! | --- | --- | --- |
+//! | `State` | a configured UAV other than ourselves | |
+//! | `Goal` | `swarm.coordinator_system_id`, `swarm.operator_system_id` | addressed to us, else [`Refusal::NotForUs`] |
+//! | `Generator` | a configured UAV other than ourselves | |
+//! | `Obstacle` | a configured UAV other than ourselves, the coordinator, the operator | a report in our own name is a spoof: we send none |
+//! | `Heartbeat`, `Status`, `Counters` | a configured UAV other than ourselves, the coordinator | the operator's are refused (`WrongRole`): nothing of the operator's status is used |
+//! | `Mission` | nobody, here: the swarm task's mission share takes the coordinator's | the rest: [`Admission::mission`] |
+//! | `Command` | the coordinator, the operator | addressed to us, and only a LAND (else [`Refusal::Unused`]) |
 //!
 //! Bounds:
 //! - Speeds (neighbour states, goal velocities): within the fleet's `[limits]`, horizontal and
@@ -327,10 +333,10 @@ impl Admission {
         }
     }
 
-    /// An obstacle report, from `from` when the transport knows the sender, with our own
-    /// position now when we have one. (The swarm messages do not carry an obstacle's sender:
-    /// until they do, the runtime passes `None` and the role is not checked; the physical
-    /// bounds are.)
+    /// An obstacle report from `from` (its `from_system_id`, the frame's sender), with our own
+    /// position now when we have one. The runtime always passes the sender
+    /// ([`Admission::sender_of`]); `None` (a caller that checked the sender itself) checks the
+    /// physical bounds only.
     pub fn obstacle(
         &self,
         from: Option<u8>,
@@ -339,8 +345,9 @@ impl Admission {
         own_pos: Option<&Vec3>,
     ) -> Result<(), Refusal> {
         if let Some(id) = from {
-            if !self.is_member(id) && !self.is_role(id) {
-                return Err(Refusal::NotMember);
+            let ok = (self.is_member(id) && id != self.uav_id) || self.is_role(id);
+            if !ok {
+                return Err(self.foreign(id));
             }
         }
         if !is_finite(pos) || !radius_m.is_finite() {
@@ -487,18 +494,20 @@ impl Admission {
         }
     }
 
-    /// The sender a message names itself (None for obstacles, which do not carry it).
+    /// The sender a message names itself: on the wire, the frame's system id, for every kind.
+    /// (An `Option` for callers that may not know it.)
     pub fn sender_of(msg: &SwarmMsg) -> Option<u8> {
         match *msg {
             SwarmMsg::State { uav_id, .. } | SwarmMsg::Generator { uav_id, .. } => Some(uav_id),
-            SwarmMsg::Goal { from_system_id, .. } => Some(from_system_id),
+            SwarmMsg::Goal { from_system_id, .. } | SwarmMsg::Obstacle { from_system_id, .. } => {
+                Some(from_system_id)
+            }
             SwarmMsg::Heartbeat { system_id, .. }
             | SwarmMsg::Status { system_id, .. }
             | SwarmMsg::Counters { system_id, .. } => Some(system_id),
             SwarmMsg::Mission { from_system_id, .. } | SwarmMsg::Command { from_system_id, .. } => {
                 Some(from_system_id)
             }
-            SwarmMsg::Obstacle { .. } => None,
         }
     }
 

@@ -26,6 +26,7 @@ fn goal() -> SwarmMsg {
 
 fn obstacle() -> SwarmMsg {
     SwarmMsg::Obstacle {
+        from_system_id: 3,
         obstacle_id: 513,
         time_boot_ms: 7,
         pos_enu_m: Vec3::new(60.0, 0.3, 5.0),
@@ -85,19 +86,21 @@ fn close(a: &SwarmMsg, b: &SwarmMsg) {
         }
         (
             SwarmMsg::Obstacle {
+                from_system_id: f1,
                 obstacle_id: i1,
                 time_boot_ms: t1,
                 pos_enu_m: p1,
                 radius_m: r1,
             },
             SwarmMsg::Obstacle {
+                from_system_id: f2,
                 obstacle_id: i2,
                 time_boot_ms: t2,
                 pos_enu_m: p2,
                 radius_m: r2,
             },
         ) => {
-            assert_eq!((i1, t1), (i2, t2));
+            assert_eq!((f1, i1, t1), (f2, i2, t2));
             assert!((p1 - p2).norm() < tol);
             assert!((r1 - r2).abs() < tol);
         }
@@ -482,6 +485,7 @@ fn bad_crc_unsupported_and_non_finite() {
     };
     assert_eq!(one(&mut rx, &tx.encode(&nan)), Err(DropReason::NonFinite));
     let inf = SwarmMsg::Obstacle {
+        from_system_id: 0,
         obstacle_id: 1,
         time_boot_ms: 0,
         pos_enu_m: Vec3::zeros(),

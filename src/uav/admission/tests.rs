@@ -135,7 +135,7 @@ fn heartbeats_only_from_other_members_and_the_coordinator() {
 fn obstacles_from_the_fleet_with_a_bounded_radius_not_around_us() {
     let a = rules();
     let at = v(10.0, 0.0, 5.0);
-    for from in [None, Some(1), Some(2), Some(250), Some(255)] {
+    for from in [None, Some(1), Some(3), Some(250), Some(255)] {
         assert_eq!(a.obstacle(from, &at, 1.0, None), Ok(()), "{from:?}");
     }
     for from in [0, 4, 42, 254] {
@@ -144,6 +144,8 @@ fn obstacles_from_the_fleet_with_a_bounded_radius_not_around_us() {
             Err(Refusal::NotMember)
         );
     }
+    // A report in our own name: we send none.
+    assert_eq!(a.obstacle(Some(2), &at, 1.0, None), Err(Refusal::WrongRole));
     assert_eq!(a.obstacle(None, &at, 10.0, None), Ok(()));
     assert_eq!(
         a.obstacle(None, &at, 10.01, None),
@@ -597,4 +599,148 @@ fn only_a_land_for_us_from_the_coordinator_or_the_operator_is_taken() {
         Err(Refusal::Unused),
         "DO_SET_MODE is not ours to take"
     );
+}
+
+/// One message of every kind from `from`, each plausible for `rules()` (so only the sender
+/// decides), with the rule that judges it: what the core does with each kind.
+fn every_kind_from(a: &Admission, from: u8) -> Vec<(&'static str, Result<(), Refusal>)> {
+    let at = v(10.0, 0.0, 5.0);
+    vec![
+        ("state", a.state(from, &P, &Vec3::zeros())),
+        (
+            "goal",
+            a.goal(2, from, 0.0, 0.0, &P, &Vec3::zeros()).map(|_| ()),
+        ),
+        ("generator", a.generator(from, 0.0, &P)),
+        ("obstacle", a.obstacle(Some(from), &at, 1.0, None)),
+        ("heartbeat", a.heartbeat(from)),
+        ("mission", Err(a.mission(from, 2))),
+        (
+            "command",
+            a.command(from, 2, crate::mission::item::cmd::NAV_LAND),
+        ),
+    ]
+}
+
+#[test]
+fn every_kind_is_taken_from_its_senders_only_and_the_rest_is_refused_by_reason() {
+    let a = rules();
+    use Refusal::{NotMember, WrongRole};
+    let ok = Ok(());
+    // (sender, [state, goal, generator, obstacle, heartbeat, mission, command]).
+    let table: [(u8, [Result<(), Refusal>; 7]); 5] = [
+        // Another member.
+        (
+            1,
+            [
+                ok,
+                Err(WrongRole),
+                ok,
+                ok,
+                ok,
+                Err(WrongRole),
+                Err(WrongRole),
+            ],
+        ),
+        // Ourselves (a frame in our name is not ours).
+        (2, [Err(WrongRole); 7]),
+        // The coordinator.
+        (
+            250,
+            [
+                Err(WrongRole),
+                ok,
+                Err(WrongRole),
+                ok,
+                ok,
+                Err(WrongRole),
+                ok,
+            ],
+        ),
+        // The operator.
+        (
+            255,
+            [
+                Err(WrongRole),
+                ok,
+                Err(WrongRole),
+                ok,
+                Err(WrongRole),
+                Err(WrongRole),
+                ok,
+            ],
+        ),
+        // A system the fleet does not know.
+        (42, [Err(NotMember); 7]),
+    ];
+    for (from, want) in table {
+        let got = every_kind_from(&a, from);
+        for ((kind, g), w) in got.iter().zip(want) {
+            assert_eq!(*g, w, "{kind} from {from}");
+        }
+    }
+}
+
+#[test]
+fn every_message_names_its_sender() {
+    let p = Vec3::zeros();
+    let to = crate::mission::wire::Target {
+        system: 2,
+        component: 191,
+    };
+    let all = [
+        SwarmMsg::State {
+            uav_id: 7,
+            time_boot_ms: 0,
+            pos_enu_m: p,
+            vel_enu_mps: p,
+        },
+        SwarmMsg::Goal {
+            uav_id: 2,
+            from_system_id: 7,
+            time_boot_ms: 0,
+            pos_enu_m: p,
+            vel_enu_mps: p,
+        },
+        SwarmMsg::Generator {
+            uav_id: 7,
+            time_boot_ms: 0,
+            pos_enu_m: p,
+        },
+        SwarmMsg::Obstacle {
+            from_system_id: 7,
+            obstacle_id: 1,
+            time_boot_ms: 0,
+            pos_enu_m: p,
+            radius_m: 1.0,
+        },
+        SwarmMsg::Heartbeat {
+            system_id: 7,
+            active: true,
+            holding: false,
+        },
+        SwarmMsg::Status {
+            system_id: 7,
+            severity: 6,
+            text: crate::swarm::StatusText::new("x"),
+        },
+        SwarmMsg::Counters {
+            system_id: 7,
+            counters: Default::default(),
+        },
+        SwarmMsg::Mission {
+            from_system_id: 7,
+            to,
+            msg: crate::mission::wire::MissionIn::ClearAll { mission_type: 0 },
+        },
+        SwarmMsg::Command {
+            from_system_id: 7,
+            to,
+            command: 21,
+            param1: 0.0,
+        },
+    ];
+    for m in &all {
+        assert_eq!(Admission::sender_of(m), Some(7), "{m:?}");
+    }
 }

@@ -398,6 +398,7 @@ fn live_obstacles_are_avoided_and_expire() {
     let mut c = core();
     c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
     let o = |x: f64| SwarmMsg::Obstacle {
+        from_system_id: 250,
         obstacle_id: 7,
         time_boot_ms: 0,
         pos_enu_m: Vec3::new(x, 0.0, 5.0),
@@ -472,6 +473,7 @@ fn goal_from(from: u8, p: [f64; 3]) -> SwarmMsg {
 
 fn obstacle(id: u16, p: [f64; 3], r: f64) -> SwarmMsg {
     SwarmMsg::Obstacle {
+        from_system_id: 250,
         obstacle_id: id,
         time_boot_ms: 0,
         pos_enu_m: Vec3::from(p),
@@ -659,12 +661,20 @@ fn heartbeats_are_taken_from_members_and_the_coordinator_only() {
 fn obstacles_from_a_known_sender_only_when_the_transport_says_who() {
     let mut c = core();
     c.on_own_state(0.0, state([0.0, 0.0, 5.0], [0.0; 3]));
-    let o = obstacle(1, [3.0, 0.0, 5.0], 1.0);
-    assert_eq!(c.admit(0.0, Some(42), &o), Err(Refusal::NotMember));
+    let o = |from: u8| SwarmMsg::Obstacle {
+        from_system_id: from,
+        obstacle_id: 1,
+        time_boot_ms: 0,
+        pos_enu_m: Vec3::new(3.0, 0.0, 5.0),
+        radius_m: 1.0,
+    };
+    assert_eq!(c.admit(0.0, Some(42), &o(42)), Err(Refusal::NotMember));
     assert_eq!(c.live_obstacle_count(), 0);
     for from in [255, 250, 3] {
-        assert_eq!(c.admit(0.0, Some(from), &o), Ok(()));
+        assert_eq!(c.admit(0.0, Some(from), &o(from)), Ok(()));
     }
+    // A frame whose sender contradicts the one the report names.
+    assert_eq!(c.admit(0.0, Some(42), &o(3)), Err(Refusal::WrongRole));
     // A frame whose sender contradicts the id the message names.
     assert_eq!(
         c.admit(0.0, Some(42), &nb(3, [1.5, 0.0, 5.0], [0.0; 3])),
@@ -774,6 +784,7 @@ mod adversarial {
                 ),
             (0u16..4, vec3(), num()).prop_map(|(obstacle_id, pos_enu_m, radius_m)| {
                 SwarmMsg::Obstacle {
+                    from_system_id: 250,
                     obstacle_id,
                     time_boot_ms: 0,
                     pos_enu_m,

@@ -11,7 +11,7 @@ use crate::clock::ScaledClock;
 use crate::control::UavState;
 use crate::link::driver::DriverEvent;
 use crate::swarm::SwarmMsg;
-use crate::uav::admission::Refusal;
+use crate::uav::admission::{Admission, Refusal};
 use crate::uav::autopilot_clock::AutopilotClock;
 use crate::uav::core::{Decision, GoalSource, HoldReason, UavCore};
 use crate::uav::deadline::{DeadlineMonitor, Transition};
@@ -143,7 +143,9 @@ pub(super) async fn control_task(
                 let now_s = clock.now_s();
                 for (t_s, msg) in swarm_in.drain(..) {
                     input_wait_s = input_wait_s.max(now_s - t_s);
-                    if let Err(reason) = core.admit(t_s, None, &msg) {
+                    // Every message names its sender (the frame's system id): the obstacle's
+                    // role check needs it.
+                    if let Err(reason) = core.admit(t_s, Admission::sender_of(&msg), &msg) {
                         // Rate-limited: the 1st, 2nd, 4th, ... refusal of each reason (goals
                         // meant for other UAVs are routine and only counted).
                         let n = core.drops().get(reason);
