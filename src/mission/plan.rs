@@ -17,6 +17,13 @@
 //! - Seq 0 with `seq0_is_home` (ArduPilot's convention, which MAVProxy's `wp load` and QGC WPL
 //!   files follow): the home position, a NAV_WAYPOINT in a global frame at a valid latitude
 //!   and longitude, stored and downloaded as sent but not flown (the fleet's origin is home).
+//! - A waypoint flown (a NAV_WAYPOINT, or a NAV_LAND's own position at the last waypoint's
+//!   altitude) inside one of the fleet's buildings (`[[buildings]]`, turned by their `yaw_deg`,
+//!   as the daemons and the simulator have them) or within the fleet's safety margin of one
+//!   (`control.shell_range_m`, the shell every UAV keeps from every building; above the roof by
+//!   more is fine): MAV_MISSION_INVALID_PARAM5_X (the position), the reason naming the building
+//!   (its place in the fleet file, from 1). The formation could only stop at its wall and the
+//!   waypoint would never be reached honestly.
 //! - A mission with no waypoint to fly, or a LAND/RTL before the last item: MAV_MISSION_INVALID.
 //! - The route flown: from where the barrier starts (`PlanRules::start_enu_m`, the fleet file's
 //!   first waypoint) through every waypoint, each leg at its speed, turning at the fleet's turn
@@ -27,6 +34,8 @@ use super::item::{cmd, frame, result, MissionItem};
 use crate::cvt::route::{Route, RouteEnd, RouteSpec, SpeedSpec};
 use crate::geom::Vec3;
 use crate::link::geo::{geodetic_to_enu, GeoOrigin};
+use crate::world::Obstacle;
+use std::sync::Arc;
 
 /// Highest waypoint above the fleet origin, m (the fleet's take-off altitude bound).
 pub const MAX_ALT_M: f64 = 1000.0;
@@ -65,7 +74,7 @@ pub struct Plan {
 }
 
 /// What a plan is checked against (from the fleet file).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PlanRules {
     pub origin: GeoOrigin,
     /// Speed of the legs before any DO_CHANGE_SPEED, m/s (the barrier's speed).
@@ -80,6 +89,12 @@ pub struct PlanRules {
     pub start_enu_m: Vec3,
     /// The route's turn rate, deg/s (the fleet's `route.turn_rate_deg_s`, default 10).
     pub turn_rate_deg_s: f64,
+    /// The fleet's buildings, turned (`crate::world::scenario::buildings_from_specs`): no
+    /// waypoint inside one or within `building_margin_m` of one.
+    pub buildings: Arc<[Obstacle]>,
+    /// The clearance a waypoint keeps from every building, m (the fleet's
+    /// `control.shell_range_m`).
+    pub building_margin_m: f64,
 }
 
 impl PlanRules {
@@ -100,6 +115,8 @@ impl PlanRules {
                 .map_or(crate::cvt::route::DEFAULT_TURN_RATE_DEG_S, |r| {
                     r.turn_rate_deg_s
                 }),
+            buildings: crate::world::scenario::buildings_from_specs(&cfg.buildings).into(),
+            building_margin_m: cfg.control.shell_range_m,
         }
     }
 }
@@ -185,6 +202,32 @@ fn position(item: &MissionItem, rules: &PlanRules, check_alt: bool) -> Result<Ve
     Ok(p)
 }
 
+/// A waypoint at `p` (fleet ENU) clear of every building by more than the margin, or the
+/// refusal naming the building it is in or too near.
+fn clear_of_buildings(seq: u16, p: &Vec3, rules: &PlanRules) -> Result<(), Refusal> {
+    let m = rules.building_margin_m;
+    // Buildings are static: their time is irrelevant.
+    let worst = rules
+        .buildings
+        .iter()
+        .map(|b| (b.id, b.clearance(p, 0.0)))
+        .filter(|&(_, c)| c <= m)
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    match worst {
+        None => Ok(()),
+        Some((id, c)) if c <= 0.0 => Err(refuse(
+            seq,
+            result::INVALID_PARAM5_X,
+            format!("inside building {id}"),
+        )),
+        Some((id, _)) => Err(refuse(
+            seq,
+            result::INVALID_PARAM5_X,
+            format!("within {m} m of building {id}"),
+        )),
+    }
+}
+
 /// Checks one item on its own (what can be told as soon as it arrives).
 pub fn check_item(item: &MissionItem, rules: &PlanRules) -> Result<(), Refusal> {
     let s = item.seq;
@@ -222,7 +265,8 @@ pub fn check_item(item: &MissionItem, rules: &PlanRules) -> Result<(), Refusal> 
                     format!("NAV_WAYPOINT in frame {f}"),
                 ));
             }
-            position(item, rules, true).map(|_| ())
+            let p = position(item, rules, true)?;
+            clear_of_buildings(s, &p, rules)
         }
         cmd::NAV_LAND => {
             if !frame::is_global(f) {
@@ -348,6 +392,7 @@ impl Plan {
                         // Fly there at the last waypoint's altitude, then land.
                         let mut p = position(item, rules, false)?;
                         p.z = last.pos_enu_m.z;
+                        clear_of_buildings(item.seq, &p, rules)?;
                         waypoints.push(PlanWaypoint {
                             seq: item.seq,
                             pos_enu_m: p,

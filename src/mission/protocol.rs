@@ -143,7 +143,7 @@ impl MissionServer {
     ) -> Result<Self, super::plan::Refusal> {
         let mut s = MissionServer::new(cfg, rules);
         if !items.is_empty() {
-            s.plan = Some(Plan::from_items(&items, &rules)?);
+            s.plan = Some(Plan::from_items(&items, &s.rules)?);
             s.items = items;
         }
         Ok(s)

@@ -22,7 +22,7 @@ const ORIGIN: GeoOrigin = GeoOrigin {
     alt_m: 488.0,
 };
 
-fn rules() -> PlanRules {
+pub(super) fn rules() -> PlanRules {
     PlanRules {
         origin: ORIGIN,
         default_speed_mps: 1.0,
@@ -31,15 +31,17 @@ fn rules() -> PlanRules {
         seq0_is_home: true,
         start_enu_m: crate::geom::Vec3::zeros(),
         turn_rate_deg_s: 10.0,
+        buildings: Default::default(),
+        building_margin_m: 1.0,
     }
 }
 
-fn server() -> MissionServer {
+pub(super) fn server() -> MissionServer {
     MissionServer::new(ServerConfig::default(), rules())
 }
 
 /// An item at (north_m, east_m) of the origin, `alt_m` above it.
-fn wp(seq: u16, north_m: f64, east_m: f64, alt_m: f32) -> MissionItem {
+pub(super) fn wp(seq: u16, north_m: f64, east_m: f64, alt_m: f32) -> MissionItem {
     let lat = ORIGIN.lat_deg + north_m / 111_195.0;
     let lon = ORIGIN.lon_deg + east_m / (111_195.0 * ORIGIN.lat_deg.to_radians().cos());
     MissionItem {
@@ -55,7 +57,7 @@ fn wp(seq: u16, north_m: f64, east_m: f64, alt_m: f32) -> MissionItem {
     }
 }
 
-fn with_cmd(mut i: MissionItem, command: u16) -> MissionItem {
+pub(super) fn with_cmd(mut i: MissionItem, command: u16) -> MissionItem {
     i.command = command;
     i
 }
@@ -90,7 +92,7 @@ fn sent(actions: &[Action]) -> Vec<MissionOut> {
         .collect()
 }
 
-fn acks(actions: &[Action]) -> Vec<u8> {
+pub(super) fn acks(actions: &[Action]) -> Vec<u8> {
     sent(actions)
         .iter()
         .filter_map(|m| match m {
@@ -101,7 +103,7 @@ fn acks(actions: &[Action]) -> Vec<u8> {
 }
 
 /// Uploads `items` as a well-behaved GCS does; returns the final ack.
-fn upload(s: &mut MissionServer, from: Target, items: &[MissionItem], t: f64) -> u8 {
+pub(super) fn upload(s: &mut MissionServer, from: Target, items: &[MissionItem], t: f64) -> u8 {
     let mut out = s.on_message(
         from,
         &MissionIn::Count {
@@ -696,3 +698,5 @@ proptest! {
         }
     }
 }
+
+mod buildings;

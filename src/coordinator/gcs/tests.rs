@@ -54,6 +54,8 @@ fn endpoint(key: Option<[u8; 32]>) -> GcsEndpoint {
         seq0_is_home: true,
         start_enu_m: crate::geom::Vec3::zeros(),
         turn_rate_deg_s: 10.0,
+        buildings: Default::default(),
+        building_margin_m: 1.0,
     };
     GcsEndpoint::new(
         250,
