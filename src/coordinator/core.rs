@@ -40,7 +40,9 @@
 //!   daemons' avoidance is untouched) and [`Coordinator::resume`] runs it on from where it
 //!   stopped. The daemons are handed the mission ([`Coordinator::mission_sync`],
 //!   `crate::mission::sync`); a route ending in a landing, or [`Coordinator::land`], makes
-//!   [`Coordinator::landing`] true (the runtime tells every UAV to land).
+//!   [`Coordinator::landing`] true (the runtime tells every UAV to land) and ends the mission:
+//!   a barrier that has not started never does, and MISSION_START is denied (what each
+//!   command does in each state: the `mission` submodule's table).
 //! - Route progress ([`Coordinator::route_progress`]): which mission item the formation is
 //!   at: a waypoint counts as reached once the barrier's centre is within
 //!   `ACCEPTANCE_RADIUS_M` of it or past it along the route.
@@ -309,8 +311,9 @@ impl Coordinator {
             if resume_s.is_some() && gathering {
                 return Vec::new();
             }
-            // A stored mission waits for MISSION_START; one under way resumes regardless.
-            if resume_s.is_none() && self.waiting_for_start() {
+            // A stored mission waits for MISSION_START; one under way resumes regardless. A
+            // fleet told to land before its barrier started never starts it.
+            if resume_s.is_none() && (self.waiting_for_start() || self.mission.land) {
                 return Vec::new();
             }
             let planner = self.planner.as_mut().expect("checked above");

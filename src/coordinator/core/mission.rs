@@ -1,6 +1,30 @@
 //! The coordinator core's share of a ground station's mission: the stored plan, the gate on
 //! the barrier's start (MAV_CMD_MISSION_START), pause / continue of the mission clock, and the
 //! route progress MISSION_CURRENT and MISSION_ITEM_REACHED report (see the parent's doc).
+//!
+//! What each command does in each state (every refusal is a [`MissionDenied`], which the GCS
+//! endpoint answers MAV_RESULT_DENIED, or TEMPORARILY_REJECTED where waiting helps, with a
+//! STATUSTEXT saying why; an ACCEPTED always means the command changed or will change what the
+//! fleet does):
+//!
+//! | state | MISSION_START | LAND |
+//! | --- | --- | --- |
+//! | no mission stored | denied: no mission | lands the fleet (if any UAV flies) |
+//! | stored, a daemon lacks it | temporarily rejected: not handed on yet | lands the fleet |
+//! | stored, waiting for MISSION_START | accepted: the barrier starts once the fleet is engaged | lands the fleet: the mission is over |
+//! | started, the barrier waiting for the fleet | denied: already started | lands the fleet |
+//! | running | denied: already running (a repeat starts nothing) | lands the fleet |
+//! | paused | accepted: the mission continues (as DO_PAUSE_CONTINUE 1) | lands the fleet |
+//! | landing or landed (LAND, or the route's end) | denied: the fleet landed, the mission is over | accepted again (idempotent) |
+//!
+//! A mission uploaded (or cleared) before the barrier starts needs its own MISSION_START, even
+//! when one was accepted for the mission before it.
+//!
+//! A LAND before MISSION_START is real: the vehicles are airborne, holding at their take-off
+//! points, and land where they are. The mission is then over for this coordinator: the barrier
+//! never starts (with or without a mission) and every later MISSION_START is denied; a new
+//! upload is still stored (it is what a restarted coordinator flies). LAND with no UAV in the
+//! formation is denied (nothing to land).
 
 use super::Coordinator;
 use crate::cvt::barrier::Barrier;
@@ -58,6 +82,24 @@ pub enum MissionDenied {
         "UAV {uav_id} does not hold the mission yet ({missing} UAVs still loading it): try again"
     )]
     NotHandedOn { uav_id: u8, missing: usize },
+    /// MISSION_START after LAND (or the route's landing): nothing is left to start.
+    #[error("fleet landed, mission over")]
+    Landed,
+    /// MISSION_START while the barrier runs (not paused): a repeat starts nothing.
+    #[error("mission already running")]
+    AlreadyRunning,
+    /// MISSION_START once accepted, while the barrier waits for the fleet to engage.
+    #[error("mission already started")]
+    AlreadyStarted,
+}
+
+impl MissionDenied {
+    /// True when the same command may succeed once the fleet has caught up (MAVLink's
+    /// MAV_RESULT_TEMPORARILY_REJECTED): a daemon still loading the mission. Every other
+    /// refusal stands until something else changes (MAV_RESULT_DENIED).
+    pub fn temporary(&self) -> bool {
+        matches!(self, MissionDenied::NotHandedOn { .. })
+    }
 }
 
 impl Coordinator {
@@ -67,11 +109,10 @@ impl Coordinator {
     /// (without one, the fleet file's). A running barrier keeps its route (the GCS endpoint
     /// refuses a new mission while the formation flies, see [`Coordinator::mission_locked`]).
     pub fn set_mission(&mut self, items: &[MissionItem], plan: Option<Plan>) {
-        if plan.is_none() {
-            // Clearing the mission does not stop a running barrier.
-            self.mission.started = self.barrier_start_s.is_some();
-        }
         if self.barrier_start_s.is_none() {
+            // A new mission waits for its own MISSION_START (the one accepted was for a mission
+            // the daemons held); clearing the mission does not stop a running barrier.
+            self.mission.started = false;
             let route = match &plan {
                 Some(p) => Arc::new(p.route.clone()),
                 None => Arc::new(self.cfg.route()),
@@ -131,9 +172,14 @@ impl Coordinator {
         self.mission.sync.poll(now_s, &self.members)
     }
 
-    /// MAV_CMD_NAV_LAND from the ground station: every UAV lands where it is. Refused before
-    /// the formation flies (nothing is airborne under it yet).
+    /// MAV_CMD_NAV_LAND from the ground station: every UAV lands where it is, and the mission
+    /// is over (see the module doc). Refused while no UAV is in the formation (nothing is
+    /// airborne under it).
     pub fn land(&mut self) -> Result<(), MissionDenied> {
+        if self.mission.land {
+            // Landing or landed already: a repeat changes nothing and says so truthfully.
+            return Ok(());
+        }
         if self.planner.is_none() || self.members.is_empty() {
             return Err(MissionDenied::NothingToLand);
         }
@@ -176,28 +222,39 @@ impl Coordinator {
     }
 
     /// MAV_CMD_MISSION_START: the barrier may start (when the fleet is engaged), or runs on if
-    /// it was paused. Refused without a stored mission.
+    /// it was paused. Refused without a stored mission, after a landing, and as a repeat while
+    /// the mission runs or waits for the fleet (see the module doc).
     pub fn start_mission(&mut self, now_s: f64) -> Result<(), MissionDenied> {
+        if self.mission.land {
+            return Err(MissionDenied::Landed);
+        }
         if self.mission.plan.is_none() {
             return Err(MissionDenied::NoMission);
         }
-        if !self.mission.started {
-            let missing: Vec<u8> = self
-                .members
-                .iter()
-                .copied()
-                .filter(|id| !self.mission.sync.in_sync(*id))
-                .collect();
-            if let Some(&uav_id) = missing.first() {
-                return Err(MissionDenied::NotHandedOn {
-                    uav_id,
-                    missing: missing.len(),
-                });
-            }
-            tracing::info!("mission start: the barrier starts once the fleet is engaged");
+        if self.paused() {
+            self.resume(now_s);
+            return Ok(());
         }
+        if self.barrier_start_s.is_some() {
+            return Err(MissionDenied::AlreadyRunning);
+        }
+        if self.mission.started {
+            return Err(MissionDenied::AlreadyStarted);
+        }
+        let missing: Vec<u8> = self
+            .members
+            .iter()
+            .copied()
+            .filter(|id| !self.mission.sync.in_sync(*id))
+            .collect();
+        if let Some(&uav_id) = missing.first() {
+            return Err(MissionDenied::NotHandedOn {
+                uav_id,
+                missing: missing.len(),
+            });
+        }
+        tracing::info!("mission start: the barrier starts once the fleet is engaged");
         self.mission.started = true;
-        self.resume(now_s);
         Ok(())
     }
 

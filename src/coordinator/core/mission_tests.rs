@@ -260,3 +260,103 @@ fn land_is_denied_before_anyone_flies_and_a_route_ending_in_a_landing_lands_afte
     c.land().unwrap();
     assert!(c.landing());
 }
+
+#[test]
+fn land_before_mission_start_lands_the_holding_fleet_and_the_mission_is_then_over() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    c.set_mission(&[], Some(plan()));
+    // Airborne at the take-off points, waiting for MISSION_START.
+    fly(&mut c, &[1, 2, 3], 0.0, 2.0);
+    assert!(c.waiting_for_start());
+    c.land().unwrap();
+    assert!(c.landing(), "every UAV is told to land");
+    // A later MISSION_START is denied, not accepted with nothing happening.
+    assert_eq!(c.start_mission(2.5), Err(MissionDenied::Landed));
+    assert!(!MissionDenied::Landed.temporary());
+    let goals = fly(&mut c, &[1, 2, 3], 2.5, START_WAIT_S + 5.0);
+    assert!(
+        goals.is_empty() && c.t_barrier().is_none(),
+        "the barrier never starts"
+    );
+    assert_eq!(c.start_mission(20.0), Err(MissionDenied::Landed));
+    // LAND again: the fleet is landing, said truthfully.
+    assert_eq!(c.land(), Ok(()));
+}
+
+#[test]
+fn land_before_the_barrier_starts_stops_it_from_starting_without_a_mission_too() {
+    // No mission: the barrier would start START_WAIT_S after the first UAV is heard (UAV 3
+    // never is).
+    let mut c = Coordinator::new(&fleet(""), 1);
+    fly(&mut c, &[1, 2], 0.0, 1.0);
+    assert!(c.t_barrier().is_none());
+    c.land().unwrap();
+    fly(&mut c, &[1, 2], 1.0, START_WAIT_S + 2.0);
+    assert!(
+        c.t_barrier().is_none(),
+        "a landed fleet's barrier does not start"
+    );
+}
+
+#[test]
+fn a_repeated_mission_start_starts_nothing_and_one_while_paused_continues() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    c.set_mission(&[], Some(plan()));
+    c.start_mission(0.0).unwrap();
+    // Accepted, the barrier waits for the fleet: a repeat is denied, it changes nothing.
+    assert_eq!(c.start_mission(0.1), Err(MissionDenied::AlreadyStarted));
+    fly(&mut c, &[1, 2, 3], 0.0, 2.0);
+    assert!(c.t_barrier().is_some());
+    assert_eq!(c.start_mission(2.0), Err(MissionDenied::AlreadyRunning));
+    assert!(!MissionDenied::AlreadyRunning.temporary());
+    // Paused: MISSION_START continues the mission from where it stopped.
+    c.pause(2.0).unwrap();
+    let t_pause = c.t_barrier().unwrap();
+    fly(&mut c, &[1, 2, 3], 2.0, 4.0);
+    assert_eq!(c.t_barrier(), Some(t_pause));
+    c.start_mission(4.0).unwrap();
+    assert!(!c.paused());
+    fly(&mut c, &[1, 2, 3], 4.0, 5.05);
+    let t = c.t_barrier().unwrap();
+    assert!(
+        (t - (t_pause + 1.0)).abs() < 0.11,
+        "runs on from the pause: {t}"
+    );
+    assert_eq!(c.start_mission(5.1), Err(MissionDenied::AlreadyRunning));
+    // At the route's end the formation lands (plan() ends in NAV_LAND): over.
+    fly(&mut c, &[1, 2, 3], 5.1, 22.0);
+    assert!(c.landing());
+    assert_eq!(c.start_mission(22.0), Err(MissionDenied::Landed));
+}
+
+#[test]
+fn a_mission_uploaded_after_a_start_was_accepted_waits_for_its_own_start() {
+    let mut c = Coordinator::new(&fleet(""), 1);
+    c.set_mission(&items(3), Some(plan()));
+    c.start_mission(0.0).unwrap();
+    assert!(!c.waiting_for_start());
+    // A new mission before the barrier started: the daemons must hold it, and be started anew.
+    let other = items(4);
+    c.set_mission(&other, Some(plan_through(&[(0.0, 8.0)])));
+    assert!(c.waiting_for_start());
+    fly(&mut c, &[1, 2, 3], 0.0, 1.0);
+    assert!(c.t_barrier().is_none(), "not flown on the old start");
+    assert!(matches!(
+        c.start_mission(1.0),
+        Err(e @ MissionDenied::NotHandedOn { missing: 3, .. }) if e.temporary()
+    ));
+    let id = crate::mission::mission_id(&other);
+    for uav in [1, 2, 3] {
+        c.on_mission(
+            uav,
+            &MissionIn::Current {
+                seq: 0,
+                total: 4,
+                mission_id: id,
+            },
+        );
+    }
+    c.start_mission(1.0).unwrap();
+    fly(&mut c, &[1, 2, 3], 1.0, 2.0);
+    assert!(c.t_barrier().is_some());
+}
