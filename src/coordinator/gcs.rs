@@ -18,8 +18,12 @@
 //! - Messages for the coordinator's system id (or broadcast, 0) are answered, any component;
 //!   messages for other systems (a relayed UAV) are not forwarded and are ignored.
 //! - COMMAND_LONG / COMMAND_INT: MAV_CMD_MISSION_START, MAV_CMD_DO_PAUSE_CONTINUE (param1 0
-//!   pause, 1 continue) get MAV_RESULT_ACCEPTED or MAV_RESULT_DENIED (no mission, nothing to
-//!   pause, a param1 that is neither); every other command MAV_RESULT_UNSUPPORTED.
+//!   pause, 1 continue) and MAV_CMD_NAV_LAND get MAV_RESULT_ACCEPTED, TEMPORARILY_REJECTED (a
+//!   daemon still loading the mission) or DENIED (no mission, nothing to pause, a param1 that
+//!   is neither, MISSION_START repeated while the mission runs or after LAND); every other
+//!   command MAV_RESULT_UNSUPPORTED. A retransmission (`confirmation` > 0) is answered as the
+//!   command it repeats was ([`command`]; what each command does in each state:
+//!   `crate::coordinator::core`'s mission table).
 //! - A refused upload or command is also told in a STATUSTEXT (warning).
 //! - Frames that fail the framing or the signature are dropped and counted by reason
 //!   ([`GcsCounters`]), never answered.
@@ -29,7 +33,7 @@
 
 use super::core::{Coordinator, MissionDenied};
 use crate::link::geo::{enu_to_geodetic, GeoOrigin};
-use crate::mission::item::{cmd, result};
+use crate::mission::item::result;
 use crate::mission::wire::{self, MissionIn, MissionOut, Target};
 use crate::mission::{Action, Event, MissionItem, MissionServer};
 use mavframe::dialect::{
@@ -39,7 +43,9 @@ use mavframe::dialect::{
 use mavframe::{Decoder, DropReason, Encoder, Signer, SigningClock, Verifier};
 use std::collections::{BTreeMap, BTreeSet};
 
+mod command;
 pub mod socket;
+pub use command::RETRANSMIT_WINDOW_S;
 
 /// The component id the coordinator and the relayed UAVs speak as on the GCS link.
 pub const GCS_COMPONENT_ID: u8 = 1;
@@ -49,6 +55,7 @@ pub const POSITION_RELAY_HZ: f64 = 4.0;
 /// MAV_RESULT values.
 pub mod mav_result {
     pub const ACCEPTED: u8 = 0;
+    pub const TEMPORARILY_REJECTED: u8 = 1;
     pub const DENIED: u8 = 2;
     pub const UNSUPPORTED: u8 = 3;
 }
@@ -101,6 +108,8 @@ pub struct GcsEndpoint {
     server: MissionServer,
     reached_told: BTreeSet<u16>,
     counters: GcsCounters,
+    /// The command last answered (its retransmissions are answered alike).
+    answered: Option<command::Answered>,
 }
 
 impl GcsEndpoint {
@@ -123,6 +132,7 @@ impl GcsEndpoint {
             server,
             reached_told: BTreeSet::new(),
             counters: GcsCounters::default(),
+            answered: None,
         }
     }
 
@@ -236,36 +246,7 @@ impl GcsEndpoint {
             }
         } else if let Some((to, c)) = wire::decode_command(msgid, payload) {
             if self.for_us(to) {
-                let outcome = match c.command {
-                    cmd::MISSION_START => Some(GcsCommand::Start),
-                    cmd::DO_PAUSE_CONTINUE if c.param1 == 0.0 => Some(GcsCommand::Pause),
-                    cmd::DO_PAUSE_CONTINUE if c.param1 == 1.0 => Some(GcsCommand::Continue),
-                    cmd::NAV_LAND => Some(GcsCommand::Land),
-                    _ => None,
-                };
-                let res = match (c.command, outcome) {
-                    (_, Some(gc)) => match host.command(gc) {
-                        Ok(()) => {
-                            tracing::info!(command = ?gc, "GCS command accepted");
-                            mav_result::ACCEPTED
-                        }
-                        Err(e) => {
-                            tracing::warn!(command = ?gc, reason = %e, "GCS command denied");
-                            self.text(
-                                MavSeverity::MAV_SEVERITY_WARNING,
-                                &format!("{gc:?} denied: {e}"),
-                                out,
-                            );
-                            mav_result::DENIED
-                        }
-                    },
-                    (cmd::DO_PAUSE_CONTINUE, None) => mav_result::DENIED,
-                    (other, None) => {
-                        tracing::debug!(command = other, "GCS command unsupported");
-                        mav_result::UNSUPPORTED
-                    }
-                };
-                self.push_raw(wire::encode_command_ack(c.command, res, from), out);
+                self.on_command(from, c, now_s, host, out);
             }
         }
     }

@@ -196,6 +196,9 @@ pub struct CommandIn {
     pub param2: f32,
     /// COMMAND_INT (else COMMAND_LONG).
     pub int: bool,
+    /// COMMAND_LONG's `confirmation`: 0 on the first transmission, counted up on each
+    /// retransmission (COMMAND_INT has none: 0).
+    pub confirmation: u8,
 }
 
 /// `payload` zero-padded to `n` bytes (MAVLink 2 trims trailing zeros).
@@ -337,6 +340,7 @@ pub fn decode_command(msgid: u32, payload: &[u8]) -> Option<(Target, CommandIn)>
             param1: f32_at(&b, 0),
             param2: f32_at(&b, 4),
             int,
+            confirmation: if int { 0 } else { b[32] },
         },
     ))
 }

@@ -8,16 +8,15 @@ struct FakeHost {
     commands: Vec<GcsCommand>,
     saved: Vec<Vec<MissionItem>>,
     fail_save: bool,
-    deny: bool,
+    deny: Option<MissionDenied>,
 }
 
 impl GcsHost for FakeHost {
     fn command(&mut self, c: GcsCommand) -> Result<(), MissionDenied> {
         self.commands.push(c);
-        if self.deny {
-            Err(MissionDenied::NoMission)
-        } else {
-            Ok(())
+        match self.deny {
+            Some(e) => Err(e),
+            None => Ok(()),
         }
     }
     fn save(&mut self, items: &[MissionItem]) -> Result<(), String> {
@@ -35,7 +34,7 @@ fn host() -> FakeHost {
         commands: vec![],
         saved: vec![],
         fail_save: false,
-        deny: false,
+        deny: None,
     }
 }
 
@@ -73,6 +72,11 @@ fn gcs_frame(enc: &mut Encoder, msg: &MavMessage) -> Vec<u8> {
 }
 
 fn command(c: MavCmd, p1: f32, target: u8) -> MavMessage {
+    command_try(c, p1, target, 0)
+}
+
+/// COMMAND_LONG with its `confirmation` (retransmissions count it up).
+fn command_try(c: MavCmd, p1: f32, target: u8, confirmation: u8) -> MavMessage {
     MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
         param1: p1,
         param2: 0.0,
@@ -84,7 +88,7 @@ fn command(c: MavCmd, p1: f32, target: u8) -> MavMessage {
         command: c,
         target_system: target,
         target_component: 1,
-        confirmation: 0,
+        confirmation,
     })
 }
 
@@ -168,7 +172,7 @@ fn commands_are_acked_accepted_denied_or_unsupported() {
         ack_of(&e.on_datagram(&b, 0.0, &mut h)),
         (40_000, mav_result::UNSUPPORTED)
     );
-    h.deny = true;
+    h.deny = Some(MissionDenied::NoMission);
     let out = e.on_datagram(
         &gcs_frame(&mut gcs, &command(MavCmd::MAV_CMD_MISSION_START, 0.0, 250)),
         0.0,
@@ -290,4 +294,74 @@ fn a_mission_that_cannot_be_saved_is_not_taken() {
         .collect();
     assert_eq!(acks, [result::ERROR]);
     assert!(e.server().items().is_empty() && !e.server().uploading());
+}
+
+/// The STATUSTEXTs among `frames`.
+fn texts(frames: &[Vec<u8>]) -> Vec<String> {
+    decoded(frames, None)
+        .into_iter()
+        .filter(|(_, id, _)| *id == 253)
+        .map(|(_, _, p)| {
+            let t = &p[1..p.len().min(51)];
+            let end = t.iter().position(|&b| b == 0).unwrap_or(t.len());
+            String::from_utf8_lossy(&t[..end]).into_owned()
+        })
+        .collect()
+}
+
+#[test]
+fn a_refusal_is_told_with_its_reason_and_a_retransmission_is_answered_as_before() {
+    let mut e = endpoint(None);
+    let mut h = host();
+    let mut gcs = Encoder::new(255, 190, None);
+    let start = MavCmd::MAV_CMD_MISSION_START;
+    let mut send = |e: &mut GcsEndpoint, h: &mut FakeHost, confirmation: u8, t: f64| {
+        let f = gcs_frame(&mut gcs, &command_try(start, 0.0, 250, confirmation));
+        e.on_datagram(&f, t, h)
+    };
+    assert_eq!(
+        ack_of(&send(&mut e, &mut h, 0, 0.0)),
+        (300, mav_result::ACCEPTED)
+    );
+    // The station did not hear that ACCEPTED and sends it again: ACCEPTED again, not carried
+    // out a second time.
+    assert_eq!(
+        ack_of(&send(&mut e, &mut h, 1, 1.0)),
+        (300, mav_result::ACCEPTED)
+    );
+    assert_eq!(h.commands, [GcsCommand::Start]);
+    // Sent anew, it is carried out: the host says the mission already runs.
+    h.deny = Some(MissionDenied::AlreadyRunning);
+    let out = send(&mut e, &mut h, 0, 2.0);
+    assert_eq!(ack_of(&out), (300, mav_result::DENIED));
+    assert_eq!(texts(&out), ["Start denied: mission already running"]);
+    // ... and its retransmission is denied alike, without asking the host again.
+    h.deny = None;
+    assert_eq!(
+        ack_of(&send(&mut e, &mut h, 1, 3.0)),
+        (300, mav_result::DENIED)
+    );
+    assert_eq!(h.commands.len(), 2);
+    // Past the window a retransmission is a command of its own.
+    let late = 3.0 + RETRANSMIT_WINDOW_S + 0.1;
+    assert_eq!(
+        ack_of(&send(&mut e, &mut h, 2, late)),
+        (300, mav_result::ACCEPTED)
+    );
+    assert_eq!(h.commands.len(), 3);
+    // Waiting helps (a daemon still loading the mission): TEMPORARILY_REJECTED, and why.
+    h.deny = Some(MissionDenied::NotHandedOn {
+        uav_id: 3,
+        missing: 1,
+    });
+    let out = send(&mut e, &mut h, 0, 20.0);
+    assert_eq!(ack_of(&out), (300, mav_result::TEMPORARILY_REJECTED));
+    assert_eq!(
+        texts(&out),
+        ["Start denied: UAV 3 does not hold the mission yet "]
+    );
+    h.deny = Some(MissionDenied::Landed);
+    let out = send(&mut e, &mut h, 0, 21.0);
+    assert_eq!(ack_of(&out), (300, mav_result::DENIED));
+    assert_eq!(texts(&out), ["Start denied: fleet landed, mission over"]);
 }
