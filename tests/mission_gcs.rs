@@ -6,6 +6,8 @@
 //! stored mission waits for MISSION_START, pause holds the formation, continue runs it on.
 //! Every wait is bounded by a timeout; no fixed sleeps.
 
+#[path = "common/fake_daemon.rs"]
+mod fake_daemon;
 #[path = "common/stack.rs"]
 mod stack;
 
@@ -36,6 +38,8 @@ struct Gcs {
     buf: Vec<u8>,
     /// Every MISSION_ITEM_REACHED heard, whatever was being waited for then.
     reached: Vec<u16>,
+    /// Every STATUSTEXT of the coordinator heard, likewise.
+    texts: Vec<String>,
 }
 
 /// One frame heard: (system id, message id, payload).
@@ -49,6 +53,7 @@ impl Gcs {
             enc: Encoder::new(255, 190, None),
             buf: vec![0; 65_536],
             reached: Vec::new(),
+            texts: Vec::new(),
         }
     }
 
@@ -81,6 +86,12 @@ impl Gcs {
                 if h.0 == COORD && h.1 == wire::id::MISSION_ITEM_REACHED {
                     self.reached
                         .push(u16::from_le_bytes([h.2[0], *h.2.get(1).unwrap_or(&0)]));
+                }
+                if h.0 == COORD && h.1 == 253 {
+                    let t = &h.2[1.min(h.2.len())..h.2.len().min(51)];
+                    let end = t.iter().position(|&b| b == 0).unwrap_or(t.len());
+                    self.texts
+                        .push(String::from_utf8_lossy(&t[..end]).into_owned());
                 }
                 if let Some(t) = f(h) {
                     return t;
@@ -288,6 +299,23 @@ fn start(cfg: &aviary::fleet::FleetConfig) -> Coord {
     (cancel, h)
 }
 
+/// Starts the coordinator and tells where its swarm socket is.
+async fn start_bound(cfg: &aviary::fleet::FleetConfig) -> (Coord, SocketAddr) {
+    let cancel = tokio_util::sync::CancellationToken::new();
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    let opts = aviary::coordinator::RunOptions {
+        on_bound: Some(tx),
+        ..Default::default()
+    };
+    let h = tokio::spawn(aviary::coordinator::run::run(
+        cfg.clone(),
+        opts,
+        cancel.clone(),
+    ));
+    let at = timeout(LONG, rx).await.unwrap().unwrap();
+    ((cancel, h), at)
+}
+
 async fn stop((c, h): Coord) {
     c.cancel();
     timeout(LONG, h)
@@ -435,6 +463,67 @@ async fn a_saved_mission_that_does_not_load_stops_the_start_with_the_file_named(
         .unwrap_err()
         .to_string();
     assert!(e.contains("broken.waypoints: line 2: latitude"), "{e}");
+}
+
+/// Over real UDP, with one (scripted) daemon holding at its take-off point: LAND before
+/// MISSION_START lands it and ends the mission, so a later MISSION_START is DENIED with the
+/// reason, not ACCEPTED with nothing happening; and on a fresh coordinator a repeated
+/// MISSION_START is DENIED while the mission runs, ACCEPTED (it continues) while paused.
+#[tokio::test]
+async fn land_before_mission_start_ends_the_mission_and_a_repeated_start_starts_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("mission.waypoints");
+    let planned = mission(&[(0.0, 20.0, 10.0), (30.0, 20.0, 12.0)]);
+    aviary::mission::store::save(&file, &planned).unwrap();
+    let id = aviary::mission::mission_id(&planned);
+    let held = aviary::geom::Vec3::new(0.0, 0.0, 5.0);
+    let mut gcs = Gcs::bind().await;
+    // The relayed UAV 1 in the formation (its HEARTBEAT ACTIVE), and the coordinator's own
+    // state (ACTIVE once the barrier runs).
+    let active = |sys: u8| {
+        move |(s, msg, p): &Heard| (*s == sys && *msg == 0 && p.get(7) == Some(&4)).then_some(())
+    };
+    for part in ["land first", "start twice"] {
+        let (sock, uav_addr) = fake_daemon::FakeDaemon::bind().await;
+        let mut cfg = fleet(gcs_section(gcs.link(), &file));
+        cfg.uav[0].swarm_addr = uav_addr;
+        let (coord, at) = start_bound(&cfg).await;
+        let uav = fake_daemon::FakeDaemon::fly(sock, 1, held, id, at);
+        gcs.heartbeat().await;
+        gcs.wait_for(LONG, "UAV 1 in the formation", active(1))
+            .await;
+        gcs.texts.clear();
+        if part == "land first" {
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_NAV_LAND, 0.0).await, 0);
+            stack::until(LONG, "the daemon told to land", || {
+                uav.commands.lock().unwrap().contains(&cmd::NAV_LAND)
+            })
+            .await;
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await, 2);
+            assert_eq!(gcs.texts, ["Start denied: fleet landed, mission over"]);
+            // Still denied later, and the barrier never started.
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await, 2);
+            gcs.wait_for(LONG, "the coordinator's heartbeat", |(s, msg, p)| {
+                (*s == COORD && *msg == 0).then(|| assert_eq!(p.get(7), Some(&3), "STANDBY"))
+            })
+            .await;
+        } else {
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await, 0);
+            gcs.wait_for(LONG, "the barrier running", active(COORD))
+                .await;
+            gcs.texts.clear();
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await, 2);
+            assert_eq!(gcs.texts, ["Start denied: mission already running"]);
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 0.0).await, 0);
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await, 0);
+            assert_eq!(gcs.command(MavCmd::MAV_CMD_MISSION_START, 0.0).await, 2);
+            assert!(
+                uav.commands.lock().unwrap().is_empty(),
+                "nobody told to land"
+            );
+        }
+        stop(coord).await;
+    }
 }
 
 /// The stack rig's fleet with a GCS endpoint: the stored mission holds the barrier until
