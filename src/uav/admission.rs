@@ -123,7 +123,7 @@ pub enum Refusal {
     ObstacleEnclosesUs,
     /// A goal outside the barrier's region plus the margin of its sender's role.
     GoalOutsideRegion,
-    /// A message kind the core does not use (none today).
+    /// A command the core does not carry out (anything but LAND).
     Unused,
 }
 
