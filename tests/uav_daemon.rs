@@ -1,8 +1,8 @@
 //! The `aviary uav` daemon against in-process sitl_mock vehicles (ephemeral loopback ports,
 //! time scale 5), with a tiny in-memory swarm transport standing in for UDP: PX4 offboard flight
 //! to an injected goal and shutdown to AUTO.LOITER; ArduPilot guided take-off, flight and BRAKE
-//! on shutdown; goal loss -> extrapolation, then hold. Synchronised on conditions, never on
-//! fixed sleeps.
+//! on shutdown; goal loss -> extrapolation, then hold (where an outsider's obstacle reports are
+//! refused and counted). Synchronised on conditions, never on fixed sleeps.
 
 use aviary::clock::ScaledClock;
 use aviary::fleet::FleetConfig;
@@ -550,7 +550,7 @@ async fn ardupilot_guided_arm_takeoff_fly_to_goal_then_brake_on_cancel() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn goal_loss_extrapolates_then_holds() {
-    let rig = rig(AutopilotKind::Px4, "").await;
+    let mut rig = rig(AutopilotKind::Px4, "").await;
     until(LONG, "airborne", || pos(&rig.sitl).z > 2.5).await;
     let v = Vec3::new(0.5, 0.0, 0.0);
     let p0 = Vec3::new(0.0, 0.0, 4.0);
@@ -579,6 +579,30 @@ async fn goal_loss_extrapolates_then_holds() {
         rest.x > x_stop + 0.8 && rest.x < last.x + 0.5 * 3.0 + 1.5,
         "held at {rest}, goals stopped at {last} (vehicle at x {x_stop})"
     );
+    // Obstacle reports from system 42, which is not in the fleet, 1.5 m ahead: refused and
+    // counted (SYS_STATUS errors_count2), never avoided.
+    let mut refused = None;
+    while let Ok(m) = rig.out.try_recv() {
+        if let SwarmMsg::Counters { counters, .. } = m {
+            refused = Some(counters.refused);
+        }
+    }
+    let refused = refused.expect("the daemon reports its counters");
+    for k in 0..5u16 {
+        let _ = rig.goals.send(SwarmMsg::Obstacle {
+            from_system_id: 42,
+            obstacle_id: 40 + k,
+            time_boot_ms: 0,
+            pos_enu_m: rest + Vec3::new(1.5, 0.0, 0.0),
+            radius_m: 0.5,
+        });
+    }
+    next_out(
+        &mut rig,
+        "the outsider's obstacles counted",
+        |m| matches!(m, SwarmMsg::Counters { counters, .. } if counters.refused >= refused + 5),
+    )
+    .await;
     until(LONG, "2 s of simulated time", || {
         rig.sitl.sim_time() > t_rest + 2.0
     })
