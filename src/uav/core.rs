@@ -424,14 +424,14 @@ impl UavCore {
     }
 
     /// One swarm message received at `now_s`; false when it is not taken (see
-    /// [`UavCore::admit`]; the sender of an obstacle report is not checked).
+    /// [`UavCore::admit`]; every message names its sender, which is checked).
     pub fn on_swarm(&mut self, now_s: f64, msg: &SwarmMsg) -> bool {
         self.admit(now_s, None, msg).is_ok()
     }
 
     /// One swarm message received at `now_s` from system `from` (the frame's sender, when the
-    /// transport tells it; a State, Goal or Heartbeat names its sender itself, an Obstacle does
-    /// not). Taken, or refused for the reason given, which is counted in [`UavCore::drops`];
+    /// transport tells it; every message also names its sender itself, and the two must
+    /// agree). Taken, or refused for the reason given, which is counted in [`UavCore::drops`];
     /// a refused message changes nothing else.
     pub fn admit(&mut self, now_s: f64, from: Option<u8>, msg: &SwarmMsg) -> Result<(), Refusal> {
         let r = self.take(now_s, from, msg);
@@ -530,9 +530,10 @@ impl UavCore {
                 ..
             } => {
                 let own = self.own_pos_at(now_s);
+                let sender = from.or(Admission::sender_of(msg));
                 self.cfg
                     .admission
-                    .obstacle(from, &pos_enu_m, radius_m, own.as_ref())?;
+                    .obstacle(sender, &pos_enu_m, radius_m, own.as_ref())?;
                 self.live.on_report(obstacle_id, now_s, pos_enu_m, radius_m)
             }
             // Status lines and counters are for the operator: admitted like heartbeats, no

@@ -9,6 +9,7 @@ import math
 import os
 import random
 import socket
+import struct
 import time
 import tomllib
 
@@ -218,3 +219,41 @@ def flood(targets, seconds, max_datagrams, seed=7):
     finally:
         s.close()
     return sent
+
+
+def spoof_socket():
+    """A raw IPv4 socket that sends UDP datagrams with any source address (root only): how an
+    attacker on the autopilot's network speaks with the autopilot's own address."""
+    return socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
+
+
+def send_spoofed(raw, src, dst, payload):
+    """`payload` as a UDP datagram from `src` to `dst` ((ip, port) on 127.0.0.1 only). The
+    kernel fills the IP checksum; a UDP checksum of 0 means none (allowed in IPv4)."""
+    assert src[0] == LOCALHOST and dst[0] == LOCALHOST, (src, dst)
+    ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 28 + len(payload), 0, 0x4000, 64,
+                     socket.IPPROTO_UDP, 0, socket.inet_aton(src[0]), socket.inet_aton(dst[0]))
+    udp = struct.pack("!HHHH", src[1], dst[1], 8 + len(payload), 0)
+    raw.sendto(ip + udp + payload, (dst[0], 0))
+
+
+def fix_at(mav, fleet, enu, vel_enu, time_ms):
+    """GLOBAL_POSITION_INT of a vehicle at fleet ENU `enu` with velocity `vel_enu`."""
+    lat0, lon0, alt0 = fleet.origin
+    lat0r = math.radians(lat0)
+    s = math.sin(lat0r)
+    n = WGS84_A / math.sqrt(1 - WGS84_E2 * s * s)
+    m = n * (1 - WGS84_E2) / (1 - WGS84_E2 * s * s)
+    lat = lat0 + math.degrees(enu[1] / m)
+    lon = lon0 + math.degrees(enu[0] / (n * math.cos(lat0r)))
+    vn, ve, vd = ned(vel_enu)
+    return mavlink.MAVLink_global_position_int_message(
+        time_ms, int(lat * 1e7), int(lon * 1e7), int((alt0 + enu[2]) * 1000), int(enu[2] * 1000),
+        int(vn * 100), int(ve * 100), int(vd * 100), 0).pack(mav)
+
+
+def disarmed_heartbeat(mav):
+    """A PX4 autopilot's HEARTBEAT: disarmed, in POSCTL."""
+    return mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_POSCTL, mavlink.MAV_STATE_STANDBY, 3).pack(mav)
