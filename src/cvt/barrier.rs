@@ -27,10 +27,15 @@ pub use corridor::BarrierStop;
 pub struct BarrierSpec {
     /// Centre at t = 0, fleet ENU metres, each within +-100 km. Required unless `[route]`
     /// gives the waypoints (then it must not be given).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::serde_fixed::opt_arr3"
+    )]
     pub center: Option<[f64; 3]>,
-    /// Nominal size (length along the path, width across it, height), metres; length and
-    /// width in [0.1, 10000], height 0 (planar) or in [0.1, 10000]. Required.
+    /// Nominal size (length along the path, width across it, height), metres, exactly 3;
+    /// length and width in [0.1, 10000], height 0 (planar) or in [0.1, 10000]. Required.
+    #[serde(deserialize_with = "crate::serde_fixed::arr3")]
     pub size: [f64; 3],
     /// Velocity, fleet ENU m/s, each component in [-50, 50] (beyond any multicopter): a one-leg
     /// route from `center` in any direction (the formation's long axis along its horizontal
@@ -38,7 +43,8 @@ pub struct BarrierSpec {
     /// Not with `[route]` (its `speed_mps` replaces it).
     #[serde(
         default = "default_velocity",
-        skip_serializing_if = "is_default_velocity"
+        skip_serializing_if = "is_default_velocity",
+        deserialize_with = "crate::serde_fixed::arr3"
     )]
     pub velocity: [f64; 3],
     /// The barrier starts moving at this time, s, [0, 86400]. Default 0.
@@ -50,7 +56,7 @@ pub struct BarrierSpec {
     /// How far ahead of the barrier's front buildings start narrowing it, m, [0, 1000]. Default 15.
     #[serde(default = "default_lookahead")]
     pub lookahead_m: f64,
-    /// Largest speed of a barrier edge while narrowing, shifting or recovering, m/s, (0, 100].
+    /// Largest speed of a barrier edge while narrowing, shifting or recovering, m/s, [0.1, 100].
     /// Default 1.
     #[serde(default = "default_resize_rate")]
     pub resize_rate_mps: f64,

@@ -49,9 +49,15 @@ pub enum Density {
 enum DensityRepr {
     Uniform {},
     Gaussian {
-        #[serde(with = "vec3_array")]
+        #[serde(
+            serialize_with = "vec3_array::serialize",
+            deserialize_with = "vec3_array::center_m"
+        )]
         center_m: Vec3,
-        #[serde(with = "vec3_array")]
+        #[serde(
+            serialize_with = "vec3_array::serialize",
+            deserialize_with = "vec3_array::sigma_m"
+        )]
         sigma_m: Vec3,
     },
 }
@@ -97,7 +103,7 @@ pub enum DensityError {
     #[error("must be in [0, 100000] m on every axis, got {0:?}")]
     Sigma([f64; 3]),
     /// A Gaussian standard deviation is tiny against the region's extent on that axis.
-    #[error("axis {axis}: sigma {sigma_m} m must be at least {min_m} m (1/1000 of the region's extent there)")]
+    #[error("axis {axis}: sigma {} m must be at least {} m (1/1000 of the region's extent there)", crate::numfmt::num(*.sigma_m), crate::numfmt::num(*.min_m))]
     SigmaTiny {
         axis: usize,
         sigma_m: f64,
@@ -377,15 +383,26 @@ fn splitmix64(mut x: u64) -> u64 {
 /// Serde for a [`Vec3`] as a `[x, y, z]` array (nalgebra's serde feature is not enabled).
 mod vec3_array {
     use crate::geom::Vec3;
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use serde::{Deserializer, Serialize, Serializer};
 
     pub fn serialize<S: Serializer>(v: &Vec3, s: S) -> Result<S::Ok, S::Error> {
         [v.x, v.y, v.z].serialize(s)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
-        let [x, y, z] = <[f64; 3]>::deserialize(d)?;
+    /// Exactly three numbers, the error naming the field: the tagged enum is buffered, so
+    /// the key path of a file error ends at `formation.density`.
+    fn named<'de, D: Deserializer<'de>>(d: D, field: &str) -> Result<Vec3, D::Error> {
+        let [x, y, z] = crate::serde_fixed::arr3(d)
+            .map_err(|e| serde::de::Error::custom(format!("{field}: {e}")))?;
         Ok(Vec3::new(x, y, z))
+    }
+
+    pub fn center_m<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+        named(d, "center_m")
+    }
+
+    pub fn sigma_m<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+        named(d, "sigma_m")
     }
 }
 

@@ -33,6 +33,8 @@ pub const DEFAULT_STEP_SAMPLES_PER_UAV: usize = 100;
 
 /// Largest accepted [`LloydParams::max_iters`] and [`LloydParams::patience`].
 pub const MAX_ITERS: usize = 100_000;
+/// Largest convergence tolerance, m.
+pub const MAX_TOL_M: f64 = 100.0;
 
 /// An axis-aligned box region in some local frame (m). An axis with `min == max` is degenerate: the
 /// region is planar (2D) and samples/generators keep that coordinate fixed. This is how 2D and 3D are
@@ -132,7 +134,7 @@ impl BoxRegion {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LloydError {
     /// A [`LloydParams`] field is out of range.
-    #[error("lloyd.{field} = {value} is invalid: {requirement}")]
+    #[error("lloyd.{field} = {} is invalid: {requirement}", crate::numfmt::num(*.value))]
     Param {
         /// Field name as in the config file.
         field: &'static str,
@@ -176,7 +178,8 @@ pub struct LloydParams {
     /// Maximum iterations of a [`Lloyd::run`], `1..=100000`. Default 300. (At the default q a
     /// run of 1e5 iterations already takes minutes.)
     pub max_iters: usize,
-    /// Convergence tolerance (m), in `[0, 1000]`: a run stops when the largest generator move of an
+    /// Convergence tolerance (m), in `[0, 100]` (0: run `max_iters`; a formation spaced
+    /// wider than 100 m has no use for Lloyd's precision): a run stops when the largest generator move of an
     /// iteration stays below `tol_m` for `patience` consecutive iterations. Default 1e-3 m.
     pub tol_m: f64,
     /// Consecutive calm iterations required to stop, `1..=100000`. Default 5.
@@ -272,8 +275,8 @@ impl LloydParams {
         if self.max_iters == 0 || self.max_iters > MAX_ITERS {
             return err("max_iters", self.max_iters as f64, "must be in 1..=100000");
         }
-        if !(self.tol_m >= 0.0 && self.tol_m <= 1000.0) {
-            return err("tol_m", self.tol_m, "must be in [0, 1000] (m)");
+        if !(self.tol_m >= 0.0 && self.tol_m <= MAX_TOL_M) {
+            return err("tol_m", self.tol_m, "must be in [0, 100] (m)");
         }
         if self.patience == 0 || self.patience > MAX_ITERS {
             return err("patience", self.patience as f64, "must be in 1..=100000");

@@ -59,12 +59,14 @@ pub enum RouteEnd {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RouteSpec {
-    /// Waypoints of the barrier's centre, fleet ENU metres, each coordinate within +-100 km;
-    /// the first is where the barrier starts; at least two, consecutive ones at least 0.1 m
-    /// apart. Required.
+    /// Waypoints of the barrier's centre, fleet ENU metres, each exactly 3 coordinates within
+    /// +-100 km; the first is where the barrier starts; 2 to 10000 in a file, consecutive ones at
+    /// least 0.1 m apart. Required.
+    #[serde(deserialize_with = "crate::serde_fixed::vec_arr3")]
     pub waypoints: Vec<[f64; 3]>,
-    /// Speed along the legs, m/s, each in (0, 50]: one number for every leg or a list with one
-    /// per leg. Default 1 (the paper's barrier speed).
+    /// Speed along the legs, m/s, each in [0.1, 50] in a file (a mission's legs only need to be
+    /// faster than 0): one number for every leg or a list with one per leg. Default 1 (the
+    /// paper's barrier speed).
     #[serde(default)]
     pub speed_mps: SpeedSpec,
     /// Largest rate of the barrier's heading in a turn, deg/s, [1, 90]. Default 10 (see
@@ -181,7 +183,10 @@ impl Route {
                 if !(c.abs() <= 1e5) {
                     return Err(err(
                         format!("waypoints[{i}][{a}]"),
-                        format!("must be in [-100000, 100000] m, got {c}"),
+                        format!(
+                            "must be in [-100000, 100000] m, got {}",
+                            crate::numfmt::num(*c)
+                        ),
                     ));
                 }
             }
@@ -215,14 +220,17 @@ impl Route {
                     SpeedSpec::One(_) => "speed_mps".to_string(),
                     SpeedSpec::PerLeg(_) => format!("speed_mps[{i}]"),
                 };
-                return Err(err(key, format!("must be in (0, 50] m/s, got {v}")));
+                return Err(err(
+                    key,
+                    format!("must be in (0, 50] m/s, got {}", crate::numfmt::num(*v)),
+                ));
             }
         }
         let rate = spec.turn_rate_deg_s;
         if !(1.0..=90.0).contains(&rate) {
             return Err(err(
                 "turn_rate_deg_s",
-                format!("must be in [1, 90] deg/s, got {rate}"),
+                format!("must be in [1, 90] deg/s, got {}", crate::numfmt::num(rate)),
             ));
         }
         let (mut wps, mut speeds) = (wps, speeds);

@@ -17,7 +17,8 @@ use std::sync::Arc;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioFile {
-    /// Flight duration, s, (0, 86400] (a day), at most 1e7 steps of `dt_s`. Required.
+    /// Flight duration, s, [`dt_s`, 86400] (one sample to a day), at most 1e7 steps of `dt_s`.
+    /// Required.
     pub duration_s: f64,
     /// Sample period of the trajectory and of the coordinator, s, [0.001, 1]: the coordinator
     /// plans at 1 to 1000 Hz. Required.
@@ -69,9 +70,10 @@ fn default_seed() -> u64 {
 pub struct SwarmSpec {
     /// Number of UAVs (ids 1..=N), 1..=10000. Required.
     pub n_uavs: usize,
-    /// Centre of the launch pad, fleet ENU metres, each within +-100 km (every position in a
-    /// scenario: the flat-earth ENU frame holds for some tens of km). Default [0, 0, 0].
-    #[serde(default)]
+    /// Centre of the launch pad, fleet ENU metres, exactly 3, each within +-100 km (every
+    /// position in a scenario: the flat-earth ENU frame holds for some tens of km). Default
+    /// [0, 0, 0].
+    #[serde(default, deserialize_with = "crate::serde_fixed::arr3")]
     pub launch_center: [f64; 3],
     /// Side of the square launch pad the start positions are drawn in, m, [`launch_spacing_m`,
     /// 10000] (the pad grows when N do not fit). Default: large enough for N vehicles at the
@@ -143,23 +145,23 @@ impl FormationSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct NoiseSpec {
     /// Standard deviation of the position each UAV measures (its own and its neighbours'), m,
-    /// [0, 10] (worse than an uncorrected GPS). Default 0.
+    /// 0 (none) or [0.001, 10] (from below RTK to worse than an uncorrected GPS). Default 0.
     pub position_sigma_m: f64,
     /// Time constant of a first-order lag between the commanded and the actual acceleration, s,
-    /// [0, 5]. Default 0 (none).
+    /// 0 (none) or [0.001, 5]. Default 0.
     pub actuator_tau_s: f64,
-    /// Delay of the autopilot link each way, s, [0, 0.25] (the daemon holds past a 0.6 s round
+    /// Delay of the autopilot link each way, s, 0 or [0.001, 0.25] (the daemon holds past a 0.6 s round
     /// trip), rounded to the control period: the own fix is this old when it arrives, a
     /// setpoint acts this long after it is sent. The controller predicts across it as the
     /// daemon does. Default 0.
     pub autopilot_latency_s: f64,
-    /// Age of a neighbour's state when it is used, s, [0, 0.5] (the daemon's largest stamped
+    /// Age of a neighbour's state when it is used, s, 0 or [0.001, 0.5] (the daemon's largest stamped
     /// age), rounded to the control period. Default 0.
     pub swarm_latency_s: f64,
     /// Wind gusts: standard deviation of a disturbing acceleration on each vehicle, per axis,
-    /// m/s^2, [0, 5]. Independent per UAV. Default 0 (still air).
+    /// m/s^2, 0 (still air) or [0.001, 5]. Independent per UAV. Default 0.
     pub gust_sigma_mps2: f64,
-    /// Correlation time of the gusts (a first-order Gauss-Markov process), s, (0, 600].
+    /// Correlation time of the gusts (a first-order Gauss-Markov process), s, [0.01, 600].
     /// Default 2.
     pub gust_tau_s: f64,
     /// Goal churn: every this many seconds from the barrier's start (until 30 s before the
@@ -186,7 +188,8 @@ impl Default for NoiseSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ChecksSpec {
-    /// Largest RMS distance of the UAVs to their CVT goals at the end, m, (0, 1000]. Default 0.25.
+    /// Largest RMS distance of the UAVs to their CVT goals at the end, m, [0.01, 1000]. Default
+    /// 0.25.
     pub formation_rms_max_m: f64,
     /// The swarm must end past every building (through the gap). Default true.
     pub require_past_buildings: bool,
@@ -205,9 +208,12 @@ impl Default for ChecksSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BuildingSpec {
-    /// Lower corner before turning, m, each within +-100 km.
+    /// Lower corner before turning, m, exactly 3, each within +-100 km.
+    #[serde(deserialize_with = "crate::serde_fixed::arr3")]
     pub min: [f64; 3],
-    /// Upper corner before turning, m, each within +-100 km and above `min` on every axis.
+    /// Upper corner before turning, m, exactly 3, each within +-100 km and 0.01 to 10000 m
+    /// above `min` on every axis.
+    #[serde(deserialize_with = "crate::serde_fixed::arr3")]
     pub max: [f64; 3],
     /// Turn of the box about its own vertical centre line, deg, counter-clockwise seen from
     /// above (ENU), [-360, 360]. Default 0 (axis-aligned).
@@ -232,16 +238,17 @@ pub enum ShapeKind {
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
     pub shape: ShapeKind,
-    /// Centre at t = 0 (cylinders: the middle of the axis), fleet ENU metres, each within
-    /// +-100 km.
+    /// Centre at t = 0 (cylinders: the middle of the axis), fleet ENU metres, exactly 3, each
+    /// within +-100 km.
+    #[serde(deserialize_with = "crate::serde_fixed::arr3")]
     pub center: [f64; 3],
-    /// Radius, m, (0, 1000].
+    /// Radius, m, [0.01, 1000].
     pub radius: f64,
-    /// Cylinders only: height, m, (0, 10000], spanning center.z +- height/2.
+    /// Cylinders only: height, m, [0.1, 10000], spanning center.z +- height/2.
     #[serde(default)]
     pub height: Option<f64>,
-    /// Velocity once moving, m/s, each component in [-100, 100]. Default static.
-    #[serde(default)]
+    /// Velocity once moving, m/s, exactly 3, each component in [-100, 100]. Default static.
+    #[serde(default, deserialize_with = "crate::serde_fixed::opt_arr3")]
     pub velocity: Option<[f64; 3]>,
     /// Start of the motion, s, [0, 86400]: center(t) = center + velocity * max(0, t - start_s).
     /// Default 0.
@@ -290,7 +297,7 @@ impl ScenarioError {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = crate::serde_fixed::read_capped(path).map_err(|source| ScenarioError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -396,15 +403,24 @@ pub fn obstacles_from_specs(specs: &[ObstacleSpec]) -> Vec<Obstacle> {
         .collect()
 }
 
-/// Strict TOML deserialisation that reports the failing key path (`buildings[0].min`) and the line.
+/// Strict TOML deserialisation that reports the failing key path (`buildings[0].min`) and the
+/// line. A text over [`crate::serde_fixed::MAX_FILE_BYTES`] is refused before it is parsed;
+/// numbers serde prints in full in its messages are written compactly.
 pub(crate) fn deserialize_toml<T: serde::de::DeserializeOwned>(
     text: &str,
 ) -> Result<T, (String, String)> {
+    let max = crate::serde_fixed::MAX_FILE_BYTES;
+    if text.len() > max {
+        return Err((
+            "<file>".to_string(),
+            format!("is larger than any fleet or scenario file needs (more than {max} bytes)"),
+        ));
+    }
     let de = toml::Deserializer::new(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = key_of(e.path());
         let inner = e.into_inner();
-        let msg = inner.message().trim().to_string();
+        let msg = crate::numfmt::compact_numbers(inner.message().trim());
         let key = match (key.as_str(), missing_or_unknown(&msg)) {
             (".", Some(k)) => k,
             (_, Some(k)) => format!("{key}.{k}"),

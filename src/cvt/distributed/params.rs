@@ -54,7 +54,8 @@ pub struct DistributedParams {
     /// (see the README, "Distributed formation", for what fewer cost).
     pub samples_per_step: usize,
     /// A neighbour's generator older than this is ignored (its UAV counts as gone and its
-    /// cell is shared out), s, (0, 60]. Default 1.
+    /// cell is shared out), s, [0.05, 60]: under 50 ms every generator is gone before the next
+    /// state (at most 100 Hz) brings it. Default 1.
     pub generator_max_age_s: f64,
 }
 
@@ -78,8 +79,8 @@ impl DistributedParams {
         if self.samples_per_step == 0 || self.samples_per_step > MAX_SAMPLES_PER_STEP {
             return Err(("samples_per_step", "must be in 1..=100000"));
         }
-        if !(self.generator_max_age_s > 0.0 && self.generator_max_age_s <= 60.0) {
-            return Err(("generator_max_age_s", "must be in (0, 60] s"));
+        if !(self.generator_max_age_s >= 0.05 && self.generator_max_age_s <= 60.0) {
+            return Err(("generator_max_age_s", "must be in [0.05, 60] s"));
         }
         Ok(())
     }

@@ -4,19 +4,34 @@
 use super::FleetConfig;
 use crate::cvt::route::{Route, RouteEnd, RouteSpec, SpeedSpec};
 use crate::link::geo::{geodetic_to_enu, GeoOrigin};
+use crate::numfmt::num;
 use serde::{Deserialize, Serialize};
+
+/// Altitude range of a `waypoints_lla` waypoint, m AMSL: from below the Dead Sea shore to well
+/// above any ground a multicopter takes off from.
+const MIN_ALT_M: f64 = -500.0;
+const MAX_ALT_M: f64 = 20_000.0;
 
 /// `[route]` as a fleet file writes it: exactly one of `waypoints` and `waypoints_lla`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FleetRouteSpec {
-    /// Waypoints of the barrier's centre, fleet ENU m (as in scenario files); the first is where
-    /// the barrier starts. Either this or `waypoints_lla`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Waypoints of the barrier's centre, fleet ENU m (as in scenario files: exactly 3 each,
+    /// within +-100 km); the first is where the barrier starts. Either this or `waypoints_lla`.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::serde_fixed::opt_vec_arr3"
+    )]
     pub waypoints: Option<Vec<[f64; 3]>>,
-    /// Waypoints as `[lat_deg, lon_deg, alt_m]`, WGS-84, the altitude above mean sea level (as
-    /// `fleet.origin_alt_m`). Either this or `waypoints`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Waypoints as `[lat_deg, lon_deg, alt_m]`, exactly 3 each, WGS-84: latitude in [-90, 90],
+    /// longitude in [-180, 180], the altitude above mean sea level (as `fleet.origin_alt_m`) in
+    /// [-500, 20000] m. Either this or `waypoints`.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::serde_fixed::opt_vec_arr3"
+    )]
     pub waypoints_lla: Option<Vec<[f64; 3]>>,
     /// Speed along the legs, m/s: one for all or one per leg. Default 1.
     #[serde(default)]
@@ -54,14 +69,17 @@ impl FleetRouteSpec {
                 let mut w = Vec::with_capacity(lla.len());
                 for (i, [lat, lon, alt]) in lla.iter().copied().enumerate() {
                     let key = format!("route.waypoints_lla[{i}]");
-                    if !(lat.is_finite() && (-90.0..=90.0).contains(&lat)) {
-                        return Err((key, format!("latitude {lat} is not in [-90, 90] deg")));
+                    let bad = |what: &str, v: f64, range: &str| {
+                        Err((key.clone(), format!("{what} {} is not in {range}", num(v))))
+                    };
+                    if !(-90.0..=90.0).contains(&lat) {
+                        return bad("latitude", lat, "[-90, 90] deg");
                     }
-                    if !(lon.is_finite() && (-180.0..=180.0).contains(&lon)) {
-                        return Err((key, format!("longitude {lon} is not in [-180, 180] deg")));
+                    if !(-180.0..=180.0).contains(&lon) {
+                        return bad("longitude", lon, "[-180, 180] deg");
                     }
-                    if !alt.is_finite() {
-                        return Err((key, "altitude must be finite (m AMSL)".into()));
+                    if !(MIN_ALT_M..=MAX_ALT_M).contains(&alt) {
+                        return bad("altitude", alt, "[-500, 20000] m AMSL");
                     }
                     w.push(geodetic_to_enu(origin, lat, lon, alt).into());
                 }

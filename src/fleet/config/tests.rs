@@ -95,7 +95,7 @@ fn bad_values_name_the_key() {
 fn link_strings_are_decided_by_the_daemons_parser() {
     let with_link = |l: &str| GOOD.replace("udpin:0.0.0.0:14541", l);
     for ok in [
-        "udpin:0.0.0.0:14540",
+        "udpin:0.0.0.0:14542",
         "udpout:127.0.0.1:14550",
         "tcpout:10.0.0.1:5760",
         "tcpout:fc2.local:5760",
@@ -296,6 +296,28 @@ fn bad_routes_in_a_fleet_file_name_the_key() {
     assert_eq!(key(&err(&neither)), "route.waypoints");
     let lat = with_route("[route]\nwaypoints_lla = [[47.0, 8.0, 500.0], [95.0, 8.0, 500.0]]\n");
     assert_eq!(key(&err(&lat)), "route.waypoints_lla[1]");
+    // Every coordinate has both bounds, and the number is printed compactly.
+    for bad in [
+        "[1e300, 8.0, 500.0]",
+        "[47.0, -1e300, 500.0]",
+        "[47.0, 8.0, 1e300]",
+        "[47.0, 8.0, -1e300]",
+        "[nan, 8.0, 500.0]",
+        "[47.0, inf, 500.0]",
+        "[47.0, 8.0, -inf]",
+    ] {
+        let text = with_route(&format!(
+            "[route]\nwaypoints_lla = [[47.0, 8.0, 500.0], {bad}]\n"
+        ));
+        let e = err(&text);
+        assert_eq!(key(&e), "route.waypoints_lla[1]", "{bad}: {e}");
+        assert!(e.to_string().len() < 200, "{e}");
+    }
+    let four =
+        with_route("[route]\nwaypoints_lla = [[47.0, 8.0, 500.0], [47.1, 8.0, 500.0, 3.0]]\n");
+    let e = err(&four);
+    assert_eq!(key(&e), "route.waypoints_lla[1]", "{e}");
+    assert!(e.to_string().contains("invalid length 4"), "{e}");
     let short = with_route("[route]\nwaypoints = [[0.0, 0.0, 5.0]]\n");
     assert_eq!(key(&err(&short)), "route.waypoints");
     let centre_too = GOOD.replace(

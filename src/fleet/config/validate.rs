@@ -4,7 +4,8 @@
 
 use super::FleetConfig;
 use crate::link::LinkAddress;
-use crate::world::scenario::validate::{in_range, in_range_open, need, validate_world, Check};
+pub(super) use crate::world::scenario::validate::Check;
+use crate::world::scenario::validate::{each_in, in_range, need, validate_world};
 use std::net::SocketAddr;
 
 /// Largest distance of a local EKF origin from the fleet origin, m (the scenario position bound:
@@ -63,7 +64,6 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
     validate_timeouts(&c.rates, &c.timeouts)?;
     validate_swarm(c)?;
     need(!c.uav.is_empty(), "uav", "at least one [[uav]] is required")?;
-    let mut links: Vec<LinkAddress> = Vec::with_capacity(c.uav.len());
     for (i, u) in c.uav.iter().enumerate() {
         let k = |name: &str| format!("uav[{i}].{name}");
         need(
@@ -87,23 +87,7 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
             "duplicate id",
         )?;
         // The daemon's own parser decides: a link that loads is one the daemon connects with.
-        let link = LinkAddress::parse(&u.link).map_err(|e| (k("link"), e.to_string()))?;
-        // A link is local to its UAV's companion: every companion may well have
-        // `serial:/dev/ttyAMA0:921600`, `udpin:0.0.0.0:14540` or its own mavlink-router at
-        // `udpout:127.0.0.1:14550`. Only a network address of an autopilot is one machine:
-        // two daemons driving it would fight over one vehicle.
-        let networked = match &link {
-            LinkAddress::UdpOut { host, .. } | LinkAddress::TcpOut { host, .. } => host
-                .parse::<std::net::IpAddr>()
-                .map_or(host != "localhost", |ip| !ip.is_loopback()),
-            _ => false,
-        };
-        need(
-            !(networked && links.contains(&link)),
-            k("link"),
-            "another UAV has the same autopilot address (one daemon per autopilot)",
-        )?;
-        links.push(link);
+        LinkAddress::parse(&u.link).map_err(|e| (k("link"), e.to_string()))?;
         need(
             unicast(&u.swarm_addr),
             k("swarm_addr"),
@@ -119,19 +103,20 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
             k("swarm_addr"),
             "another UAV has the same swarm_addr",
         )?;
-        for (a, v) in u.local_origin_enu_m.iter().enumerate() {
-            in_range(
-                *v,
-                -MAX_OFFSET_M,
-                MAX_OFFSET_M,
-                &format!("uav[{i}].local_origin_enu_m[{a}]"),
-                "m",
-            )?;
-        }
+        let max = MAX_OFFSET_M;
+        each_in(
+            &u.local_origin_enu_m,
+            -max,
+            max,
+            &k("local_origin_enu_m"),
+            "m",
+        )?;
         if let Some(a) = u.takeoff_alt_m {
-            in_range_open(a, 0.0, 1000.0, &k("takeoff_alt_m"), "m")?;
+            in_range(a, 1.0, 1000.0, &k("takeoff_alt_m"), "m")?;
         }
     }
+    // Two daemons on one autopilot would fight over one vehicle.
+    super::links::check_unique(c)?;
     // Every `formation.mode` flies in a fleet (fallback when left out); the distributed
     // parameters are checked with the world below.
     // The world, barrier and route follow the scenario rules.
@@ -149,64 +134,67 @@ pub(super) fn validate(c: &FleetConfig) -> Check {
 
 /// Each timeout in its range, and above the period of the messages it waits for.
 pub(super) fn validate_timeouts(r: &super::Rates, t: &super::Timeouts) -> Check {
-    // (value, key, upper bound s, the period it must exceed s, what that period is)
-    for (v, key, hi, period, of) in [
+    // (value, key, lower and upper bound s, the period it must exceed s, what that period is)
+    for (v, key, (lo, hi), period, of) in [
         (
             t.position_stale_s,
             "timeouts.position_stale_s",
-            5.0,
+            (0.05, 5.0),
             1.0 / r.telemetry_hz,
             "1 / rates.telemetry_hz",
         ),
         (
             t.goal_stale_s,
             "timeouts.goal_stale_s",
-            30.0,
+            (0.1, 30.0),
             1.0 / r.goal_hz,
             "1 / rates.goal_hz",
         ),
         (
             t.goal_hold_after_s,
             "timeouts.goal_hold_after_s",
-            60.0,
+            (0.1, 60.0),
             0.0,
             "",
         ),
         (
             t.neighbour_stale_s,
             "timeouts.neighbour_stale_s",
-            10.0,
+            (0.1, 10.0),
             1.0 / r.state_hz,
             "1 / rates.state_hz",
         ),
         (
             t.lost_neighbour_keep_s,
             "timeouts.lost_neighbour_keep_s",
-            3600.0,
+            (0.1, 3600.0),
             0.0,
             "",
         ),
         (
             t.link_lost_s,
             "timeouts.link_lost_s",
-            60.0,
+            (0.1, 60.0),
             1.0 / r.telemetry_hz,
             "1 / rates.telemetry_hz",
         ),
         (
             t.uav_lost_s,
             "timeouts.uav_lost_s",
-            60.0,
+            (0.1, 60.0),
             1.0 / r.state_hz,
             "1 / rates.state_hz",
         ),
     ] {
-        in_range_open(v, 0.0, hi, key, "s")?;
+        in_range(v, lo, hi, key, "s")?;
         if period > 0.0 {
             need(
                 v > period,
                 key,
-                &format!("must exceed one message period ({of} = {period} s), or it fires between two messages"),
+                &format!(
+                    "must exceed one message period ({of} = {} s), or it fires between two messages",
+                    crate::numfmt::num(period)
+                ),
             )?;
         }
     }
@@ -268,21 +256,21 @@ fn validate_swarm(c: &FleetConfig) -> Check {
         )?;
     }
     // The swarm-input bounds (see `uav::admission`): within the ±100 km the fleet frame holds.
-    in_range_open(
+    in_range(
         s.mission_radius_m,
-        0.0,
+        10.0,
         100_000.0,
         "swarm.mission_radius_m",
         "m",
     )?;
-    in_range_open(
+    in_range(
         s.obstacle_radius_max_m,
-        0.0,
+        0.1,
         1000.0,
         "swarm.obstacle_radius_max_m",
         "m",
     )?;
-    in_range(s.goal_margin_m, 0.0, 1000.0, "swarm.goal_margin_m", "m")?;
+    in_range(s.goal_margin_m, 0.0, 100.0, "swarm.goal_margin_m", "m")?;
     in_range(
         s.operator_goal_margin_m,
         0.0,

@@ -118,6 +118,7 @@ fn syntax_error_and_missing_file() {
     assert!(e.to_string().contains("/nonexistent/x.toml"));
 }
 
+mod absurd;
 mod attacks;
 mod mutate;
 

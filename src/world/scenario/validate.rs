@@ -18,6 +18,12 @@ pub const MAX_POSITION_M: f64 = 1e5;
 pub const MAX_SIZE_M: f64 = 1e4;
 /// Smallest non-zero barrier edge, m: narrower than a vehicle holds no formation.
 pub const MIN_BARRIER_EDGE_M: f64 = 0.1;
+/// Smallest side of a building, m (a thin wall is some cm).
+pub const MIN_BUILDING_SIDE_M: f64 = 0.01;
+/// Largest number of route waypoints in a file.
+pub const MAX_WAYPOINTS: usize = 10_000;
+/// Slowest route leg in a file, m/s.
+pub const MIN_ROUTE_SPEED_MPS: f64 = 0.1;
 /// Largest barrier speed, m/s: beyond every multicopter's speed.
 pub const MAX_BARRIER_SPEED_MPS: f64 = 50.0;
 /// Largest obstacle speed component, m/s (a fast car or bird is well below).
@@ -27,64 +33,32 @@ pub const MAX_TIME_S: f64 = 86_400.0;
 /// Control period range `dt_s / substeps`, s: the daemon's `rates.control_hz` 10..=1000.
 pub const CONTROL_PERIOD_S: (f64, f64) = (1e-3, 0.1);
 
-/// The result of one check: `Err((key, reason))`.
-pub(crate) type Check = Result<(), (String, String)>;
-
-pub(crate) fn need(ok: bool, key: impl Into<String>, msg: &str) -> Check {
-    if ok {
-        Ok(())
-    } else {
-        Err((key.into(), msg.to_string()))
-    }
-}
-
-/// `v` in the closed interval [lo, hi] (NaN is not).
-pub(crate) fn in_range(v: f64, lo: f64, hi: f64, key: &str, unit: &str) -> Check {
-    need(
-        v >= lo && v <= hi,
-        key,
-        &format!("must be in [{lo}, {hi}] {unit}, got {v}"),
-    )
-}
-
-/// `v` in (lo, hi] (NaN is not).
-pub(crate) fn in_range_open(v: f64, lo: f64, hi: f64, key: &str, unit: &str) -> Check {
-    need(
-        v > lo && v <= hi,
-        key,
-        &format!("must be in ({lo}, {hi}] {unit}, got {v}"),
-    )
-}
+mod range;
+pub(crate) use range::{count_in, each_in, in_range, need, off_or_range, Check};
 
 /// Three coordinates, each within +-`MAX_POSITION_M`.
 fn position3(v: &[f64; 3], key: &str) -> Check {
-    for (a, c) in v.iter().enumerate() {
-        in_range(
-            *c,
-            -MAX_POSITION_M,
-            MAX_POSITION_M,
-            &format!("{key}[{a}]"),
-            "m",
-        )?;
-    }
-    Ok(())
+    each_in(v, -MAX_POSITION_M, MAX_POSITION_M, key, "m")
 }
 
 /// Checks every value of a scenario once.
 pub(crate) fn validate(f: &ScenarioFile) -> Check {
     in_range(f.dt_s, 1e-3, 1.0, "dt_s", "s")?;
-    in_range_open(f.duration_s, 0.0, MAX_TIME_S, "duration_s", "s")?;
+    // At least one sample.
+    in_range(
+        f.duration_s,
+        f.dt_s,
+        MAX_TIME_S,
+        "duration_s",
+        "s (at least dt_s)",
+    )?;
     need(
         f.duration_s / f.dt_s <= 1e7,
         "dt_s",
         "too many steps (duration_s / dt_s > 1e7)",
     )?;
     let s = &f.swarm;
-    need(
-        s.n_uavs >= 1 && s.n_uavs <= 10_000,
-        "swarm.n_uavs",
-        "must be in 1..=10000",
-    )?;
+    count_in(s.n_uavs, 1, 10_000, "swarm.n_uavs")?;
     position3(&s.launch_center, "swarm.launch_center")?;
     in_range(
         s.launch_spacing_m,
@@ -99,14 +73,13 @@ pub(crate) fn validate(f: &ScenarioFile) -> Check {
         need(
             side >= s.launch_spacing_m && side <= MAX_SIZE_M,
             "swarm.launch_side_m",
-            &format!("must be in [swarm.launch_spacing_m, {MAX_SIZE_M}] m, got {side}"),
+            &format!(
+                "must be in [swarm.launch_spacing_m, {MAX_SIZE_M}] m, got {}",
+                crate::numfmt::num(side)
+            ),
         )?;
     }
-    need(
-        s.substeps >= 1 && s.substeps <= 1000,
-        "swarm.substeps",
-        "must be in 1..=1000",
-    )?;
+    count_in(s.substeps, 1, 1000, "swarm.substeps")?;
     let h = f.dt_s / s.substeps as f64;
     need(
         h >= CONTROL_PERIOD_S.0 && h <= CONTROL_PERIOD_S.1,
@@ -128,40 +101,49 @@ pub(crate) fn validate(f: &ScenarioFile) -> Check {
         "formation.mode",
         "must be \"centralised\" or \"distributed\": \"fallback\" needs a coordinator that can fall silent (the stack's fleets)",
     )?;
-    let n = &f.noise;
-    in_range(n.position_sigma_m, 0.0, 10.0, "noise.position_sigma_m", "m")?;
-    in_range(n.actuator_tau_s, 0.0, 5.0, "noise.actuator_tau_s", "s")?;
+    validate_noise(&f.noise)?;
     in_range(
+        f.checks.formation_rms_max_m,
+        0.01,
+        1000.0,
+        "checks.formation_rms_max_m",
+        "m",
+    )
+}
+
+/// `[noise]`: each imperfection 0 (none) or in a range from below what any sensor, link or air
+/// shows (1 mm, 1 ms) to well beyond the worst.
+fn validate_noise(n: &super::NoiseSpec) -> Check {
+    off_or_range(
+        n.position_sigma_m,
+        1e-3,
+        10.0,
+        "noise.position_sigma_m",
+        "m",
+    )?;
+    off_or_range(n.actuator_tau_s, 1e-3, 5.0, "noise.actuator_tau_s", "s")?;
+    off_or_range(
         n.autopilot_latency_s,
-        0.0,
+        1e-3,
         0.25,
         "noise.autopilot_latency_s",
         "s",
     )?;
-    in_range(n.swarm_latency_s, 0.0, 0.5, "noise.swarm_latency_s", "s")?;
-    in_range(
+    off_or_range(n.swarm_latency_s, 1e-3, 0.5, "noise.swarm_latency_s", "s")?;
+    off_or_range(
         n.gust_sigma_mps2,
-        0.0,
+        1e-3,
         5.0,
         "noise.gust_sigma_mps2",
         "m/s^2",
     )?;
-    in_range_open(n.gust_tau_s, 0.0, 600.0, "noise.gust_tau_s", "s")?;
-    if n.goal_swap_interval_s != 0.0 {
-        in_range(
-            n.goal_swap_interval_s,
-            1.0,
-            3600.0,
-            "noise.goal_swap_interval_s",
-            "s (or 0 for none)",
-        )?;
-    }
-    in_range_open(
-        f.checks.formation_rms_max_m,
-        0.0,
-        1000.0,
-        "checks.formation_rms_max_m",
-        "m",
+    in_range(n.gust_tau_s, 0.01, 600.0, "noise.gust_tau_s", "s")?;
+    off_or_range(
+        n.goal_swap_interval_s,
+        1.0,
+        3600.0,
+        "noise.goal_swap_interval_s",
+        "s",
     )
 }
 
@@ -202,15 +184,12 @@ pub(crate) fn validate_world(
             };
             (key.to_string(), e.to_string())
         })?;
-    need(
-        formation.iters_per_step <= 100,
-        "formation.iters_per_step",
-        "must be <= 100",
-    )?;
-    need(
-        formation.initial_iters <= 100_000,
+    count_in(formation.iters_per_step, 0, 100, "formation.iters_per_step")?;
+    count_in(
+        formation.initial_iters,
+        0,
+        100_000,
         "formation.initial_iters",
-        "must be <= 100000",
     )?;
     formation
         .distributed
@@ -220,9 +199,12 @@ pub(crate) fn validate_world(
         position3(&bd.min, &format!("buildings[{i}].min"))?;
         position3(&bd.max, &format!("buildings[{i}].max"))?;
         need(
-            (0..3).all(|k| bd.max[k] > bd.min[k]),
+            (0..3).all(|k| {
+                let side = bd.max[k] - bd.min[k];
+                (MIN_BUILDING_SIDE_M..=MAX_SIZE_M).contains(&side)
+            }),
             format!("buildings[{i}].max"),
-            "must exceed min on every axis",
+            "must exceed min by 0.01 to 10000 m on every axis",
         )?;
         in_range(
             bd.yaw_deg,
@@ -251,23 +233,36 @@ pub(crate) fn route_of(
             "barrier.center".into(),
             "[route] waypoints replace [barrier] center: give barrier.center or route.waypoints, not both".into(),
         )),
-        (Some(r), None) => Route::from_spec(r).map_err(|e| (format!("route.{}", e.key), e.msg)),
+        (Some(r), None) => {
+            route_file_bounds(r)?;
+            Route::from_spec(r).map_err(|e| (format!("route.{}", e.key), e.msg))
+        }
         (None, None) => Err((
             "barrier.center".into(),
             "missing: give barrier.center (with barrier.velocity) or a [route] with waypoints".into(),
         )),
         (None, Some(c)) => {
             position3(&c, "barrier.center")?;
-            for (a, c) in b.velocity.iter().enumerate() {
-                in_range(
-                    *c,
-                    -MAX_BARRIER_SPEED_MPS,
-                    MAX_BARRIER_SPEED_MPS,
-                    &format!("barrier.velocity[{a}]"),
-                    "m/s",
-                )?;
-            }
+            let max = MAX_BARRIER_SPEED_MPS;
+            each_in(&b.velocity, -max, max, "barrier.velocity", "m/s")?;
             Ok(b.one_leg_route())
+        }
+    }
+}
+
+/// What a file's route must hold beyond what [`Route::from_spec`] checks (it also takes
+/// missions, whose speeds have their own rules): at most [`MAX_WAYPOINTS`] waypoints, every leg
+/// at least [`MIN_ROUTE_SPEED_MPS`].
+fn route_file_bounds(r: &RouteSpec) -> Check {
+    count_in(r.waypoints.len(), 2, MAX_WAYPOINTS, "route.waypoints")
+        .map_err(|(k, m)| (k, format!("{m} waypoints")))?;
+    let lo = MIN_ROUTE_SPEED_MPS;
+    match &r.speed_mps {
+        crate::cvt::route::SpeedSpec::One(v) => {
+            in_range(*v, lo, MAX_BARRIER_SPEED_MPS, "route.speed_mps", "m/s")
+        }
+        crate::cvt::route::SpeedSpec::PerLeg(v) => {
+            each_in(v, lo, MAX_BARRIER_SPEED_MPS, "route.speed_mps", "m/s")
         }
     }
 }
@@ -306,9 +301,9 @@ fn validate_barrier(b: &BarrierSpec) -> Check {
     in_range(b.start_s, 0.0, MAX_TIME_S, "barrier.start_s", "s")?;
     in_range(b.margin_m, 0.0, 100.0, "barrier.margin_m", "m")?;
     in_range(b.lookahead_m, 0.0, 1000.0, "barrier.lookahead_m", "m")?;
-    in_range_open(
+    in_range(
         b.resize_rate_mps,
-        0.0,
+        0.1,
         100.0,
         "barrier.resize_rate_mps",
         "m/s",
@@ -320,25 +315,18 @@ fn validate_barrier(b: &BarrierSpec) -> Check {
 fn validate_obstacle(i: usize, o: &ObstacleSpec) -> Check {
     let k = |name: &str| format!("obstacles[{i}].{name}");
     position3(&o.center, &k("center"))?;
-    in_range_open(o.radius, 0.0, 1000.0, &k("radius"), "m")?;
+    in_range(o.radius, 0.01, 1000.0, &k("radius"), "m")?;
     match (o.shape, o.height) {
         (ShapeKind::Cylinder, None) => return Err((k("height"), "cylinders need a height".into())),
-        (ShapeKind::Cylinder, Some(h)) => in_range_open(h, 0.0, MAX_SIZE_M, &k("height"), "m")?,
+        (ShapeKind::Cylinder, Some(h)) => in_range(h, 0.1, MAX_SIZE_M, &k("height"), "m")?,
         (ShapeKind::Sphere, Some(_)) => {
             return Err((k("height"), "only cylinders have a height".into()))
         }
         (ShapeKind::Sphere, None) => {}
     }
     if let Some(v) = &o.velocity {
-        for (a, c) in v.iter().enumerate() {
-            in_range(
-                *c,
-                -MAX_OBSTACLE_SPEED_MPS,
-                MAX_OBSTACLE_SPEED_MPS,
-                &format!("obstacles[{i}].velocity[{a}]"),
-                "m/s",
-            )?;
-        }
+        let max = MAX_OBSTACLE_SPEED_MPS;
+        each_in(v, -max, max, &k("velocity"), "m/s")?;
     }
     if let Some(t) = o.start_s {
         in_range(t, 0.0, MAX_TIME_S, &k("start_s"), "s")?;

@@ -194,23 +194,79 @@ fn the_coordinator_address_is_a_unicast_destination() {
 fn uavs_do_not_share_addresses_or_links() {
     let e = err(&GOOD.replace("127.0.0.1:15102", "127.0.0.1:15101"));
     assert_eq!(key(&e), "uav[1].swarm_addr", "{e}");
-    // Two daemons on one networked autopilot address: refused.
-    let two = GOOD
-        .replace("udpout:127.0.0.1:14540", "udpout:10.0.0.7:14540")
-        .replace("udpin:0.0.0.0:14541", "udpout:10.0.0.7:14540");
-    let e = err(&two);
+    // GOOD's UAV 1 on `udpout:127.0.0.1:14540`, UAV 2 on `udpin:0.0.0.0:14541`.
+    let second = |link: &str| GOOD.replace("udpin:0.0.0.0:14541", link);
+    // Two daemons on one networked autopilot address, however it is written: refused, naming
+    // both UAVs.
+    let net = GOOD.replace("udpout:127.0.0.1:14540", "udpout:10.0.0.7:14540");
+    for same in ["udpout:10.0.0.7:14540", "udpout:[::ffff:10.0.0.7]:14540"] {
+        let e = err(&net.replace("udpin:0.0.0.0:14541", same));
+        assert_eq!(key(&e), "uav[1].link", "{e}");
+        let m = e.to_string();
+        assert!(
+            m.contains("uav[1] (id 2)") && m.contains("uav[0] (id 1)"),
+            "{m}"
+        );
+    }
+    let named = GOOD.replace("udpout:127.0.0.1:14540", "tcpout:FC1.local:5760");
+    let e = err(&named.replace("udpin:0.0.0.0:14541", "tcpout:fc1.local:5760"));
     assert_eq!(key(&e), "uav[1].link", "{e}");
-    // The same local link on every companion is how real fleets look: accepted.
+    // UDP and TCP to one port are two endpoints.
+    ok(&net.replace("udpin:0.0.0.0:14541", "tcpout:10.0.0.7:14540"));
+    // On one machine (GOOD's swarm addresses are both on 127.0.0.1) the same device, port or
+    // loopback address is one autopilot too.
+    for same in [
+        "udpout:127.0.0.1:14540",
+        "udpout:localhost:14540",
+        "udpout:[::1]:14540",
+        // Listening where UAV 1 sends: UAV 1 would talk to this daemon, not to an autopilot.
+        "udpin:0.0.0.0:14540",
+        "udpin:127.0.0.1:14540",
+    ] {
+        let e = err(&second(same));
+        assert_eq!(key(&e), "uav[1].link", "{same}: {e}");
+        assert!(e.to_string().contains("same machine"), "{e}");
+    }
+    let serial = GOOD.replace("udpout:127.0.0.1:14540", "serial:/dev/ttyAMA0:921600");
+    for same in ["serial:/dev/ttyAMA0:57600", "serial:/dev//ttyAMA0:921600"] {
+        let e = err(&serial.replace("udpin:0.0.0.0:14541", same));
+        assert_eq!(key(&e), "uav[1].link", "{same}: {e}");
+    }
+    let listen = GOOD.replace("udpout:127.0.0.1:14540", "udpin:127.0.0.1:14541");
+    assert_eq!(key(&err(&listen)), "uav[1].link");
+    ok(&GOOD.replace("udpout:127.0.0.1:14540", "udpin:127.0.0.1:14542"));
+    // UAV 2 listens on every address, 127.0.0.2 too; a networked autopilot on that port is
+    // another machine's.
+    assert_eq!(
+        key(&err(&GOOD.replace(
+            "udpout:127.0.0.1:14540",
+            "udpout:127.0.0.2:14541"
+        ))),
+        "uav[1].link"
+    );
+    ok(&GOOD.replace("udpout:127.0.0.1:14540", "udpout:10.0.0.7:14541"));
+    // The same local link on every companion is how real fleets look: accepted when the swarm
+    // addresses put the UAVs on different machines.
+    let apart = GOOD
+        .replace("127.0.0.1:15101", "10.0.0.11:15001")
+        .replace("127.0.0.1:15102", "10.0.0.12:15001");
     for same in [
         "serial:/dev/ttyAMA0:921600",
         "udpin:0.0.0.0:14540",
         "udpout:127.0.0.1:14550",
     ] {
-        let t = GOOD
+        ok(&apart
             .replace("udpout:127.0.0.1:14540", same)
-            .replace("udpin:0.0.0.0:14541", same);
-        ok(&t);
+            .replace("udpin:0.0.0.0:14541", same));
     }
+    // ... but never one network address.
+    let e = err(&apart
+        .replace("udpout:127.0.0.1:14540", "udpout:10.0.0.7:14540")
+        .replace("udpin:0.0.0.0:14541", "udpout:10.0.0.7:14540"));
+    assert_eq!(key(&e), "uav[1].link", "{e}");
+    // The coordinator's ground-station port is no autopilot's (coordinator and UAVs on 127.0.0.1).
+    let e = err(&format!("{GOOD}\n[gcs]\nlink = \"udpin:0.0.0.0:14541\"\n"));
+    assert_eq!(key(&e), "gcs.link", "{e}");
 }
 
 #[test]
