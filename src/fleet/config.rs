@@ -115,8 +115,12 @@ pub struct FleetSection {
     /// nothing else (no sign, spaces or `0x`). Default: no signing.
     #[serde(default)]
     pub signing_key_hex: Option<String>,
-    /// Sign and require signatures on the autopilot links too. Default false (swarm links only).
-    #[serde(default)]
+    /// Sign and require signatures on the autopilot links too (the autopilots need the same key:
+    /// PX4 and ArduPilot take it from the ground station's `signing setup`). Default true: a
+    /// fleet with a key signs every link; false leaves the autopilot links unsigned (for a
+    /// flight controller that cannot sign). Without `signing_key_hex` nothing is signed, whatever
+    /// this says ([`FleetConfig::autopilot_key`]).
+    #[serde(default = "default_true")]
     pub sign_autopilot_links: bool,
 }
 
@@ -395,6 +399,13 @@ impl FleetConfig {
     /// The signing key, when configured.
     pub fn signing_key(&self) -> Option<[u8; 32]> {
         self.fleet.signing_key_hex.as_deref().and_then(parse_key)
+    }
+
+    /// The key the autopilot links are signed with: the fleet key unless
+    /// `sign_autopilot_links = false`; none in a fleet without a key.
+    pub fn autopilot_key(&self) -> Option<[u8; 32]> {
+        self.signing_key()
+            .filter(|_| self.fleet.sign_autopilot_links)
     }
 }
 

@@ -56,11 +56,7 @@ pub async fn gather_link(fleet: &FleetConfig, id: u8, opt: &GatherOptions) -> Li
         return LinkFacts::new("?");
     };
     let mut facts = LinkFacts::new(&uav.link);
-    let key = if fleet.fleet.sign_autopilot_links {
-        fleet.signing_key()
-    } else {
-        None
-    };
+    let key = fleet.autopilot_key();
     facts.signed = key.is_some();
     let Some(mut cfg) = DriverConfig::from_fleet(fleet, id) else {
         return facts;

@@ -158,11 +158,7 @@ pub async fn run_with<T: SwarmTransport + 'static>(
         }
         None => (None, None),
     };
-    let signing = if fleet.fleet.sign_autopilot_links {
-        fleet.signing_key()
-    } else {
-        None
-    };
+    let signing = fleet.autopilot_key();
     info!(
         uav = id,
         link = %uav.link,

@@ -45,10 +45,12 @@ def read_log(path):
     return rows
 
 
-def fleet_toml(uavs, key_hex=None, extra=""):
-    """A fleet file: uavs = [(id, link, swarm_addr)]."""
+def fleet_toml(uavs, key_hex=None, extra="", sign_autopilot_links=True):
+    """A fleet file: uavs = [(id, link, swarm_addr)]; with a key the autopilot links are signed
+    unless sign_autopilot_links is False."""
     s = ("[fleet]\norigin_lat_deg = 47.397742\norigin_lon_deg = 8.545594\norigin_alt_m = 488.0\n"
          + (f'signing_key_hex = "{key_hex}"\n' if key_hex else "")
+         + ("" if sign_autopilot_links else "sign_autopilot_links = false\n")
          + '[swarm]\ncoordinator_addr = "127.0.0.1:9"\n'
          + '[barrier]\ncenter = [0.0, 0.0, 5.0]\nsize = [4.0, 12.0, 0.0]\n' + extra)
     for uid, link, swarm in uavs:
@@ -315,8 +317,9 @@ def test_player_wire_format_against_sitl_mock_and_fake_daemons(sitl, tmp_path, a
     s = sitl(2, autopilot, "--time-scale", str(scale))
     daemons = {1: FakeDaemon(), 2: FakeDaemon()}
     fleet = tmp_path / "fleet.toml"
+    # The swarm links signed, the (unsigned) mock's autopilot links not.
     fleet.write_text(fleet_toml([(i, f"udpout:127.0.0.1:{s.port(i)}", daemons[i].addr) for i in (1, 2)],
-                                key_hex=KEY_HEX))
+                                key_hex=KEY_HEX, sign_autopilot_links=False))
     script = tmp_path / "script.toml"
     script.write_text("""
 clock = "start"

@@ -13,7 +13,8 @@ autopilots. The player is one more MAVLink participant, like a ground station:
   `[fleet] signing_key_hex` (link id 0) when the fleet has a key;
 - to each autopilot (the UDP address in its `[[uav]] link`, `udpout:HOST:PORT` as `aviary sitl`
   writes it, or --link ID=HOST:PORT) it talks as a GCS: HEARTBEATs, NAV_LAND, PARAM_SET, and it
-  listens to the telemetry, which gives it the vehicles' simulated clock and altitude.
+  listens to the telemetry, which gives it the vehicles' simulated clock and altitude; signed
+  with the fleet key, as the daemons sign these links, unless `sign_autopilot_links = false`.
 
 Times: script times are simulated seconds (the stack's clock runs --time-scale times faster than
 the wall clock) from the script clock's start, see `clock`. The vehicles' clock is the

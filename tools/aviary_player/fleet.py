@@ -31,7 +31,8 @@ class Fleet:
                 self.signing_key = None
             if self.signing_key is None or len(self.signing_key) != 32:
                 fl.fail("signing_key_hex", "must be 64 hex digits (a 32-byte MAVLink 2 signing key)")
-        self.sign_autopilot_links = fl.boolean("sign_autopilot_links", False)
+        # As the stack: a fleet with a key signs its autopilot links unless told not to.
+        self.sign_autopilot_links = fl.boolean("sign_autopilot_links", True)
         sw = Table(path, "swarm.", top.get("swarm"))
         self.operator_system_id = sw.integer("operator_system_id", 255, 1, 255)
         to = Table(path, "timeouts.", top.get("timeouts", {}))

@@ -71,7 +71,8 @@ def run_replay(rec, fleet, args, work):
     k = args.time_scale or rec.time_scale
     key = parse_key(fleet["fleet"].get("signing_key_hex"))
     swarm_signer = Signer(key)
-    ap_signer = Signer(key if fleet["fleet"].get("sign_autopilot_links") else None)
+    # As the stack: a fleet with a key signs its autopilot links unless told not to.
+    ap_signer = Signer(key if fleet["fleet"].get("sign_autopilot_links", True) else None)
 
     ap = udp_socket()
     coord = udp_socket()

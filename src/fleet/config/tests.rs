@@ -326,3 +326,24 @@ fn bad_routes_in_a_fleet_file_name_the_key() {
     );
     assert_eq!(key(&err(&centre_too)), "barrier.center");
 }
+
+#[test]
+fn a_fleet_key_signs_the_autopilot_links_unless_told_not_to() {
+    let c = FleetConfig::parse(GOOD, Path::new("fleet.toml")).unwrap();
+    assert!(c.fleet.sign_autopilot_links, "the default");
+    assert_eq!(c.autopilot_key(), c.signing_key());
+    assert!(c.autopilot_key().is_some());
+    let off = GOOD.replace("[swarm]", "sign_autopilot_links = false\n[swarm]");
+    let c = FleetConfig::parse(&off, Path::new("fleet.toml")).unwrap();
+    assert!(c.signing_key().is_some() && c.autopilot_key().is_none());
+    // Without a key there is nothing to sign with, whatever the flag says.
+    let keyless = GOOD.replace(
+        "signing_key_hex = \"000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f\"",
+        "sign_autopilot_links = true",
+    );
+    let c = FleetConfig::parse(&keyless, Path::new("fleet.toml")).unwrap();
+    assert!(c.signing_key().is_none() && c.autopilot_key().is_none());
+    // The example fleet signs every link.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/fleet-example.toml");
+    assert!(FleetConfig::load(&path).unwrap().autopilot_key().is_some());
+}
