@@ -120,6 +120,7 @@ fn syntax_error_and_missing_file() {
 
 mod absurd;
 mod attacks;
+mod lengths;
 mod mutate;
 
 #[test]
@@ -137,9 +138,9 @@ fn an_empty_or_quoted_key_is_named_quoted() {
 fn a_line_number_from_a_byte_offset_inside_a_character_does_not_panic() {
     // "é" is two bytes: offset 4 falls inside it.
     let text = "a\nbé\nc";
-    assert_eq!(super::line_of(text, 4), 2);
-    assert_eq!(super::line_of(text, 100), 3);
-    assert_eq!(super::line_of(text, 0), 1);
+    assert_eq!(super::toml_de::line_of(text, 4), 2);
+    assert_eq!(super::toml_de::line_of(text, 100), 3);
+    assert_eq!(super::toml_de::line_of(text, 0), 1);
 }
 
 #[test]

@@ -4,12 +4,11 @@
 //! written back has every key, defaults included), and each must be sorted into a [`Kind`]
 //! below: a new numeric key fails this test until its range is decided.
 //!
-//! Fixed-length arrays: one element more, or 200000, is refused naming the key and the length.
+//! (Fixed-length arrays and huge files: `lengths.rs`.)
 
 use crate::fleet::FleetConfig;
 use crate::world::scenario::Scenario;
 use std::path::Path;
-use std::time::{Duration, Instant};
 use toml::{Table, Value};
 
 /// What a key's range says of the absurd values.
@@ -139,7 +138,7 @@ const KINDS: &[(&str, Kind)] = &[
 
 /// A fleet file with every optional numeric key given (take-off height, route, Gaussian
 /// density, a moving cylinder).
-const FLEET: &str = r#"
+pub(super) const FLEET: &str = r#"
 [fleet]
 origin_lat_deg = 47.397742
 origin_lon_deg = 8.545594
@@ -173,7 +172,7 @@ takeoff_alt_m = 3.0
 "#;
 
 /// A scenario with every optional numeric key given.
-const SCENARIO: &str = r#"
+pub(super) const SCENARIO: &str = r#"
 duration_s = 60.0
 dt_s = 0.1
 seed = 7
@@ -201,9 +200,9 @@ radius = 1.0
 "#;
 
 /// Every file kind: its name, the full text of `base` written back, and the parser.
-type Parse = fn(&str) -> Result<(), (String, String)>;
+pub(super) type Parse = fn(&str) -> Result<(), (String, String)>;
 
-fn parse_fleet(text: &str) -> Result<(), (String, String)> {
+pub(super) fn parse_fleet(text: &str) -> Result<(), (String, String)> {
     FleetConfig::parse(text, Path::new("fleet.toml"))
         .map(drop)
         .map_err(|e| match &e {
@@ -212,18 +211,18 @@ fn parse_fleet(text: &str) -> Result<(), (String, String)> {
         })
 }
 
-fn parse_scenario(text: &str) -> Result<(), (String, String)> {
+pub(super) fn parse_scenario(text: &str) -> Result<(), (String, String)> {
     Scenario::parse(text, Path::new("scenario.toml"))
         .map(drop)
         .map_err(|e| (e.key().to_string(), e.to_string()))
 }
 
-fn full_fleet() -> Table {
+pub(super) fn full_fleet() -> Table {
     let c = FleetConfig::parse(FLEET, Path::new("fleet.toml")).expect("FLEET is valid");
     c.to_toml().parse().unwrap()
 }
 
-fn full_scenario() -> Table {
+pub(super) fn full_scenario() -> Table {
     let s = Scenario::parse(SCENARIO, Path::new("s.toml")).expect("SCENARIO is valid");
     toml::to_string(&s.file).unwrap().parse().unwrap()
 }
@@ -252,7 +251,7 @@ fn leaves(v: &Value, path: &str, out: &mut Vec<(String, Value)>) {
 }
 
 /// The node at a leaf path, to replace.
-fn node<'a>(root: &'a mut Value, path: &str) -> &'a mut Value {
+pub(super) fn node<'a>(root: &'a mut Value, path: &str) -> &'a mut Value {
     let mut v = root;
     for part in path.split('.') {
         let (name, idx) = part.split_once('[').unwrap_or((part, ""));
@@ -329,7 +328,7 @@ fn absurd(kind: Kind) -> Vec<(Value, bool)> {
 }
 
 /// The longest run of digits in `s`.
-fn longest_digits(s: &str) -> usize {
+pub(super) fn longest_digits(s: &str) -> usize {
     s.split(|c: char| !c.is_ascii_digit() && c != '.')
         .map(str::len)
         .max()
@@ -339,7 +338,7 @@ fn longest_digits(s: &str) -> usize {
 /// The error names `path`: the key itself, or its array (`buildings[0].max`, `control.kp`).
 /// The density is one tagged table to serde, whose path ends there: its message names the
 /// field (`formation.density: center_m: ...`).
-fn names(key: &str, msg: &str, path: &str) -> bool {
+pub(super) fn names(key: &str, msg: &str, path: &str) -> bool {
     let array = path.rsplit_once('[').map_or(path, |(h, _)| h);
     let in_density =
         |field: &str| key == "formation.density" && array.ends_with(field) && msg.contains(field);
@@ -391,113 +390,4 @@ fn every_number_of_a_fleet_file_refuses_absurd_values_naming_its_key() {
 fn every_number_of_a_scenario_file_refuses_absurd_values_naming_its_key() {
     let cases = check_every_leaf("scenario", full_scenario(), parse_scenario);
     assert!(cases > 500, "{cases}");
-}
-
-/// Every array of three numbers in the files (3-vectors, waypoints).
-fn triples(v: &Value, path: &str, out: &mut Vec<String>) {
-    match v {
-        Value::Table(t) => {
-            for (k, c) in t {
-                let p = if path.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{path}.{k}")
-                };
-                triples(c, &p, out);
-            }
-        }
-        Value::Array(a) => {
-            let numbers = a.iter().all(|x| x.is_float() || x.is_integer());
-            if numbers && a.len() == 3 {
-                out.push(path.to_string());
-            } else {
-                for (i, c) in a.iter().enumerate() {
-                    triples(c, &format!("{path}[{i}]"), out);
-                }
-            }
-        }
-        _ => {}
-    }
-}
-
-#[test]
-fn every_3_vector_is_exactly_3_long() {
-    for (name, base, parse) in [
-        ("fleet", full_fleet(), parse_fleet as Parse),
-        ("scenario", full_scenario(), parse_scenario),
-    ] {
-        let root = Value::Table(base);
-        let mut all = Vec::new();
-        triples(&root, "", &mut all);
-        assert!(all.len() >= 8, "{name}: {all:?}");
-        for path in &all {
-            for len in [2, 4] {
-                let mut r = root.clone();
-                let a = node(&mut r, path).as_array_mut().unwrap();
-                a.resize(len, Value::Float(99.0));
-                let (key, msg) = parse(&toml::to_string(&r).unwrap())
-                    .expect_err(&format!("{name}: {path} with {len} elements"));
-                assert!(names(&key, &msg, path), "{name}: {path}: {key}: {msg}");
-                assert!(
-                    msg.contains(&format!("invalid length {len}")) && msg.contains("exactly 3"),
-                    "{name}: {msg}"
-                );
-            }
-        }
-    }
-}
-
-#[test]
-fn kp_with_a_fourth_gain_or_200000_of_them_is_refused_quickly() {
-    let with_kp = |kp: &str| format!("{FLEET}\n[control]\nkp = {kp}\n");
-    let (key, msg) = parse_fleet(&with_kp("[3, 3, 3, 99]")).unwrap_err();
-    assert_eq!(key, "control.kp", "{msg}");
-    assert!(
-        msg.contains("invalid length 4, expected an array of exactly 3 numbers"),
-        "{msg}"
-    );
-    // 200000 elements (400 kB, under the file limit): counted, not kept, in one pass.
-    let long = format!("[{}3]", "3,".repeat(199_999));
-    let t = Instant::now();
-    let (key, msg) = parse_fleet(&with_kp(&long)).unwrap_err();
-    let took = t.elapsed();
-    assert_eq!(key, "control.kp", "{msg}");
-    assert!(msg.contains("invalid length 200000"), "{msg}");
-    assert!(took < Duration::from_secs(5), "{took:?}");
-    // A million (2 MB): over the file limit, refused before it is parsed.
-    let huge = format!("[{}3]", "3,".repeat(999_999));
-    let t = Instant::now();
-    let (key, msg) = parse_fleet(&with_kp(&huge)).unwrap_err();
-    assert_eq!(key, "<file>", "{msg}");
-    assert!(msg.contains("more than 1048576 bytes"), "{msg}");
-    assert!(
-        t.elapsed() < Duration::from_millis(100),
-        "{:?}",
-        t.elapsed()
-    );
-}
-
-#[test]
-fn a_file_over_the_limit_is_not_read_whole() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("big.toml");
-    // 8 MiB of comment after a valid scenario.
-    let text = format!("{SCENARIO}\n#{}\n", "x".repeat(8 << 20));
-    std::fs::write(&path, text).unwrap();
-    let e = Scenario::load(&path).unwrap_err();
-    assert_eq!(e.key(), "<file>", "{e}");
-    let e = FleetConfig::load(&path).unwrap_err();
-    assert!(e.to_string().contains("more than 1048576 bytes"), "{e}");
-}
-
-#[test]
-fn serdes_own_messages_print_numbers_compactly() {
-    // A float where an integer goes: serde prints it in full (301 digits for 1e300).
-    let (key, msg) = parse_fleet(&FLEET.replace("id = 1", "id = 1e300")).unwrap_err();
-    assert_eq!(key, "uav[0].id", "{msg}");
-    assert!(msg.contains("1e300") && longest_digits(&msg) <= 24, "{msg}");
-    let (key, msg) =
-        parse_scenario(&SCENARIO.replace("n_uavs = 8", "n_uavs = 1e-300")).unwrap_err();
-    assert_eq!(key, "swarm.n_uavs", "{msg}");
-    assert!(msg.contains("1e-300"), "{msg}");
 }
