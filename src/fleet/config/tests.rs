@@ -95,7 +95,7 @@ fn bad_values_name_the_key() {
 fn link_strings_are_decided_by_the_daemons_parser() {
     let with_link = |l: &str| GOOD.replace("udpin:0.0.0.0:14541", l);
     for ok in [
-        "udpin:0.0.0.0:14540",
+        "udpin:0.0.0.0:14542",
         "udpout:127.0.0.1:14550",
         "tcpout:10.0.0.1:5760",
         "tcpout:fc2.local:5760",
@@ -296,6 +296,28 @@ fn bad_routes_in_a_fleet_file_name_the_key() {
     assert_eq!(key(&err(&neither)), "route.waypoints");
     let lat = with_route("[route]\nwaypoints_lla = [[47.0, 8.0, 500.0], [95.0, 8.0, 500.0]]\n");
     assert_eq!(key(&err(&lat)), "route.waypoints_lla[1]");
+    // Every coordinate has both bounds, and the number is printed compactly.
+    for bad in [
+        "[1e300, 8.0, 500.0]",
+        "[47.0, -1e300, 500.0]",
+        "[47.0, 8.0, 1e300]",
+        "[47.0, 8.0, -1e300]",
+        "[nan, 8.0, 500.0]",
+        "[47.0, inf, 500.0]",
+        "[47.0, 8.0, -inf]",
+    ] {
+        let text = with_route(&format!(
+            "[route]\nwaypoints_lla = [[47.0, 8.0, 500.0], {bad}]\n"
+        ));
+        let e = err(&text);
+        assert_eq!(key(&e), "route.waypoints_lla[1]", "{bad}: {e}");
+        assert!(e.to_string().len() < 200, "{e}");
+    }
+    let four =
+        with_route("[route]\nwaypoints_lla = [[47.0, 8.0, 500.0], [47.1, 8.0, 500.0, 3.0]]\n");
+    let e = err(&four);
+    assert_eq!(key(&e), "route.waypoints_lla[1]", "{e}");
+    assert!(e.to_string().contains("invalid length 4"), "{e}");
     let short = with_route("[route]\nwaypoints = [[0.0, 0.0, 5.0]]\n");
     assert_eq!(key(&err(&short)), "route.waypoints");
     let centre_too = GOOD.replace(
@@ -303,4 +325,25 @@ fn bad_routes_in_a_fleet_file_name_the_key() {
         "[route]\nwaypoints = [[0.0, 0.0, 5.0], [9.0, 0.0, 5.0]]\n[[uav]]\nid = 1",
     );
     assert_eq!(key(&err(&centre_too)), "barrier.center");
+}
+
+#[test]
+fn a_fleet_key_signs_the_autopilot_links_unless_told_not_to() {
+    let c = FleetConfig::parse(GOOD, Path::new("fleet.toml")).unwrap();
+    assert!(c.fleet.sign_autopilot_links, "the default");
+    assert_eq!(c.autopilot_key(), c.signing_key());
+    assert!(c.autopilot_key().is_some());
+    let off = GOOD.replace("[swarm]", "sign_autopilot_links = false\n[swarm]");
+    let c = FleetConfig::parse(&off, Path::new("fleet.toml")).unwrap();
+    assert!(c.signing_key().is_some() && c.autopilot_key().is_none());
+    // Without a key there is nothing to sign with, whatever the flag says.
+    let keyless = GOOD.replace(
+        "signing_key_hex = \"000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f\"",
+        "sign_autopilot_links = true",
+    );
+    let c = FleetConfig::parse(&keyless, Path::new("fleet.toml")).unwrap();
+    assert!(c.signing_key().is_none() && c.autopilot_key().is_none());
+    // The example fleet signs every link.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/fleet-example.toml");
+    assert!(FleetConfig::load(&path).unwrap().autopilot_key().is_some());
 }
