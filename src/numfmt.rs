@@ -16,6 +16,28 @@ pub fn num(v: f64) -> String {
     }
 }
 
+/// Why `v` is out of its range, or None when it is in: in the closed interval [lo, hi], or
+/// with `zero_is_off` also exactly 0 (the term or effect off). The message every range check of
+/// a fleet or scenario file gives: `must be in [lo, hi] unit, got v`.
+pub fn out_of_range(v: f64, lo: f64, hi: f64, unit: &str, zero_is_off: bool) -> Option<String> {
+    let inside = v >= lo && v <= hi;
+    if inside || (zero_is_off && v == 0.0) {
+        return None;
+    }
+    let unit = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    let off = if zero_is_off { "0 (off) or " } else { "" };
+    Some(format!(
+        "must be {off}in [{}, {}]{unit}, got {}",
+        num(lo),
+        num(hi),
+        num(v)
+    ))
+}
+
 /// Longest run of digits (with its `.`) a message keeps as written; longer runs are numbers
 /// serde printed in full (`floating point `1000...0.0``) and are rewritten with [`num`].
 const MAX_DIGITS: usize = 24;

@@ -1,7 +1,6 @@
 //! Controller gains (the paper's Table 2 as defaults), the gaps the paper leaves open (docs/contracts.md), and
 //! the vehicle limits applied after the sum (Eq. 25).
 
-use crate::numfmt::num;
 use serde::{Deserialize, Serialize};
 
 /// Which obstacle-avoidance law runs.
@@ -170,44 +169,31 @@ fn check(ok: bool, key: &str, reason: &str) -> Result<(), InvalidParam> {
     }
 }
 
-/// " unit", or nothing for a dimensionless value.
-fn sp(unit: &str) -> String {
-    if unit.is_empty() {
-        String::new()
-    } else {
-        format!(" {unit}")
+fn in_range(
+    v: f64,
+    (lo, hi): (f64, f64),
+    key: &str,
+    unit: &str,
+    zero_is_off: bool,
+) -> Result<(), InvalidParam> {
+    match crate::numfmt::out_of_range(v, lo, hi, unit, zero_is_off) {
+        None => Ok(()),
+        Some(reason) => Err(InvalidParam {
+            key: key.to_string(),
+            reason,
+        }),
     }
 }
 
 /// `v` in [lo, hi] (NaN is not).
-fn range(v: f64, (lo, hi): (f64, f64), key: &str, unit: &str) -> Result<(), InvalidParam> {
-    check(
-        v >= lo && v <= hi,
-        key,
-        &format!(
-            "must be in [{}, {}]{}, got {}",
-            num(lo),
-            num(hi),
-            sp(unit),
-            num(v)
-        ),
-    )
+fn range(v: f64, r: (f64, f64), key: &str, unit: &str) -> Result<(), InvalidParam> {
+    in_range(v, r, key, unit, false)
 }
 
 /// `v` is 0 (the term off) or in [lo, hi]: between 0 and `lo` is an off switch written as a
 /// number (a gain of 1e-300).
-fn off_or(v: f64, (lo, hi): (f64, f64), key: &str, unit: &str) -> Result<(), InvalidParam> {
-    check(
-        v == 0.0 || (v >= lo && v <= hi),
-        key,
-        &format!(
-            "must be 0 (off) or in [{}, {}]{}, got {}",
-            num(lo),
-            num(hi),
-            sp(unit),
-            num(v)
-        ),
-    )
+fn off_or(v: f64, r: (f64, f64), key: &str, unit: &str) -> Result<(), InvalidParam> {
+    in_range(v, r, key, unit, true)
 }
 
 /// Each of three in `r`, named `key[i]`.

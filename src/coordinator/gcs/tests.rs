@@ -94,7 +94,12 @@ fn command_try(c: MavCmd, p1: f32, target: u8, confirmation: u8) -> MavMessage {
 
 /// (message id, payload) of each frame.
 fn decoded(frames: &[Vec<u8>], key: Option<[u8; 32]>) -> Vec<(u8, u32, Vec<u8>)> {
-    let mut d = Decoder::new(key.map(|k| Verifier::new(k, SigningClock::Wall)));
+    // A verifier that started before the frames were signed (a new stream stamped before its
+    // verifier's start is refused as a replay), its clock now.
+    let now = mavframe::wall_timestamp();
+    let clock = SigningClock::manual(now - mavframe::SIGNING_UNITS_PER_S);
+    let mut d = Decoder::new(key.map(|k| Verifier::new(k, clock.clone())));
+    clock.set(now);
     let mut out = Vec::new();
     for f in frames {
         d.decode(f, |r| {

@@ -1,8 +1,6 @@
 //! The range checks every number of a fleet or scenario file goes through: the error is
 //! `(key, "must be in [lo, hi] unit, got v")`, the numbers printed compactly (`1e-300`).
 
-use crate::numfmt::num;
-
 /// The result of one check: `Err((key, reason))`.
 pub(crate) type Check = Result<(), (String, String)>;
 
@@ -14,43 +12,20 @@ pub(crate) fn need(ok: bool, key: impl Into<String>, msg: &str) -> Check {
     }
 }
 
-fn unit_of(unit: &str) -> String {
-    if unit.is_empty() {
-        String::new()
-    } else {
-        format!(" {unit}")
+/// `v` in the closed interval [lo, hi] (NaN is not).
+pub(crate) fn in_range(v: f64, lo: f64, hi: f64, key: &str, unit: &str) -> Check {
+    match crate::numfmt::out_of_range(v, lo, hi, unit, false) {
+        None => Ok(()),
+        Some(why) => Err((key.to_string(), why)),
     }
 }
 
-/// `v` in the closed interval [lo, hi] (NaN is not).
-pub(crate) fn in_range(v: f64, lo: f64, hi: f64, key: &str, unit: &str) -> Check {
-    need(
-        v >= lo && v <= hi,
-        key,
-        &format!(
-            "must be in [{}, {}]{}, got {}",
-            num(lo),
-            num(hi),
-            unit_of(unit),
-            num(v)
-        ),
-    )
-}
-
-/// `v` is 0 (the term or effect off) or in [lo, hi]: a value between 0 and `lo` is no
-/// physical setting (a gain of 1e-300 is an off switch written as a number).
+/// `v` is 0 (the term or effect off) or in [lo, hi].
 pub(crate) fn off_or_range(v: f64, lo: f64, hi: f64, key: &str, unit: &str) -> Check {
-    need(
-        v == 0.0 || (v >= lo && v <= hi),
-        key,
-        &format!(
-            "must be 0 (off) or in [{}, {}]{}, got {}",
-            num(lo),
-            num(hi),
-            unit_of(unit),
-            num(v)
-        ),
-    )
+    match crate::numfmt::out_of_range(v, lo, hi, unit, true) {
+        None => Ok(()),
+        Some(why) => Err((key.to_string(), why)),
+    }
 }
 
 /// An integer count in lo..=hi.
