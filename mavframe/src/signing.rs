@@ -3,16 +3,18 @@
 //!
 //! Timestamps count 10 µs units since 2015-01-01 UTC. A [`Verifier`] checks them against its
 //! [`SigningClock`] *after* the signature (so only a key holder can move its state). A frame's
-//! timestamp must lie within a window of our clock, from [`PAST_TOLERANCE`] (2 s) behind it to
-//! [`FUTURE_TOLERANCE`] (1 s) ahead of it:
-//! - more than [`FUTURE_TOLERANCE`] ahead: refused ([`DropReason::FutureTimestamp`]) and
+//! timestamp must not run ahead of our clock, and a stream new here must start within a window
+//! of it:
+//! - more than [`FUTURE_TOLERANCE`] (1 s) ahead: refused ([`DropReason::FutureTimestamp`]) and
 //!   *nothing is stored*;
-//! - more than [`PAST_TOLERANCE`] behind: refused ([`DropReason::Replay`]), whether its stream
-//!   is known here or not, so a frame sent to another receiver cannot be replayed here later;
 //! - a known (link id, system, component) stream: the timestamp must be newer than its last
-//!   accepted one ([`DropReason::Replay`]);
-//! - a new stream: the timestamp must not be before the verifier's creation (the process
-//!   start; [`DropReason::Replay`]), so a frame captured before a restart is refused after it.
+//!   accepted one ([`DropReason::Replay`]); it may lag our clock (a station that moves its
+//!   signing clock up by one unit per frame sent, as pymavlink does, drifts behind), since every
+//!   frame it sent before is older than the last one taken;
+//! - a new stream: the timestamp must be at most [`PAST_TOLERANCE`] (2 s) behind our clock and
+//!   not before the verifier's creation (the process start; [`DropReason::Replay`]), so a frame
+//!   sent to another receiver cannot be replayed here later, and one captured before a restart
+//!   is refused after it.
 //!
 //! The widths: the senders' clocks follow NTP or GPS (milliseconds apart), and an autopilot's
 //! signing clock moves up to the timestamps of the signed frames it accepts from us; the past
@@ -154,12 +156,9 @@ impl Verifier {
         if ts > now.saturating_add(FUTURE_TOLERANCE) {
             return Err(DropReason::FutureTimestamp);
         }
-        if ts.saturating_add(PAST_TOLERANCE) < now {
-            return Err(DropReason::Replay);
-        }
         let fresh = match self.streams.get(&stream) {
             Some(&last) => ts > last,
-            None => ts >= self.started,
+            None => ts >= self.started && ts.saturating_add(PAST_TOLERANCE) >= now,
         };
         if !fresh {
             return Err(DropReason::Replay);

@@ -37,9 +37,9 @@ pub struct LinkDrops {
     pub unsigned: u64,
     /// Frames signed with another key, or tampered with, on a signed link.
     pub bad_signature: u64,
-    /// Correctly signed frames that are not newer than their stream's last, more than
-    /// `mavframe::PAST_TOLERANCE` behind our clock, or of a stream that starts before the link
-    /// was opened: replays (or a sender whose signing clock lags ours).
+    /// Correctly signed frames that are not newer than their stream's last, or that start a
+    /// stream more than `mavframe::PAST_TOLERANCE` behind our clock or before the link was
+    /// opened: replays (or a sender whose signing clock lags ours).
     pub replay: u64,
     /// Correctly signed frames stamped more than `mavframe::FUTURE_TOLERANCE` ahead of our
     /// clock.

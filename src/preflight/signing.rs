@@ -70,8 +70,8 @@ pub fn refusal(f: &LinkFacts) -> Option<Check> {
         return Some(Check::fail(
             "link.signing",
             format!(
-                "the autopilot's frames are signed with the fleet key but stamped more than {} s \
-                 behind this computer's clock, or replayed ({} refused)",
+                "the autopilot's frames are signed with the fleet key but start more than {} s \
+                 behind this computer's clock, or are replayed ({} refused)",
                 secs(PAST_TOLERANCE),
                 r.replay
             ),

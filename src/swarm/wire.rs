@@ -24,8 +24,8 @@
 //! key are dropped; signature timestamps are checked against the codec's [`SigningClock`] (the
 //! wall clock, or a manual one in tests) by the rules of `mavframe::signing`: a frame more than
 //! [`FUTURE_TOLERANCE`] (1 s) ahead is refused without poisoning its stream
-//! ([`DropReason::FutureTimestamp`]); one more than [`PAST_TOLERANCE`] (2 s) behind is refused,
-//! a known stream must move forward, and a new one may not start before the codec's creation
+//! ([`DropReason::FutureTimestamp`]); a known stream must move forward, and a new one may not
+//! start more than [`PAST_TOLERANCE`] (2 s) behind our clock nor before the codec's creation
 //! (the process start) ([`DropReason::Replay`]), so a frame captured before a restart is refused
 //! by the restarted process, and one sent to another receiver cannot be replayed here later.
 //!

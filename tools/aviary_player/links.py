@@ -46,14 +46,31 @@ class Datagrams:
                 return out
 
 
+def signing_now():
+    """The MAVLink signing clock now: 10 us units since 2015-01-01 UTC."""
+    return int((max(time.time(), 1420070400) - 1420070400) * 100_000)
+
+
+class _SignedNow(mavlink.MAVLink):
+    """pymavlink's encoder with its signing timestamp moved up to the wall clock before every
+    frame: pymavlink only counts it up one unit a frame, so a player that waits before its first
+    frame to a daemon would stamp it seconds behind, and a new stream more than 2 s behind the
+    receiver's clock is refused as a replay (mavframe's signing window)."""
+
+    def send(self, mavmsg, force_mavlink1=False):
+        if self.signing.sign_outgoing:
+            self.signing.timestamp = max(self.signing.timestamp, signing_now())
+        super().send(mavmsg, force_mavlink1=force_mavlink1)
+
+
 def new_mav(dgrams, sysid, key):
-    mav = mavlink.MAVLink(dgrams, srcSystem=sysid, srcComponent=COMP_GCS)
+    mav = _SignedNow(dgrams, srcSystem=sysid, srcComponent=COMP_GCS)
     mav.robust_parsing = True
     if key is not None:
         mav.signing.secret_key = key
         mav.signing.link_id = 0
         mav.signing.sign_outgoing = True
-        mav.signing.timestamp = int((max(time.time(), 1420070400) - 1420070400) * 100_000)
+        mav.signing.timestamp = signing_now()
     return mav
 
 

@@ -60,19 +60,21 @@ fn a_frame_replayed_to_a_receiver_that_never_heard_its_sender_is_refused() {
 }
 
 #[test]
-fn a_known_stream_older_than_the_past_window_is_refused() {
+fn a_known_stream_may_lag_our_clock_as_long_as_it_moves_forward() {
     let (mut rx, rx_clock) = verifying_at(NOW);
     let (mut tx, tx_clock) = signed_at(7, NOW);
     assert!(one(&mut rx, &frame(&mut tx, &pos())).is_ok());
-    // Newer than its last frame, but 2 s and a bit behind our clock.
+    // Ten seconds on, the sender's clock is 8 s behind ours (a station stamping one unit per
+    // frame): newer than its last frame, taken.
     rx_clock.set(NOW + 10 * S);
-    tx_clock.set(NOW + 10 * S - PAST_TOLERANCE - 1);
-    assert_eq!(
-        one(&mut rx, &frame(&mut tx, &pos())),
-        Err(DropReason::Replay)
-    );
-    tx_clock.set(NOW + 10 * S - PAST_TOLERANCE);
-    assert!(one(&mut rx, &frame(&mut tx, &pos())).is_ok());
+    tx_clock.set(NOW + 2 * S);
+    let lagging = frame(&mut tx, &pos());
+    assert!(one(&mut rx, &lagging).is_ok());
+    // Its earlier frames stay refused, and so would the same frame at a receiver new to it.
+    assert_eq!(one(&mut rx, &lagging), Err(DropReason::Replay));
+    let (mut other, other_clock) = verifying_at(NOW);
+    other_clock.set(NOW + 10 * S);
+    assert_eq!(one(&mut other, &lagging), Err(DropReason::Replay));
 }
 
 #[test]
