@@ -25,7 +25,9 @@ use tokio_util::sync::CancellationToken;
 pub struct SitlArgs {
     /// Scenario file (TOML), e.g. config/case1.toml.
     pub scenario: PathBuf,
-    /// Output folder: trajectory.csv, summary.json, plots, fleet.toml, goals.csv, logs/, tlogs/.
+    /// Output folder: trajectory.csv, summary.json, plots, fleet.toml, goals.csv, logs/, tlogs/,
+    /// mission_clock/ (each daemon's mission clock on its autopilot's, which the checks place
+    /// the scripted obstacles on).
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
     /// Run simulated time this many times faster than the wall clock (sitl_mock, coordinator and
