@@ -8,8 +8,10 @@ Every loop is bounded in count and in time; nothing is sent anywhere but 127.0.0
 import math
 import os
 import random
+import signal
 import socket
 import struct
+import subprocess
 import time
 import tomllib
 
@@ -257,3 +259,41 @@ def disarmed_heartbeat(mav):
     return mavlink.MAVLink_heartbeat_message(
         mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
         mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_POSCTL, mavlink.MAV_STATE_STANDBY, 3).pack(mav)
+
+
+def attacked_flight(aviary, scenario, out, scale, n, play, cwd):
+    """Flies `aviary sitl SCENARIO --unsigned` into `out` and plays `play(fleet)` against it once
+    its fleet.toml is written (every loop bounded). Returns (what play returned, the exit code,
+    the fleet); an attack's own failure is raised after the stack has stopped."""
+    console = open(out / "sitl_console.txt", "w")
+    sitl = subprocess.Popen(
+        [str(aviary), "sitl", str(scenario), "--out", str(out), "--time-scale", str(scale),
+         "--unsigned", "--no-plots"],
+        cwd=cwd, stdout=console, stderr=subprocess.STDOUT, text=True)
+    rec, err = None, None
+    try:
+        end = time.monotonic() + 60
+        while True:
+            assert sitl.poll() is None, "aviary sitl exited early:\n" + (out / "sitl_console.txt").read_text()
+            try:
+                fleet = Fleet(out / "fleet.toml")
+                if len(fleet.uavs) == n:
+                    break
+            except (FileNotFoundError, ValueError, KeyError):
+                pass  # not written (completely) yet
+            assert time.monotonic() < end, "no fleet.toml from aviary sitl in 60 s"
+            time.sleep(0.05)
+        assert not fleet.signed
+        try:
+            rec = play(fleet)
+        except (AssertionError, TimeoutError) as e:
+            err = e
+        sitl.wait(timeout=120)
+    finally:
+        if sitl.poll() is None:
+            sitl.send_signal(signal.SIGTERM)
+            sitl.wait(timeout=30)
+        console.close()
+    if err is not None:
+        raise err
+    return rec, sitl.returncode, fleet

@@ -193,38 +193,9 @@ def play_attacks(out, fleet):
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     out = tmp_path_factory.mktemp("attacks")
-    console = open(out / "sitl_console.txt", "w")
-    sitl = subprocess.Popen(
-        [str(aviary_bin()), "sitl", str(SCENARIO), "--out", str(out), "--time-scale", str(SCALE),
-         "--unsigned", "--no-plots"],
-        cwd=REPO_ROOT, stdout=console, stderr=subprocess.STDOUT, text=True)
-    rec, err = None, None
-    try:
-        end = deadline(60)
-        while True:
-            assert sitl.poll() is None, "aviary sitl exited early:\n" + (out / "sitl_console.txt").read_text()
-            try:
-                fleet = atk.Fleet(out / "fleet.toml")
-                if len(fleet.uavs) == N:
-                    break
-            except (FileNotFoundError, ValueError, KeyError):
-                pass  # not written (completely) yet
-            assert time.monotonic() < end, "no fleet.toml from aviary sitl in 60 s"
-            time.sleep(0.05)
-        assert not fleet.signed
-        try:
-            rec = play_attacks(out, fleet)
-        except (AssertionError, TimeoutError) as e:
-            err = e
-        sitl.wait(timeout=120)
-    finally:
-        if sitl.poll() is None:
-            sitl.send_signal(signal.SIGTERM)
-            sitl.wait(timeout=30)
-        console.close()
-    if err is not None:
-        raise err
-    return out, rec, sitl.returncode, fleet
+    rec, rc, fleet = atk.attacked_flight(aviary_bin(), SCENARIO, out, SCALE, N,
+                                         lambda fleet: play_attacks(out, fleet), REPO_ROOT)
+    return out, rec, rc, fleet
 
 
 # ---------------------------------------------------------------------------------------------

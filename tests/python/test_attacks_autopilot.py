@@ -18,15 +18,12 @@ import json
 import math
 import os
 import re
-import signal
-import socket
-import subprocess
 import time
 from pathlib import Path
 
 import pytest
 
-from conftest import aviary_bin, deadline
+from conftest import aviary_bin
 import attacker as atk
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -127,36 +124,7 @@ def play(fleet):
 def flight(tmp_path_factory):
     out = tmp_path_factory.mktemp("autopilot_attacks") / "flight"
     out.mkdir()
-    console = open(out / "sitl_console.txt", "w")
-    sitl = subprocess.Popen(
-        [str(aviary_bin()), "sitl", str(SCENARIO), "--out", str(out), "--time-scale", "1",
-         "--unsigned", "--no-plots"],
-        cwd=REPO_ROOT, stdout=console, stderr=subprocess.STDOUT, text=True)
-    rec, err = None, None
-    try:
-        end = deadline(60)
-        while True:
-            assert sitl.poll() is None, "aviary sitl exited early:\n" + (out / "sitl_console.txt").read_text()
-            try:
-                fleet = atk.Fleet(out / "fleet.toml")
-                if len(fleet.uavs) == N:
-                    break
-            except (FileNotFoundError, ValueError, KeyError):
-                pass
-            assert time.monotonic() < end, "no fleet.toml from aviary sitl in 60 s"
-            time.sleep(0.05)
-        try:
-            rec = play(fleet)
-        except (AssertionError, TimeoutError) as e:
-            err = e
-        sitl.wait(timeout=120)
-    finally:
-        if sitl.poll() is None:
-            sitl.send_signal(signal.SIGTERM)
-            sitl.wait(timeout=30)
-        console.close()
-    if err is not None:
-        raise err
+    rec, _, _ = atk.attacked_flight(aviary_bin(), SCENARIO, out, 1.0, N, play, REPO_ROOT)
     return out, rec
 
 
