@@ -227,8 +227,12 @@ pub(super) fn full_scenario() -> Table {
     toml::to_string(&s.file).unwrap().parse().unwrap()
 }
 
-/// Every numeric leaf below `v`: its path (`uav[0].id`, `control.kp[1]`) and value.
-fn leaves(v: &Value, path: &str, out: &mut Vec<(String, Value)>) {
+/// Walks every node below `v` with its path (`uav[0].id`, `control.kp[1]`): `visit` says
+/// whether to go on into it.
+pub(super) fn walk(v: &Value, path: &str, visit: &mut impl FnMut(&str, &Value) -> bool) {
+    if !visit(path, v) {
+        return;
+    }
     match v {
         Value::Table(t) => {
             for (k, c) in t {
@@ -237,17 +241,26 @@ fn leaves(v: &Value, path: &str, out: &mut Vec<(String, Value)>) {
                 } else {
                     format!("{path}.{k}")
                 };
-                leaves(c, &p, out);
+                walk(c, &p, visit);
             }
         }
         Value::Array(a) => {
             for (i, c) in a.iter().enumerate() {
-                leaves(c, &format!("{path}[{i}]"), out);
+                walk(c, &format!("{path}[{i}]"), visit);
             }
         }
-        Value::Integer(_) | Value::Float(_) => out.push((path.to_string(), v.clone())),
         _ => {}
     }
+}
+
+/// Every numeric leaf below `v`: its path and value.
+fn leaves(v: &Value, out: &mut Vec<(String, Value)>) {
+    walk(v, "", &mut |path, v| {
+        if v.is_integer() || v.is_float() {
+            out.push((path.to_string(), v.clone()));
+        }
+        true
+    });
 }
 
 /// The node at a leaf path, to replace.
@@ -350,7 +363,7 @@ fn check_every_leaf(name: &str, base: Table, parse: Parse) -> usize {
     let text = toml::to_string(&root).unwrap();
     parse(&text).unwrap_or_else(|e| panic!("{name} base: {e:?}"));
     let mut all = Vec::new();
-    leaves(&root, "", &mut all);
+    leaves(&root, &mut all);
     let mut cases = 0;
     for (path, _) in &all {
         let kind = kind_of(path);

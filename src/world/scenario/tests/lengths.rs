@@ -3,8 +3,8 @@
 //! limit is refused unread; serde's own messages print numbers compactly.
 
 use super::absurd::{
-    full_fleet, full_scenario, longest_digits, names, node, parse_fleet, parse_scenario, Parse,
-    FLEET, SCENARIO,
+    full_fleet, full_scenario, longest_digits, names, node, parse_fleet, parse_scenario, walk,
+    Parse, FLEET, SCENARIO,
 };
 use crate::fleet::FleetConfig;
 use crate::world::scenario::Scenario;
@@ -12,30 +12,14 @@ use std::time::{Duration, Instant};
 use toml::Value;
 
 /// Every array of three numbers in the files (3-vectors, waypoints).
-fn triples(v: &Value, path: &str, out: &mut Vec<String>) {
-    match v {
-        Value::Table(t) => {
-            for (k, c) in t {
-                let p = if path.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{path}.{k}")
-                };
-                triples(c, &p, out);
-            }
+fn triples(v: &Value, out: &mut Vec<String>) {
+    walk(v, "", &mut |path, v| match v.as_array() {
+        Some(a) if a.len() == 3 && a.iter().all(|x| x.is_float() || x.is_integer()) => {
+            out.push(path.to_string());
+            false
         }
-        Value::Array(a) => {
-            let numbers = a.iter().all(|x| x.is_float() || x.is_integer());
-            if numbers && a.len() == 3 {
-                out.push(path.to_string());
-            } else {
-                for (i, c) in a.iter().enumerate() {
-                    triples(c, &format!("{path}[{i}]"), out);
-                }
-            }
-        }
-        _ => {}
-    }
+        _ => true,
+    });
 }
 
 #[test]
@@ -46,7 +30,7 @@ fn every_3_vector_is_exactly_3_long() {
     ] {
         let root = Value::Table(base);
         let mut all = Vec::new();
-        triples(&root, "", &mut all);
+        triples(&root, &mut all);
         assert!(all.len() >= 8, "{name}: {all:?}");
         for path in &all {
             for len in [2, 4] {
